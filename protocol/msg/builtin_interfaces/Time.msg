@@ -1,0 +1,3 @@
+# Time since the clock's epoch (UNIX epoch for real time, simulation start for simulated time).
+int32 sec
+uint32 nanosec

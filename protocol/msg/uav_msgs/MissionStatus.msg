@@ -1,0 +1,25 @@
+# Mission phase and progress of one drone.
+uint8 PHASE_IDLE = 0
+uint8 PHASE_TAKING_OFF = 1
+uint8 PHASE_EXPLORING = 2
+uint8 PHASE_INSPECTING = 3
+uint8 PHASE_HOLDING = 4
+uint8 PHASE_LANDING = 5
+uint8 PHASE_LANDED = 6
+uint8 PHASE_COMPLETED = 7
+uint8 PHASE_FAILED = 8
+uint8 PHASE_ABORTED = 9
+std_msgs/Header header
+uint8 phase
+string mission_name
+uint32 exploration_points_reached
+uint32 exploration_points_total
+uint32 spots_found
+uint32 spots_inspected
+uint32 spots_skipped
+float64 distance_m
+float64 elapsed_s
+string last_error
+bool ground_link_ok
+uint32 plans_onboard
+uint32 plans_ground

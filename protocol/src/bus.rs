@@ -1,0 +1,511 @@
+//! A typed bus over Zenoh: publishers, subscribers, request/reply and liveliness, all keyed by
+//! [`Key<T>`](crate::keys::Key) so the message type is fixed at compile time.
+//!
+//! Every sample's encoding is `application/cdr;<ROS 2 type name>`. A subscriber checks it before
+//! decoding, so a sample of the wrong type is reported as such instead of being misread.
+
+use std::time::Duration;
+
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{ConsolidationMode, Query, QueryTarget};
+use zenoh::sample::{Sample, SampleKind};
+
+use crate::codec::{self, CodecError};
+use crate::keys::{Alive, Id, Key, Qos};
+use crate::msg::Message;
+
+/// Samples kept per latest-wins subscriber: a few, so a slow reader sees the newest.
+const LATEST_DEPTH: usize = 4;
+/// Samples queued per reliable subscriber before the network is back-pressured.
+const RELIABLE_DEPTH: usize = 1024;
+
+/// A bus failure, with the key it happened on.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// Zenoh refused an operation.
+    #[error("zenoh: {what} `{key}`: {reason}")]
+    Zenoh {
+        /// Operation.
+        what: &'static str,
+        /// Key expression.
+        key: String,
+        /// Zenoh's message.
+        reason: String,
+    },
+    /// A sample's payload did not decode.
+    #[error("on `{key}`: {source}")]
+    Codec {
+        /// Key of the sample.
+        key: String,
+        /// Decoder error.
+        source: CodecError,
+    },
+    /// A sample announced a different type than the subscriber expects.
+    #[error("on `{key}`: expected {expected}, got a sample of type `{found}`")]
+    WrongType {
+        /// Key of the sample.
+        key: String,
+        /// Subscriber's type.
+        expected: &'static str,
+        /// Type named in the sample's encoding.
+        found: String,
+    },
+    /// No reply within the timeout.
+    #[error("no reply on `{key}` within {timeout_ms} ms")]
+    Timeout {
+        /// Queried key.
+        key: String,
+        /// Timeout used.
+        timeout_ms: u64,
+    },
+    /// The remote side answered with an error.
+    #[error("`{key}` answered with an error: {reason}")]
+    Remote {
+        /// Queried key.
+        key: String,
+        /// Error text.
+        reason: String,
+    },
+    /// The session or channel closed.
+    #[error("bus closed while waiting on `{0}`")]
+    Closed(String),
+}
+
+fn zerr(what: &'static str, key: &str, e: impl std::fmt::Display) -> BusError {
+    BusError::Zenoh { what, key: key.to_string(), reason: e.to_string() }
+}
+
+/// The encoding a message of type `type_name` travels with.
+pub fn encoding_for(type_name: &str) -> Encoding {
+    Encoding::APPLICATION_CDR.with_schema(type_name.to_string())
+}
+
+/// The type name carried in a sample's encoding; for an encoding that is not CDR, its whole text
+/// (so a mismatch report shows what arrived).
+pub fn type_name_of(encoding: &Encoding) -> String {
+    let text = encoding.to_string();
+    match text.strip_prefix("application/cdr;") {
+        Some(type_name) => type_name.to_string(),
+        None => text,
+    }
+}
+
+/// A received sample, decoded lazily: the key, the type it announced, and its bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Envelope {
+    /// Concrete key the sample arrived on.
+    pub key: String,
+    /// Type name from the sample's encoding.
+    pub type_name: String,
+    /// CDR payload with encapsulation header.
+    pub payload: Vec<u8>,
+}
+
+impl Envelope {
+    /// Encodes `msg` for `key`.
+    pub fn encode<T: Message>(key: &str, msg: &T) -> Result<Self, BusError> {
+        let payload = codec::encode(msg).map_err(|source| BusError::Codec { key: key.into(), source })?;
+        Ok(Self { key: key.to_string(), type_name: T::TYPE_NAME.to_string(), payload })
+    }
+
+    /// Decodes the payload as `T`, checking the announced type first.
+    pub fn decode<T: Message>(&self) -> Result<T, BusError> {
+        if self.type_name != T::TYPE_NAME {
+            return Err(BusError::WrongType {
+                key: self.key.clone(),
+                expected: T::TYPE_NAME,
+                found: self.type_name.clone(),
+            });
+        }
+        codec::decode(&self.payload).map_err(|source| BusError::Codec { key: self.key.clone(), source })
+    }
+
+    /// The drone or owner id in the key, if the key is in the table.
+    pub fn owner(&self) -> Option<Id> {
+        crate::keys::parse(&self.key).and_then(|(id, _)| id)
+    }
+
+    fn from_sample(sample: &Sample) -> Self {
+        Self {
+            key: sample.key_expr().as_str().to_string(),
+            type_name: type_name_of(sample.encoding()),
+            payload: sample.payload().to_bytes().into_owned(),
+        }
+    }
+}
+
+/// An open Zenoh session with typed helpers.
+#[derive(Clone)]
+pub struct Bus {
+    session: Session,
+}
+
+impl Bus {
+    /// Opens a session with `config`.
+    pub async fn open(config: zenoh::Config) -> Result<Self, BusError> {
+        let session = zenoh::open(config).await.map_err(|e| zerr("open session", "", e))?;
+        Ok(Self { session })
+    }
+
+    /// The underlying session, for what the typed layer does not cover.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// Closes the session, undeclaring everything.
+    pub async fn close(&self) -> Result<(), BusError> {
+        self.session.close().await.map_err(|e| zerr("close session", "", e))
+    }
+
+    /// Declares a publisher with the key's QoS.
+    pub async fn publisher<T: Message>(&self, key: &Key<T>) -> Result<Publisher<T>, BusError> {
+        let raw = self.raw_publisher(key.as_str(), key.spec().qos, T::TYPE_NAME).await?;
+        Ok(Publisher { raw, size_hint: 64, _type: std::marker::PhantomData })
+    }
+
+    /// Declares an untyped publisher for `key` (used by node hosts and replay).
+    pub async fn raw_publisher(&self, key: &str, qos: Qos, type_name: &str) -> Result<RawPublisher, BusError> {
+        let (congestion, priority, express) = match qos {
+            Qos::LatestWins => (CongestionControl::Drop, Priority::DataHigh, true),
+            Qos::Reliable => (CongestionControl::Block, Priority::Data, false),
+        };
+        let inner = self
+            .session
+            .declare_publisher(key.to_string())
+            .encoding(encoding_for(type_name))
+            .congestion_control(congestion)
+            .priority(priority)
+            .express(express)
+            .await
+            .map_err(|e| zerr("declare publisher", key, e))?;
+        Ok(RawPublisher { inner, key: key.to_string() })
+    }
+
+    /// Declares a subscriber with the key's QoS: a short ring for latest-wins keys, a deep queue
+    /// for reliable ones.
+    pub async fn subscriber<T: Message>(&self, key: &Key<T>) -> Result<Subscriber<T>, BusError> {
+        let raw = self.raw_subscriber(key.as_str(), key.spec().qos).await?;
+        Ok(Subscriber { raw, _type: std::marker::PhantomData })
+    }
+
+    /// Declares an untyped subscriber (used by node hosts and the recorder).
+    pub async fn raw_subscriber(&self, key: &str, qos: Qos) -> Result<RawSubscriber, BusError> {
+        let builder = self.session.declare_subscriber(key.to_string());
+        let inner = match qos {
+            Qos::LatestWins => RawSubscriberInner::Ring(
+                builder.with(RingChannel::new(LATEST_DEPTH)).await.map_err(|e| zerr("subscribe", key, e))?,
+            ),
+            Qos::Reliable => RawSubscriberInner::Fifo(
+                builder
+                    .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
+                    .await
+                    .map_err(|e| zerr("subscribe", key, e))?,
+            ),
+        };
+        Ok(RawSubscriber { inner, key: key.to_string() })
+    }
+
+    /// Declares a queryable answering requests of type `Req` on `key`.
+    pub async fn queryable<Req: Message>(&self, key: &Key<Req>) -> Result<Queryable<Req>, BusError> {
+        let raw = self.raw_queryable(key.as_str()).await?;
+        Ok(Queryable { raw, _type: std::marker::PhantomData })
+    }
+
+    /// Declares an untyped queryable.
+    pub async fn raw_queryable(&self, key: &str) -> Result<RawQueryable, BusError> {
+        let inner = self
+            .session
+            .declare_queryable(key.to_string())
+            .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
+            .await
+            .map_err(|e| zerr("declare queryable", key, e))?;
+        Ok(RawQueryable { inner, key: key.to_string() })
+    }
+
+    /// Sends `request` to the queryable on `key` and waits for the first reply of type `Rep`.
+    pub async fn query<Req: Message, Rep: Message>(
+        &self,
+        key: &Key<Req>,
+        request: &Req,
+        timeout: Duration,
+    ) -> Result<Rep, BusError> {
+        let payload = codec::encode(request).map_err(|source| BusError::Codec { key: key.as_str().into(), source })?;
+        let envelope = self.raw_query(key.as_str(), Req::TYPE_NAME, payload, timeout).await?;
+        envelope.decode()
+    }
+
+    /// Untyped request/reply: the first successful reply, or the remote error.
+    pub async fn raw_query(
+        &self,
+        key: &str,
+        type_name: &str,
+        payload: Vec<u8>,
+        timeout: Duration,
+    ) -> Result<Envelope, BusError> {
+        let replies = self
+            .session
+            .get(key.to_string())
+            .payload(payload)
+            .encoding(encoding_for(type_name))
+            .target(QueryTarget::BestMatching)
+            .consolidation(ConsolidationMode::None)
+            .timeout(timeout)
+            .await
+            .map_err(|e| zerr("query", key, e))?;
+        match replies.recv_async().await {
+            Ok(reply) => match reply.result() {
+                Ok(sample) => Ok(Envelope::from_sample(sample)),
+                Err(err) => Err(BusError::Remote {
+                    key: key.to_string(),
+                    reason: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+                }),
+            },
+            // The channel closes without a reply when the timeout expires or nobody answers.
+            Err(_) => Err(BusError::Timeout { key: key.to_string(), timeout_ms: timeout.as_millis() as u64 }),
+        }
+    }
+
+    /// Declares a liveliness token (`uav/<id>/alive`, `ground/<gid>/alive`); dropped = gone.
+    pub async fn liveliness_token(&self, key: &Key<Alive>) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+        self.session
+            .liveliness()
+            .declare_token(key.as_str().to_string())
+            .await
+            .map_err(|e| zerr("declare liveliness token", key.as_str(), e))
+    }
+
+    /// The ids whose liveliness tokens currently match `pattern` (for example every drone).
+    pub async fn alive(&self, pattern: &Key<Alive>, timeout: Duration) -> Result<Vec<Id>, BusError> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(pattern.as_str().to_string())
+            .timeout(timeout)
+            .await
+            .map_err(|e| zerr("liveliness get", pattern.as_str(), e))?;
+        let mut ids = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result()
+                && let Some((Some(id), _)) = crate::keys::parse(sample.key_expr().as_str())
+                && !ids.contains(&id)
+            {
+                ids.push(id);
+            }
+        }
+        ids.sort();
+        Ok(ids)
+    }
+
+    /// Follows liveliness changes on `pattern`, including those present at declaration.
+    pub async fn liveliness_events(&self, pattern: &Key<Alive>) -> Result<LivelinessEvents, BusError> {
+        let inner = self
+            .session
+            .liveliness()
+            .declare_subscriber(pattern.as_str().to_string())
+            .history(true)
+            .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
+            .await
+            .map_err(|e| zerr("liveliness subscribe", pattern.as_str(), e))?;
+        Ok(LivelinessEvents { inner, key: pattern.as_str().to_string() })
+    }
+}
+
+/// A typed publisher; it sizes each encode buffer from the previous message.
+pub struct Publisher<T> {
+    raw: RawPublisher,
+    size_hint: usize,
+    _type: std::marker::PhantomData<fn(T)>,
+}
+
+impl<T: Message> Publisher<T> {
+    /// Encodes and publishes one message.
+    pub async fn put(&mut self, msg: &T) -> Result<(), BusError> {
+        // Zenoh takes ownership of the bytes, so each message gets its own buffer, sized to fit.
+        let mut payload = Vec::with_capacity(self.size_hint);
+        codec::encode_into(msg, &mut payload)
+            .map_err(|source| BusError::Codec { key: self.raw.key.clone(), source })?;
+        self.size_hint = payload.len();
+        self.raw.put(payload).await
+    }
+
+    /// The key published on.
+    pub fn key(&self) -> &str {
+        &self.raw.key
+    }
+}
+
+/// An untyped publisher of already-encoded payloads.
+pub struct RawPublisher {
+    inner: zenoh::pubsub::Publisher<'static>,
+    key: String,
+}
+
+impl RawPublisher {
+    /// Publishes an encoded payload.
+    pub async fn put(&self, payload: Vec<u8>) -> Result<(), BusError> {
+        self.inner.put(payload).await.map_err(|e| zerr("put", &self.key, e))
+    }
+}
+
+enum RawSubscriberInner {
+    Ring(zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>),
+    Fifo(zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>),
+}
+
+/// An untyped subscriber yielding envelopes.
+pub struct RawSubscriber {
+    inner: RawSubscriberInner,
+    key: String,
+}
+
+impl RawSubscriber {
+    /// The next sample put on a matching key (deletes are skipped).
+    pub async fn recv(&self) -> Result<Envelope, BusError> {
+        loop {
+            let sample = match &self.inner {
+                RawSubscriberInner::Ring(s) => s.recv_async().await,
+                RawSubscriberInner::Fifo(s) => s.recv_async().await,
+            }
+            .map_err(|_| BusError::Closed(self.key.clone()))?;
+            if sample.kind() == SampleKind::Put {
+                return Ok(Envelope::from_sample(&sample));
+            }
+        }
+    }
+
+    /// The key expression subscribed to.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// A received message with the key it came on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received<T> {
+    /// Concrete key.
+    pub key: String,
+    /// Decoded message.
+    pub msg: T,
+}
+
+/// A typed subscriber.
+pub struct Subscriber<T> {
+    raw: RawSubscriber,
+    _type: std::marker::PhantomData<fn() -> T>,
+}
+
+impl<T: Message> Subscriber<T> {
+    /// The next message; a wrong type or malformed payload is an error (the stream stays usable).
+    pub async fn recv(&self) -> Result<Received<T>, BusError> {
+        let envelope = self.raw.recv().await?;
+        let msg = envelope.decode()?;
+        Ok(Received { key: envelope.key, msg })
+    }
+}
+
+/// An untyped queryable.
+pub struct RawQueryable {
+    inner: zenoh::query::Queryable<FifoChannelHandler<Query>>,
+    key: String,
+}
+
+/// One incoming request.
+pub struct Request {
+    query: Query,
+    /// The request payload (may be empty for snapshot-style services).
+    pub envelope: Envelope,
+}
+
+impl Request {
+    /// Answers with `msg` on the queried key.
+    pub async fn reply<T: Message>(&self, msg: &T) -> Result<(), BusError> {
+        let key = self.query.key_expr().clone();
+        let payload = codec::encode(msg).map_err(|source| BusError::Codec { key: key.to_string(), source })?;
+        self.reply_raw(T::TYPE_NAME, payload).await
+    }
+
+    /// Answers with an encoded payload.
+    pub async fn reply_raw(&self, type_name: &str, payload: Vec<u8>) -> Result<(), BusError> {
+        let key = self.query.key_expr().clone();
+        self.query
+            .reply(key.clone(), payload)
+            .encoding(encoding_for(type_name))
+            .await
+            .map_err(|e| zerr("reply", key.as_str(), e))
+    }
+
+    /// Answers with an error text.
+    pub async fn reply_err(&self, reason: &str) -> Result<(), BusError> {
+        self.query
+            .reply_err(reason.to_string())
+            .await
+            .map_err(|e| zerr("reply error", self.query.key_expr().as_str(), e))
+    }
+}
+
+impl RawQueryable {
+    /// The next request.
+    pub async fn recv(&self) -> Result<Request, BusError> {
+        let query = self.inner.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?;
+        let envelope = Envelope {
+            key: query.key_expr().as_str().to_string(),
+            type_name: query.encoding().map(type_name_of).unwrap_or_default(),
+            payload: query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default(),
+        };
+        Ok(Request { query, envelope })
+    }
+}
+
+/// A typed queryable.
+pub struct Queryable<Req> {
+    raw: RawQueryable,
+    _type: std::marker::PhantomData<fn() -> Req>,
+}
+
+impl<Req: Message> Queryable<Req> {
+    /// The next request, decoded; answer it through the returned [`Request`].
+    pub async fn recv(&self) -> Result<(Req, Request), BusError> {
+        let request = self.raw.recv().await?;
+        match request.envelope.decode::<Req>() {
+            Ok(req) => Ok((req, request)),
+            Err(e) => {
+                // Tell the caller why instead of leaving it to time out; the error is returned too.
+                let _ = request.reply_err(&e.to_string()).await;
+                Err(e)
+            }
+        }
+    }
+}
+
+/// A liveliness change.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Liveliness {
+    /// A token appeared.
+    Alive(Id),
+    /// A token went away (process ended or lost).
+    Gone(Id),
+}
+
+/// A stream of liveliness changes.
+pub struct LivelinessEvents {
+    inner: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    key: String,
+}
+
+impl LivelinessEvents {
+    /// The next change.
+    pub async fn recv(&self) -> Result<Liveliness, BusError> {
+        loop {
+            let sample = self.inner.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?;
+            if let Some((Some(id), _)) = crate::keys::parse(sample.key_expr().as_str()) {
+                return Ok(match sample.kind() {
+                    SampleKind::Put => Liveliness::Alive(id),
+                    SampleKind::Delete => Liveliness::Gone(id),
+                });
+            }
+        }
+    }
+}

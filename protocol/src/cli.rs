@@ -1,0 +1,75 @@
+//! What every binary shares: the common clap arguments, logging, and the shutdown signal.
+
+use std::path::PathBuf;
+
+use tokio::sync::watch;
+
+use crate::config::{self, ConfigError};
+use crate::keys::Id;
+
+/// Arguments every binary accepts.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// TOML configuration file; the documented built-in defaults apply without it.
+    #[arg(long, value_name = "FILE", global = true)]
+    pub config: Option<PathBuf>,
+    /// Zenoh JSON5 configuration; default: peer mode listening on loopback, no router needed.
+    #[arg(long, value_name = "FILE", global = true)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT", global = true)]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT", global = true)]
+    pub listen: Vec<String>,
+    /// This process's id in the key space: the drone id (`uav/<id>/...`) or the ground id.
+    #[arg(long, value_name = "ID", default_value = "1", global = true)]
+    pub id: Id,
+}
+
+impl CommonArgs {
+    /// The Zenoh configuration these arguments describe.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, ConfigError> {
+        config::zenoh_config(self.zenoh_config.as_deref(), &self.connect, &self.listen)
+    }
+}
+
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`, with Zenoh's chatter at `warn`).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// A receiver that turns true on Ctrl-C or SIGTERM.
+pub fn shutdown_signal() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        wait_for_signal().await;
+        tracing::info!("shutting down");
+        let _ = tx.send(true);
+    });
+    rx
+}
+
+async fn wait_for_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}

@@ -1,0 +1,416 @@
+//! The only place key expressions exist.
+//!
+//! Every drone key is `uav/<id>/<suffix>`, so many drones share one Zenoh network; ground stations use
+//! `ground/<gid>/...` and the simulator `sim/...`. [`TABLE`] holds each key's message type, nominal rate
+//! and QoS; typed builders ([`pose`], [`setpoint`], ...) return a [`Key<T>`] whose message type is fixed
+//! at compile time, and [`parse`] turns a concrete key back into its drone id and table entry.
+
+use std::fmt;
+use std::marker::PhantomData;
+
+use crate::msg::{self, Message};
+
+/// How samples on a key are delivered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Qos {
+    /// High-rate state: only the newest sample matters; dropped under congestion, sent express.
+    LatestWins,
+    /// Commands, missions, detections, map deltas: never dropped; the publisher blocks instead.
+    Reliable,
+}
+
+/// What kind of Zenoh entity serves a key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Publisher/subscriber.
+    Topic,
+    /// Queryable/querier (request type is the spec's type; the reply type is in `reply_type`).
+    Service,
+    /// Liveliness token.
+    Liveliness,
+}
+
+/// Who owns the key space a key lives in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    /// `uav/<id>/<suffix>`.
+    Drone,
+    /// `ground/<gid>/<suffix>`.
+    Ground,
+    /// `sim/<suffix>`.
+    Sim,
+    /// `sim/truth/<id>/<suffix>`.
+    SimVehicle,
+}
+
+/// One row of the key table.
+#[derive(Debug, PartialEq)]
+pub struct KeySpec {
+    /// Key space.
+    pub scope: Scope,
+    /// Suffix after the id (or after `sim/`).
+    pub suffix: &'static str,
+    /// ROS 2 type name of the samples (or of the request for services).
+    pub type_name: &'static str,
+    /// Reply type for services, empty otherwise.
+    pub reply_type: &'static str,
+    /// Nominal rate; 0 for event-driven keys.
+    pub rate_hz: f64,
+    /// Delivery.
+    pub qos: Qos,
+    /// Entity kind.
+    pub kind: Kind,
+}
+
+impl KeySpec {
+    /// The key expression matching this row for every drone (`uav/*/pose`).
+    pub fn pattern(&self) -> String {
+        match self.scope {
+            Scope::Drone => format!("uav/*/{}", self.suffix),
+            Scope::Ground => format!("ground/*/{}", self.suffix),
+            Scope::Sim => format!("sim/{}", self.suffix),
+            Scope::SimVehicle => format!("sim/truth/*/{}", self.suffix),
+        }
+    }
+
+    /// The concrete key of this row for one owner id (ignored for `Scope::Sim`).
+    pub fn key_for(&self, id: &Id) -> String {
+        match self.scope {
+            Scope::Drone => format!("uav/{id}/{}", self.suffix),
+            Scope::Ground => format!("ground/{id}/{}", self.suffix),
+            Scope::Sim => format!("sim/{}", self.suffix),
+            Scope::SimVehicle => format!("sim/truth/{id}/{}", self.suffix),
+        }
+    }
+}
+
+macro_rules! specs {
+    ($($(#[$doc:meta])* $name:ident: $scope:ident, $suffix:literal, $ty:ty, $reply:literal, $rate:expr, $qos:ident, $kind:ident;)*) => {
+        $($(#[$doc])* pub static $name: KeySpec = KeySpec {
+            scope: Scope::$scope,
+            suffix: $suffix,
+            type_name: <$ty as Message>::TYPE_NAME,
+            reply_type: $reply,
+            rate_hz: $rate,
+            qos: Qos::$qos,
+            kind: Kind::$kind,
+        };)*
+        /// Every key the system uses.
+        pub static TABLE: &[&KeySpec] = &[$(&$name),*];
+    };
+}
+
+/// Marker type for liveliness tokens, which carry no payload.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct Alive;
+impl Message for Alive {
+    const TYPE_NAME: &'static str = "";
+}
+
+specs! {
+    /// Liveliness token of a drone.
+    DRONE_ALIVE: Drone, "alive", Alive, "", 0.0, Reliable, Liveliness;
+    /// Estimated body pose in the world frame.
+    POSE: Drone, "pose", msg::PoseStamped, "", 50.0, LatestWins, Topic;
+    /// Estimated odometry (pose and velocity).
+    ODOM: Drone, "odom", msg::Odometry, "", 50.0, LatestWins, Topic;
+    /// External VIO odometry to forward to PX4 (real hardware).
+    VIO_ODOM: Drone, "vio/odom", msg::Odometry, "", 30.0, LatestWins, Topic;
+    /// Flight-controller state.
+    FC_STATE: Drone, "fc/state", msg::FcState, "", 5.0, LatestWins, Topic;
+    /// Setpoints from the executive to the fc node.
+    SETPOINT: Drone, "fc/setpoint", msg::Setpoint, "", 50.0, LatestWins, Topic;
+    /// RGB image.
+    RGB: Drone, "sensor/rgb", msg::Image, "", 30.0, LatestWins, Topic;
+    /// RGB camera intrinsics.
+    RGB_INFO: Drone, "sensor/rgb/info", msg::CameraInfo, "", 1.0, LatestWins, Topic;
+    /// Depth image.
+    DEPTH: Drone, "sensor/depth", msg::Image, "", 15.0, LatestWins, Topic;
+    /// Depth camera intrinsics.
+    DEPTH_INFO: Drone, "sensor/depth/info", msg::CameraInfo, "", 1.0, LatestWins, Topic;
+    /// Versioned map deltas.
+    MAP_DELTA: Drone, "map", msg::MapDelta, "", 0.0, Reliable, Topic;
+    /// Full map on request (late joiners).
+    MAP_SNAPSHOT: Drone, "map/snapshot", msg::MapSnapshot, "uav_msgs/msg/MapSnapshot", 0.0, Reliable, Service;
+    /// Occupied voxel centres for viewers.
+    MAP_CLOUD: Drone, "map/cloud", msg::PointCloud2, "", 1.0, LatestWins, Topic;
+    /// Marker detections per image.
+    DETECTIONS: Drone, "detections", msg::MarkerDetectionArray, "", 0.0, Reliable, Topic;
+    /// Inspection targets (fused markers with viewpoints).
+    TARGETS: Drone, "targets", msg::InspectionTarget, "", 0.0, Reliable, Topic;
+    /// Operator commands, answered with an ack.
+    CMD: Drone, "cmd", msg::MissionCommand, "uav_msgs/msg/MissionCommandAck", 0.0, Reliable, Service;
+    /// Mission phase and progress.
+    MISSION_STATUS: Drone, "mission/status", msg::MissionStatus, "", 2.0, Reliable, Topic;
+    /// Executive working memory.
+    EXECUTIVE: Drone, "executive", msg::ExecutiveState, "", 2.0, Reliable, Topic;
+    /// Onboard planner service.
+    PLAN_ONBOARD: Drone, "plan/onboard", msg::PlanRequest, "uav_msgs/msg/PlanReply", 0.0, Reliable, Service;
+    /// Ground planner service for this drone.
+    PLAN_GROUND: Drone, "plan/ground", msg::PlanRequest, "uav_msgs/msg/PlanReply", 0.0, Reliable, Service;
+    /// The trajectory being flown (for viewers and the recording).
+    TRAJECTORY: Drone, "trajectory", msg::PlanReply, "", 0.0, Reliable, Topic;
+    /// Process health.
+    HEALTH: Drone, "health", msg::Health, "", 1.0, Reliable, Topic;
+    /// Inspection captures for the report.
+    CAPTURE: Drone, "capture", msg::InspectionCapture, "", 0.0, Reliable, Topic;
+    /// Liveliness token of a ground station.
+    GROUND_ALIVE: Ground, "alive", Alive, "", 0.0, Reliable, Liveliness;
+    /// Simulation time.
+    SIM_CLOCK: Sim, "clock", msg::Clock, "", 100.0, LatestWins, Topic;
+    /// True vehicle pose (tests only; the drone never reads it).
+    TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, "", 50.0, LatestWins, Topic;
+    /// Collision events (tests only).
+    TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, "", 0.0, Reliable, Topic;
+}
+
+/// A drone, ground-station or vehicle id: one key chunk of `[A-Za-z0-9_-]`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Id(String);
+
+/// An id or key that does not fit the key space.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum KeyError {
+    /// Empty, or contains characters outside `[A-Za-z0-9_-]`.
+    #[error("invalid id `{0}`: use 1-64 characters from A-Z, a-z, 0-9, '_' and '-'")]
+    BadId(String),
+}
+
+impl Id {
+    /// Validates an id.
+    pub fn new(id: impl Into<String>) -> Result<Self, KeyError> {
+        let id = id.into();
+        let ok = (1..=64).contains(&id.len())
+            && id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if ok { Ok(Self(id)) } else { Err(KeyError::BadId(id)) }
+    }
+
+    /// The id text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl fmt::Display for Id {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::str::FromStr for Id {
+    type Err = KeyError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::new(s)
+    }
+}
+
+/// A concrete key whose samples are `T`.
+pub struct Key<T> {
+    expr: String,
+    spec: &'static KeySpec,
+    _type: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Key<T> {
+    fn clone(&self) -> Self {
+        Self { expr: self.expr.clone(), spec: self.spec, _type: PhantomData }
+    }
+}
+
+impl<T> fmt::Debug for Key<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Key({})", self.expr)
+    }
+}
+
+impl<T: Message> Key<T> {
+    fn new(spec: &'static KeySpec, expr: String) -> Self {
+        debug_assert_eq!(spec.type_name, T::TYPE_NAME, "key table type for {}", spec.suffix);
+        Self { expr, spec, _type: PhantomData }
+    }
+
+    /// The row's key for one owner.
+    pub fn of(spec: &'static KeySpec, id: &Id) -> Self {
+        Self::new(spec, spec.key_for(id))
+    }
+
+    /// The row's pattern over every owner (`uav/*/pose`), for subscribers.
+    pub fn all(spec: &'static KeySpec) -> Self {
+        Self::new(spec, spec.pattern())
+    }
+}
+
+impl<T> Key<T> {
+    /// The key expression.
+    pub fn as_str(&self) -> &str {
+        &self.expr
+    }
+
+    /// The table row.
+    pub fn spec(&self) -> &'static KeySpec {
+        self.spec
+    }
+}
+
+macro_rules! builders {
+    ($($(#[$doc:meta])* $fn:ident => $spec:ident : $ty:ty;)*) => {
+        $($(#[$doc])* pub fn $fn(id: &Id) -> Key<$ty> { Key::of(&$spec, id) })*
+    };
+}
+
+builders! {
+    /// `uav/<id>/pose`.
+    pose => POSE: msg::PoseStamped;
+    /// `uav/<id>/odom`.
+    odom => ODOM: msg::Odometry;
+    /// `uav/<id>/vio/odom`.
+    vio_odom => VIO_ODOM: msg::Odometry;
+    /// `uav/<id>/fc/state`.
+    fc_state => FC_STATE: msg::FcState;
+    /// `uav/<id>/fc/setpoint`.
+    setpoint => SETPOINT: msg::Setpoint;
+    /// `uav/<id>/sensor/rgb`.
+    rgb => RGB: msg::Image;
+    /// `uav/<id>/sensor/rgb/info`.
+    rgb_info => RGB_INFO: msg::CameraInfo;
+    /// `uav/<id>/sensor/depth`.
+    depth => DEPTH: msg::Image;
+    /// `uav/<id>/sensor/depth/info`.
+    depth_info => DEPTH_INFO: msg::CameraInfo;
+    /// `uav/<id>/map`.
+    map_delta => MAP_DELTA: msg::MapDelta;
+    /// `uav/<id>/map/snapshot` (service; request and reply are both `MapSnapshot`, the request empty).
+    map_snapshot => MAP_SNAPSHOT: msg::MapSnapshot;
+    /// `uav/<id>/map/cloud`.
+    map_cloud => MAP_CLOUD: msg::PointCloud2;
+    /// `uav/<id>/detections`.
+    detections => DETECTIONS: msg::MarkerDetectionArray;
+    /// `uav/<id>/targets`.
+    targets => TARGETS: msg::InspectionTarget;
+    /// `uav/<id>/cmd` (service).
+    cmd => CMD: msg::MissionCommand;
+    /// `uav/<id>/mission/status`.
+    mission_status => MISSION_STATUS: msg::MissionStatus;
+    /// `uav/<id>/executive`.
+    executive => EXECUTIVE: msg::ExecutiveState;
+    /// `uav/<id>/plan/onboard` (service).
+    plan_onboard => PLAN_ONBOARD: msg::PlanRequest;
+    /// `uav/<id>/plan/ground` (service).
+    plan_ground => PLAN_GROUND: msg::PlanRequest;
+    /// `uav/<id>/trajectory`.
+    trajectory => TRAJECTORY: msg::PlanReply;
+    /// `uav/<id>/health`.
+    health => HEALTH: msg::Health;
+    /// `uav/<id>/capture`.
+    capture => CAPTURE: msg::InspectionCapture;
+    /// `uav/<id>/alive` (liveliness).
+    drone_alive => DRONE_ALIVE: Alive;
+    /// `ground/<gid>/alive` (liveliness).
+    ground_alive => GROUND_ALIVE: Alive;
+    /// `sim/truth/<id>/pose`.
+    truth_pose => TRUTH_POSE: msg::PoseStamped;
+    /// `sim/truth/<id>/collision`.
+    truth_collision => TRUTH_COLLISION: msg::Collision;
+}
+
+/// `sim/clock`.
+pub fn sim_clock() -> Key<msg::Clock> {
+    Key::new(&SIM_CLOCK, SIM_CLOCK.pattern())
+}
+
+/// Splits a concrete key into its owner id (if any) and table row.
+pub fn parse(key: &str) -> Option<(Option<Id>, &'static KeySpec)> {
+    let chunks: Vec<&str> = key.split('/').collect();
+    let (scope, id, suffix) = match chunks.as_slice() {
+        ["uav", id, rest @ ..] => (Scope::Drone, Some(*id), rest.join("/")),
+        ["ground", id, rest @ ..] => (Scope::Ground, Some(*id), rest.join("/")),
+        ["sim", "truth", id, rest @ ..] => (Scope::SimVehicle, Some(*id), rest.join("/")),
+        ["sim", rest @ ..] => (Scope::Sim, None, rest.join("/")),
+        _ => return None,
+    };
+    let id = match id {
+        Some(id) => Some(Id::new(id).ok()?),
+        None => None,
+    };
+    TABLE.iter().copied().find(|s| s.scope == scope && s.suffix == suffix).map(|s| (id, s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zenoh::key_expr::KeyExpr;
+
+    fn id(s: &str) -> Id {
+        Id::new(s).unwrap()
+    }
+
+    #[test]
+    fn ids_are_single_safe_chunks() {
+        assert!(Id::new("uav1").is_ok());
+        assert!(Id::new("a-b_3").is_ok());
+        for bad in ["", "a/b", "*", "**", "a b", "$x", &"x".repeat(65)] {
+            assert!(Id::new(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn every_row_round_trips_through_parse() {
+        for spec in TABLE {
+            let key = spec.key_for(&id("7"));
+            let (parsed_id, parsed) = parse(&key).unwrap_or_else(|| panic!("{key}"));
+            assert_eq!(parsed, *spec, "{key}");
+            if spec.scope != Scope::Sim {
+                assert_eq!(parsed_id, Some(id("7")));
+            }
+        }
+    }
+
+    #[test]
+    fn suffixes_are_unique_per_scope() {
+        for (i, a) in TABLE.iter().enumerate() {
+            for b in &TABLE[i + 1..] {
+                assert!(!(a.scope == b.scope && a.suffix == b.suffix), "{}", a.suffix);
+            }
+        }
+    }
+
+    #[test]
+    fn subscriber_patterns_match_every_drone_and_only_their_row() {
+        for spec in TABLE {
+            let pattern = KeyExpr::try_from(spec.pattern()).unwrap();
+            for drone in ["1", "uav2", "x-9"] {
+                let concrete = KeyExpr::try_from(spec.key_for(&id(drone))).unwrap();
+                assert!(pattern.intersects(&concrete), "{pattern} vs {concrete}");
+            }
+            for other in TABLE.iter().filter(|o| o.suffix != spec.suffix || o.scope != spec.scope) {
+                let concrete = KeyExpr::try_from(other.key_for(&id("1"))).unwrap();
+                assert!(!pattern.intersects(&concrete), "{pattern} must not match {concrete}");
+            }
+        }
+    }
+
+    #[test]
+    fn drones_do_not_see_each_other() {
+        let a = KeyExpr::try_from(pose(&id("1")).as_str().to_string()).unwrap();
+        let b = KeyExpr::try_from(pose(&id("2")).as_str().to_string()).unwrap();
+        assert!(!a.intersects(&b));
+    }
+
+    #[test]
+    fn typed_builders_match_the_table() {
+        let d = id("1");
+        assert_eq!(pose(&d).as_str(), "uav/1/pose");
+        assert_eq!(setpoint(&d).as_str(), "uav/1/fc/setpoint");
+        assert_eq!(truth_collision(&d).as_str(), "sim/truth/1/collision");
+        assert_eq!(sim_clock().as_str(), "sim/clock");
+        assert_eq!(ground_alive(&d).as_str(), "ground/1/alive");
+        assert_eq!(Key::<msg::PoseStamped>::all(&POSE).as_str(), "uav/*/pose");
+    }
+
+    #[test]
+    fn unknown_keys_do_not_parse() {
+        assert!(parse("uav/1/nope").is_none());
+        assert!(parse("other/1/pose").is_none());
+        assert!(parse("uav/a b/pose").is_none());
+    }
+}

@@ -1,0 +1,317 @@
+//! The deterministic host: the same [`Node`]s on a simulated bus with simulated time.
+//!
+//! Time only moves when every message produced at the current instant has been delivered; then it jumps
+//! to the earliest pending tick or delayed delivery. Ties are broken by node order, so a run depends
+//! only on the nodes and their inputs: two runs with the same seed give the same result. Nothing sleeps.
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+
+use zenoh::key_expr::OwnedKeyExpr;
+
+use crate::bus::{BusError, Envelope};
+use crate::clock::StampNs;
+use crate::msg::Message;
+use crate::node::{Node, Outbox, Outgoing};
+
+/// Most deliveries allowed at one instant before the run is declared livelocked.
+const MAX_DELIVERIES_PER_INSTANT: usize = 1_000_000;
+
+/// Why a lockstep run stopped early.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum LockstepError {
+    /// Nodes kept producing messages without time advancing.
+    #[error("livelock at t={0} ns: more than {MAX_DELIVERIES_PER_INSTANT} deliveries without time advancing")]
+    Livelock(StampNs),
+    /// A node declared an input or service that is not a valid key expression.
+    #[error("node {node}: invalid key expression `{key}`")]
+    BadKey {
+        /// Node name.
+        node: String,
+        /// The expression.
+        key: String,
+    },
+}
+
+enum Event {
+    Deliver(Envelope),
+    Reply { node: usize, token: u64, result: Result<Envelope, BusError> },
+}
+
+struct Slot {
+    node: Box<dyn Node>,
+    inputs: Vec<OwnedKeyExpr>,
+    services: Vec<OwnedKeyExpr>,
+    next_tick_ns: Option<StampNs>,
+}
+
+/// A recorder of every sample matching a pattern, for tests and benchmarks.
+#[derive(Debug, Default, Clone)]
+pub struct Tap {
+    /// (delivery time, sample) in order.
+    pub samples: Vec<(StampNs, Envelope)>,
+}
+
+impl Tap {
+    /// Decodes every sample of type `T` (others are skipped).
+    pub fn decoded<T: Message>(&self) -> Vec<(StampNs, T)> {
+        self.samples.iter().filter_map(|(t, e)| e.decode().ok().map(|m| (*t, m))).collect()
+    }
+}
+
+/// Runs nodes in lockstep on simulated time.
+pub struct Lockstep {
+    slots: Vec<Slot>,
+    now_ns: StampNs,
+    ready: VecDeque<Event>,
+    // Delayed events keyed by (due time, insertion counter) so equal times keep insertion order.
+    delayed: BTreeMap<(StampNs, u64), Event>,
+    counter: u64,
+    routes: HashMap<String, Vec<usize>>,
+    taps: Vec<(OwnedKeyExpr, Tap)>,
+    started: bool,
+    /// Latency added to every delivery: models the network (0 = same instant).
+    pub latency_ns: u64,
+    delivered: u64,
+}
+
+impl Default for Lockstep {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn keyexpr(node: &str, key: &str) -> Result<OwnedKeyExpr, LockstepError> {
+    OwnedKeyExpr::autocanonize(key.to_string())
+        .map_err(|_| LockstepError::BadKey { node: node.to_string(), key: key.to_string() })
+}
+
+impl Lockstep {
+    /// An empty host at t = 0.
+    pub fn new() -> Self {
+        Self {
+            slots: Vec::new(),
+            now_ns: 0,
+            ready: VecDeque::new(),
+            delayed: BTreeMap::new(),
+            counter: 0,
+            routes: HashMap::new(),
+            taps: Vec::new(),
+            started: false,
+            latency_ns: 0,
+            delivered: 0,
+        }
+    }
+
+    /// Adds a node; nodes added later run after earlier ones at the same instant.
+    pub fn add(&mut self, node: Box<dyn Node>) -> Result<usize, LockstepError> {
+        let name = node.name().to_string();
+        let inputs = node.inputs().iter().map(|i| keyexpr(&name, &i.key)).collect::<Result<_, _>>()?;
+        let services = node.services().iter().map(|k| keyexpr(&name, k)).collect::<Result<_, _>>()?;
+        let next_tick_ns = node.period_ns().map(|_| self.now_ns);
+        self.slots.push(Slot { node, inputs, services, next_tick_ns });
+        self.routes.clear();
+        Ok(self.slots.len() - 1)
+    }
+
+    /// Records every sample on keys matching `pattern` from now on; returns the tap's index.
+    pub fn tap(&mut self, pattern: &str) -> Result<usize, LockstepError> {
+        self.taps.push((keyexpr("tap", pattern)?, Tap::default()));
+        Ok(self.taps.len() - 1)
+    }
+
+    /// A tap's recording.
+    pub fn tapped(&self, tap: usize) -> &Tap {
+        &self.taps[tap].1
+    }
+
+    /// Current simulated time.
+    pub fn now_ns(&self) -> StampNs {
+        self.now_ns
+    }
+
+    /// Samples delivered so far (for statistics).
+    pub fn delivered(&self) -> u64 {
+        self.delivered
+    }
+
+    /// Injects a sample as if published from outside the nodes.
+    pub fn publish<T: Message>(&mut self, key: &str, msg: &T) -> Result<(), BusError> {
+        let envelope = Envelope::encode(key, msg)?;
+        self.ready.push_back(Event::Deliver(envelope));
+        Ok(())
+    }
+
+    /// Sends a request to the node serving `key` and returns its answer at once.
+    pub fn query(&mut self, envelope: &Envelope) -> Result<Envelope, BusError> {
+        self.start();
+        let result = self.serve(envelope);
+        self.flush_all();
+        result
+    }
+
+    /// Runs until simulated time reaches `end_ns` or `stop` returns true after an instant.
+    pub fn run_until(
+        &mut self,
+        end_ns: StampNs,
+        mut stop: impl FnMut(&Self) -> bool,
+    ) -> Result<(), LockstepError> {
+        self.start();
+        loop {
+            self.settle()?;
+            if stop(self) {
+                return Ok(());
+            }
+            let next_tick = self.slots.iter().filter_map(|s| s.next_tick_ns).min();
+            let next_delayed = self.delayed.keys().next().map(|(t, _)| *t);
+            let Some(next) = [next_tick, next_delayed].into_iter().flatten().min() else {
+                self.now_ns = end_ns;
+                return Ok(());
+            };
+            if next > end_ns {
+                self.now_ns = end_ns;
+                return Ok(());
+            }
+            self.now_ns = next;
+            while let Some(entry) = self.delayed.first_entry() {
+                if entry.key().0 > self.now_ns {
+                    break;
+                }
+                self.ready.push_back(entry.remove());
+            }
+            self.settle()?;
+            for i in 0..self.slots.len() {
+                if self.slots[i].next_tick_ns.is_some_and(|t| t <= self.now_ns) {
+                    let period = self.slots[i].node.period_ns().unwrap_or(u64::MAX).max(1);
+                    self.slots[i].next_tick_ns = self.slots[i].next_tick_ns.map(|t| t.saturating_add(period));
+                    let mut out = Outbox::default();
+                    self.slots[i].node.on_tick(self.now_ns, &mut out);
+                    self.flush(i, &mut out);
+                    self.settle()?;
+                }
+            }
+        }
+    }
+
+    /// Calls every node's `on_stop` and delivers what they publish.
+    pub fn stop(&mut self) -> Result<(), LockstepError> {
+        for i in 0..self.slots.len() {
+            let mut out = Outbox::default();
+            self.slots[i].node.on_stop(self.now_ns, &mut out);
+            self.flush(i, &mut out);
+        }
+        self.settle()
+    }
+
+    fn start(&mut self) {
+        if self.started {
+            return;
+        }
+        self.started = true;
+        for i in 0..self.slots.len() {
+            let mut out = Outbox::default();
+            self.slots[i].node.on_start(self.now_ns, &mut out);
+            self.flush(i, &mut out);
+        }
+    }
+
+    fn flush_all(&mut self) {
+        // Requests answered synchronously may have queued output; deliver it without advancing time.
+        let _ = self.settle();
+    }
+
+    fn settle(&mut self) -> Result<(), LockstepError> {
+        let mut count = 0usize;
+        while let Some(event) = self.ready.pop_front() {
+            count += 1;
+            if count > MAX_DELIVERIES_PER_INSTANT {
+                return Err(LockstepError::Livelock(self.now_ns));
+            }
+            match event {
+                Event::Deliver(envelope) => self.deliver(&envelope),
+                Event::Reply { node, token, result } => {
+                    let mut out = Outbox::default();
+                    self.slots[node].node.on_reply(self.now_ns, token, result, &mut out);
+                    self.flush(node, &mut out);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn deliver(&mut self, envelope: &Envelope) {
+        self.delivered += 1;
+        let Ok(key) = keyexpr("bus", &envelope.key) else { return };
+        for (pattern, tap) in &mut self.taps {
+            if pattern.intersects(&key) {
+                tap.samples.push((self.now_ns, envelope.clone()));
+            }
+        }
+        let targets = match self.routes.get(&envelope.key) {
+            Some(t) => t.clone(),
+            None => {
+                let t: Vec<usize> = (0..self.slots.len())
+                    .filter(|&i| self.slots[i].inputs.iter().any(|p| p.intersects(&key)))
+                    .collect();
+                self.routes.insert(envelope.key.clone(), t.clone());
+                t
+            }
+        };
+        for i in targets {
+            let mut out = Outbox::default();
+            self.slots[i].node.on_message(self.now_ns, envelope, &mut out);
+            self.flush(i, &mut out);
+        }
+    }
+
+    fn serve(&mut self, request: &Envelope) -> Result<Envelope, BusError> {
+        let Ok(key) = keyexpr("bus", &request.key) else {
+            return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
+        };
+        let Some(server) = (0..self.slots.len()).find(|&i| self.slots[i].services.iter().any(|p| p.intersects(&key)))
+        else {
+            return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
+        };
+        let mut out = Outbox::default();
+        let answer = self.slots[server].node.on_query(self.now_ns, request, &mut out);
+        self.flush(server, &mut out);
+        match answer {
+            Ok(reply) => {
+                Ok(Envelope { key: request.key.clone(), type_name: reply.type_name, payload: reply.payload })
+            }
+            Err(reason) => Err(BusError::Remote { key: request.key.clone(), reason }),
+        }
+    }
+
+    fn schedule(&mut self, event: Event, delay_ns: u64) {
+        if delay_ns == 0 {
+            self.ready.push_back(event);
+        } else {
+            self.counter += 1;
+            self.delayed.insert((self.now_ns + delay_ns, self.counter), event);
+        }
+    }
+
+    fn flush(&mut self, from: usize, out: &mut Outbox) {
+        let items: Vec<Outgoing> = out.drain().collect();
+        for item in items {
+            match item {
+                Outgoing::Publish { envelope, .. } => {
+                    self.schedule(Event::Deliver(envelope), self.latency_ns);
+                }
+                Outgoing::Query { envelope, token, timeout_ns } => {
+                    let result = self.serve(&envelope);
+                    let delay = match &result {
+                        // Nobody serves the key: the caller learns it when its timeout expires.
+                        Err(BusError::Timeout { .. }) => timeout_ns,
+                        _ => 2 * self.latency_ns,
+                    };
+                    let result = result.map_err(|e| match e {
+                        BusError::Timeout { key, .. } => BusError::Timeout { key, timeout_ms: timeout_ns / 1_000_000 },
+                        other => other,
+                    });
+                    self.schedule(Event::Reply { node: from, token, result }, delay);
+                }
+            }
+        }
+    }
+}
