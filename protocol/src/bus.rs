@@ -167,7 +167,12 @@ impl Bus {
     }
 
     /// Declares an untyped publisher for `key` (used by node hosts and replay).
-    pub async fn raw_publisher(&self, key: &str, qos: Qos, type_name: &str) -> Result<RawPublisher, BusError> {
+    pub async fn raw_publisher(
+        &self,
+        key: &str,
+        qos: Qos,
+        type_name: &str,
+    ) -> Result<RawPublisher, BusError> {
         let (congestion, priority, express) = match qos {
             Qos::LatestWins => (CongestionControl::Drop, Priority::DataHigh, true),
             Qos::Reliable => (CongestionControl::Block, Priority::Data, false),
@@ -232,7 +237,8 @@ impl Bus {
         request: &Req,
         timeout: Duration,
     ) -> Result<Rep, BusError> {
-        let payload = codec::encode(request).map_err(|source| BusError::Codec { key: key.as_str().into(), source })?;
+        let payload =
+            codec::encode(request).map_err(|source| BusError::Codec { key: key.as_str().into(), source })?;
         let envelope = self.raw_query(key.as_str(), Req::TYPE_NAME, payload, timeout).await?;
         envelope.decode()
     }
@@ -269,7 +275,10 @@ impl Bus {
     }
 
     /// Declares a liveliness token (`uav/<id>/alive`, `ground/<gid>/alive`); dropped = gone.
-    pub async fn liveliness_token(&self, key: &Key<Alive>) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+    pub async fn liveliness_token(
+        &self,
+        key: &Key<Alive>,
+    ) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
         self.session
             .liveliness()
             .declare_token(key.as_str().to_string())
@@ -423,7 +432,8 @@ impl Request {
     /// Answers with `msg` on the queried key.
     pub async fn reply<T: Message>(&self, msg: &T) -> Result<(), BusError> {
         let key = self.query.key_expr().clone();
-        let payload = codec::encode(msg).map_err(|source| BusError::Codec { key: key.to_string(), source })?;
+        let payload =
+            codec::encode(msg).map_err(|source| BusError::Codec { key: key.to_string(), source })?;
         self.reply_raw(T::TYPE_NAME, payload).await
     }
 

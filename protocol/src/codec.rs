@@ -23,7 +23,9 @@ pub enum CodecError {
         len: usize,
     },
     /// The header is not `00 01 00 00`.
-    #[error("{type_name}: unsupported CDR encapsulation header {header:02x?} (want 00 01 00 00, CDR little-endian)")]
+    #[error(
+        "{type_name}: unsupported CDR encapsulation header {header:02x?} (want 00 01 00 00, CDR little-endian)"
+    )]
     Header {
         /// Expected type.
         type_name: &'static str,
@@ -213,7 +215,8 @@ mod tests {
             phase: MissionPhase::Idle,
         };
         let bytes = encode(&ack).unwrap();
-        let other = encode(&MissionCommandAck { command: CommandKind::Land, accepted: false, ..ack }).unwrap();
+        let other =
+            encode(&MissionCommandAck { command: CommandKind::Land, accepted: false, ..ack }).unwrap();
         let differing: Vec<usize> = (0..bytes.len()).filter(|&i| bytes[i] != other[i]).collect();
         let [command_at, accepted_at] = differing[..] else { panic!("{differing:?}") };
         let mut bad = bytes.clone();

@@ -49,13 +49,17 @@ impl ConfigError {
 /// Reads and parses a TOML file into `T`.
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io { file: file.clone(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::Io { file: file.clone(), reason: e.to_string() })?;
     parse_toml(&text, &file)
 }
 
 /// Parses TOML text into `T`; `origin` names the source in errors.
 pub fn parse_toml<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| ConfigError::Parse { file: origin.to_string(), reason: e.to_string().trim_end().to_string() })
+    toml::from_str(text).map_err(|e| ConfigError::Parse {
+        file: origin.to_string(),
+        reason: e.to_string().trim_end().to_string(),
+    })
 }
 
 /// Checks `min <= value <= max`.
@@ -88,7 +92,11 @@ where
 
 /// Builds the Zenoh configuration: the file given (or the embedded default), then `connect` and
 /// `listen` endpoints from the command line replacing the file's.
-pub fn zenoh_config(file: Option<&Path>, connect: &[String], listen: &[String]) -> Result<zenoh::Config, ConfigError> {
+pub fn zenoh_config(
+    file: Option<&Path>,
+    connect: &[String],
+    listen: &[String],
+) -> Result<zenoh::Config, ConfigError> {
     let (text, origin) = match file {
         Some(p) => (
             std::fs::read_to_string(p)

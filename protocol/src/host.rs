@@ -114,7 +114,12 @@ struct NodeRunner {
 }
 
 impl NodeRunner {
-    async fn start(node: Box<dyn Node>, bus: &Bus, clock: Clock, monitor: LoopMonitor) -> Result<Self, BusError> {
+    async fn start(
+        node: Box<dyn Node>,
+        bus: &Bus,
+        clock: Clock,
+        monitor: LoopMonitor,
+    ) -> Result<Self, BusError> {
         let (tx, rx) = mpsc::channel(NODE_QUEUE);
         let mut forwarders = JoinSet::new();
         for input in node.inputs() {
@@ -214,8 +219,9 @@ impl NodeRunner {
                     let tx = self.tx.clone();
                     tokio::spawn(async move {
                         let timeout = std::time::Duration::from_nanos(timeout_ns);
-                        let result =
-                            bus.raw_query(&envelope.key, &envelope.type_name, envelope.payload, timeout).await;
+                        let result = bus
+                            .raw_query(&envelope.key, &envelope.type_name, envelope.payload, timeout)
+                            .await;
                         let _ = tx.send(Event::Reply(token, result)).await;
                     });
                 }

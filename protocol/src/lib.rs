@@ -12,12 +12,14 @@ pub mod cli;
 pub mod clock;
 pub mod codec;
 pub mod config;
+pub mod example;
 pub mod host;
 pub mod keys;
 pub mod lockstep;
 pub mod msg;
 pub mod node;
 pub mod schema;
+pub mod testing;
 
 pub use bus::{Bus, BusError, Envelope};
 pub use clock::{Clock, StampNs};

@@ -246,16 +246,14 @@ impl Lockstep {
                 tap.samples.push((self.now_ns, envelope.clone()));
             }
         }
-        let targets = match self.routes.get(&envelope.key) {
-            Some(t) => t.clone(),
-            None => {
-                let t: Vec<usize> = (0..self.slots.len())
-                    .filter(|&i| self.slots[i].inputs.iter().any(|p| p.intersects(&key)))
-                    .collect();
-                self.routes.insert(envelope.key.clone(), t.clone());
-                t
-            }
-        };
+        let slots = &self.slots;
+        let targets = self
+            .routes
+            .entry(envelope.key.clone())
+            .or_insert_with(|| {
+                (0..slots.len()).filter(|&i| slots[i].inputs.iter().any(|p| p.intersects(&key))).collect()
+            })
+            .clone();
         for i in targets {
             let mut out = Outbox::default();
             self.slots[i].node.on_message(self.now_ns, envelope, &mut out);
@@ -267,7 +265,8 @@ impl Lockstep {
         let Ok(key) = keyexpr("bus", &request.key) else {
             return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
         };
-        let Some(server) = (0..self.slots.len()).find(|&i| self.slots[i].services.iter().any(|p| p.intersects(&key)))
+        let Some(server) =
+            (0..self.slots.len()).find(|&i| self.slots[i].services.iter().any(|p| p.intersects(&key)))
         else {
             return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
         };
@@ -306,7 +305,9 @@ impl Lockstep {
                         _ => 2 * self.latency_ns,
                     };
                     let result = result.map_err(|e| match e {
-                        BusError::Timeout { key, .. } => BusError::Timeout { key, timeout_ms: timeout_ns / 1_000_000 },
+                        BusError::Timeout { key, .. } => {
+                            BusError::Timeout { key, timeout_ms: timeout_ns / 1_000_000 }
+                        }
                         other => other,
                     });
                     self.schedule(Event::Reply { node: from, token, result }, delay);

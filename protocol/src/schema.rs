@@ -121,7 +121,12 @@ pub fn parse(type_name: &str, text: &str) -> Result<Vec<FieldLine>, SchemaError>
         if !(name_ok && ty_ok && array_ok) || (constant && !array.is_empty()) {
             return Err(syntax());
         }
-        out.push(FieldLine { ty: ty.to_string(), name: name.to_string(), array: array.to_string(), constant });
+        out.push(FieldLine {
+            ty: ty.to_string(),
+            name: name.to_string(),
+            array: array.to_string(),
+            constant,
+        });
     }
     Ok(out)
 }
@@ -142,13 +147,16 @@ fn resolve(package: &str, ty: &str) -> Option<String> {
 /// The complete `ros2msg` schema text of a type: its definition plus every dependency.
 pub fn full_schema(type_name: &str) -> Result<String, SchemaError> {
     let root = short_name(type_name);
-    let mut text = definition(&root).ok_or_else(|| SchemaError::Unknown(root.clone(), root.clone()))?.to_string();
+    let mut text =
+        definition(&root).ok_or_else(|| SchemaError::Unknown(root.clone(), root.clone()))?.to_string();
     let mut seen = BTreeSet::new();
     let mut order = Vec::new();
     collect(&root, &mut seen, &mut order)?;
     for dep in order.iter().filter(|d| **d != root) {
         let def = definition(dep).ok_or_else(|| SchemaError::Unknown(root.clone(), dep.clone()))?;
-        text.push_str("\n================================================================================\nMSG: ");
+        text.push_str(
+            "\n================================================================================\nMSG: ",
+        );
         text.push_str(dep);
         text.push('\n');
         text.push_str(def);
@@ -194,7 +202,8 @@ mod tests {
     #[test]
     fn pose_stamped_schema_lists_dependencies_once() {
         let s = full_schema("geometry_msgs/msg/PoseStamped").unwrap();
-        for dep in ["std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Pose", "geometry_msgs/Point"] {
+        for dep in ["std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Pose", "geometry_msgs/Point"]
+        {
             assert_eq!(s.matches(&format!("MSG: {dep}\n")).count(), 1, "{dep} in\n{s}");
         }
     }

@@ -1,0 +1,96 @@
+use std::time::Duration;
+
+use tokio::time::timeout;
+use uav_protocol::clock::{Clock, NS_PER_S};
+use uav_protocol::example::{Follower, Talker};
+use uav_protocol::host::ZenohHost;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::lockstep::Lockstep;
+use uav_protocol::msg::{MissionStatus, Setpoint};
+use uav_protocol::testing::loopback_pair;
+use uav_protocol::{Envelope, Message};
+
+use crate::TIMEOUT;
+
+fn id() -> Id {
+    Id::new("1").unwrap()
+}
+
+fn run_lockstep() -> Vec<(u64, Setpoint)> {
+    let mut host = Lockstep::new();
+    host.add(Box::new(Talker::new(id(), 10.0))).unwrap();
+    host.add(Box::new(Follower::new(id()))).unwrap();
+    let tap = host.tap("uav/1/fc/setpoint").unwrap();
+    host.run_until(NS_PER_S, |_| false).unwrap();
+    host.tapped(tap).decoded::<Setpoint>()
+}
+
+#[test]
+fn lockstep_runs_the_pair_in_simulated_time() {
+    let setpoints = run_lockstep();
+    // Ticks at 0, 0.1, ..., 1.0 s: eleven poses, each followed at the same instant.
+    assert_eq!(setpoints.len(), 11);
+    for (t, sp) in &setpoints {
+        let pose = Talker::pose_at(*t);
+        assert!((sp.position.z - (pose.position.z + 1.0)).abs() < 1e-12);
+        assert!((sp.position.x - pose.position.x).abs() < 1e-12);
+        assert_eq!(sp.header.stamp.as_ns(), *t);
+    }
+}
+
+#[test]
+fn lockstep_is_deterministic() {
+    let a = run_lockstep();
+    let b = run_lockstep();
+    let bytes = |v: &[(u64, Setpoint)]| {
+        v.iter().map(|(t, s)| (*t, uav_protocol::codec::encode(s).unwrap())).collect::<Vec<_>>()
+    };
+    assert_eq!(bytes(&a), bytes(&b));
+}
+
+#[test]
+fn lockstep_serves_queries() {
+    let mut host = Lockstep::new();
+    host.add(Box::new(Talker::new(id(), 10.0))).unwrap();
+    host.add(Box::new(Follower::new(id()))).unwrap();
+    host.run_until(NS_PER_S / 2, |_| false).unwrap();
+    let request =
+        Envelope { key: Follower::service_key(&id()), type_name: String::new(), payload: Vec::new() };
+    let reply = host.query(&request).unwrap();
+    assert_eq!(reply.type_name, MissionStatus::TYPE_NAME);
+    assert_eq!(reply.decode::<MissionStatus>().unwrap().exploration_points_reached, 6);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn zenoh_host_runs_the_same_pair_across_sessions() {
+    let (a, b, _) = timeout(TIMEOUT, loopback_pair()).await.unwrap().unwrap();
+    // Talker in one session on a mock clock; follower in the other; the test drives time.
+    let clock = Clock::mock(0);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let mut talker_host = ZenohHost::new(a.clone(), clock.clone());
+    talker_host.add(Box::new(Talker::new(id(), 10.0)));
+    let mut follower_host = ZenohHost::new(b.clone(), clock.clone());
+    follower_host.add(Box::new(Follower::new(id())));
+    let setpoints = a.subscriber(&keys::setpoint(&id())).await.unwrap();
+    let poses = b.subscriber(&keys::pose(&id())).await.unwrap();
+    let h1 = tokio::spawn(follower_host.run(stop_rx.clone()));
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let h2 = tokio::spawn(talker_host.run(stop_rx.clone()));
+    for _ in 0..3 {
+        let pose = timeout(TIMEOUT, poses.recv()).await.unwrap().unwrap().msg;
+        let sp = timeout(TIMEOUT, setpoints.recv()).await.unwrap().unwrap().msg;
+        assert!((sp.position.z - pose.pose.position.z - 1.0).abs() < 1e-12);
+        clock.advance(NS_PER_S / 10);
+    }
+    // The follower answers queries through the host.
+    let reply = a
+        .raw_query(&Follower::service_key(&id()), "", Vec::new(), TIMEOUT)
+        .await
+        .unwrap()
+        .decode::<MissionStatus>()
+        .unwrap();
+    assert!(reply.exploration_points_reached >= 3);
+    stop_tx.send(true).unwrap();
+    timeout(TIMEOUT, h1).await.unwrap().unwrap().unwrap();
+    timeout(TIMEOUT, h2).await.unwrap().unwrap().unwrap();
+}

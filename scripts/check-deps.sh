@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Checks the dependency rules of ARCHITECTURE.md with `cargo tree`:
+#  - uav-autonomy does no I/O: no network, async runtime, MAVLink or viewer crate, not even uav-protocol;
+#  - uav-drone never depends on rerun;
+#  - only uav-fc knows NED: no other crate defines an ENU/NED conversion.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+fail=0
+deps_of() { cargo tree --locked -e normal -p "$1" --prefix none --format '{p}' | awk '{print $1}' | sort -u; }
+
+autonomy=$(deps_of uav-autonomy)
+for banned in zenoh tokio mavlink rerun mcap uav-protocol uav-fc; do
+  if grep -qx "$banned" <<<"$autonomy"; then echo "rule broken: uav-autonomy depends on $banned"; fail=1; fi
+done
+if grep -qx rerun <<<"$(deps_of uav-drone)"; then echo "rule broken: uav-drone depends on rerun"; fail=1; fi
+for crate in uav-protocol uav-autonomy uav-fc; do
+  if grep -qx rerun <<<"$(deps_of $crate)"; then echo "rule broken: $crate depends on rerun"; fail=1; fi
+done
+# ENU/NED conversions: function names containing `ned` outside drone/fc.
+if grep -rnE 'fn [a-z_]*(ned|frd)[a-z_]*\(' --include='*.rs' protocol drone/autonomy drone/sim drone/node ground tests; then
+  echo "rule broken: ENU/NED conversions belong in uav-fc (drone/fc/src/frames.rs)"; fail=1
+fi
+if [ "$fail" = 0 ]; then echo "dependency rules hold"; fi
+exit "$fail"
