@@ -1,3 +1,7 @@
 //! The ground station: mission control commands and live status of every drone, the MCAP recorder and
 //! replay, the Rerun viewer bridge, the inspection report and the ground planner host, plus the
 //! one-command demo that starts simulator, drone and ground together.
+
+pub mod config;
+pub mod demo;
+pub mod status;

@@ -274,6 +274,23 @@ impl Bus {
         }
     }
 
+    /// A clock that follows simulation time published on `sim/clock` (a background task feeds it for
+    /// as long as the session is open).
+    pub async fn sim_clock(&self) -> Result<crate::clock::Clock, BusError> {
+        let sub = self.subscriber(&crate::keys::sim_clock()).await?;
+        let (clock, feed) = crate::clock::Clock::follower();
+        tokio::spawn(async move {
+            loop {
+                match sub.recv().await {
+                    Ok(received) => feed.set(received.msg.clock.as_ns()),
+                    Err(BusError::Closed(_)) => break,
+                    Err(e) => tracing::warn!("sim clock: {e}"),
+                }
+            }
+        });
+        Ok(clock)
+    }
+
     /// Declares a liveliness token (`uav/<id>/alive`, `ground/<gid>/alive`); dropped = gone.
     pub async fn liveliness_token(
         &self,

@@ -2,3 +2,5 @@
 //! no viewer. Frames and the world model, the occupancy map, collision checking, RRT* and quintic
 //! trajectories, marker detection and pose, inspection viewpoints and the executive core live here, so
 //! the same code runs onboard and on the ground (offloaded planning) and is tested without processes.
+
+pub mod world;

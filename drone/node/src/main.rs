@@ -1,0 +1,58 @@
+//! `uav-drone`: the onboard process.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use uav_drone::config::{RawDroneConfig, check_nodes};
+use uav_protocol::cli::{CommonArgs, init_logging, shutdown_signal};
+use uav_protocol::config::load_validated;
+use uav_protocol::{Bus, Clock};
+
+/// The onboard process of the inspection drone: hosts its nodes over Zenoh.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
+    Run {
+        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: health.
+        #[arg(long, value_delimiter = ',')]
+        nodes: Vec<String>,
+        /// Follow simulation time published on sim/clock instead of the wall clock.
+        #[arg(long)]
+        sim_time: bool,
+    },
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    init_logging();
+    let cli = Cli::parse();
+    match run(cli).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("uav-drone: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(cli: Cli) -> anyhow::Result<()> {
+    let config = load_validated::<RawDroneConfig>(cli.common.config.as_deref())?;
+    let Command::Run { nodes, sim_time } = cli.command;
+    let nodes =
+        if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
+    let bus = Bus::open(cli.common.zenoh_config()?).await?;
+    let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
+    let result =
+        uav_drone::run(cli.common.id.clone(), &config, &nodes, bus.clone(), clock, shutdown_signal()).await;
+    bus.close().await?;
+    Ok(result?)
+}

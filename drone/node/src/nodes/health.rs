@@ -1,0 +1,104 @@
+//! The health node: process and system CPU, memory and every node's loop times, at a fixed rate.
+//! These figures feed the offload decision, so they come straight from `/proc` (see `proc_stats`).
+
+use uav_protocol::clock::{StampNs, Stopwatch, secs_to_ns};
+use uav_protocol::host::LoopMonitor;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{Header, Health, NodeLoop};
+use uav_protocol::{Envelope, Input, Node, Outbox};
+
+use crate::proc_stats::{self, CpuCounters};
+
+/// Publishes `uav/<id>/health`.
+pub struct HealthNode {
+    id: Id,
+    period_ns: u64,
+    monitor: LoopMonitor,
+    last: Option<(Stopwatch, CpuCounters)>,
+}
+
+impl HealthNode {
+    /// A health node for drone `id`, reporting at `rate_hz`, reading loop times from `monitor`.
+    pub fn new(id: Id, rate_hz: f64, monitor: LoopMonitor) -> Self {
+        Self { id, period_ns: secs_to_ns(1.0 / rate_hz), monitor, last: None }
+    }
+
+    /// Builds one report from the counters since the previous call.
+    fn report(&mut self, now_ns: StampNs) -> Health {
+        let cpu = proc_stats::read_cpu();
+        // CPU load is compute per real second, whatever the simulation speed, hence the stopwatch.
+        let (cpu_process_pct, cpu_system_pct) = match self.last {
+            Some((since, before)) => proc_stats::cpu_percent(before, cpu, since.elapsed().as_secs_f64()),
+            None => (0.0, 0.0),
+        };
+        self.last = Some((Stopwatch::start(), cpu));
+        let memory = proc_stats::read_memory();
+        let loops = self
+            .monitor
+            .take_window()
+            .into_iter()
+            .map(|(name, s)| NodeLoop {
+                name,
+                mean_ms: if s.count == 0 { 0.0 } else { (s.total_ms / s.count as f64) as f32 },
+                max_ms: s.max_ms as f32,
+                count: s.count,
+            })
+            .collect();
+        Health {
+            header: Header::new(now_ns, ""),
+            process: "uav-drone".into(),
+            cpu_process_pct,
+            cpu_system_pct,
+            memory_rss_bytes: memory.rss_bytes,
+            memory_system_used_bytes: memory.system_used_bytes,
+            memory_system_total_bytes: memory.system_total_bytes,
+            loops,
+            link_rtt_ms: f32::NAN,
+            dropped_frames: 0,
+        }
+    }
+}
+
+impl Node for HealthNode {
+    fn name(&self) -> &'static str {
+        "health"
+    }
+    fn inputs(&self) -> Vec<Input> {
+        Vec::new()
+    }
+    fn period_ns(&self) -> Option<u64> {
+        Some(self.period_ns)
+    }
+    fn on_message(&mut self, _now_ns: StampNs, _msg: &Envelope, _out: &mut Outbox) {}
+    fn on_tick(&mut self, now_ns: StampNs, out: &mut Outbox) {
+        let report = self.report(now_ns);
+        out.publish(&keys::health(&self.id), &report);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uav_protocol::lockstep::Lockstep;
+
+    #[test]
+    fn publishes_health_with_loop_times() {
+        let monitor = LoopMonitor::default();
+        monitor.record("mapping", 2.0);
+        monitor.record("mapping", 4.0);
+        let id = Id::new("1").unwrap();
+        let mut host = Lockstep::new();
+        host.add(Box::new(HealthNode::new(id, 1.0, monitor))).unwrap();
+        let tap = host.tap("uav/1/health").unwrap();
+        host.run_until(2_000_000_000, |_| false).unwrap();
+        let reports = host.tapped(tap).decoded::<Health>();
+        assert_eq!(reports.len(), 3);
+        let first = &reports[0].1;
+        assert_eq!(
+            first.loops,
+            vec![NodeLoop { name: "mapping".into(), mean_ms: 3.0, max_ms: 4.0, count: 2 }]
+        );
+        assert!(first.memory_rss_bytes > 0);
+        assert_eq!(reports[1].1.loops[0].count, 0, "each report covers its own window");
+    }
+}

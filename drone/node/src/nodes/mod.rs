@@ -1,0 +1,3 @@
+//! The onboard nodes.
+
+pub mod health;

@@ -1,0 +1,118 @@
+//! `uav-ground status`: every drone on the network, from liveliness, with its latest reports.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use serde::Serialize;
+use uav_protocol::keys::{self, Id, Key};
+use uav_protocol::msg::{FcState, Health, MissionStatus};
+use uav_protocol::{Bus, BusError};
+
+/// What the ground knows about one drone.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct DroneStatus {
+    /// Drone id.
+    pub id: String,
+    /// Liveliness token present.
+    pub alive: bool,
+    /// Flight mode, if a flight-controller state was heard.
+    pub mode: Option<String>,
+    /// Armed.
+    pub armed: Option<bool>,
+    /// Battery 0..1.
+    pub battery: Option<f32>,
+    /// Mission phase.
+    pub phase: Option<String>,
+    /// Exploration points reached / total.
+    pub exploration: Option<(u32, u32)>,
+    /// Spots inspected / found.
+    pub spots: Option<(u32, u32)>,
+    /// Process CPU, percent of one core.
+    pub cpu_pct: Option<f32>,
+    /// Resident memory, bytes.
+    pub memory_rss_bytes: Option<u64>,
+    /// Last error reported.
+    pub last_error: Option<String>,
+}
+
+/// Listens for `listen` and returns every drone seen alive or reporting, sorted by id.
+pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, BusError> {
+    let health = bus.subscriber(&Key::<Health>::all(&keys::HEALTH)).await?;
+    let fc = bus.subscriber(&Key::<FcState>::all(&keys::FC_STATE)).await?;
+    let mission = bus.subscriber(&Key::<MissionStatus>::all(&keys::MISSION_STATUS)).await?;
+    let mut drones: BTreeMap<Id, DroneStatus> = BTreeMap::new();
+    let entry = |drones: &mut BTreeMap<Id, DroneStatus>, key: &str| -> Option<Id> {
+        let (Some(id), _) = keys::parse(key)? else { return None };
+        drones
+            .entry(id.clone())
+            .or_insert_with(|| DroneStatus { id: id.to_string(), ..DroneStatus::default() });
+        Some(id)
+    };
+    let deadline = tokio::time::sleep(listen);
+    tokio::pin!(deadline);
+    loop {
+        tokio::select! {
+            () = &mut deadline => break,
+            Ok(r) = health.recv() => if let Some(id) = entry(&mut drones, &r.key) {
+                let d = drones.get_mut(&id).expect("entry inserted above");
+                d.cpu_pct = Some(r.msg.cpu_process_pct);
+                d.memory_rss_bytes = Some(r.msg.memory_rss_bytes);
+            },
+            Ok(r) = fc.recv() => if let Some(id) = entry(&mut drones, &r.key) {
+                let d = drones.get_mut(&id).expect("entry inserted above");
+                d.mode = Some(format!("{:?}", r.msg.mode));
+                d.armed = Some(r.msg.armed);
+                d.battery = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining);
+            },
+            Ok(r) = mission.recv() => if let Some(id) = entry(&mut drones, &r.key) {
+                let d = drones.get_mut(&id).expect("entry inserted above");
+                let m = r.msg;
+                d.phase = Some(format!("{:?}", m.phase));
+                d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
+                d.spots = Some((m.spots_inspected, m.spots_found));
+                d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
+            },
+        }
+    }
+    for id in bus.alive(&Key::all(&keys::DRONE_ALIVE), Duration::from_millis(500)).await? {
+        drones
+            .entry(id.clone())
+            .or_insert_with(|| DroneStatus { id: id.to_string(), ..DroneStatus::default() })
+            .alive = true;
+    }
+    Ok(drones.into_values().collect())
+}
+
+fn or_dash<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map_or_else(|| "-".to_string(), |v| v.to_string())
+}
+
+/// A fixed-width table for terminals.
+pub fn render_table(drones: &[DroneStatus]) -> String {
+    let mut out = format!(
+        "{:<8} {:<6} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}\n",
+        "ID", "ALIVE", "MODE", "ARMED", "BATTERY", "PHASE", "EXPLORED", "SPOTS", "CPU%", "RSS", "LAST ERROR"
+    );
+    for d in drones {
+        let _ = writeln!(
+            out,
+            "{:<8} {:<6} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}",
+            d.id,
+            if d.alive { "yes" } else { "no" },
+            or_dash(d.mode.as_deref()),
+            or_dash(d.armed.map(|a| if a { "yes" } else { "no" })),
+            or_dash(d.battery.map(|b| format!("{:.0}%", b * 100.0))),
+            or_dash(d.phase.as_deref()),
+            or_dash(d.exploration.map(|(a, b)| format!("{a}/{b}"))),
+            or_dash(d.spots.map(|(a, b)| format!("{a}/{b}"))),
+            or_dash(d.cpu_pct.map(|c| format!("{c:.1}"))),
+            or_dash(d.memory_rss_bytes.map(|m| format!("{:.1}MB", m as f64 / 1e6))),
+            or_dash(d.last_error.as_deref()),
+        );
+    }
+    if drones.is_empty() {
+        out.push_str("(no drone on the network)\n");
+    }
+    out
+}
