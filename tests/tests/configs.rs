@@ -1,0 +1,61 @@
+//! Every file in `config/` parses and validates with the type its binary uses.
+
+use std::path::Path;
+
+use uav_autonomy::world::World;
+use uav_protocol::config::{load_validated, source_config_dir, zenoh_config};
+
+fn check(path: &Path) -> Result<(), String> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let parent = path.parent().and_then(|p| p.file_name()).and_then(|n| n.to_str()).unwrap_or_default();
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    match (parent, name) {
+        (_, "drone.toml") => {
+            load_validated::<uav_drone::config::RawDroneConfig>(Some(path)).map(drop).map_err(|x| e(&x))
+        }
+        (_, "sim.toml") => {
+            load_validated::<uav_sim::config::RawSimConfig>(Some(path)).map(drop).map_err(|x| e(&x))
+        }
+        (_, "ground.toml") => {
+            load_validated::<uav_ground::config::RawGroundConfig>(Some(path)).map(drop).map_err(|x| e(&x))
+        }
+        ("worlds", n) if n.ends_with(".json") => World::load(path).map(drop).map_err(|x| e(&x)),
+        ("zenoh", n) if n.ends_with(".json5") => {
+            zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x))
+        }
+        _ => Err(format!("no parser knows {}: add one here", path.display())),
+    }
+}
+
+#[test]
+fn every_file_in_config_parses() {
+    let root = source_config_dir().unwrap();
+    let mut stack = vec![root];
+    let mut checked = 0;
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                check(&path).unwrap_or_else(|err| panic!("{}: {err}", path.display()));
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked >= 7, "only {checked} files found");
+}
+
+#[test]
+fn shipped_worlds_match_the_shared_scenarios() {
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/worlds");
+    if !shared.is_dir() {
+        eprintln!("skipped: ../shared/worlds is not beside the clone");
+        return;
+    }
+    for name in ["plant_20x10.json", "arena_5x5.json"] {
+        let ours = World::load(&source_config_dir().unwrap().join("worlds").join(name)).unwrap();
+        let theirs = World::load(&shared.join(name)).unwrap();
+        assert_eq!(ours, theirs, "{name} differs from the shared scenario");
+    }
+}

@@ -1,0 +1,5 @@
+//! End-to-end tests: the real binaries as separate processes, and every shipped configuration file.
+#![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
+
+mod configs;
+mod processes;

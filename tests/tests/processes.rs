@@ -1,0 +1,60 @@
+//! The real binaries as separate processes on loopback: `uav-ground demo` starts `uav-sim` and
+//! `uav-drone`, and must see the drone alive, healthy and on simulation time.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin(name: &str) -> PathBuf {
+    // Test executables live in <target>/<profile>/deps; binaries one level up.
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: scripts/test.sh builds the binaries before testing",
+        path.display()
+    );
+    path
+}
+
+#[test]
+fn demo_runs_sim_drone_and_ground_as_processes() {
+    let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
+    let output = Command::new(bin("uav-ground"))
+        .args(["demo", "--world", world, "--speed", "10", "--timeout-s", "60", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "demo failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
+    let drone = &status["drones"][0];
+    assert_eq!(drone["id"], "1");
+    assert_eq!(drone["alive"], true);
+    assert!(drone["memory_rss_bytes"].as_u64().unwrap() > 0);
+    assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn binaries_explain_bad_input() {
+    let out = Command::new(bin("uav-sim")).args(["--world", "/nonexistent.json"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent.json") && err.contains("cannot read"), "{err}");
+    let out = Command::new(bin("uav-drone")).args(["run", "--nodes", "warp"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown node `warp`"));
+    let out = Command::new(bin("uav-ground")).args(["--id", "a/b", "status"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "clap usage errors exit 2");
+    for b in ["uav-sim", "uav-drone", "uav-ground"] {
+        let out = Command::new(bin(b)).arg("--help").output().unwrap();
+        let help = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && help.contains("--zenoh-config") && help.contains("--connect"),
+            "{b}: {help}"
+        );
+    }
+}
