@@ -7,6 +7,7 @@ use uav_protocol::config::{load_validated, source_config_dir, zenoh_config};
 
 fn check(path: &Path) -> Result<(), String> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let ext = path.extension().and_then(|x| x.to_str()).unwrap_or_default();
     let parent = path.parent().and_then(|p| p.file_name()).and_then(|n| n.to_str()).unwrap_or_default();
     let e = |e: &dyn std::fmt::Display| e.to_string();
     match (parent, name) {
@@ -19,10 +20,8 @@ fn check(path: &Path) -> Result<(), String> {
         (_, "ground.toml") => {
             load_validated::<uav_ground::config::RawGroundConfig>(Some(path)).map(drop).map_err(|x| e(&x))
         }
-        ("worlds", n) if n.ends_with(".json") => World::load(path).map(drop).map_err(|x| e(&x)),
-        ("zenoh", n) if n.ends_with(".json5") => {
-            zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x))
-        }
+        ("worlds", _) if ext == "json" => World::load(path).map(drop).map_err(|x| e(&x)),
+        ("zenoh", _) if ext == "json5" => zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x)),
         _ => Err(format!("no parser knows {}: add one here", path.display())),
     }
 }
