@@ -1,0 +1,196 @@
+//! Benchmark: pose round trip between two processes over Zenoh on loopback, through the typed bus and
+//! through bare Zenoh put/subscribe of the same bytes, in one run. Prints p50/p99 latency and delivered
+//! messages per second for both, and the typed bus's overhead.
+//!
+//! `bus-latency [--samples N] [--burst N]`; the echo side is this binary re-run as `bus-latency echo`.
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use uav_protocol::clock::Stopwatch;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{Header, PoseStamped};
+use uav_protocol::testing::{free_tcp_endpoint, loopback_config};
+use uav_protocol::{Bus, codec};
+use zenoh::qos::CongestionControl;
+
+#[derive(Debug, Parser)]
+#[command(about = "Pose round trip over Zenoh: typed bus vs bare zenoh")]
+struct Cli {
+    /// Sequential round trips per mode.
+    #[arg(long, default_value_t = 5000)]
+    samples: usize,
+    /// Poses in the pipelined throughput run per mode.
+    #[arg(long, default_value_t = 20000)]
+    burst: usize,
+    #[command(subcommand)]
+    role: Option<Role>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Role {
+    /// Echo every pose back (run by the benchmark itself).
+    Echo {
+        #[arg(long)]
+        connect: String,
+        #[arg(long)]
+        mode: Mode,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum Mode {
+    Typed,
+    Bare,
+}
+
+/// Poses in flight during the throughput run: within every latest-wins queue, so nothing is dropped.
+const WINDOW: usize = 4;
+// Bare Zenoh uses keys of its own so its subscribers never see the typed run's samples.
+const PING: &str = "bench/bare/ping";
+const PONG: &str = "bench/bare/pong";
+
+fn id(s: &str) -> Id {
+    Id::new(s).expect("static id")
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.role {
+        Some(Role::Echo { connect, mode }) => echo(&connect, mode).await,
+        None => {
+            let typed = measure(Mode::Typed, cli.samples, cli.burst).await?;
+            let bare = measure(Mode::Bare, cli.samples, cli.burst).await?;
+            println!("{:<6} {:>10} {:>10} {:>14}", "mode", "p50 us", "p99 us", "poses/s");
+            for (name, r) in [("typed", &typed), ("bare", &bare)] {
+                println!("{name:<6} {:>10.1} {:>10.1} {:>14.0}", r.p50_us, r.p99_us, r.rate);
+            }
+            println!(
+                "typed-bus overhead: p50 {:+.1}%, p99 {:+.1}%, rate {:+.1}%",
+                (typed.p50_us / bare.p50_us - 1.0) * 100.0,
+                (typed.p99_us / bare.p99_us - 1.0) * 100.0,
+                (typed.rate / bare.rate - 1.0) * 100.0
+            );
+            Ok(())
+        }
+    }
+}
+
+struct Figures {
+    p50_us: f64,
+    p99_us: f64,
+    rate: f64,
+}
+
+fn pose(seq: u64) -> PoseStamped {
+    PoseStamped { header: Header::new(seq, "world"), ..PoseStamped::default() }
+}
+
+async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
+    let bus = Bus::open(loopback_config(&[], &[connect.to_string()])?).await?;
+    match mode {
+        Mode::Typed => {
+            let sub = bus.subscriber(&keys::pose(&id("bench"))).await?;
+            let mut publisher = bus.publisher(&keys::pose(&id("bench-echo"))).await?;
+            while let Ok(r) = tokio::time::timeout(Duration::from_secs(10), sub.recv()).await {
+                publisher.put(&r?.msg).await?;
+            }
+        }
+        Mode::Bare => {
+            let session = bus.session();
+            let sub = session.declare_subscriber(PING).await.map_err(|e| anyhow::anyhow!(e))?;
+            let publisher = session
+                .declare_publisher(PONG)
+                .congestion_control(CongestionControl::Drop)
+                .express(true)
+                .await
+                .map_err(|e| anyhow::anyhow!(e))?;
+            while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(10), sub.recv_async()).await {
+                publisher.put(sample.payload().clone()).await.map_err(|e| anyhow::anyhow!(e))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Figures> {
+    let endpoint = free_tcp_endpoint()?;
+    let bus = Bus::open(loopback_config(std::slice::from_ref(&endpoint), &[])?).await?;
+    let mode_arg = if mode == Mode::Typed { "typed" } else { "bare" };
+    let mut child = tokio::process::Command::new(std::env::current_exe()?)
+        .args(["echo", "--connect", &endpoint, "--mode", mode_arg])
+        .stdin(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()?;
+    let session = bus.session().clone();
+    let typed_sub = bus.subscriber(&keys::pose(&id("bench-echo"))).await?;
+    let mut typed_pub = bus.publisher(&keys::pose(&id("bench"))).await?;
+    let bare_sub = session.declare_subscriber(PONG).await.map_err(|e| anyhow::anyhow!(e))?;
+    let bare_pub = session
+        .declare_publisher(PING)
+        .congestion_control(CongestionControl::Drop)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!(e))?;
+    let bytes = codec::encode(&pose(0))?;
+    let send =
+        async |typed_pub: &mut uav_protocol::bus::Publisher<PoseStamped>, seq: u64| -> anyhow::Result<()> {
+            match mode {
+                Mode::Typed => typed_pub.put(&pose(seq)).await?,
+                Mode::Bare => bare_pub.put(bytes.clone()).await.map_err(|e| anyhow::anyhow!(e))?,
+            }
+            Ok(())
+        };
+    let recv = async || -> anyhow::Result<()> {
+        match mode {
+            Mode::Typed => drop(typed_sub.recv().await?),
+            Mode::Bare => drop(bare_sub.recv_async().await.map_err(|e| anyhow::anyhow!(e))?),
+        }
+        Ok(())
+    };
+    // Wait until the echo answers (bounded).
+    let mut up = false;
+    for _ in 0..100 {
+        send(&mut typed_pub, 0).await?;
+        if tokio::time::timeout(Duration::from_millis(100), recv()).await.is_ok() {
+            up = true;
+            break;
+        }
+    }
+    anyhow::ensure!(up, "echo process did not answer");
+    let mut rtts_us = Vec::with_capacity(samples);
+    for seq in 0..samples {
+        let watch = Stopwatch::start();
+        send(&mut typed_pub, seq as u64).await?;
+        if tokio::time::timeout(Duration::from_secs(1), recv()).await.is_ok() {
+            rtts_us.push(watch.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    // Throughput: pipelined with at most WINDOW poses in flight, so neither side's latest-wins
+    // queue overflows and both modes carry the same load.
+    let watch = Stopwatch::start();
+    let (mut sent, mut delivered) = (0usize, 0usize);
+    let mut losses = 0usize;
+    while delivered < burst && losses < 20 {
+        while sent < burst && sent - delivered < WINDOW {
+            send(&mut typed_pub, sent as u64).await?;
+            sent += 1;
+        }
+        if tokio::time::timeout(Duration::from_millis(500), recv()).await.is_err() {
+            // A dropped pose: forget it and keep the window moving.
+            sent = sent.saturating_sub(1).max(delivered);
+            losses += 1;
+            continue;
+        }
+        delivered += 1;
+    }
+    let rate = delivered as f64 / watch.elapsed().as_secs_f64();
+    child.kill().await.ok();
+    drop(bus);
+    rtts_us.sort_by(f64::total_cmp);
+    anyhow::ensure!(!rtts_us.is_empty(), "no round trip completed");
+    let pct = |p: f64| rtts_us[((rtts_us.len() - 1) as f64 * p) as usize];
+    Ok(Figures { p50_us: pct(0.5), p99_us: pct(0.99), rate })
+}
