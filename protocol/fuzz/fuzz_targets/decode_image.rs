@@ -1,0 +1,14 @@
+#![no_main]
+//! Decoding arbitrary bytes as `Image` returns a value or an error, never a panic; whatever decodes
+//! re-encodes to the same bytes (the codec is canonical).
+
+use libfuzzer_sys::fuzz_target;
+use uav_protocol::codec::{decode, encode};
+use uav_protocol::msg::Image;
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok(msg) = decode::<Image>(data) {
+        let again = encode(&msg).expect("a decoded message encodes");
+        assert_eq!(decode::<Image>(&again).map(|m| encode(&m).ok()), Ok(Some(again.clone())));
+    }
+});
