@@ -13,7 +13,7 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{Header, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, loopback_config};
 use uav_protocol::{Bus, codec};
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Priority};
 
 #[derive(Debug, Parser)]
 #[command(about = "Pose round trip over Zenoh: typed bus vs bare zenoh")]
@@ -61,8 +61,13 @@ async fn main() -> anyhow::Result<()> {
     match cli.role {
         Some(Role::Echo { connect, mode }) => echo(&connect, mode).await,
         None => {
-            let typed = measure(Mode::Typed, cli.samples, cli.burst).await?;
-            let bare = measure(Mode::Bare, cli.samples, cli.burst).await?;
+            // Rounds alternate the modes so machine noise and warm-up hit both alike.
+            let (mut typed, mut bare) = (Vec::new(), Vec::new());
+            for _ in 0..ROUNDS {
+                typed.push(measure(Mode::Typed, cli.samples / ROUNDS, cli.burst / ROUNDS).await?);
+                bare.push(measure(Mode::Bare, cli.samples / ROUNDS, cli.burst / ROUNDS).await?);
+            }
+            let (typed, bare) = (Figures::median(&typed), Figures::median(&bare));
             println!("{:<6} {:>10} {:>10} {:>14}", "mode", "p50 us", "p99 us", "poses/s");
             for (name, r) in [("typed", &typed), ("bare", &bare)] {
                 println!("{name:<6} {:>10.1} {:>10.1} {:>14.0}", r.p50_us, r.p99_us, r.rate);
@@ -82,6 +87,21 @@ struct Figures {
     p50_us: f64,
     p99_us: f64,
     rate: f64,
+}
+
+/// Alternating rounds per mode.
+const ROUNDS: usize = 3;
+
+impl Figures {
+    /// Per-figure median over rounds.
+    fn median(rounds: &[Self]) -> Self {
+        let med = |f: fn(&Self) -> f64| {
+            let mut v: Vec<f64> = rounds.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        Self { p50_us: med(|r| r.p50_us), p99_us: med(|r| r.p99_us), rate: med(|r| r.rate) }
+    }
 }
 
 fn pose(seq: u64) -> PoseStamped {
@@ -104,6 +124,7 @@ async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
             let publisher = session
                 .declare_publisher(PONG)
                 .congestion_control(CongestionControl::Drop)
+                .priority(Priority::DataHigh)
                 .express(true)
                 .await
                 .map_err(|e| anyhow::anyhow!(e))?;
@@ -131,6 +152,7 @@ async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Fig
     let bare_pub = session
         .declare_publisher(PING)
         .congestion_control(CongestionControl::Drop)
+        .priority(Priority::DataHigh)
         .express(true)
         .await
         .map_err(|e| anyhow::anyhow!(e))?;
