@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use uav_ground::config::RawGroundConfig;
 use uav_ground::{demo, status};
 use uav_protocol::Bus;
-use uav_protocol::cli::{CommonArgs, init_logging};
+use uav_protocol::cli::{CommonArgs, exit_code, init_logging};
 use uav_protocol::config::load_validated;
 
 /// Ground station of the inspection drones: status, mission control, recording, viewing, demo.
@@ -50,13 +50,7 @@ enum Command {
 async fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
-    match run(cli).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("uav-ground: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    exit_code("uav-ground", run(cli).await)
 }
 
 async fn run(cli: Cli) -> anyhow::Result<()> {

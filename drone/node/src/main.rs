@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use uav_drone::config::{RawDroneConfig, check_nodes};
-use uav_protocol::cli::{CommonArgs, init_logging, shutdown_signal};
+use uav_protocol::cli::{CommonArgs, exit_code, init_logging, shutdown_signal};
 use uav_protocol::config::load_validated;
 use uav_protocol::{Bus, Clock};
 
@@ -35,13 +35,7 @@ enum Command {
 async fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
-    match run(cli).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("uav-drone: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    exit_code("uav-drone", run(cli).await)
 }
 
 async fn run(cli: Cli) -> anyhow::Result<()> {

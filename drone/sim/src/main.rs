@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use uav_autonomy::world::World;
 use uav_protocol::Bus;
-use uav_protocol::cli::{CommonArgs, init_logging, shutdown_signal};
+use uav_protocol::cli::{CommonArgs, exit_code, init_logging, shutdown_signal};
 use uav_protocol::config::{check_range, load_validated};
 use uav_sim::config::{RawSimConfig, SPEED_RANGE};
 
@@ -29,13 +29,7 @@ struct Cli {
 async fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
-    match run(cli).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("uav-sim: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    exit_code("uav-sim", run(cli).await)
 }
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
