@@ -42,36 +42,36 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
     let fc = bus.subscriber(&Key::<FcState>::all(&keys::FC_STATE)).await?;
     let mission = bus.subscriber(&Key::<MissionStatus>::all(&keys::MISSION_STATUS)).await?;
     let mut drones: BTreeMap<Id, DroneStatus> = BTreeMap::new();
-    let entry = |drones: &mut BTreeMap<Id, DroneStatus>, key: &str| -> Option<Id> {
-        let (Some(id), _) = keys::parse(key)? else { return None };
-        drones
-            .entry(id.clone())
-            .or_insert_with(|| DroneStatus { id: id.to_string(), ..DroneStatus::default() });
-        Some(id)
-    };
     let deadline = tokio::time::sleep(listen);
     tokio::pin!(deadline);
     loop {
+        // A bad sample is logged and skipped; the subscription stays live for the rest of the window.
         tokio::select! {
             () = &mut deadline => break,
-            Ok(r) = health.recv() => if let Some(id) = entry(&mut drones, &r.key) {
-                let d = drones.get_mut(&id).expect("entry inserted above");
-                d.cpu_pct = Some(r.msg.cpu_process_pct);
-                d.memory_rss_bytes = Some(r.msg.memory_rss_bytes);
+            r = health.recv() => match r {
+                Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
+                    d.cpu_pct = Some(r.msg.cpu_process_pct);
+                    d.memory_rss_bytes = Some(r.msg.memory_rss_bytes);
+                },
+                Err(e) => tracing::warn!("status: {e}"),
             },
-            Ok(r) = fc.recv() => if let Some(id) = entry(&mut drones, &r.key) {
-                let d = drones.get_mut(&id).expect("entry inserted above");
-                d.mode = Some(format!("{:?}", r.msg.mode));
-                d.armed = Some(r.msg.armed);
-                d.battery = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining);
+            r = fc.recv() => match r {
+                Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
+                    d.mode = Some(format!("{:?}", r.msg.mode));
+                    d.armed = Some(r.msg.armed);
+                    d.battery = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining);
+                },
+                Err(e) => tracing::warn!("status: {e}"),
             },
-            Ok(r) = mission.recv() => if let Some(id) = entry(&mut drones, &r.key) {
-                let d = drones.get_mut(&id).expect("entry inserted above");
-                let m = r.msg;
-                d.phase = Some(format!("{:?}", m.phase));
-                d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
-                d.spots = Some((m.spots_inspected, m.spots_found));
-                d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
+            r = mission.recv() => match r {
+                Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
+                    let m = r.msg;
+                    d.phase = Some(format!("{:?}", m.phase));
+                    d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
+                    d.spots = Some((m.spots_inspected, m.spots_found));
+                    d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
+                },
+                Err(e) => tracing::warn!("status: {e}"),
             },
         }
     }
@@ -82,6 +82,17 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
             .alive = true;
     }
     Ok(drones.into_values().collect())
+}
+
+fn entry(drones: &mut BTreeMap<Id, DroneStatus>, id: Id) -> &mut DroneStatus {
+    let text = id.to_string();
+    drones.entry(id).or_insert_with(|| DroneStatus { id: text, ..DroneStatus::default() })
+}
+
+/// The status of the drone whose key this is, created on first sight; `None` for non-drone keys.
+fn drone<'a>(drones: &'a mut BTreeMap<Id, DroneStatus>, key: &str) -> Option<&'a mut DroneStatus> {
+    let (Some(id), _) = keys::parse(key)? else { return None };
+    Some(entry(drones, id))
 }
 
 fn or_dash<T: std::fmt::Display>(v: Option<T>) -> String {

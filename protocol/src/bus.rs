@@ -127,11 +127,6 @@ impl Envelope {
         codec::decode(&self.payload).map_err(|source| BusError::Codec { key: self.key.clone(), source })
     }
 
-    /// The drone or owner id in the key, if the key is in the table.
-    pub fn owner(&self) -> Option<Id> {
-        crate::keys::parse(&self.key).and_then(|(id, _)| id)
-    }
-
     fn from_sample(sample: &Sample) -> Self {
         Self {
             key: sample.key_expr().as_str().to_string(),

@@ -30,13 +30,9 @@ impl Node for Talker {
     fn name(&self) -> &'static str {
         "talker"
     }
-    fn inputs(&self) -> Vec<Input> {
-        Vec::new()
-    }
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
     }
-    fn on_message(&mut self, _now_ns: StampNs, _msg: &Envelope, _out: &mut Outbox) {}
     fn on_tick(&mut self, now_ns: StampNs, out: &mut Outbox) {
         let msg = PoseStamped { header: Header::new(now_ns, "world"), pose: Self::pose_at(now_ns) };
         out.publish(&keys::pose(&self.id), &msg);

@@ -145,7 +145,9 @@ impl Lockstep {
     pub fn query(&mut self, envelope: &Envelope) -> Result<Envelope, BusError> {
         self.start();
         let result = self.serve(envelope);
-        self.flush_all();
+        // Deliver what the server published while answering, without advancing time. Livelock here
+        // would show up on the next run_until as well, so the answer is returned regardless.
+        let _ = self.settle();
         result
     }
 
@@ -212,11 +214,6 @@ impl Lockstep {
             self.slots[i].node.on_start(self.now_ns, &mut out);
             self.flush(i, &mut out);
         }
-    }
-
-    fn flush_all(&mut self) {
-        // Requests answered synchronously may have queued output; deliver it without advancing time.
-        let _ = self.settle();
     }
 
     fn settle(&mut self) -> Result<(), LockstepError> {

@@ -76,11 +76,6 @@ impl Outbox {
     pub fn drain(&mut self) -> std::vec::Drain<'_, Outgoing> {
         self.items.drain(..)
     }
-
-    /// Nothing queued.
-    pub fn is_empty(&self) -> bool {
-        self.items.is_empty()
-    }
 }
 
 /// The answer to a query, as a node gives it.
@@ -109,8 +104,10 @@ pub trait Node: Send {
     /// Name for logs and loop-time statistics.
     fn name(&self) -> &str;
 
-    /// Keys to receive.
-    fn inputs(&self) -> Vec<Input>;
+    /// Keys to receive (none by default: a node that only ticks).
+    fn inputs(&self) -> Vec<Input> {
+        Vec::new()
+    }
 
     /// Service keys this node answers through [`Node::on_query`].
     fn services(&self) -> Vec<String> {
@@ -124,7 +121,7 @@ pub trait Node: Send {
     fn on_start(&mut self, _now_ns: StampNs, _out: &mut Outbox) {}
 
     /// A sample arrived on one of the inputs.
-    fn on_message(&mut self, now_ns: StampNs, msg: &Envelope, out: &mut Outbox);
+    fn on_message(&mut self, _now_ns: StampNs, _msg: &Envelope, _out: &mut Outbox) {}
 
     /// The tick period elapsed.
     fn on_tick(&mut self, _now_ns: StampNs, _out: &mut Outbox) {}

@@ -108,6 +108,20 @@ fn pose(seq: u64) -> PoseStamped {
     PoseStamped { header: Header::new(seq, "world"), ..PoseStamped::default() }
 }
 
+/// A bare Zenoh publisher with the QoS the typed bus gives latest-wins keys, for a like-for-like run.
+async fn bare_publisher(
+    session: &zenoh::Session,
+    key: &'static str,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::DataHigh)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!(e))
+}
+
 async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
     let bus = Bus::open(loopback_config(&[], &[connect.to_string()])?).await?;
     match mode {
@@ -121,13 +135,7 @@ async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
         Mode::Bare => {
             let session = bus.session();
             let sub = session.declare_subscriber(PING).await.map_err(|e| anyhow::anyhow!(e))?;
-            let publisher = session
-                .declare_publisher(PONG)
-                .congestion_control(CongestionControl::Drop)
-                .priority(Priority::DataHigh)
-                .express(true)
-                .await
-                .map_err(|e| anyhow::anyhow!(e))?;
+            let publisher = bare_publisher(session, PONG).await?;
             while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(10), sub.recv_async()).await {
                 publisher.put(sample.payload().clone()).await.map_err(|e| anyhow::anyhow!(e))?;
             }
@@ -149,13 +157,7 @@ async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Fig
     let typed_sub = bus.subscriber(&keys::pose(&id("bench-echo"))).await?;
     let mut typed_pub = bus.publisher(&keys::pose(&id("bench"))).await?;
     let bare_sub = session.declare_subscriber(PONG).await.map_err(|e| anyhow::anyhow!(e))?;
-    let bare_pub = session
-        .declare_publisher(PING)
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::DataHigh)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!(e))?;
+    let bare_pub = bare_publisher(&session, PING).await?;
     let bytes = codec::encode(&pose(0))?;
     let send =
         async |typed_pub: &mut uav_protocol::bus::Publisher<PoseStamped>, seq: u64| -> anyhow::Result<()> {

@@ -5,7 +5,7 @@ use uav_protocol::clock::{StampNs, Stopwatch, secs_to_ns};
 use uav_protocol::host::LoopMonitor;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{Header, Health, NodeLoop};
-use uav_protocol::{Envelope, Input, Node, Outbox};
+use uav_protocol::{Node, Outbox};
 
 use crate::proc_stats::{self, CpuCounters};
 
@@ -63,13 +63,9 @@ impl Node for HealthNode {
     fn name(&self) -> &'static str {
         "health"
     }
-    fn inputs(&self) -> Vec<Input> {
-        Vec::new()
-    }
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
     }
-    fn on_message(&mut self, _now_ns: StampNs, _msg: &Envelope, _out: &mut Outbox) {}
     fn on_tick(&mut self, now_ns: StampNs, out: &mut Outbox) {
         let report = self.report(now_ns);
         out.publish(&keys::health(&self.id), &report);
