@@ -6,13 +6,9 @@
 
 use std::time::Duration;
 
-use std::collections::VecDeque;
-use std::sync::{Arc, Mutex, PoisonError};
 use zenoh::Session;
 use zenoh::bytes::Encoding;
-
-use tokio::sync::Notify;
-use zenoh::handlers::FifoChannelHandler;
+use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, Query, QueryTarget};
 use zenoh::sample::{Sample, SampleKind};
@@ -199,17 +195,10 @@ impl Bus {
     pub async fn raw_subscriber(&self, key: &str, qos: Qos) -> Result<RawSubscriber, BusError> {
         let builder = self.session.declare_subscriber(key.to_string());
         let inner = match qos {
-            Qos::LatestWins => {
-                // Our own ring (drop-oldest) with a Notify: a wake-up stored while nobody waits is never
-                // lost, so a lone sample is handed over at once rather than on the next arrival.
-                let ring = Arc::new(LatestRing::default());
-                let feed = Arc::clone(&ring);
-                let subscriber = builder
-                    .callback(move |sample| feed.push(sample))
-                    .await
-                    .map_err(|e| zerr("subscribe", key, e))?;
-                RawSubscriberInner::Ring { _subscriber: subscriber, ring }
-            }
+            // Zenoh's ring keeps the newest samples and drops the oldest when the reader lags.
+            Qos::LatestWins => RawSubscriberInner::Ring(
+                builder.with(RingChannel::new(LATEST_DEPTH)).await.map_err(|e| zerr("subscribe", key, e))?,
+            ),
             Qos::Reliable => RawSubscriberInner::Fifo(
                 builder
                     .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
@@ -384,38 +373,8 @@ impl RawPublisher {
 }
 
 enum RawSubscriberInner {
-    // The subscriber is held only to keep the subscription declared; samples arrive through the ring.
-    Ring { _subscriber: zenoh::pubsub::Subscriber<()>, ring: Arc<LatestRing> },
+    Ring(zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>),
     Fifo(zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>),
-}
-
-/// The newest `LATEST_DEPTH` samples of a latest-wins subscription.
-#[derive(Default)]
-struct LatestRing {
-    samples: Mutex<VecDeque<Sample>>,
-    ready: Notify,
-}
-
-impl LatestRing {
-    fn push(&self, sample: Sample) {
-        {
-            let mut q = self.samples.lock().unwrap_or_else(PoisonError::into_inner);
-            if q.len() == LATEST_DEPTH {
-                q.pop_front();
-            }
-            q.push_back(sample);
-        }
-        self.ready.notify_one();
-    }
-
-    async fn pop(&self) -> Sample {
-        loop {
-            if let Some(s) = self.samples.lock().unwrap_or_else(PoisonError::into_inner).pop_front() {
-                return s;
-            }
-            self.ready.notified().await;
-        }
-    }
 }
 
 /// An untyped subscriber yielding envelopes.
@@ -429,11 +388,10 @@ impl RawSubscriber {
     pub async fn recv(&self) -> Result<Envelope, BusError> {
         loop {
             let sample = match &self.inner {
-                RawSubscriberInner::Ring { ring, .. } => ring.pop().await,
-                RawSubscriberInner::Fifo(s) => {
-                    s.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?
-                }
-            };
+                RawSubscriberInner::Ring(s) => s.recv_async().await,
+                RawSubscriberInner::Fifo(s) => s.recv_async().await,
+            }
+            .map_err(|_| BusError::Closed(self.key.clone()))?;
             if sample.kind() == SampleKind::Put {
                 return Ok(Envelope::from_sample(&sample));
             }

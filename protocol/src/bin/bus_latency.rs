@@ -90,7 +90,7 @@ struct Figures {
 }
 
 /// Alternating rounds per mode.
-const ROUNDS: usize = 3;
+const ROUNDS: usize = 5;
 
 impl Figures {
     /// Per-figure median over rounds.
