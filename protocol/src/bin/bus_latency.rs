@@ -46,7 +46,7 @@ enum Mode {
 }
 
 /// Poses in flight during the throughput run: within every latest-wins queue, so nothing is dropped.
-const WINDOW: usize = 4;
+const WINDOW: usize = 2;
 // Bare Zenoh uses keys of its own so its subscribers never see the typed run's samples.
 const PING: &str = "bench/bare/ping";
 const PONG: &str = "bench/bare/pong";
@@ -184,6 +184,8 @@ async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Fig
         }
     }
     anyhow::ensure!(up, "echo process did not answer");
+    // Late answers to the start-up probes would overfill the small latest-wins queues: drain them.
+    while tokio::time::timeout(Duration::from_millis(100), recv()).await.is_ok() {}
     let mut rtts_us = Vec::with_capacity(samples);
     for seq in 0..samples {
         let watch = Stopwatch::start();
