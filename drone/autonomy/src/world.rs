@@ -91,6 +91,13 @@ impl WorldBox {
         (0..3).all(|i| local[i].abs() < h[i] - 1e-9)
     }
 
+    /// Signed distance from `p` to the box surface: positive outside, negative inside.
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        let q = self.to_local(p).abs() - self.half_extents();
+        let outside = q.map(|c| c.max(0.0)).norm();
+        outside + q.max().min(0.0)
+    }
+
     /// The eight corners in the world frame.
     pub fn corners(&self) -> [Point3<f64>; 8] {
         let h = self.half_extents();
@@ -294,6 +301,23 @@ mod tests {
         assert!(err.contains("exploration_points[0]") && err.contains("stack_center"), "{err}");
         let err = edit(|v| v["boxes"][0]["colour"] = "red".into()).unwrap_err().to_string();
         assert!(err.contains("unknown field `colour`"), "{err}");
+    }
+
+    #[test]
+    fn signed_distance_to_a_yawed_box() {
+        let b = WorldBox {
+            name: "b".into(),
+            kind: String::new(),
+            center: [1.0, 1.0, 1.0],
+            size: [2.0, 1.0, 2.0],
+            yaw_deg: 90.0,
+        };
+        // Yawed by 90 degrees the 2 m side lies along y.
+        assert!((b.signed_distance(&Point3::new(1.0, 2.5, 1.0)) - 0.5).abs() < 1e-9);
+        assert!((b.signed_distance(&Point3::new(2.5, 1.0, 1.0)) - 1.0).abs() < 1e-9);
+        assert!((b.signed_distance(&Point3::new(1.0, 1.0, 1.0)) + 0.5).abs() < 1e-9);
+        let corner = b.signed_distance(&Point3::new(2.5, 3.0, 1.0));
+        assert!((corner - (1.0f64 + 1.0).sqrt()).abs() < 1e-9);
     }
 
     #[test]

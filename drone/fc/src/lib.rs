@@ -2,3 +2,7 @@
 //! PX4's acknowledgement rules, the offboard session, telemetry into the world frame, and the one home
 //! of every ENU/NED conversion (the simulator calls the same functions). It must fly a real PX4
 //! unchanged; the simulator is its test partner.
+
+pub mod frames;
+pub mod modes;
+pub mod wire;

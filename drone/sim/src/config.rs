@@ -3,12 +3,22 @@
 use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
+use crate::px4::Profile;
+
 /// Raw `sim.toml`.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawSimConfig {
     /// `[clock]`.
     pub clock: RawClock,
+    /// `[physics]`.
+    pub physics: RawPhysics,
+    /// `[vehicle]`.
+    pub vehicle: RawVehicle,
+    /// `[estimator]`.
+    pub estimator: RawEstimator,
+    /// `[mavlink]`.
+    pub mavlink: RawMavlink,
 }
 
 /// Raw `[clock]`.
@@ -27,6 +37,111 @@ impl Default for RawClock {
     }
 }
 
+/// Raw `[physics]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawPhysics {
+    /// Physics and autopilot step rate, simulated Hz.
+    pub rate_hz: f64,
+    /// Seed of every random process (noise, drift, faults).
+    pub seed: u64,
+    /// Number of vehicles.
+    pub vehicles: u32,
+    /// `gps` or `vio`.
+    pub profile: String,
+    /// Steady wind in the world frame, m/s.
+    pub wind_m_s: [f64; 3],
+    /// Truth pose publication rate on `sim/truth/<id>/pose`, Hz.
+    pub truth_rate_hz: f64,
+}
+
+impl Default for RawPhysics {
+    fn default() -> Self {
+        Self {
+            rate_hz: 250.0,
+            seed: 1,
+            vehicles: 1,
+            profile: "gps".into(),
+            wind_m_s: [0.0; 3],
+            truth_rate_hz: 50.0,
+        }
+    }
+}
+
+/// Raw `[vehicle]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawVehicle {
+    /// Spawn point of vehicle 0 on the floor (x, y); empty = below the first exploration point.
+    pub spawn: Vec<f64>,
+    /// Distance between the spawn points of consecutive vehicles along x, m.
+    pub spacing_m: f64,
+    /// Battery capacity, mAh.
+    pub battery_mah: f64,
+    /// Current at hover, A.
+    pub hover_current_a: f64,
+}
+
+impl Default for RawVehicle {
+    fn default() -> Self {
+        Self { spawn: Vec::new(), spacing_m: 1.0, battery_mah: 5000.0, hover_current_a: 18.0 }
+    }
+}
+
+/// Raw `[estimator]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawEstimator {
+    /// Position white noise, m (1 sigma).
+    pub position_noise_m: f64,
+    /// Velocity white noise, m/s (1 sigma).
+    pub velocity_noise_m_s: f64,
+    /// Position random walk, m/sqrt(s).
+    pub drift_m_per_sqrt_s: f64,
+    /// Heading random walk, rad/sqrt(s).
+    pub yaw_drift_rad_per_sqrt_s: f64,
+}
+
+impl Default for RawEstimator {
+    fn default() -> Self {
+        let d = crate::estimator::EstimatorParams::default();
+        Self {
+            position_noise_m: d.position_noise_m,
+            velocity_noise_m_s: d.velocity_noise_m_s,
+            drift_m_per_sqrt_s: d.drift_m_per_sqrt_s,
+            yaw_drift_rad_per_sqrt_s: d.yaw_drift_rad_per_sqrt_s,
+        }
+    }
+}
+
+/// Raw `[mavlink]` (used as is: ports need no checking beyond their type): PX4 SITL's ports; instance `i` adds `i` to each.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawMavlink {
+    /// Onboard (API) link: local port (0 = any free port).
+    pub onboard_local_port: u16,
+    /// Onboard link: where the companion listens.
+    pub onboard_remote_port: u16,
+    /// Run the GCS link too.
+    pub gcs_link: bool,
+    /// GCS link: local port (0 = any free port).
+    pub gcs_local_port: u16,
+    /// GCS link: where the ground station listens (not offset per instance, as PX4).
+    pub gcs_remote_port: u16,
+}
+
+impl Default for RawMavlink {
+    fn default() -> Self {
+        Self {
+            onboard_local_port: 14580,
+            onboard_remote_port: 14540,
+            gcs_link: true,
+            gcs_local_port: 18570,
+            gcs_remote_port: 14550,
+        }
+    }
+}
+
 /// Checked simulator configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
@@ -34,17 +149,126 @@ pub struct SimConfig {
     pub clock_rate_hz: f64,
     /// Simulated seconds per real second.
     pub speed: f64,
+    /// Physics rate, Hz.
+    pub physics_rate_hz: f64,
+    /// Random seed.
+    pub seed: u64,
+    /// Number of vehicles.
+    pub vehicles: u32,
+    /// Sensor profile.
+    pub profile: Profile,
+    /// Steady wind, m/s.
+    pub wind_m_s: [f64; 3],
+    /// Truth pose rate, Hz.
+    pub truth_rate_hz: f64,
+    /// Spawn of vehicle 0, if given.
+    pub spawn_xy: Option<[f64; 2]>,
+    /// Spawn spacing, m.
+    pub spacing_m: f64,
+    /// Battery capacity, mAh.
+    pub battery_mah: f64,
+    /// Hover current, A.
+    pub hover_current_a: f64,
+    /// Estimator noise and drift.
+    pub estimator: crate::estimator::EstimatorParams,
+    /// MAVLink ports.
+    pub mavlink: RawMavlink,
 }
 
 /// Allowed speed-up range.
 pub const SPEED_RANGE: (f64, f64) = (0.1, 1000.0);
 
+/// Most vehicles in one simulation (PX4 instance numbers 0..).
+pub const MAX_VEHICLES: u32 = 16;
+
 impl Validate for RawSimConfig {
     type Output = SimConfig;
     fn validate(self, file: &str) -> Result<SimConfig, ConfigError> {
+        let physics_rate_hz = check_range(file, "physics.rate_hz", self.physics.rate_hz, 50.0, 2000.0)?;
+        let spawn_xy = match self.vehicle.spawn.as_slice() {
+            [] => None,
+            [x, y] => Some([*x, *y]),
+            _ => {
+                return Err(ConfigError::Invalid {
+                    file: file.into(),
+                    key: "vehicle.spawn".into(),
+                    reason: "must be [x, y] or empty".into(),
+                });
+            }
+        };
+        let profile = self.physics.profile.parse::<Profile>().map_err(|reason| ConfigError::Invalid {
+            file: file.into(),
+            key: "physics.profile".into(),
+            reason,
+        })?;
         Ok(SimConfig {
             clock_rate_hz: check_range(file, "clock.rate_hz", self.clock.rate_hz, 10.0, 1000.0)?,
             speed: check_range(file, "clock.speed", self.clock.speed, SPEED_RANGE.0, SPEED_RANGE.1)?,
+            physics_rate_hz,
+            seed: self.physics.seed,
+            vehicles: check_range(
+                file,
+                "physics.vehicles",
+                f64::from(self.physics.vehicles),
+                1.0,
+                f64::from(MAX_VEHICLES),
+            )? as u32,
+            profile,
+            wind_m_s: self.physics.wind_m_s,
+            truth_rate_hz: check_range(
+                file,
+                "physics.truth_rate_hz",
+                self.physics.truth_rate_hz,
+                1.0,
+                physics_rate_hz,
+            )?,
+            spawn_xy,
+            spacing_m: check_range(file, "vehicle.spacing_m", self.vehicle.spacing_m, 0.5, 100.0)?,
+            battery_mah: check_range(
+                file,
+                "vehicle.battery_mah",
+                self.vehicle.battery_mah,
+                100.0,
+                100_000.0,
+            )?,
+            hover_current_a: check_range(
+                file,
+                "vehicle.hover_current_a",
+                self.vehicle.hover_current_a,
+                0.1,
+                500.0,
+            )?,
+            estimator: crate::estimator::EstimatorParams {
+                position_noise_m: check_range(
+                    file,
+                    "estimator.position_noise_m",
+                    self.estimator.position_noise_m,
+                    0.0,
+                    1.0,
+                )?,
+                velocity_noise_m_s: check_range(
+                    file,
+                    "estimator.velocity_noise_m_s",
+                    self.estimator.velocity_noise_m_s,
+                    0.0,
+                    1.0,
+                )?,
+                drift_m_per_sqrt_s: check_range(
+                    file,
+                    "estimator.drift_m_per_sqrt_s",
+                    self.estimator.drift_m_per_sqrt_s,
+                    0.0,
+                    1.0,
+                )?,
+                yaw_drift_rad_per_sqrt_s: check_range(
+                    file,
+                    "estimator.yaw_drift_rad_per_sqrt_s",
+                    self.estimator.yaw_drift_rad_per_sqrt_s,
+                    0.0,
+                    0.1,
+                )?,
+            },
+            mavlink: self.mavlink,
         })
     }
 }
@@ -64,8 +288,13 @@ mod tests {
     }
 
     #[test]
-    fn bad_speed_is_named() {
+    fn bad_values_are_named() {
         let raw: RawSimConfig = parse_toml("[clock]\nspeed = 0\n", "s.toml").unwrap();
         assert!(raw.validate("s.toml").unwrap_err().to_string().contains("clock.speed"));
+        let raw: RawSimConfig = parse_toml("[physics]\nprofile = \"lidar\"\n", "s.toml").unwrap();
+        let e = raw.validate("s.toml").unwrap_err().to_string();
+        assert!(e.contains("physics.profile") && e.contains("gps or vio"), "{e}");
+        let raw: RawSimConfig = parse_toml("[vehicle]\nspawn = [1.0]\n", "s.toml").unwrap();
+        assert!(raw.validate("s.toml").unwrap_err().to_string().contains("vehicle.spawn"));
     }
 }

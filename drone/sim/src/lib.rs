@@ -1,43 +1,238 @@
 //! The drone's body in software: a PX4-like MAVLink endpoint (ports, heartbeat modes, acks, offboard
-//! rules and failsafes as PX4 SITL), multirotor dynamics, RGB and depth cameras rendered from the world
-//! file, an estimate that drifts like a VIO-fed EKF, fault injection and simulated time. Ground truth goes
-//! on `sim/truth/**` for tests only.
+//! rules and failsafes as PX4 SITL), multirotor dynamics, an estimate that drifts like a VIO-fed EKF,
+//! collision ground truth and simulated time. Ground truth goes on `sim/truth/**` for tests only.
 //!
-//! So far: world loading and simulated time on `sim/clock`; the vehicle, MAVLink and cameras follow.
+//! [`Simulation`] is deterministic and steps on demand (tests and a lockstep host drive it directly);
+//! [`run`] paces it against the wall clock at a speed factor and publishes time and truth on Zenoh.
+//! Cameras and fault injection are still to come.
 
+pub mod battery;
 pub mod config;
+pub mod craft;
+pub mod estimator;
+pub mod net;
+pub mod px4;
+pub mod vehicle;
 
+use std::net::{Ipv4Addr, SocketAddr};
 use std::time::Duration;
 
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use tokio::sync::watch;
 use uav_autonomy::world::World;
-use uav_protocol::clock::{NS_PER_S, StampNs};
-use uav_protocol::msg::{Clock as ClockMsg, Time};
-use uav_protocol::{Bus, BusError, keys};
+use uav_protocol::clock::{NS_PER_S, StampNs, Stopwatch};
+use uav_protocol::msg::{Clock as ClockMsg, Collision, Header, Pose, PoseStamped, Time};
+use uav_protocol::{Bus, BusError, Id, keys};
 
+use crate::battery::Battery;
 use crate::config::SimConfig;
+use crate::craft::{Contact, Craft};
+use crate::net::UdpInstance;
+use crate::px4::streams::LinkMode;
+use crate::vehicle::VehicleParams;
 
-/// Runs the simulation of `world` until `shutdown` turns true; returns the final simulation time.
+/// Why the simulator stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A MAVLink port could not be bound.
+    #[error("cannot bind MAVLink port {port}: {source} (is another simulator or PX4 running?)")]
+    Bind {
+        /// The port.
+        port: u16,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The spawn point is not free.
+    #[error("vehicle {index} cannot spawn at ({x:.2}, {y:.2}): {reason}")]
+    Spawn {
+        /// Vehicle index.
+        index: u8,
+        /// Spawn x.
+        x: f64,
+        /// Spawn y.
+        y: f64,
+        /// Why.
+        reason: String,
+    },
+    /// Zenoh failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+}
+
+/// The drone id (`uav/<id>/...`) of vehicle `index`: PX4's system id, `index + 1`.
+pub fn vehicle_id(index: u8) -> Id {
+    // Digits are always a valid id.
+    Id::new((u32::from(index) + 1).to_string()).unwrap_or_else(|_| unreachable!("numeric ids are valid"))
+}
+
+/// A world with its vehicles, stepped in fixed simulated-time steps.
+#[derive(Debug)]
+pub struct Simulation {
+    world: World,
+    /// The vehicles.
+    pub crafts: Vec<Craft>,
+    wind_m_s: Vector3<f64>,
+    step_ns: u64,
+    now_ns: StampNs,
+}
+
+impl Simulation {
+    /// Builds the world's vehicles and binds their MAVLink ports (PX4 SITL numbering: instance `i`
+    /// adds `i` to every port).
+    pub fn new(world: World, config: &SimConfig) -> Result<Self, SimError> {
+        let mut crafts = Vec::new();
+        let spawn0 = config.spawn_xy.unwrap_or_else(|| {
+            world
+                .exploration_points
+                .first()
+                .map_or([world.bounds.min[0] + 1.0, world.bounds.min[1] + 1.0], |p| [p[0], p[1]])
+        });
+        for i in 0..config.vehicles {
+            let index = i as u8;
+            let spawn = Vector3::new(spawn0[0] + config.spacing_m * f64::from(i), spawn0[1], 0.0);
+            check_spawn(&world, index, &spawn)?;
+            let m = &config.mavlink;
+            let offset = |port: u16| if port == 0 { 0 } else { port + u16::from(index) };
+            let remote = |port: u16| SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+            let mut links = vec![bind(
+                offset(m.onboard_local_port),
+                remote(offset(m.onboard_remote_port)),
+                LinkMode::Onboard,
+            )?];
+            if m.gcs_link {
+                links.push(bind(offset(m.gcs_local_port), remote(m.gcs_remote_port), LinkMode::Normal)?);
+            }
+            let rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_add(u64::from(i) * 7919));
+            crafts.push(Craft::new(
+                index,
+                config.profile,
+                spawn,
+                std::f64::consts::FRAC_PI_2,
+                VehicleParams::default(),
+                config.estimator.clone(),
+                Battery::new(config.battery_mah, config.hover_current_a),
+                rng,
+                links,
+                world.drone.radius_m,
+            ));
+        }
+        Ok(Self {
+            world,
+            crafts,
+            wind_m_s: Vector3::from(config.wind_m_s),
+            step_ns: (NS_PER_S as f64 / config.physics_rate_hz) as u64,
+            now_ns: 0,
+        })
+    }
+
+    /// Simulated time, ns since boot.
+    pub fn now_ns(&self) -> StampNs {
+        self.now_ns
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Advances one physics step; returns the contacts that started, with their vehicle index.
+    pub fn step(&mut self) -> Vec<(u8, Contact)> {
+        self.now_ns += self.step_ns;
+        let dt_s = self.step_ns as f64 / NS_PER_S as f64;
+        let mut contacts = Vec::new();
+        for craft in &mut self.crafts {
+            for c in craft.step(self.now_ns, dt_s, &self.world, &self.wind_m_s) {
+                tracing::warn!("vehicle {} collided with {} at {:?}", craft.index, c.obstacle, c.position);
+                contacts.push((craft.index, c));
+            }
+        }
+        contacts
+    }
+}
+
+fn bind(local: u16, remote: SocketAddr, mode: LinkMode) -> Result<UdpInstance, SimError> {
+    UdpInstance::bind(local, remote, mode).map_err(|source| SimError::Bind { port: local, source })
+}
+
+fn check_spawn(world: &World, index: u8, spawn: &Vector3<f64>) -> Result<(), SimError> {
+    let centre = nalgebra::Point3::new(spawn.x, spawn.y, world.drone.radius_m);
+    let err = |reason: String| SimError::Spawn { index, x: spawn.x, y: spawn.y, reason };
+    if !world.bounds.contains(&centre) {
+        return Err(err("outside the world bounds".into()));
+    }
+    if let Some(b) = world.boxes.iter().find(|b| b.signed_distance(&centre) < world.drone.radius_m) {
+        return Err(err(format!("inside or touching box {}", b.name)));
+    }
+    Ok(())
+}
+
+/// Runs `sim` paced at `speed` until `shutdown` turns true, publishing `sim/clock` at
+/// `clock_rate_hz` and each vehicle's true pose and collisions on `sim/truth/<id>/...`. Returns the
+/// final simulation time.
 pub async fn run(
-    world: &World,
+    mut sim: Simulation,
     config: &SimConfig,
     bus: &Bus,
     mut shutdown: watch::Receiver<bool>,
-) -> Result<StampNs, BusError> {
+) -> Result<StampNs, SimError> {
     let mut clock_pub = bus.publisher(&keys::sim_clock()).await?;
-    let step_ns = (NS_PER_S as f64 / config.clock_rate_hz) as u64;
-    // Real time per step: the simulator paces itself against the OS timer at `speed`.
-    let mut pace = tokio::time::interval(Duration::from_secs_f64(1.0 / config.clock_rate_hz / config.speed));
-    pace.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    tracing::info!("simulating {} at {}x", world.name, config.speed);
-    let mut now_ns: StampNs = 0;
+    let mut truth_pubs = Vec::new();
+    let mut collision_pubs = Vec::new();
+    for craft in &sim.crafts {
+        let id = vehicle_id(craft.index);
+        truth_pubs.push(bus.publisher(&keys::truth_pose(&id)).await?);
+        collision_pubs.push(bus.publisher(&keys::truth_collision(&id)).await?);
+    }
+    let clock_period_ns = (NS_PER_S as f64 / config.clock_rate_hz) as u64;
+    let truth_period_ns = (NS_PER_S as f64 / config.truth_rate_hz) as u64;
+    let (mut next_clock_ns, mut next_truth_ns) = (0, 0);
+    tracing::info!(
+        "simulating {} with {} vehicle(s), profile {:?}, at {}x",
+        sim.world.name,
+        sim.crafts.len(),
+        config.profile,
+        config.speed
+    );
+    let wall = Stopwatch::start();
     loop {
+        // Catch up with the simulated time the wall clock allows, then yield for a millisecond.
+        let allowed_ns = (wall.elapsed().as_secs_f64() * config.speed * NS_PER_S as f64) as StampNs;
+        while sim.now_ns() < allowed_ns {
+            for (index, contact) in sim.step() {
+                let craft = &sim.crafts[usize::from(index)];
+                let msg = Collision {
+                    header: Header::new(sim.now_ns(), "world"),
+                    vehicle: u32::from(index),
+                    obstacle: contact.obstacle,
+                    position: contact.position.into(),
+                    penetration_m: contact.penetration_m,
+                    count: craft.collisions,
+                };
+                collision_pubs[usize::from(index)].put(&msg).await?;
+            }
+            let now = sim.now_ns();
+            if now >= next_truth_ns {
+                next_truth_ns = now + truth_period_ns;
+                for (craft, publisher) in sim.crafts.iter().zip(&mut truth_pubs) {
+                    let s = &craft.vehicle.state;
+                    let msg = PoseStamped {
+                        header: Header::new(now, "world"),
+                        pose: Pose::new(s.position, s.attitude),
+                    };
+                    publisher.put(&msg).await?;
+                }
+            }
+            if now >= next_clock_ns {
+                next_clock_ns = now + clock_period_ns;
+                clock_pub.put(&ClockMsg { clock: Time::from_ns(now) }).await?;
+            }
+        }
         tokio::select! {
             _ = shutdown.changed() => break,
-            _ = pace.tick() => {}
+            () = tokio::time::sleep(Duration::from_millis(1)) => {}
         }
-        now_ns += step_ns;
-        clock_pub.put(&ClockMsg { clock: Time::from_ns(now_ns) }).await?;
     }
-    Ok(now_ns)
+    Ok(sim.now_ns())
 }

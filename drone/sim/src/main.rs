@@ -8,10 +8,12 @@ use uav_autonomy::world::World;
 use uav_protocol::Bus;
 use uav_protocol::cli::{CommonArgs, exit_code, init_logging, shutdown_signal};
 use uav_protocol::config::{check_range, load_validated};
-use uav_sim::config::{RawSimConfig, SPEED_RANGE};
+use uav_sim::Simulation;
+use uav_sim::config::{MAX_VEHICLES, RawSimConfig, SPEED_RANGE};
 
-/// Simulates the inspection drone's world and publishes simulation time on sim/clock; runs until
-/// Ctrl-C or SIGTERM.
+/// Simulates the inspection drone's world: vehicles that speak MAVLink as PX4 SITL does (onboard link
+/// to udp 14540+i, GCS link to 14550), simulation time on sim/clock and ground truth on sim/truth/**.
+/// Runs until Ctrl-C or SIGTERM.
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
@@ -23,6 +25,16 @@ struct Cli {
     /// Simulated seconds per real second (overrides clock.speed).
     #[arg(long, value_name = "X")]
     speed: Option<f64>,
+    /// Autopilot sensor profile: gps (PX4 SITL) or vio (indoor: no global position until an origin is
+    /// set) (overrides physics.profile).
+    #[arg(long, value_name = "PROFILE")]
+    profile: Option<uav_sim::px4::Profile>,
+    /// Number of vehicles, each a PX4 instance with its own ports and id (overrides physics.vehicles).
+    #[arg(long, value_name = "N")]
+    vehicles: Option<u32>,
+    /// Seed of every random process (overrides physics.seed).
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
 }
 
 #[tokio::main]
@@ -37,9 +49,20 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(speed) = cli.speed {
         config.speed = check_range("--speed", "--speed", speed, SPEED_RANGE.0, SPEED_RANGE.1)?;
     }
+    if let Some(profile) = cli.profile {
+        config.profile = profile;
+    }
+    if let Some(n) = cli.vehicles {
+        let max = f64::from(MAX_VEHICLES);
+        config.vehicles = check_range("--vehicles", "--vehicles", f64::from(n), 1.0, max)? as u32;
+    }
+    if let Some(seed) = cli.seed {
+        config.seed = seed;
+    }
     let world = World::load(&cli.world)?;
+    let sim = Simulation::new(world, &config)?;
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
-    let end = uav_sim::run(&world, &config, &bus, shutdown_signal()).await;
+    let end = uav_sim::run(sim, &config, &bus, shutdown_signal()).await;
     bus.close().await?;
     let end_ns = end?;
     tracing::info!("simulation ended at t = {:.2} s", uav_protocol::clock::ns_to_secs(end_ns));

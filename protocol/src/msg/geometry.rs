@@ -110,3 +110,51 @@ impl Default for TwistWithCovariance {
         Self { twist: Twist::default(), covariance: [0.0; 36] }
     }
 }
+
+// Conversions to and from nalgebra, the math type of every other crate.
+
+impl From<nalgebra::Vector3<f64>> for Point {
+    fn from(v: nalgebra::Vector3<f64>) -> Self {
+        Self { x: v.x, y: v.y, z: v.z }
+    }
+}
+
+impl From<Point> for nalgebra::Vector3<f64> {
+    fn from(p: Point) -> Self {
+        Self::new(p.x, p.y, p.z)
+    }
+}
+
+impl From<nalgebra::Vector3<f64>> for Vector3 {
+    fn from(v: nalgebra::Vector3<f64>) -> Self {
+        Self { x: v.x, y: v.y, z: v.z }
+    }
+}
+
+impl From<Vector3> for nalgebra::Vector3<f64> {
+    fn from(v: Vector3) -> Self {
+        Self::new(v.x, v.y, v.z)
+    }
+}
+
+impl From<nalgebra::UnitQuaternion<f64>> for Quaternion {
+    fn from(q: nalgebra::UnitQuaternion<f64>) -> Self {
+        Self { x: q.i, y: q.j, z: q.k, w: q.w }
+    }
+}
+
+impl Quaternion {
+    /// As a unit quaternion; a zero or non-finite quaternion becomes `None`.
+    pub fn to_unit(self) -> Option<nalgebra::UnitQuaternion<f64>> {
+        let q = nalgebra::Quaternion::new(self.w, self.x, self.y, self.z);
+        (q.coords.iter().all(|c| c.is_finite()) && q.norm() > 1e-9)
+            .then(|| nalgebra::UnitQuaternion::from_quaternion(q))
+    }
+}
+
+impl Pose {
+    /// A pose from a position and a rotation.
+    pub fn new(position: nalgebra::Vector3<f64>, orientation: nalgebra::UnitQuaternion<f64>) -> Self {
+        Self { position: position.into(), orientation: orientation.into() }
+    }
+}

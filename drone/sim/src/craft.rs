@@ -1,0 +1,192 @@
+//! One simulated drone: body (dynamics, battery), estimator, autopilot and its MAVLink instances, and
+//! the collision ground truth against the world.
+
+use nalgebra::{Point3, Vector3};
+use rand_chacha::ChaCha8Rng;
+use uav_autonomy::world::World;
+use uav_protocol::StampNs;
+
+use crate::battery::Battery;
+use crate::estimator::{Estimator, EstimatorParams};
+use crate::net::UdpInstance;
+use crate::px4::{Profile, Px4, Sensors};
+use crate::vehicle::{GRAVITY_M_S2, Vehicle, VehicleParams};
+
+/// A contact that started this step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    /// `floor`, `bounds` or the box's name.
+    pub obstacle: String,
+    /// Where the vehicle was.
+    pub position: Vector3<f64>,
+    /// How deep the vehicle's shape went in, m.
+    pub penetration_m: f64,
+}
+
+/// A simulated drone.
+#[derive(Debug)]
+pub struct Craft {
+    /// Index in the simulation (PX4 instance number).
+    pub index: u8,
+    /// Dynamics and truth.
+    pub vehicle: Vehicle,
+    /// The estimate PX4 reports.
+    pub estimator: Estimator,
+    /// Battery.
+    pub battery: Battery,
+    /// The autopilot.
+    pub px4: Px4,
+    /// MAVLink instances (onboard first, then the GCS one if enabled).
+    pub links: Vec<UdpInstance>,
+    /// Collision radius, m.
+    pub radius_m: f64,
+    /// Contacts counted so far.
+    pub collisions: u64,
+    touching: Vec<String>,
+}
+
+/// Impact speed above which touching the floor counts as a collision, m/s (a landing touches down
+/// at MPC_LAND_SPEED, 0.7 m/s).
+const FLOOR_IMPACT_M_S: f64 = 1.2;
+
+impl Craft {
+    /// A drone at rest at `spawn` (world frame).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        index: u8,
+        profile: Profile,
+        spawn: Vector3<f64>,
+        yaw_rad: f64,
+        params: VehicleParams,
+        estimator: EstimatorParams,
+        battery: Battery,
+        rng: ChaCha8Rng,
+        links: Vec<UdpInstance>,
+        radius_m: f64,
+    ) -> Self {
+        let vehicle = Vehicle::new(params, spawn, yaw_rad);
+        let estimator = Estimator::new(estimator, rng, &vehicle.state);
+        let px4 = Px4::new(index + 1, profile, estimator.latest().0);
+        Self { index, vehicle, estimator, battery, px4, links, radius_m, collisions: 0, touching: Vec::new() }
+    }
+
+    /// One step of `dt_s` ending at `now_ns`: MAVLink in, autopilot, physics, estimator, streams out.
+    /// Returns the contacts that started.
+    pub fn step(
+        &mut self,
+        now_ns: StampNs,
+        dt_s: f64,
+        world: &World,
+        wind_m_s: &Vector3<f64>,
+    ) -> Vec<Contact> {
+        let ceiling_m = world.bounds.max[2] - self.radius_m - 0.2;
+        let (estimate, stamp) = {
+            let (e, t) = self.estimator.latest();
+            (*e, t)
+        };
+        let sensors = Sensors {
+            estimate: &estimate,
+            estimate_stamp_ns: stamp,
+            truth: &self.vehicle.state,
+            battery: &self.battery,
+            reset_counter: self.estimator.reset_counter,
+            ceiling_m,
+        };
+        for link in &mut self.links {
+            for (header, msg) in link.receive(now_ns) {
+                let replies = self.px4.handle(now_ns, &header, &msg, &mut link.streams, &sensors);
+                for reply in &replies {
+                    link.send(self.px4.sysid(), reply);
+                }
+            }
+        }
+        let target = self.px4.update(now_ns, dt_s, &sensors);
+        self.vehicle.step(dt_s, target.as_ref(), &estimate, wind_m_s);
+        let thrust_ratio = self.vehicle.state.thrust_m_s2 / GRAVITY_M_S2;
+        self.battery.drain(dt_s, if self.px4.armed() { thrust_ratio } else { 0.0 });
+        let fresh = self.estimator.update(now_ns, dt_s, &self.vehicle.state);
+        self.emit(now_ns, fresh, ceiling_m);
+        self.contacts(world)
+    }
+
+    fn emit(&mut self, now_ns: StampNs, fresh: bool, ceiling_m: f64) {
+        let (estimate, stamp) = {
+            let (e, t) = self.estimator.latest();
+            (*e, t)
+        };
+        let broadcast = self.px4.take_broadcast();
+        let sysid = self.px4.sysid();
+        let sensors = Sensors {
+            estimate: &estimate,
+            estimate_stamp_ns: stamp,
+            truth: &self.vehicle.state,
+            battery: &self.battery,
+            reset_counter: self.estimator.reset_counter,
+            ceiling_m,
+        };
+        for link in &mut self.links {
+            for msg in &broadcast {
+                link.send(sysid, msg);
+            }
+            for id in link.streams.due(now_ns) {
+                // Estimate streams are sent on update only (LOCAL_POSITION_NED.hpp): a frozen
+                // estimate falls silent.
+                if !fresh && ESTIMATE_STREAMS.contains(&id) {
+                    continue;
+                }
+                if let Some(msg) = self.px4.build(id, now_ns, &sensors) {
+                    link.send(sysid, &msg);
+                }
+            }
+        }
+    }
+
+    /// Contacts of the vehicle's sphere with boxes, the bounds and (hard) with the floor; each
+    /// contact is reported once when it starts.
+    fn contacts(&mut self, world: &World) -> Vec<Contact> {
+        let p = self.vehicle.state.position;
+        let point = Point3::from(p);
+        let mut now_touching = Vec::new();
+        let mut depth = Vec::new();
+        for b in &world.boxes {
+            let d = b.signed_distance(&point);
+            if d < self.radius_m {
+                now_touching.push(b.name.clone());
+                depth.push(self.radius_m - d);
+            }
+        }
+        let lo = Vector3::from(world.bounds.min);
+        let hi = Vector3::from(world.bounds.max);
+        let outside = (0..2)
+            .map(|i| (lo[i] + self.radius_m - p[i]).max(p[i] - (hi[i] - self.radius_m)))
+            .fold(p.z + self.radius_m - hi.z, f64::max);
+        if outside > 0.0 {
+            now_touching.push("bounds".into());
+            depth.push(outside);
+        }
+        if self.vehicle.impact_speed_m_s() > FLOOR_IMPACT_M_S {
+            now_touching.push("floor".into());
+            depth.push(0.0);
+        }
+        let mut started = Vec::new();
+        for (name, d) in now_touching.iter().zip(depth) {
+            if !self.touching.contains(name) {
+                self.collisions += 1;
+                started.push(Contact { obstacle: name.clone(), position: p, penetration_m: d });
+            }
+        }
+        // The floor contact is an impact, not a state: forget it at once.
+        now_touching.retain(|n| n != "floor");
+        self.touching = now_touching;
+        started
+    }
+}
+
+/// Streams carrying the estimate.
+const ESTIMATE_STREAMS: [u32; 5] = [
+    crate::px4::streams::id::LOCAL_POSITION_NED,
+    crate::px4::streams::id::ODOMETRY,
+    crate::px4::streams::id::ATTITUDE,
+    crate::px4::streams::id::ATTITUDE_QUATERNION,
+    crate::px4::streams::id::GLOBAL_POSITION_INT,
+];

@@ -1,0 +1,169 @@
+//! The vehicle's own estimate, as a VIO-fed EKF produces it: the truth plus white noise plus a slow
+//! drift (a random walk in position and heading), with a reset counter that increments on every jump.
+//! The faults of the paper live here too: a frozen estimate (the RealSense odometry freezes) and a
+//! sudden jump (a relocalisation).
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use uav_protocol::StampNs;
+
+use crate::vehicle::{Estimate, State};
+
+/// Noise and drift magnitudes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatorParams {
+    /// Position white noise, standard deviation, m.
+    pub position_noise_m: f64,
+    /// Velocity white noise, standard deviation, m/s.
+    pub velocity_noise_m_s: f64,
+    /// Position random walk, m per sqrt(s).
+    pub drift_m_per_sqrt_s: f64,
+    /// Heading random walk, rad per sqrt(s).
+    pub yaw_drift_rad_per_sqrt_s: f64,
+}
+
+impl Default for EstimatorParams {
+    fn default() -> Self {
+        Self {
+            position_noise_m: 0.005,
+            velocity_noise_m_s: 0.01,
+            drift_m_per_sqrt_s: 0.002,
+            yaw_drift_rad_per_sqrt_s: 0.0005,
+        }
+    }
+}
+
+/// The estimator's state.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    params: EstimatorParams,
+    rng: ChaCha8Rng,
+    drift_m: Vector3<f64>,
+    yaw_drift_rad: f64,
+    frozen_until_ns: Option<StampNs>,
+    latest: Estimate,
+    latest_stamp_ns: StampNs,
+    /// Incremented on every jump.
+    pub reset_counter: u8,
+}
+
+impl Estimator {
+    /// An estimator starting at the truth `state`.
+    pub fn new(params: EstimatorParams, rng: ChaCha8Rng, state: &State) -> Self {
+        Self {
+            params,
+            rng,
+            drift_m: Vector3::zeros(),
+            yaw_drift_rad: 0.0,
+            frozen_until_ns: None,
+            latest: Estimate { position: state.position, velocity: state.velocity, attitude: state.attitude },
+            latest_stamp_ns: 0,
+            reset_counter: 0,
+        }
+    }
+
+    /// Updates from the truth after a step of `dt_s` ending at `now_ns`. Returns false while frozen
+    /// (no new estimate: the streams that send on update stay silent and the controller flies on the
+    /// stale value).
+    pub fn update(&mut self, now_ns: StampNs, dt_s: f64, truth: &State) -> bool {
+        let sqrt_dt = dt_s.sqrt();
+        for i in 0..3 {
+            self.drift_m[i] += gauss(&mut self.rng) * self.params.drift_m_per_sqrt_s * sqrt_dt;
+        }
+        self.yaw_drift_rad += gauss(&mut self.rng) * self.params.yaw_drift_rad_per_sqrt_s * sqrt_dt;
+        if self.frozen_until_ns.is_some_and(|t| now_ns < t) {
+            return false;
+        }
+        self.frozen_until_ns = None;
+        let noise = Vector3::from_fn(|_, _| gauss(&mut self.rng) * self.params.position_noise_m);
+        let vel_noise = Vector3::from_fn(|_, _| gauss(&mut self.rng) * self.params.velocity_noise_m_s);
+        let yaw_error = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw_drift_rad);
+        self.latest = Estimate {
+            position: truth.position + self.drift_m + noise,
+            velocity: truth.velocity + vel_noise,
+            attitude: yaw_error * truth.attitude,
+        };
+        self.latest_stamp_ns = now_ns;
+        true
+    }
+
+    /// The latest estimate and the time it was taken.
+    pub fn latest(&self) -> (&Estimate, StampNs) {
+        (&self.latest, self.latest_stamp_ns)
+    }
+
+    /// Position error of the estimate (estimate minus truth drift part), m.
+    pub fn drift_m(&self) -> Vector3<f64> {
+        self.drift_m
+    }
+
+    /// Freezes the estimate until `until_ns`.
+    pub fn freeze(&mut self, until_ns: StampNs) {
+        self.frozen_until_ns = Some(until_ns);
+    }
+
+    /// Jumps the estimate by `offset_m` (a relocalisation) and counts the reset.
+    pub fn jump(&mut self, offset_m: Vector3<f64>) {
+        self.drift_m += offset_m;
+        self.reset_counter = self.reset_counter.wrapping_add(1);
+    }
+}
+
+/// A standard normal sample (Box-Muller), so the only randomness dependency is the seeded RNG.
+pub fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn at_rest() -> State {
+        State {
+            position: Vector3::new(1.0, 2.0, 1.5),
+            velocity: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+            rate_body: Vector3::zeros(),
+            thrust_m_s2: 9.8,
+            on_ground: false,
+        }
+    }
+
+    #[test]
+    fn drift_grows_like_a_random_walk_and_is_seeded() {
+        let truth = at_rest();
+        let run = |seed| {
+            let mut e = Estimator::new(EstimatorParams::default(), ChaCha8Rng::seed_from_u64(seed), &truth);
+            for k in 0..25_000u64 {
+                e.update(k * 4_000_000, 0.004, &truth);
+            }
+            e.drift_m()
+        };
+        assert_eq!(run(7), run(7), "same seed, same drift");
+        assert_ne!(run(7), run(8));
+        // 100 s at 2 mm/sqrt(s): about 2 cm per axis; never metres.
+        let d = run(7).norm();
+        assert!(d > 1e-4 && d < 0.2, "drift {d}");
+    }
+
+    #[test]
+    fn freeze_holds_the_estimate_and_jump_counts_a_reset() {
+        let mut truth = at_rest();
+        let mut e = Estimator::new(EstimatorParams::default(), ChaCha8Rng::seed_from_u64(1), &truth);
+        assert!(e.update(1_000, 0.004, &truth));
+        e.freeze(2_000_000_000);
+        truth.position.x += 1.0;
+        assert!(!e.update(1_000_000_000, 0.004, &truth));
+        assert_eq!(e.latest().1, 1_000);
+        assert!(e.update(2_000_000_000, 0.004, &truth));
+        assert!((e.latest().0.position.x - 2.0).abs() < 0.1);
+        e.jump(Vector3::new(0.5, 0.0, 0.0));
+        assert_eq!(e.reset_counter, 1);
+        e.update(2_004_000_000, 0.004, &truth);
+        assert!((e.latest().0.position.x - 2.5).abs() < 0.1);
+    }
+}
