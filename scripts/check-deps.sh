@@ -16,8 +16,8 @@ if grep -qx rerun <<<"$(deps_of uav-drone)"; then echo "rule broken: uav-drone d
 for crate in uav-protocol uav-autonomy uav-fc; do
   if grep -qx rerun <<<"$(deps_of $crate)"; then echo "rule broken: $crate depends on rerun"; fail=1; fi
 done
-# ENU/NED conversions: function names containing `ned` outside drone/fc.
-if grep -rnE 'fn [a-z_]*(ned|frd)[a-z_]*\(' --include='*.rs' protocol drone/autonomy drone/sim drone/node ground tests; then
+# ENU/NED conversions: functions with a `ned` or `frd` word in their name, outside drone/fc.
+if grep -rnE 'fn ([a-z0-9]+_)*(ned|frd)(_[a-z0-9]+)*\(' --include='*.rs' protocol drone/autonomy drone/sim drone/node ground tests; then
   echo "rule broken: ENU/NED conversions belong in uav-fc (drone/fc/src/frames.rs)"; fail=1
 fi
 if [ "$fail" = 0 ]; then echo "dependency rules hold"; fi

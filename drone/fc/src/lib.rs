@@ -3,6 +3,9 @@
 //! of every ENU/NED conversion (the simulator calls the same functions). It must fly a real PX4
 //! unchanged; the simulator is its test partner.
 
+pub mod client;
+pub mod flight;
 pub mod frames;
+pub mod link;
 pub mod modes;
 pub mod wire;

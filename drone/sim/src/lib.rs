@@ -94,8 +94,8 @@ impl Simulation {
             let spawn = Vector3::new(spawn0[0] + config.spacing_m * f64::from(i), spawn0[1], 0.0);
             check_spawn(&world, index, &spawn)?;
             let m = &config.mavlink;
-            let offset = |port: u16| if port == 0 { 0 } else { port + u16::from(index) };
-            let remote = |port: u16| SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+            let offset = |port: u16| if port == 0 { 0 } else { port.saturating_add(u16::from(index)) };
+            let remote = |port: u16| (port != 0).then(|| SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
             let mut links = vec![bind(
                 offset(m.onboard_local_port),
                 remote(offset(m.onboard_remote_port)),
@@ -152,7 +152,7 @@ impl Simulation {
     }
 }
 
-fn bind(local: u16, remote: SocketAddr, mode: LinkMode) -> Result<UdpInstance, SimError> {
+fn bind(local: u16, remote: Option<SocketAddr>, mode: LinkMode) -> Result<UdpInstance, SimError> {
     UdpInstance::bind(local, remote, mode).map_err(|source| SimError::Bind { port: local, source })
 }
 
@@ -167,6 +167,9 @@ fn check_spawn(world: &World, index: u8, spawn: &Vector3<f64>) -> Result<(), Sim
     }
     Ok(())
 }
+
+/// Physics steps between two yields of the simulator loop.
+const MAX_STEPS_PER_BATCH: u32 = 20;
 
 /// Runs `sim` paced at `speed` until `shutdown` turns true, publishing `sim/clock` at
 /// `clock_rate_hz` and each vehicle's true pose and collisions on `sim/truth/<id>/...`. Returns the
@@ -197,9 +200,12 @@ pub async fn run(
     );
     let wall = Stopwatch::start();
     loop {
-        // Catch up with the simulated time the wall clock allows, then yield for a millisecond.
+        // Catch up with the simulated time the wall clock allows, in batches, yielding between them:
+        // a loop that never yields starves the tasks that share its runtime thread.
         let allowed_ns = (wall.elapsed().as_secs_f64() * config.speed * NS_PER_S as f64) as StampNs;
-        while sim.now_ns() < allowed_ns {
+        let mut batch = 0;
+        while sim.now_ns() < allowed_ns && batch < MAX_STEPS_PER_BATCH {
+            batch += 1;
             for (index, contact) in sim.step() {
                 let craft = &sim.crafts[usize::from(index)];
                 let msg = Collision {

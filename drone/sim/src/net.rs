@@ -30,7 +30,7 @@ pub struct LinkStats {
 #[derive(Debug)]
 pub struct UdpInstance {
     socket: UdpSocket,
-    partner: SocketAddr,
+    partner: Option<SocketAddr>,
     locked: bool,
     sequence: u8,
     /// Stream table of this instance.
@@ -40,8 +40,9 @@ pub struct UdpInstance {
 }
 
 impl UdpInstance {
-    /// Binds `127.0.0.1:local_port` (0 = any free port) and sends to `remote`.
-    pub fn bind(local_port: u16, remote: SocketAddr, mode: LinkMode) -> std::io::Result<Self> {
+    /// Binds `127.0.0.1:local_port` (0 = any free port) and sends to `remote` until a peer locks in;
+    /// with no `remote` it stays silent until the first packet arrives.
+    pub fn bind(local_port: u16, remote: Option<SocketAddr>, mode: LinkMode) -> std::io::Result<Self> {
         let socket = UdpSocket::bind(("127.0.0.1", local_port))?;
         socket.set_nonblocking(true)?;
         Ok(Self {
@@ -68,7 +69,7 @@ impl UdpInstance {
             match self.socket.recv_from(&mut buf) {
                 Ok((n, from)) => {
                     if !self.locked && (from.ip().is_loopback() || now_ns > 3 * NS_PER_S) {
-                        self.partner = from;
+                        self.partner = Some(from);
                         self.locked = true;
                     }
                     let decoded = wire::decode(&buf[..n]);
@@ -87,9 +88,10 @@ impl UdpInstance {
 
     /// Sends `msg` from `sysid`, compid 1 (the autopilot).
     pub fn send(&mut self, sysid: u8, msg: &MavMessage) {
+        let Some(partner) = self.partner else { return };
         let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
         self.sequence = self.sequence.wrapping_add(1);
-        match self.socket.send_to(&wire::encode(header, msg), self.partner) {
+        match self.socket.send_to(&wire::encode(header, msg), partner) {
             Ok(_) => self.stats.tx_frames += 1,
             Err(_) => self.stats.tx_errors += 1,
         }

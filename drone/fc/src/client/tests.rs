@@ -1,0 +1,164 @@
+use mavlink::dialects::common::{COMMAND_ACK_DATA, HEARTBEAT_DATA, MavModeFlag, TIMESYNC_DATA};
+
+use super::*;
+
+const PX4: MavHeader = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+const MS: u64 = 1_000_000;
+
+fn heartbeat(mode: Px4Mode, armed: bool) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: mode.custom_mode(),
+        base_mode: MavModeFlag::from_bits_truncate(mode.base_mode(armed)),
+        ..Default::default()
+    })
+}
+
+fn ack(command: MavCmd, result: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: 1,
+        target_component: 191,
+    })
+}
+
+fn commands(out: &[MavMessage]) -> usize {
+    out.iter().filter(|m| matches!(m, MavMessage::COMMAND_LONG(_))).count()
+}
+
+#[test]
+fn connects_on_the_autopilot_heartbeat_and_loses_it_after_3_s() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let out = c.poll(0);
+    assert!(matches!(&out[0], MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER));
+    assert!(!c.telemetry().connected);
+    // A heartbeat from another component (a camera) does not count.
+    c.on_message(10 * MS, &MavHeader { component_id: 100, ..PX4 }, &heartbeat(Px4Mode::Hold, false));
+    assert!(!c.telemetry().connected);
+    c.on_message(20 * MS, &PX4, &heartbeat(Px4Mode::Offboard, true));
+    assert!(c.telemetry().connected && c.telemetry().armed);
+    assert_eq!(c.telemetry().mode, Some(Px4Mode::Offboard));
+    c.poll(3000 * MS);
+    assert!(c.telemetry().connected);
+    c.poll(3021 * MS);
+    assert!(!c.telemetry().connected);
+}
+
+#[test]
+fn commands_retry_three_times_then_time_out() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let id = c.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, params2(1.0, f32::NAN));
+    let mut sent = 0;
+    let mut t = 0;
+    while t <= 3000 * MS {
+        let out = c.poll(t);
+        sent += commands(&out);
+        if let Some(MavMessage::COMMAND_LONG(cmd)) =
+            out.iter().find(|m| matches!(m, MavMessage::COMMAND_LONG(_)))
+        {
+            assert!(cmd.param3.is_nan() && cmd.param7.is_nan(), "unused params are NaN");
+        }
+        t += 10 * MS;
+    }
+    assert_eq!(sent, 4, "first attempt plus 3 retries");
+    assert_eq!(c.take_outcomes(), vec![(id, CommandOutcome::Timeout)]);
+}
+
+#[test]
+fn acks_match_by_command_and_same_commands_queue() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let mode =
+        c.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN]);
+    let arm = c.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, params2(1.0, f32::NAN));
+    let arm_again = c.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, params2(1.0, f32::NAN));
+    assert_eq!(commands(&c.poll(0)), 2, "one in flight per command id");
+    c.on_message(
+        MS,
+        &PX4,
+        &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+    );
+    c.on_message(MS, &PX4, &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED));
+    let outcomes = c.take_outcomes();
+    assert_eq!(outcomes, vec![(arm, CommandOutcome::TemporarilyRejected), (mode, CommandOutcome::Accepted)]);
+    assert!(outcomes[0].1.is_retryable());
+    assert_eq!(commands(&c.poll(2 * MS)), 1, "the queued arm goes out now");
+    // An ack for another client is ignored.
+    let mut other = ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED);
+    if let MavMessage::COMMAND_ACK(a) = &mut other {
+        a.target_component = 190;
+    }
+    c.on_message(3 * MS, &PX4, &other);
+    assert!(c.take_outcomes().is_empty());
+    c.on_message(4 * MS, &PX4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(c.take_outcomes(), vec![(arm_again, CommandOutcome::Accepted)]);
+}
+
+#[test]
+fn setpoints_use_px4_type_masks_in_local_ned() {
+    let c = FcClient::new(ClientConfig::default());
+    let nan = f64::NAN;
+    let position_yaw = Setpoint {
+        position: uav_protocol::msg::Point { x: 1.0, y: 2.0, z: 1.5 },
+        velocity: uav_protocol::msg::Vector3 { x: nan, y: nan, z: nan },
+        acceleration: uav_protocol::msg::Vector3 { x: nan, y: nan, z: nan },
+        yaw_rad: 0.0,
+        yaw_rate_rad_s: nan,
+        ..Default::default()
+    };
+    let m = c.to_mavlink(&position_yaw, 0);
+    assert_eq!(m.type_mask.bits(), 2552, "MAVSDK's position + yaw mask");
+    assert_eq!((m.x, m.y, m.z), (2.0, 1.0, -1.5), "ENU (1, 2, 1.5) is NED (2, 1, -1.5)");
+    assert!((f64::from(m.yaw) - std::f64::consts::FRAC_PI_2).abs() < 1e-6, "facing east");
+    let velocity = Setpoint {
+        position: uav_protocol::msg::Point { x: nan, y: nan, z: nan },
+        velocity: uav_protocol::msg::Vector3 { x: 0.3, y: 0.0, z: 0.0 },
+        ..position_yaw
+    };
+    assert_eq!(c.to_mavlink(&velocity, 0).type_mask.bits(), 2503, "MAVSDK's velocity + yaw mask");
+}
+
+#[test]
+fn setpoints_stream_at_the_configured_rate() {
+    let mut c = FcClient::new(ClientConfig { setpoint_rate_hz: 20.0, ..ClientConfig::default() });
+    c.set_setpoint(Some(&Setpoint::default()), 0);
+    let mut n = 0;
+    for k in 0..1000u64 {
+        n += c
+            .poll(k * MS)
+            .iter()
+            .filter(|m| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
+            .count();
+    }
+    assert_eq!(n, 20);
+    c.set_setpoint(None, 1000 * MS);
+    assert!(!c.streaming());
+}
+
+#[test]
+fn timesync_is_answered_and_measured() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let request =
+        MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1: 123, target_system: 0, target_component: 0 });
+    c.on_message(5 * MS, &PX4, &request);
+    let out = c.poll(5 * MS);
+    assert!(out.iter().any(|m| matches!(m, MavMessage::TIMESYNC(t) if t.tc1 == 5_000_000 && t.ts1 == 123)));
+    c.on_message(6 * MS, &PX4, &heartbeat(Px4Mode::Hold, false));
+    let ours = c.poll(10 * MS);
+    let Some(MavMessage::TIMESYNC(sent)) =
+        ours.iter().find(|m| matches!(m, MavMessage::TIMESYNC(t) if t.tc1 == 0))
+    else {
+        panic!("no timesync request");
+    };
+    // The autopilot's clock runs 1 s ahead; the reply arrives 2 ms later.
+    let reply = MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1: sent.ts1 + 1_001_000_000,
+        ts1: sent.ts1,
+        target_system: 1,
+        target_component: 191,
+    });
+    c.on_message(12 * MS, &PX4, &reply);
+    assert_eq!(c.telemetry().rtt_ns, Some(2 * MS));
+    assert_eq!(c.clock_offset_ns, Some(1_000_000_000));
+}

@@ -1,0 +1,221 @@
+//! The MAVLink connection by URL and the task that runs an [`FcClient`] on it.
+//!
+//! URLs as MAVSDK and PX4 users write them: `udpin://0.0.0.0:14540` (listen; replies go to the last
+//! sender), `udpout://127.0.0.1:14580`, `tcp://127.0.0.1:5760`, `serial:///dev/ttyACM0:921600`.
+
+use std::sync::Arc;
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::{AsyncMavConnection, MavHeader, SigningConfig};
+use tokio::sync::{mpsc, oneshot, watch};
+use uav_protocol::Clock;
+
+use crate::client::{CommandId, CommandOutcome, FcClient, Telemetry};
+use mavlink::dialects::common::MavCmd;
+use uav_protocol::msg::Setpoint;
+
+/// Why a link could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// The URL is not one of the supported forms.
+    #[error(
+        "bad MAVLink URL {0:?}: expected udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT or serial://DEVICE:BAUD"
+    )]
+    BadUrl(String),
+    /// The transport failed to open.
+    #[error("cannot open MAVLink link {url}: {source}")]
+    Open {
+        /// The URL.
+        url: String,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The link task is gone (shut down).
+    #[error("the MAVLink link task has stopped")]
+    Closed,
+}
+
+/// The mavlink crate's address for one of our URLs.
+pub fn to_mavlink_address(url: &str) -> Result<String, LinkError> {
+    let bad = || LinkError::BadUrl(url.to_string());
+    let (scheme, rest) = url.split_once("://").ok_or_else(bad)?;
+    let (host, port) = rest.rsplit_once(':').ok_or_else(bad)?;
+    if host.is_empty() || port.parse::<u32>().is_err() {
+        return Err(bad());
+    }
+    let kind = match scheme {
+        "udpin" => "udpin",
+        "udpout" | "udp" => "udpout",
+        "tcp" | "tcpout" => "tcpout",
+        "tcpin" => "tcpin",
+        "serial" => "serial",
+        _ => return Err(bad()),
+    };
+    Ok(format!("{kind}:{host}:{port}"))
+}
+
+type Connection = mavlink::AsyncConnection<MavMessage>;
+
+/// Opens `url`, optionally signing every frame with a 32-byte key (MAVLink 2 signing).
+pub async fn open(url: &str, signing_key: Option<[u8; 32]>) -> Result<Arc<Connection>, LinkError> {
+    let address = to_mavlink_address(url)?;
+    let mut conn = mavlink::connect_async::<MavMessage>(&address)
+        .await
+        .map_err(|source| LinkError::Open { url: url.to_string(), source })?;
+    conn.set_protocol_version(mavlink::MavlinkVersion::V2);
+    if let Some(key) = signing_key {
+        // Link id 0; incoming unsigned frames are rejected, as PX4 does once signing is on.
+        conn.setup_signing(Some(SigningConfig::new(key, 0, true, false)));
+    }
+    Ok(Arc::new(conn))
+}
+
+enum Request {
+    Command { command: MavCmd, params: [f32; 7], reply: oneshot::Sender<CommandOutcome> },
+    Setpoint(Option<Setpoint>),
+}
+
+/// A handle on a running link: commands, setpoints and the latest telemetry.
+#[derive(Clone)]
+pub struct Fc {
+    requests: mpsc::Sender<Request>,
+    telemetry: watch::Receiver<Telemetry>,
+    clock: Clock,
+}
+
+impl std::fmt::Debug for Fc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fc").finish_non_exhaustive()
+    }
+}
+
+/// Poll period of the link task on its clock, ns (100 Hz: fast enough for 50 Hz setpoints).
+const POLL_NS: u64 = 10_000_000;
+
+/// Starts the task that runs `client` on `conn` with `clock`; it ends when every [`Fc`] handle is
+/// dropped or the connection fails for good.
+pub fn spawn(conn: Arc<Connection>, client: FcClient, clock: Clock) -> (Fc, tokio::task::JoinHandle<()>) {
+    let (req_tx, req_rx) = mpsc::channel(64);
+    let (tel_tx, tel_rx) = watch::channel(client.telemetry().clone());
+    let task = tokio::spawn(run(conn, client, clock.clone(), req_rx, tel_tx));
+    (Fc { requests: req_tx, telemetry: tel_rx, clock }, task)
+}
+
+async fn run(
+    conn: Arc<Connection>,
+    mut client: FcClient,
+    clock: Clock,
+    mut requests: mpsc::Receiver<Request>,
+    telemetry: watch::Sender<Telemetry>,
+) {
+    let (frame_tx, mut frames) = mpsc::channel::<(MavHeader, MavMessage)>(1024);
+    let reader = {
+        let conn = conn.clone();
+        tokio::spawn(async move {
+            loop {
+                match conn.recv().await {
+                    Ok(frame) => {
+                        if frame_tx.send(frame).await.is_err() {
+                            break;
+                        }
+                    }
+                    // A closed stream (TCP peer gone, serial unplugged) ends the reader; the link is
+                    // then reported lost by the heartbeat timeout.
+                    Err(mavlink::error::MessageReadError::Io(e))
+                        if e.kind() == std::io::ErrorKind::UnexpectedEof =>
+                    {
+                        tracing::warn!("MAVLink connection closed");
+                        break;
+                    }
+                    Err(e) => tracing::debug!("MAVLink read error: {e}"),
+                }
+            }
+        })
+    };
+    let mut waiting: Vec<(CommandId, oneshot::Sender<CommandOutcome>)> = Vec::new();
+    let mut next_poll = clock.now_ns();
+    loop {
+        tokio::select! {
+            frame = frames.recv() => {
+                let Some((header, msg)) = frame else { break };
+                client.on_message(clock.now_ns(), &header, &msg);
+            }
+            request = requests.recv() => {
+                match request {
+                    Some(Request::Command { command, params, reply }) => {
+                        waiting.push((client.command(command, params), reply));
+                    }
+                    Some(Request::Setpoint(sp)) => client.set_setpoint(sp.as_ref(), clock.now_ns()),
+                    None => break,
+                }
+                // Send at once rather than at the next poll: a new setpoint or command should not wait.
+                next_poll = clock.now_ns();
+            }
+            () = clock.sleep_until(next_poll) => {}
+        }
+        let now = clock.now_ns();
+        if now >= next_poll {
+            next_poll = now + POLL_NS;
+            for msg in client.poll(now) {
+                let header = client.header();
+                if let Err(e) = conn.send(&header, &msg).await {
+                    tracing::debug!("MAVLink send failed: {e}");
+                }
+            }
+        }
+        for (id, outcome) in client.take_outcomes() {
+            if let Some(i) = waiting.iter().position(|(w, _)| *w == id) {
+                let (_, reply) = waiting.swap_remove(i);
+                let _ = reply.send(outcome);
+            }
+        }
+        telemetry.send_if_modified(|t| {
+            let new = client.telemetry();
+            let changed = t.position != new.position
+                || t.attitude != new.attitude
+                || t.connected != new.connected
+                || t.armed != new.armed
+                || t.mode != new.mode
+                || t.landed_state != new.landed_state
+                || t.status_text != new.status_text
+                || t.failsafe != new.failsafe;
+            if changed || t.battery_remaining.to_bits() != new.battery_remaining.to_bits() {
+                *t = new.clone();
+            }
+            changed
+        });
+    }
+    reader.abort();
+}
+
+impl Fc {
+    /// Sends a command and waits for its outcome (acked, refused or timed out after the retries).
+    pub async fn command(&self, command: MavCmd, params: [f32; 7]) -> Result<CommandOutcome, LinkError> {
+        let (reply, rx) = oneshot::channel();
+        self.requests
+            .send(Request::Command { command, params, reply })
+            .await
+            .map_err(|_| LinkError::Closed)?;
+        rx.await.map_err(|_| LinkError::Closed)
+    }
+
+    /// Streams `setpoint` (world frame) from now on; `None` stops the stream.
+    pub async fn set_setpoint(&self, setpoint: Option<Setpoint>) -> Result<(), LinkError> {
+        self.requests.send(Request::Setpoint(setpoint)).await.map_err(|_| LinkError::Closed)
+    }
+
+    /// The latest telemetry.
+    pub fn telemetry(&self) -> Telemetry {
+        self.telemetry.borrow().clone()
+    }
+
+    /// A receiver that changes whenever the telemetry does.
+    pub fn subscribe(&self) -> watch::Receiver<Telemetry> {
+        self.telemetry.clone()
+    }
+
+    /// The link's clock.
+    pub fn clock(&self) -> &Clock {
+        &self.clock
+    }
+}

@@ -1,0 +1,144 @@
+//! The flight: connect, arm, take off to 1.5 m, fly a 2 m square at 0.3 m/s, land, disarm;
+//! asserted on the simulator's ground truth, in both profiles.
+
+use std::time::Duration;
+
+use nalgebra::Vector3;
+use tokio::sync::watch;
+use uav_autonomy::world::World;
+use uav_fc::client::{ClientConfig, FcClient};
+use uav_fc::flight::hold_setpoint;
+use uav_fc::link;
+use uav_protocol::Clock;
+use uav_protocol::clock::{NS_PER_S, Stopwatch};
+use uav_protocol::config::load_validated;
+use uav_protocol::msg::Setpoint;
+use uav_sim::Simulation;
+use uav_sim::config::{RawSimConfig, SimConfig};
+use uav_sim::px4::Profile;
+
+/// Simulated seconds per real second in these tests.
+const SPEED: f64 = 20.0;
+
+/// A simulator on free ports that talks only to whoever sends to it first, so tests in parallel
+/// cannot cross-talk.
+fn config(profile: Profile) -> SimConfig {
+    let mut c = load_validated::<RawSimConfig>(None).unwrap();
+    c.profile = profile;
+    c.mavlink.onboard_local_port = 0;
+    c.mavlink.onboard_remote_port = 0;
+    c.mavlink.gcs_link = false;
+    c
+}
+
+fn arena() -> World {
+    let dir = uav_protocol::config::source_config_dir().unwrap();
+    World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
+}
+
+/// True position and collisions so far.
+type Truth = (Vector3<f64>, u64);
+
+/// Runs `sim` paced at `SPEED`, feeding `clock`, publishing the true position, until `stop`.
+fn start(
+    mut sim: Simulation,
+    stop: watch::Receiver<bool>,
+) -> (Clock, watch::Receiver<Truth>, tokio::task::JoinHandle<Simulation>) {
+    let (clock, feed) = Clock::follower();
+    let (truth_tx, truth_rx) = watch::channel((sim.crafts[0].vehicle.state.position, 0));
+    let task = tokio::spawn(async move {
+        let wall = Stopwatch::start();
+        // Bounded: at most 10 simulated minutes.
+        while !*stop.borrow() && sim.now_ns() < 600 * NS_PER_S {
+            let allowed = (wall.elapsed().as_secs_f64() * SPEED * NS_PER_S as f64) as u64;
+            // Yield now and then: a simulator that never yields starves the client on the same
+            // runtime, and PX4 then (rightly) fails safe for lack of setpoints.
+            let mut batch = 0;
+            while sim.now_ns() < allowed && batch < 20 {
+                batch += 1;
+                for (_, c) in sim.step() {
+                    eprintln!("contact at t = {:.2} s: {c:?}", sim.now_ns() as f64 / NS_PER_S as f64);
+                }
+                feed.set(sim.now_ns());
+                let c = &sim.crafts[0];
+                truth_tx.send_replace((c.vehicle.state.position, c.collisions));
+            }
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        eprintln!("simulated {:.1} s in {:.1} s", sim.now_ns() as f64 / 1e9, wall.elapsed().as_secs_f64());
+        sim
+    });
+    (clock, truth_rx, task)
+}
+
+/// Distance from `p` to the segment `a`-`b`.
+fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+    (a + ab * t - p).norm()
+}
+
+async fn fly_square(profile: Profile) {
+    let sim = Simulation::new(arena(), &config(profile)).unwrap();
+    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let (clock, truth, sim_task) = start(sim, stop_rx);
+    let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
+
+    let hold = fc.takeoff(1.5, 20.0).await.unwrap();
+    let start: Vector3<f64> = hold.position.into();
+    let (p, _) = *truth.borrow();
+    assert!((p.z - 1.5).abs() < 0.15, "true altitude after takeoff {p:?}");
+
+    // The square: +x, +y, -x, -y, 2 m each, at 0.3 m/s, as a moving position setpoint with the
+    // velocity as feed-forward, heading along the leg.
+    let corners =
+        [(2.0, 0.0), (2.0, 2.0), (0.0, 2.0), (0.0, 0.0)].map(|(x, y)| start + Vector3::new(x, y, 0.0));
+    let speed = 0.3;
+    let mut from = start;
+    let mut worst_m: f64 = 0.0;
+    for to in corners {
+        let leg = to - from;
+        let yaw = leg.y.atan2(leg.x);
+        let duration_s = leg.norm() / speed;
+        let t0 = clock.now_ns();
+        loop {
+            let t = (clock.now_ns() - t0) as f64 / NS_PER_S as f64;
+            let s = (t / duration_s).min(1.0);
+            let velocity = if s < 1.0 { leg / leg.norm() * speed } else { Vector3::zeros() };
+            let sp =
+                Setpoint { velocity: velocity.into(), ..hold_setpoint(from + leg * s, yaw, clock.now_ns()) };
+            fc.set_setpoint(Some(sp)).await.unwrap();
+            let (p, _) = *truth.borrow();
+            worst_m = worst_m.max(to_segment(&p, &from, &to));
+            if s >= 1.0 {
+                break;
+            }
+            clock.sleep(NS_PER_S / 20).await;
+        }
+        from = to;
+    }
+    // Settle over the start point before landing there, as a pilot would.
+    clock.sleep(3 * NS_PER_S).await;
+    fc.land(20.0).await.unwrap();
+    let (p, collisions) = *truth.borrow();
+    stop_tx.send_replace(true);
+    let sim = sim_task.await.unwrap();
+    assert!(worst_m < 0.2, "{profile:?}: worst distance from the square {worst_m:.3} m");
+    assert!((p.xy() - start.xy()).norm() < 0.3, "landed at the start: {p:?}");
+    assert_eq!(p.z, 0.0);
+    assert_eq!(collisions, 0);
+    assert!(!sim.crafts[0].px4.armed());
+    eprintln!("{profile:?}: worst distance from the square {worst_m:.3} m");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn flies_a_square_in_the_gps_profile() {
+    tokio::time::timeout(Duration::from_mins(1), fly_square(Profile::Gps)).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn flies_a_square_in_the_vio_profile() {
+    tokio::time::timeout(Duration::from_mins(1), fly_square(Profile::Vio)).await.unwrap();
+}
