@@ -1,10 +1,13 @@
 //! `uav-ground demo`: simulator, drone and ground station as separate processes on loopback, in Zenoh
 //! peer mode with no router.
 //!
-//! So far the demo proves the path sim -> drone -> ground: it starts `uav-sim` and `uav-drone` next to
-//! this binary, waits until the drone is alive on the network, reports health and follows simulation
-//! time, prints the status table, writes `status.json` into the output folder and stops both processes
-//! with SIGTERM. The flown mission joins as the drone's nodes land.
+//! So far the demo proves the path sim -> drone -> ground with a real flight: it starts `uav-sim` and
+//! `uav-drone` next to this binary (MAVLink between them on a free loopback UDP port), waits until the
+//! drone is alive, reports health and has its PX4 link, then commands a takeoff to 1.5 m, a hover and a
+//! landing through the drone's `fc/cmd` service while it follows the simulator's ground truth. It
+//! prints the status table, writes `status.json` (with the flight's figures) into the output folder and
+//! stops the drone, then the simulator, with SIGTERM. The autonomous mission replaces the scripted
+//! flight when the executive lands.
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -15,8 +18,9 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use tokio::process::{Child, Command};
 use uav_protocol::keys;
-use uav_protocol::testing::free_tcp_endpoint;
-use uav_protocol::{Bus, Id};
+use uav_protocol::msg::{Collision, FcCommand, FcCommandAck, FcCommandKind, Header, PoseStamped};
+use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
+use uav_protocol::{Bus, Clock, Id};
 
 use crate::status::{self, DroneStatus};
 
@@ -40,7 +44,27 @@ pub struct DemoOutcome {
     pub drones: Vec<DroneStatus>,
     /// Simulation time seen by the ground, s.
     pub sim_time_s: f64,
+    /// The scripted flight.
+    pub flight: FlightSummary,
 }
+
+/// Figures of the scripted flight, from the simulator's ground truth.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct FlightSummary {
+    /// Highest true altitude, m.
+    pub max_altitude_m: f64,
+    /// True position at the end, m.
+    pub final_position_m: [f64; 3],
+    /// Collisions reported by the simulator.
+    pub collisions: u64,
+    /// Simulated time from the takeoff command to the landed ack, s.
+    pub flight_time_s: f64,
+}
+
+/// Takeoff height of the scripted flight, m.
+const TAKEOFF_M: f64 = 1.5;
+/// Hover time of the scripted flight, simulated s.
+const HOVER_S: f64 = 3.0;
 
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("cannot locate uav-ground")?;
@@ -82,15 +106,28 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let _ground_token = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
     let clock = bus.sim_clock().await?;
     let connect = ["--connect".to_string(), endpoint.clone()];
+    let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![
         "--world".to_string(),
         opts.world.display().to_string(),
         "--speed".into(),
         opts.speed.to_string(),
+        "--mavlink-port".into(),
+        mavlink_port.to_string(),
+        "--no-gcs-link".into(),
     ];
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;
-    let mut drone_args = vec!["run".to_string(), "--sim-time".into(), "--id".into(), "1".into()];
+    let mut drone_args = vec![
+        "run".to_string(),
+        "--sim-time".into(),
+        "--id".into(),
+        "1".into(),
+        "--fc-url".into(),
+        format!("udpin://127.0.0.1:{mavlink_port}"),
+        "--world".into(),
+        opts.world.display().to_string(),
+    ];
     drone_args.extend(connect.iter().cloned());
     let mut drone = spawn(&sibling("uav-drone")?, &drone_args, &opts.out.join("uav-drone.log"))?;
     println!("demo: simulator and drone started; logs in {}", opts.out.display());
@@ -117,21 +154,123 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             ));
         }
         let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
-        let ready = drones.iter().any(|d| d.id == "1" && d.alive && d.cpu_pct.is_some());
+        let ready = drones
+            .iter()
+            .any(|d| d.id == "1" && d.alive && d.cpu_pct.is_some() && d.fc_connected == Some(true));
         if ready && clock.now_ns() > 0 {
-            break Ok(DemoOutcome { drones, sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()) });
+            break Ok(());
         }
     };
+    let result = match result {
+        Ok(()) => {
+            println!("demo: drone 1 is up with its PX4 link; flying");
+            let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
+            match tokio::time::timeout(remaining, fly(&bus, &clock)).await {
+                Ok(Ok(flight)) => {
+                    let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
+                    Ok(DemoOutcome {
+                        drones,
+                        sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()),
+                        flight,
+                    })
+                }
+                Ok(Err(e)) => Err(e),
+                Err(_) => Err(anyhow::anyhow!("the flight did not finish within {} s", opts.timeout_s)),
+            }
+        }
+        Err(e) => Err(e),
+    };
+    // The drone first: stopped in flight it lands, which needs the simulator running.
     stop(&mut drone, Duration::from_secs(5)).await;
     stop(&mut sim, Duration::from_secs(5)).await;
     let outcome = result?;
     print!("{}", status::render_table(&outcome.drones));
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
-    let json = serde_json::json!({ "world": opts.world.display().to_string(), "sim_time_s": outcome.sim_time_s, "drones": outcome.drones });
+    println!(
+        "demo: flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+        outcome.flight.max_altitude_m,
+        outcome.flight.final_position_m[0],
+        outcome.flight.final_position_m[1],
+        outcome.flight.final_position_m[2],
+        outcome.flight.flight_time_s,
+        outcome.flight.collisions
+    );
+    let json = serde_json::json!({
+        "world": opts.world.display().to_string(),
+        "sim_time_s": outcome.sim_time_s,
+        "flight": outcome.flight,
+        "drones": outcome.drones,
+    });
     let path = opts.out.join("status.json");
     std::fs::write(&path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     println!("demo: wrote {}", path.display());
     bus.close().await?;
     Ok(outcome)
+}
+
+/// Sends one flight command to drone 1 and fails unless it is done.
+async fn command(bus: &Bus, clock: &Clock, kind: FcCommandKind, altitude_m: f64) -> anyhow::Result<()> {
+    let id = Id::new("1")?;
+    let cmd = FcCommand { header: Header::new(clock.now_ns(), ""), command: kind, altitude_m };
+    // The drone acks when the vehicle is done (landed, at altitude); minutes of real time at most.
+    let ack: FcCommandAck = bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_mins(2)).await?;
+    if !ack.accepted {
+        bail!("drone 1 refused {kind:?}: {}", ack.reason);
+    }
+    Ok(())
+}
+
+/// The scripted flight: take off, hover, land; watched on the simulator's ground truth.
+async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
+    let vehicle = Id::new("1")?;
+    let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
+    let collisions = bus.subscriber(&keys::truth_collision(&vehicle)).await?;
+    let summary = std::sync::Arc::new(std::sync::Mutex::new(FlightSummary::default()));
+    let watcher = {
+        let summary = summary.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::select! {
+                    pose = truth.recv() => match pose {
+                        Ok(r) => record(&summary, &r.msg),
+                        Err(e) => tracing::warn!("demo: truth pose: {e}"),
+                    },
+                    c = collisions.recv() => match c {
+                        Ok(r) => note_collision(&summary, &r.msg),
+                        Err(e) => tracing::warn!("demo: collision: {e}"),
+                    },
+                }
+            }
+        })
+    };
+    let t0 = clock.now_ns();
+    let flown = async {
+        command(bus, clock, FcCommandKind::Takeoff, TAKEOFF_M).await?;
+        clock.sleep(uav_protocol::clock::secs_to_ns(HOVER_S)).await;
+        command(bus, clock, FcCommandKind::Land, 0.0).await
+    }
+    .await;
+    // Let the last truth samples arrive.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    watcher.abort();
+    flown?;
+    let mut s = summary.lock().map_err(|_| anyhow::anyhow!("flight summary poisoned"))?.clone();
+    s.flight_time_s = uav_protocol::clock::ns_to_secs(clock.now_ns().saturating_sub(t0));
+    Ok(s)
+}
+
+fn record(summary: &std::sync::Mutex<FlightSummary>, pose: &PoseStamped) {
+    if let Ok(mut s) = summary.lock() {
+        let p = pose.pose.position;
+        s.max_altitude_m = s.max_altitude_m.max(p.z);
+        s.final_position_m = [p.x, p.y, p.z];
+    }
+}
+
+fn note_collision(summary: &std::sync::Mutex<FlightSummary>, c: &Collision) {
+    tracing::warn!("demo: collision with {} at {:?}", c.obstacle, c.position);
+    if let Ok(mut s) = summary.lock() {
+        s.collisions = s.collisions.max(c.count);
+    }
 }

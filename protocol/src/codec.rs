@@ -139,6 +139,8 @@ mod tests {
         point_cloud2 => PointCloud2,
         fc_state => FcState,
         setpoint => Setpoint,
+        fc_command => FcCommand,
+        fc_command_ack => FcCommandAck,
         marker_detection_array => MarkerDetectionArray,
         inspection_target => InspectionTarget,
         map_delta => MapDelta,
@@ -157,7 +159,7 @@ mod tests {
     #[test]
     fn every_message_type_is_covered_by_the_round_trip_tests() {
         // Keep this list in step with `per_type!` above and `impl_message!` in msg/mod.rs.
-        assert_eq!(ALL_TYPE_NAMES.len(), 21);
+        assert_eq!(ALL_TYPE_NAMES.len(), 23);
     }
 
     fn sample_pose() -> PoseStamped {

@@ -120,6 +120,8 @@ specs! {
     FC_STATE: Drone, "fc/state", msg::FcState, "", 5.0, LatestWins, Topic;
     /// Setpoints from the executive to the fc node.
     SETPOINT: Drone, "fc/setpoint", msg::Setpoint, "", 50.0, LatestWins, Topic;
+    /// Flight-controller commands for the fc node (arm, take off, land, hold), acked when done.
+    FC_CMD: Drone, "fc/cmd", msg::FcCommand, "uav_msgs/msg/FcCommandAck", 0.0, Reliable, Service;
     /// RGB image.
     RGB: Drone, "sensor/rgb", msg::Image, "", 30.0, LatestWins, Topic;
     /// RGB camera intrinsics.
@@ -269,6 +271,8 @@ builders! {
     fc_state => FC_STATE: msg::FcState;
     /// `uav/<id>/fc/setpoint`.
     setpoint => SETPOINT: msg::Setpoint;
+    /// `uav/<id>/fc/cmd`.
+    fc_cmd => FC_CMD: msg::FcCommand;
     /// `uav/<id>/sensor/rgb`.
     rgb => RGB: msg::Image;
     /// `uav/<id>/sensor/rgb/info`.

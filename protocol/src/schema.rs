@@ -27,6 +27,8 @@ pub const DEFINITIONS: &[(&str, &str)] = &[
     ("std_msgs/Header", include_str!("../msg/std_msgs/Header.msg")),
     ("uav_msgs/Collision", include_str!("../msg/uav_msgs/Collision.msg")),
     ("uav_msgs/ExecutiveState", include_str!("../msg/uav_msgs/ExecutiveState.msg")),
+    ("uav_msgs/FcCommand", include_str!("../msg/uav_msgs/FcCommand.msg")),
+    ("uav_msgs/FcCommandAck", include_str!("../msg/uav_msgs/FcCommandAck.msg")),
     ("uav_msgs/FcState", include_str!("../msg/uav_msgs/FcState.msg")),
     ("uav_msgs/Health", include_str!("../msg/uav_msgs/Health.msg")),
     ("uav_msgs/InspectionCapture", include_str!("../msg/uav_msgs/InspectionCapture.msg")),

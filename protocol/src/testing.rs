@@ -11,6 +11,11 @@ pub fn free_tcp_endpoint() -> std::io::Result<String> {
     Ok(format!("tcp/127.0.0.1:{}", listener.local_addr()?.port()))
 }
 
+/// A free loopback UDP port (probed, then released), for MAVLink links between processes.
+pub fn free_udp_port() -> std::io::Result<u16> {
+    Ok(std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
 /// A loopback-only Zenoh configuration listening on `listen` and connecting to `connect`.
 pub fn loopback_config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, ConfigError> {
     let test_json5 = include_str!("../../config/zenoh/test.json5");

@@ -1,5 +1,6 @@
 //! The real binaries as separate processes on loopback: `uav-ground demo` starts `uav-sim` and
-//! `uav-drone`, and must see the drone alive, healthy and on simulation time.
+//! `uav-drone`, must see the drone alive, healthy, on simulation time and linked to the simulated
+//! PX4 over MAVLink/UDP, and flies it: take off to 1.5 m, hover, land, checked on ground truth.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -34,7 +35,14 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     assert_eq!(drone["id"], "1");
     assert_eq!(drone["alive"], true);
     assert!(drone["memory_rss_bytes"].as_u64().unwrap() > 0);
+    assert_eq!(drone["fc_connected"], true);
+    assert_eq!(drone["armed"], false, "disarmed after landing");
+    assert!(drone["cpu_pct"].as_f64().unwrap() > 0.0, "the drone measures its CPU");
     assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);
+    let flight = &status["flight"];
+    assert!((flight["max_altitude_m"].as_f64().unwrap() - 1.5).abs() < 0.15, "{flight}");
+    assert!(flight["final_position_m"][2].as_f64().unwrap().abs() < 1e-6, "landed: {flight}");
+    assert_eq!(flight["collisions"], 0);
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -47,6 +55,13 @@ fn binaries_explain_bad_input() {
     let out = Command::new(bin("uav-drone")).args(["run", "--nodes", "warp"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown node `warp`"));
+    let out = Command::new(bin("uav-drone")).args(["run", "--fc-url", "carrier-pigeon"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("udpin://"), "the error lists the URL forms");
+    let out =
+        Command::new(bin("uav-sim")).args(["--world", "x.json", "--profile", "lidar"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gps or vio"));
     let out = Command::new(bin("uav-ground")).args(["--id", "a/b", "status"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "clap usage errors exit 2");
     for b in ["uav-sim", "uav-drone", "uav-ground"] {

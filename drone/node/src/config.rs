@@ -4,7 +4,7 @@ use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
 /// Node names `uav-drone run` can host.
-pub const KNOWN_NODES: &[&str] = &["health"];
+pub const KNOWN_NODES: &[&str] = &["fc", "health"];
 
 /// Raw `drone.toml`.
 #[derive(Debug, Clone, Deserialize)]
@@ -14,6 +14,122 @@ pub struct RawDroneConfig {
     pub nodes: Vec<String>,
     /// `[health]`.
     pub health: RawHealth,
+    /// `[fc]`.
+    pub fc: RawFc,
+}
+
+/// Raw `[fc]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawFc {
+    /// MAVLink URL of the autopilot.
+    pub url: String,
+    /// The autopilot's system id.
+    pub system_id: u32,
+    /// Setpoint stream rate, Hz.
+    pub setpoint_rate_hz: f64,
+    /// `fc/state` rate, Hz.
+    pub state_rate_hz: f64,
+    /// A pose older than this while flying is stale, s.
+    pub stale_pose_s: f64,
+    /// `hold` or `land` on a stale pose.
+    pub stale_action: String,
+    /// `hold` or `land` when the process stops while flying.
+    pub shutdown_action: String,
+    /// MAVLink 2 signing key, 64 hex digits; empty = unsigned.
+    pub signing_key: String,
+    /// Setpoints closer than this to the geofence (the world bounds) are refused, m.
+    pub geofence_margin_m: f64,
+}
+
+impl Default for RawFc {
+    fn default() -> Self {
+        Self {
+            url: "udpin://0.0.0.0:14540".into(),
+            system_id: 1,
+            setpoint_rate_hz: 30.0,
+            state_rate_hz: 5.0,
+            stale_pose_s: 0.3,
+            stale_action: "land".into(),
+            shutdown_action: "land".into(),
+            signing_key: String::new(),
+            geofence_margin_m: 0.3,
+        }
+    }
+}
+
+/// What the fc node does when something goes wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafetyAction {
+    /// Hold the position.
+    Hold,
+    /// Land where the vehicle is.
+    Land,
+}
+
+fn safety_action(file: &str, key: &str, value: &str) -> Result<SafetyAction, ConfigError> {
+    match value {
+        "hold" => Ok(SafetyAction::Hold),
+        "land" => Ok(SafetyAction::Land),
+        other => Err(ConfigError::invalid(file, key, format!("`{other}`: expected \"hold\" or \"land\""))),
+    }
+}
+
+/// Checked `[fc]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FcConfig {
+    /// MAVLink URL.
+    pub url: String,
+    /// Autopilot system id.
+    pub system_id: u8,
+    /// Setpoint rate, Hz.
+    pub setpoint_rate_hz: f64,
+    /// State rate, Hz.
+    pub state_rate_hz: f64,
+    /// Stale-pose threshold, s.
+    pub stale_pose_s: f64,
+    /// On a stale pose.
+    pub stale_action: SafetyAction,
+    /// On shutdown in flight.
+    pub shutdown_action: SafetyAction,
+    /// Signing key.
+    pub signing_key: Option<[u8; 32]>,
+    /// Geofence margin, m.
+    pub geofence_margin_m: f64,
+}
+
+fn signing_key(file: &str, hex: &str) -> Result<Option<[u8; 32]>, ConfigError> {
+    if hex.is_empty() {
+        return Ok(None);
+    }
+    let bad =
+        || ConfigError::invalid(file, "fc.signing_key", "expected 64 hexadecimal digits (a 32-byte key)");
+    if hex.len() != 64 || !hex.is_ascii() {
+        return Err(bad());
+    }
+    let mut key = [0u8; 32];
+    for (i, byte) in key.iter_mut().enumerate() {
+        *byte = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+    }
+    Ok(Some(key))
+}
+
+impl RawFc {
+    fn validate(self, file: &str) -> Result<FcConfig, ConfigError> {
+        uav_fc::link::to_mavlink_address(&self.url)
+            .map_err(|e| ConfigError::invalid(file, "fc.url", e.to_string()))?;
+        Ok(FcConfig {
+            system_id: check_range(file, "fc.system_id", f64::from(self.system_id), 1.0, 255.0)? as u8,
+            setpoint_rate_hz: check_range(file, "fc.setpoint_rate_hz", self.setpoint_rate_hz, 20.0, 50.0)?,
+            state_rate_hz: check_range(file, "fc.state_rate_hz", self.state_rate_hz, 0.5, 50.0)?,
+            stale_pose_s: check_range(file, "fc.stale_pose_s", self.stale_pose_s, 0.05, 0.5)?,
+            stale_action: safety_action(file, "fc.stale_action", &self.stale_action)?,
+            shutdown_action: safety_action(file, "fc.shutdown_action", &self.shutdown_action)?,
+            signing_key: signing_key(file, &self.signing_key)?,
+            geofence_margin_m: check_range(file, "fc.geofence_margin_m", self.geofence_margin_m, 0.0, 5.0)?,
+            url: self.url,
+        })
+    }
 }
 
 /// Raw `[health]`.
@@ -26,7 +142,7 @@ pub struct RawHealth {
 
 impl Default for RawDroneConfig {
     fn default() -> Self {
-        Self { nodes: vec!["health".into()], health: RawHealth::default() }
+        Self { nodes: vec!["fc".into(), "health".into()], health: RawHealth::default(), fc: RawFc::default() }
     }
 }
 
@@ -43,6 +159,8 @@ pub struct DroneConfig {
     pub nodes: Vec<String>,
     /// Health report rate, Hz.
     pub health_rate_hz: f64,
+    /// The fc node.
+    pub fc: FcConfig,
 }
 
 /// Checks a node list against [`KNOWN_NODES`].
@@ -68,6 +186,7 @@ impl Validate for RawDroneConfig {
         Ok(DroneConfig {
             nodes: check_nodes(file, "nodes", &self.nodes)?,
             health_rate_hz: check_range(file, "health.rate_hz", self.health.rate_hz, 0.1, 10.0)?,
+            fc: self.fc.validate(file)?,
         })
     }
 }
@@ -91,6 +210,16 @@ mod tests {
         assert!(err.contains("health.rate_hz") && err.contains("0.1..=10"), "{err}");
         let raw: RawDroneConfig = parse_toml("nodes = [\"warp\"]\n", "d.toml").unwrap();
         assert!(raw.validate("d.toml").unwrap_err().to_string().contains("unknown node `warp`"));
+        let raw: RawDroneConfig = parse_toml("[fc]\nurl = \"udp:1\"\n", "d.toml").unwrap();
+        let err = raw.validate("d.toml").unwrap_err().to_string();
+        assert!(err.contains("fc.url") && err.contains("udpin://"), "{err}");
+        let raw: RawDroneConfig = parse_toml("[fc]\nstale_action = \"panic\"\n", "d.toml").unwrap();
+        assert!(raw.validate("d.toml").unwrap_err().to_string().contains("fc.stale_action"));
+        let raw: RawDroneConfig = parse_toml("[fc]\nsigning_key = \"abc\"\n", "d.toml").unwrap();
+        assert!(raw.validate("d.toml").unwrap_err().to_string().contains("64 hexadecimal"));
+        let key = "00".repeat(31) + "ff";
+        let raw: RawDroneConfig = parse_toml(&format!("[fc]\nsigning_key = \"{key}\"\n"), "d.toml").unwrap();
+        assert_eq!(raw.validate("d.toml").unwrap().fc.signing_key.unwrap()[31], 0xff);
         let err = parse_toml::<RawDroneConfig>("[health]\nrate = 1\n", "d.toml").unwrap_err().to_string();
         assert!(err.contains("d.toml") && err.contains("rate"), "{err}");
     }

@@ -7,26 +7,52 @@ pub mod nodes;
 pub mod proc_stats;
 
 use tokio::sync::watch;
+use uav_autonomy::world::Bounds;
 use uav_protocol::host::ZenohHost;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::{Bus, BusError, Clock};
 
 use crate::config::DroneConfig;
 
+/// Why the onboard process stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum DroneError {
+    /// Zenoh failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The fc node failed.
+    #[error("fc node: {0}")]
+    Fc(#[from] nodes::fc::FcNodeError),
+}
+
 /// Runs the selected nodes for drone `id` on `bus` until `shutdown` turns true. The drone is visible
-/// as `uav/<id>/alive` for as long as this runs.
+/// as `uav/<id>/alive` for as long as this runs. `geofence` (the mission's world bounds) limits the
+/// setpoints the fc node forwards.
 pub async fn run(
     id: Id,
     config: &DroneConfig,
     nodes: &[String],
+    geofence: Option<Bounds>,
     bus: Bus,
     clock: Clock,
     shutdown: watch::Receiver<bool>,
-) -> Result<(), BusError> {
+) -> Result<(), DroneError> {
     let token = bus.liveliness_token(&keys::drone_alive(&id)).await?;
-    let mut host = ZenohHost::new(bus.clone(), clock);
+    let mut host = ZenohHost::new(bus.clone(), clock.clone());
+    let mut fc_task = None;
     for name in nodes {
         match name.as_str() {
+            "fc" => {
+                let task = nodes::fc::run(
+                    id.clone(),
+                    config.fc.clone(),
+                    geofence,
+                    bus.clone(),
+                    clock.clone(),
+                    shutdown.clone(),
+                );
+                fc_task = Some(tokio::spawn(task));
+            }
             "health" => {
                 host.add(Box::new(nodes::health::HealthNode::new(
                     id.clone(),
@@ -40,6 +66,13 @@ pub async fn run(
     }
     tracing::info!("drone {id} up with nodes {}", nodes.join(","));
     host.run(shutdown).await?;
+    // The fc node may still be landing the vehicle; the process stays alive until it is done.
+    if let Some(task) = fc_task {
+        match task.await {
+            Ok(result) => result?,
+            Err(e) => tracing::error!("fc node panicked: {e}"),
+        }
+    }
     drop(token);
     Ok(())
 }

@@ -22,12 +22,19 @@ struct Cli {
 enum Command {
     /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
     Run {
-        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: health.
+        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health.
         #[arg(long, value_delimiter = ',')]
         nodes: Vec<String>,
         /// Follow simulation time published on sim/clock instead of the wall clock.
         #[arg(long)]
         sim_time: bool,
+        /// MAVLink URL of the autopilot (overrides fc.url), e.g. udpin://0.0.0.0:14540 or
+        /// serial:///dev/ttyACM0:921600.
+        #[arg(long, value_name = "URL")]
+        fc_url: Option<String>,
+        /// World file of the mission area: its bounds are the geofence for setpoints.
+        #[arg(long, value_name = "FILE")]
+        world: Option<std::path::PathBuf>,
     },
 }
 
@@ -40,13 +47,30 @@ async fn main() -> ExitCode {
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawDroneConfig>(cli.common.config.as_deref())?;
-    let Command::Run { nodes, sim_time } = cli.command;
+    let Command::Run { nodes, sim_time, world, fc_url } = cli.command;
+    let mut config = config;
+    if let Some(url) = fc_url {
+        uav_fc::link::to_mavlink_address(&url)?;
+        config.fc.url = url;
+    }
+    let geofence = match world {
+        Some(path) => Some(uav_autonomy::world::World::load(&path)?.bounds),
+        None => None,
+    };
     let nodes =
         if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
     let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
-    let result =
-        uav_drone::run(cli.common.id.clone(), &config, &nodes, bus.clone(), clock, shutdown_signal()).await;
+    let result = uav_drone::run(
+        cli.common.id.clone(),
+        &config,
+        &nodes,
+        geofence,
+        bus.clone(),
+        clock,
+        shutdown_signal(),
+    )
+    .await;
     bus.close().await?;
     Ok(result?)
 }

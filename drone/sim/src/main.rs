@@ -32,6 +32,13 @@ struct Cli {
     /// Number of vehicles, each a PX4 instance with its own ports and id (overrides physics.vehicles).
     #[arg(long, value_name = "N")]
     vehicles: Option<u32>,
+    /// UDP port the onboard link sends to, where the companion listens (PX4's `-o`, default 14540;
+    /// instance i uses PORT+i) (overrides mavlink.onboard_remote_port).
+    #[arg(long, value_name = "PORT")]
+    mavlink_port: Option<u16>,
+    /// Do not run the GCS link (to 14550) (overrides mavlink.gcs_link).
+    #[arg(long)]
+    no_gcs_link: bool,
     /// Seed of every random process (overrides physics.seed).
     #[arg(long, value_name = "N")]
     seed: Option<u64>,
@@ -55,6 +62,14 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(n) = cli.vehicles {
         let max = f64::from(MAX_VEHICLES);
         config.vehicles = check_range("--vehicles", "--vehicles", f64::from(n), 1.0, max)? as u32;
+    }
+    if let Some(port) = cli.mavlink_port {
+        config.mavlink.onboard_remote_port = port;
+        // A fixed local port would clash with a PX4 SITL or another simulator on the same machine.
+        config.mavlink.onboard_local_port = 0;
+    }
+    if cli.no_gcs_link {
+        config.mavlink.gcs_link = false;
     }
     if let Some(seed) = cli.seed {
         config.seed = seed;

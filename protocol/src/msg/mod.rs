@@ -42,6 +42,8 @@ impl_message! {
     PointCloud2 => "sensor_msgs/msg/PointCloud2",
     FcState => "uav_msgs/msg/FcState",
     Setpoint => "uav_msgs/msg/Setpoint",
+    FcCommand => "uav_msgs/msg/FcCommand",
+    FcCommandAck => "uav_msgs/msg/FcCommandAck",
     MarkerDetectionArray => "uav_msgs/msg/MarkerDetectionArray",
     InspectionTarget => "uav_msgs/msg/InspectionTarget",
     MapDelta => "uav_msgs/msg/MapDelta",

@@ -91,6 +91,51 @@ pub struct Setpoint {
     pub yaw_rate_rad_s: f64,
 }
 
+/// Flight-controller commands (`FcCommand.*`).
+#[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize_repr, Deserialize_repr)]
+#[repr(u8)]
+pub enum FcCommandKind {
+    /// Arm the motors.
+    Arm = 0,
+    /// Disarm on the ground.
+    Disarm = 1,
+    /// Take off through offboard and hold.
+    Takeoff = 2,
+    /// Land where the vehicle is.
+    Land = 3,
+    /// Hold the current position.
+    Hold = 4,
+    /// Switch to offboard.
+    Offboard = 5,
+}
+
+/// `uav_msgs/msg/FcCommand`: a request to the fc node's `uav/<id>/fc/cmd` service.
+#[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FcCommand {
+    /// Send time.
+    pub header: Header,
+    /// What to do.
+    pub command: FcCommandKind,
+    /// Takeoff height above the current position, m.
+    pub altitude_m: f64,
+}
+
+/// `uav_msgs/msg/FcCommandAck`.
+#[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FcCommandAck {
+    /// Answer time.
+    pub header: Header,
+    /// The command answered.
+    pub command: FcCommandKind,
+    /// Done.
+    pub accepted: bool,
+    /// Why not, or empty.
+    pub reason: String,
+}
+
 /// `uav_msgs/msg/MarkerDetection`.
 #[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -15,23 +15,33 @@ pub struct HealthNode {
     period_ns: u64,
     monitor: LoopMonitor,
     last: Option<(Stopwatch, CpuCounters)>,
+    cpu_pct: (f32, f32),
 }
+
+/// Shortest real-time window for a CPU figure, s: /proc counts in 10 ms ticks, so shorter windows
+/// (a sped-up simulation reports many times per real second) would read mostly zeros.
+const MIN_CPU_WINDOW_S: f64 = 1.0;
 
 impl HealthNode {
     /// A health node for drone `id`, reporting at `rate_hz`, reading loop times from `monitor`.
     pub fn new(id: Id, rate_hz: f64, monitor: LoopMonitor) -> Self {
-        Self { id, period_ns: secs_to_ns(1.0 / rate_hz), monitor, last: None }
+        Self { id, period_ns: secs_to_ns(1.0 / rate_hz), monitor, last: None, cpu_pct: (0.0, 0.0) }
     }
 
     /// Builds one report from the counters since the previous call.
     fn report(&mut self, now_ns: StampNs) -> Health {
         let cpu = proc_stats::read_cpu();
-        // CPU load is compute per real second, whatever the simulation speed, hence the stopwatch.
-        let (cpu_process_pct, cpu_system_pct) = match self.last {
-            Some((since, before)) => proc_stats::cpu_percent(before, cpu, since.elapsed().as_secs_f64()),
-            None => (0.0, 0.0),
-        };
-        self.last = Some((Stopwatch::start(), cpu));
+        // CPU load is compute per real second, whatever the simulation speed, hence the stopwatch;
+        // the figure is refreshed once its window holds a full real second.
+        match self.last {
+            Some((since, before)) if since.elapsed().as_secs_f64() >= MIN_CPU_WINDOW_S => {
+                self.cpu_pct = proc_stats::cpu_percent(before, cpu, since.elapsed().as_secs_f64());
+                self.last = Some((Stopwatch::start(), cpu));
+            }
+            Some(_) => {}
+            None => self.last = Some((Stopwatch::start(), cpu)),
+        }
+        let (cpu_process_pct, cpu_system_pct) = self.cpu_pct;
         let memory = proc_stats::read_memory();
         let loops = self
             .monitor

@@ -1,3 +1,4 @@
 //! The onboard nodes.
 
+pub mod fc;
 pub mod health;
