@@ -136,7 +136,10 @@ impl Fc {
                 }
             }
         }
-        self.wait_until(Step::VerifyMode(mode), 2.0, |t| t.mode == Some(mode)).await.map(|_| ())
+        // PX4 degrades AUTO.LAND to DESCEND when it has no position; that is the landing asked for.
+        let shown =
+            |t: &Telemetry| t.mode == Some(mode) || mode == Px4Mode::Land && t.mode == Some(Px4Mode::Descend);
+        self.wait_until(Step::VerifyMode(mode), 2.0, shown).await.map(|_| ())
     }
 
     /// Streams `hold` for PX4's proof of life, then switches to OFFBOARD and verifies it. The stream

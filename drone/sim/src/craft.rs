@@ -8,7 +8,8 @@ use uav_protocol::StampNs;
 
 use crate::battery::Battery;
 use crate::estimator::{Estimator, EstimatorParams};
-use crate::net::UdpInstance;
+use crate::faults::FaultKind;
+use crate::net::{Impairment, UdpInstance};
 use crate::px4::{Profile, Px4, Sensors};
 use crate::vehicle::{GRAVITY_M_S2, Vehicle, VehicleParams};
 
@@ -42,6 +43,8 @@ pub struct Craft {
     pub radius_m: f64,
     /// Contacts counted so far.
     pub collisions: u64,
+    /// An injected gust: extra wind until a time.
+    pub gust: Option<(StampNs, Vector3<f64>)>,
     touching: Vec<String>,
 }
 
@@ -67,7 +70,44 @@ impl Craft {
         let vehicle = Vehicle::new(params, spawn, yaw_rad);
         let estimator = Estimator::new(estimator, rng, &vehicle.state);
         let px4 = Px4::new(index + 1, profile, estimator.latest().0);
-        Self { index, vehicle, estimator, battery, px4, links, radius_m, collisions: 0, touching: Vec::new() }
+        Self {
+            index,
+            vehicle,
+            estimator,
+            battery,
+            px4,
+            links,
+            radius_m,
+            collisions: 0,
+            gust: None,
+            touching: Vec::new(),
+        }
+    }
+
+    /// Starts a fault on this vehicle (world faults are the simulation's).
+    pub fn apply(&mut self, now_ns: StampNs, fault: &FaultKind) {
+        let impair = |links: &mut Vec<UdpInstance>, impairment: Impairment| {
+            for link in links {
+                link.impairment = Some(impairment);
+            }
+        };
+        match fault {
+            FaultKind::EstimateFreeze { duration_ns } => self.estimator.freeze(now_ns + duration_ns),
+            FaultKind::EstimateJump { offset_m } => self.estimator.jump(Vector3::from(*offset_m)),
+            FaultKind::MavlinkLoss { duration_ns, probability } => impair(
+                &mut self.links,
+                Impairment { until_ns: now_ns + duration_ns, loss_probability: *probability, latency_ns: 0 },
+            ),
+            FaultKind::MavlinkLatency { duration_ns, latency_ns } => impair(
+                &mut self.links,
+                Impairment { until_ns: now_ns + duration_ns, loss_probability: 0.0, latency_ns: *latency_ns },
+            ),
+            FaultKind::Gust { duration_ns, wind_m_s } => {
+                self.gust = Some((now_ns + duration_ns, Vector3::from(*wind_m_s)));
+            }
+            FaultKind::LowBattery { remaining } => self.battery.set_remaining(*remaining),
+            FaultKind::Obstacle(_) => {}
+        }
     }
 
     /// One step of `dt_s` ending at `now_ns`: MAVLink in, autopilot, physics, estimator, streams out.
@@ -96,12 +136,14 @@ impl Craft {
             for (header, msg) in link.receive(now_ns) {
                 let replies = self.px4.handle(now_ns, &header, &msg, &mut link.streams, &sensors);
                 for reply in &replies {
-                    link.send(self.px4.sysid(), reply);
+                    link.send(now_ns, self.px4.sysid(), reply);
                 }
             }
         }
         let target = self.px4.update(now_ns, dt_s, &sensors);
-        self.vehicle.step(dt_s, target.as_ref(), &estimate, wind_m_s);
+        let gust = self.gust.filter(|(until, _)| now_ns < *until).map_or_else(Vector3::zeros, |(_, w)| w);
+        let control = *self.estimator.control();
+        self.vehicle.step(dt_s, target.as_ref(), &control, &(wind_m_s + gust));
         let thrust_ratio = self.vehicle.state.thrust_m_s2 / GRAVITY_M_S2;
         self.battery.drain(dt_s, if self.px4.armed() { thrust_ratio } else { 0.0 });
         let fresh = self.estimator.update(now_ns, dt_s, &self.vehicle.state);
@@ -125,8 +167,9 @@ impl Craft {
             ceiling_m,
         };
         for link in &mut self.links {
+            link.flush(now_ns);
             for msg in &broadcast {
-                link.send(sysid, msg);
+                link.send(now_ns, sysid, msg);
             }
             for id in link.streams.due(now_ns) {
                 // Estimate streams are sent on update only (LOCAL_POSITION_NED.hpp): a frozen
@@ -135,7 +178,7 @@ impl Craft {
                     continue;
                 }
                 if let Some(msg) = self.px4.build(id, now_ns, &sensors) {
-                    link.send(sysid, &msg);
+                    link.send(now_ns, sysid, &msg);
                 }
             }
         }

@@ -44,6 +44,9 @@ pub struct Estimator {
     frozen_until_ns: Option<StampNs>,
     latest: Estimate,
     latest_stamp_ns: StampNs,
+    control: Estimate,
+    dead_reckoning_m: Vector3<f64>,
+    dead_reckoning_m_s: Vector3<f64>,
     /// Incremented on every jump.
     pub reset_counter: u8,
 }
@@ -59,33 +62,58 @@ impl Estimator {
             frozen_until_ns: None,
             latest: Estimate { position: state.position, velocity: state.velocity, attitude: state.attitude },
             latest_stamp_ns: 0,
+            control: Estimate {
+                position: state.position,
+                velocity: state.velocity,
+                attitude: state.attitude,
+            },
+            dead_reckoning_m: Vector3::zeros(),
+            dead_reckoning_m_s: Vector3::zeros(),
             reset_counter: 0,
         }
     }
 
-    /// Updates from the truth after a step of `dt_s` ending at `now_ns`. Returns false while frozen
-    /// (no new estimate: the streams that send on update stay silent and the controller flies on the
-    /// stale value).
+    /// Updates from the truth after a step of `dt_s` ending at `now_ns`. Returns false while frozen:
+    /// no new estimate is published (the streams that send on update fall silent), while the
+    /// autopilot's own control keeps flying on inertial dead reckoning, whose error grows (a velocity
+    /// random walk integrated into position) until the vision input returns.
     pub fn update(&mut self, now_ns: StampNs, dt_s: f64, truth: &State) -> bool {
         let sqrt_dt = dt_s.sqrt();
         for i in 0..3 {
             self.drift_m[i] += gauss(&mut self.rng) * self.params.drift_m_per_sqrt_s * sqrt_dt;
         }
         self.yaw_drift_rad += gauss(&mut self.rng) * self.params.yaw_drift_rad_per_sqrt_s * sqrt_dt;
-        if self.frozen_until_ns.is_some_and(|t| now_ns < t) {
-            return false;
+        let frozen = self.frozen_until_ns.is_some_and(|t| now_ns < t);
+        if frozen {
+            for i in 0..3 {
+                self.dead_reckoning_m_s[i] += gauss(&mut self.rng) * DEAD_RECKONING_M_S_PER_SQRT_S * sqrt_dt;
+            }
+            self.dead_reckoning_m += self.dead_reckoning_m_s * dt_s;
+        } else {
+            self.frozen_until_ns = None;
+            // Vision is back: the EKF snaps back onto it.
+            self.dead_reckoning_m = Vector3::zeros();
+            self.dead_reckoning_m_s = Vector3::zeros();
         }
-        self.frozen_until_ns = None;
         let noise = Vector3::from_fn(|_, _| gauss(&mut self.rng) * self.params.position_noise_m);
         let vel_noise = Vector3::from_fn(|_, _| gauss(&mut self.rng) * self.params.velocity_noise_m_s);
         let yaw_error = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw_drift_rad);
-        self.latest = Estimate {
-            position: truth.position + self.drift_m + noise,
-            velocity: truth.velocity + vel_noise,
+        self.control = Estimate {
+            position: truth.position + self.drift_m + self.dead_reckoning_m + noise,
+            velocity: truth.velocity + self.dead_reckoning_m_s + vel_noise,
             attitude: yaw_error * truth.attitude,
         };
+        if frozen {
+            return false;
+        }
+        self.latest = self.control;
         self.latest_stamp_ns = now_ns;
         true
+    }
+
+    /// What the autopilot's controller flies on (always current, dead-reckoned while frozen).
+    pub fn control(&self) -> &Estimate {
+        &self.control
     }
 
     /// The latest estimate and the time it was taken.
@@ -109,6 +137,9 @@ impl Estimator {
         self.reset_counter = self.reset_counter.wrapping_add(1);
     }
 }
+
+/// Growth of the inertial velocity error while vision is frozen, m/s per sqrt(s).
+const DEAD_RECKONING_M_S_PER_SQRT_S: f64 = 0.02;
 
 /// A standard normal sample (Box-Muller), so the only randomness dependency is the seeded RNG.
 pub fn gauss(rng: &mut ChaCha8Rng) -> f64 {

@@ -10,8 +10,10 @@ pub mod battery;
 pub mod config;
 pub mod craft;
 pub mod estimator;
+pub mod faults;
 pub mod net;
 pub mod px4;
+pub mod testing;
 pub mod vehicle;
 
 use std::net::{Ipv4Addr, SocketAddr};
@@ -76,6 +78,8 @@ pub struct Simulation {
     wind_m_s: Vector3<f64>,
     step_ns: u64,
     now_ns: StampNs,
+    faults: faults::Faults,
+    next_fault: usize,
 }
 
 impl Simulation {
@@ -124,7 +128,31 @@ impl Simulation {
             wind_m_s: Vector3::from(config.wind_m_s),
             step_ns: (NS_PER_S as f64 / config.physics_rate_hz) as u64,
             now_ns: 0,
+            faults: Vec::new(),
+            next_fault: 0,
         })
+    }
+
+    /// Schedules `faults` (sorted by time; see [`faults`]).
+    pub fn set_faults(&mut self, faults: faults::Faults) {
+        self.faults = faults;
+        self.next_fault = 0;
+    }
+
+    fn fire_faults(&mut self) {
+        while let Some(f) = self.faults.get(self.next_fault).filter(|f| f.at_ns <= self.now_ns) {
+            let f = f.clone();
+            self.next_fault += 1;
+            tracing::warn!("fault at t = {:.2} s: {:?}", self.now_ns as f64 / NS_PER_S as f64, f.kind);
+            if let faults::FaultKind::Obstacle(b) = &f.kind {
+                self.world.boxes.push(b.clone());
+                continue;
+            }
+            let now = self.now_ns;
+            for craft in self.crafts.iter_mut().filter(|c| f.vehicle.is_none_or(|v| v == c.index)) {
+                craft.apply(now, &f.kind);
+            }
+        }
     }
 
     /// Simulated time, ns since boot.
@@ -140,6 +168,7 @@ impl Simulation {
     /// Advances one physics step; returns the contacts that started, with their vehicle index.
     pub fn step(&mut self) -> Vec<(u8, Contact)> {
         self.now_ns += self.step_ns;
+        self.fire_faults();
         let dt_s = self.step_ns as f64 / NS_PER_S as f64;
         let mut contacts = Vec::new();
         for craft in &mut self.crafts {
@@ -168,8 +197,33 @@ fn check_spawn(world: &World, index: u8, spawn: &Vector3<f64>) -> Result<(), Sim
     Ok(())
 }
 
-/// Physics steps between two yields of the simulator loop.
-const MAX_STEPS_PER_BATCH: u32 = 20;
+/// Physics steps between two yields of a simulator loop: one that never yields starves the tasks
+/// sharing its runtime thread (the drone's MAVLink client, in tests).
+pub const MAX_STEPS_PER_BATCH: u32 = 20;
+
+/// Paces simulated time against the wall clock.
+#[derive(Debug, Clone, Copy)]
+pub struct Pacer {
+    wall: Stopwatch,
+    speed: f64,
+}
+
+impl Pacer {
+    /// Starts now at `speed` simulated seconds per real second.
+    pub fn new(speed: f64) -> Self {
+        Self { wall: Stopwatch::start(), speed }
+    }
+
+    /// The simulated time the wall clock allows now.
+    pub fn allowed_ns(&self) -> StampNs {
+        (self.wall.elapsed().as_secs_f64() * self.speed * NS_PER_S as f64) as StampNs
+    }
+
+    /// Real seconds since the start.
+    pub fn wall_s(&self) -> f64 {
+        self.wall.elapsed().as_secs_f64()
+    }
+}
 
 /// Runs `sim` paced at `speed` until `shutdown` turns true, publishing `sim/clock` at
 /// `clock_rate_hz` and each vehicle's true pose and collisions on `sim/truth/<id>/...`. Returns the
@@ -198,11 +252,10 @@ pub async fn run(
         config.profile,
         config.speed
     );
-    let wall = Stopwatch::start();
+    let pacer = Pacer::new(config.speed);
     loop {
-        // Catch up with the simulated time the wall clock allows, in batches, yielding between them:
-        // a loop that never yields starves the tasks that share its runtime thread.
-        let allowed_ns = (wall.elapsed().as_secs_f64() * config.speed * NS_PER_S as f64) as StampNs;
+        // Catch up with the simulated time the wall clock allows, in batches, yielding between them.
+        let allowed_ns = pacer.allowed_ns();
         let mut batch = 0;
         while sim.now_ns() < allowed_ns && batch < MAX_STEPS_PER_BATCH {
             batch += 1;

@@ -39,6 +39,9 @@ struct Cli {
     /// Do not run the GCS link (to 14550) (overrides mavlink.gcs_link).
     #[arg(long)]
     no_gcs_link: bool,
+    /// Fault schedule (TOML: [[fault]] at_s, kind, ...; see the uav-sim docs).
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
     /// Seed of every random process (overrides physics.seed).
     #[arg(long, value_name = "N")]
     seed: Option<u64>,
@@ -75,7 +78,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         config.seed = seed;
     }
     let world = World::load(&cli.world)?;
-    let sim = Simulation::new(world, &config)?;
+    let mut sim = Simulation::new(world, &config)?;
+    if let Some(path) = &cli.faults {
+        sim.set_faults(load_validated::<uav_sim::faults::RawFaults>(Some(path))?);
+    }
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
     let end = uav_sim::run(sim, &config, &bus, shutdown_signal()).await;
     bus.close().await?;

@@ -2,8 +2,12 @@
 //! `127.0.0.1:<remote port>` from boot, and on the first packet from localhost (or from anywhere
 //! after 3 s) lock the reply address to that packet's source for good (`mavlink_receiver.cpp`).
 
+use std::collections::VecDeque;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::MavMessage;
@@ -24,6 +28,19 @@ pub struct LinkStats {
     pub tx_frames: u64,
     /// Sends the OS refused.
     pub tx_errors: u64,
+    /// Frames dropped by an injected loss fault, both ways.
+    pub dropped: u64,
+}
+
+/// An injected link fault: frames lost or delayed, both ways, until a time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Impairment {
+    /// End of the fault, ns.
+    pub until_ns: StampNs,
+    /// Probability that a frame is lost.
+    pub loss_probability: f64,
+    /// Added one-way latency, ns.
+    pub latency_ns: u64,
 }
 
 /// A MAVLink instance: socket, partner, streams.
@@ -37,6 +54,11 @@ pub struct UdpInstance {
     pub streams: StreamTable,
     /// Counters.
     pub stats: LinkStats,
+    /// The active link fault.
+    pub impairment: Option<Impairment>,
+    rng: ChaCha8Rng,
+    delayed_in: VecDeque<(StampNs, MavHeader, MavMessage)>,
+    delayed_out: VecDeque<(StampNs, Vec<u8>)>,
 }
 
 impl UdpInstance {
@@ -52,6 +74,11 @@ impl UdpInstance {
             sequence: 0,
             streams: StreamTable::new(mode),
             stats: LinkStats::default(),
+            impairment: None,
+            // Loss draws are reproducible per port; the port only seeds them.
+            rng: ChaCha8Rng::seed_from_u64(u64::from(local_port)),
+            delayed_in: VecDeque::new(),
+            delayed_out: VecDeque::new(),
         })
     }
 
@@ -75,7 +102,13 @@ impl UdpInstance {
                     let decoded = wire::decode(&buf[..n]);
                     self.stats.rx_errors += u64::from(decoded.errors);
                     self.stats.rx_frames += decoded.frames.len() as u64;
-                    frames.extend(decoded.frames);
+                    for (header, msg) in decoded.frames {
+                        match self.fate(now_ns) {
+                            Fate::Lost => self.stats.dropped += 1,
+                            Fate::Delayed(release) => self.delayed_in.push_back((release, header, msg)),
+                            Fate::Now => frames.push((header, msg)),
+                        }
+                    }
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 // ICMP port-unreachable from an earlier send shows up here on some systems; it is not
@@ -83,17 +116,64 @@ impl UdpInstance {
                 Err(_) => {}
             }
         }
+        while self.delayed_in.front().is_some_and(|(t, _, _)| *t <= now_ns) {
+            if let Some((_, header, msg)) = self.delayed_in.pop_front() {
+                frames.push((header, msg));
+            }
+        }
         frames
     }
 
-    /// Sends `msg` from `sysid`, compid 1 (the autopilot).
-    pub fn send(&mut self, sysid: u8, msg: &MavMessage) {
+    fn fate(&mut self, now_ns: StampNs) -> Fate {
+        match self.impairment {
+            Some(i) if now_ns < i.until_ns => {
+                if i.loss_probability > 0.0 && self.rng.random::<f64>() < i.loss_probability {
+                    Fate::Lost
+                } else if i.latency_ns > 0 {
+                    Fate::Delayed(now_ns + i.latency_ns)
+                } else {
+                    Fate::Now
+                }
+            }
+            _ => Fate::Now,
+        }
+    }
+
+    /// Sends the delayed frames whose time has come.
+    pub fn flush(&mut self, now_ns: StampNs) {
+        while self.delayed_out.front().is_some_and(|(t, _)| *t <= now_ns) {
+            if let Some((_, bytes)) = self.delayed_out.pop_front() {
+                self.transmit(&bytes);
+            }
+        }
+    }
+
+    fn transmit(&mut self, bytes: &[u8]) {
         let Some(partner) = self.partner else { return };
-        let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
-        self.sequence = self.sequence.wrapping_add(1);
-        match self.socket.send_to(&wire::encode(header, msg), partner) {
+        match self.socket.send_to(bytes, partner) {
             Ok(_) => self.stats.tx_frames += 1,
             Err(_) => self.stats.tx_errors += 1,
         }
     }
+
+    /// Sends `msg` from `sysid`, compid 1 (the autopilot), subject to the active fault.
+    pub fn send(&mut self, now_ns: StampNs, sysid: u8, msg: &MavMessage) {
+        if self.partner.is_none() {
+            return;
+        }
+        let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
+        self.sequence = self.sequence.wrapping_add(1);
+        let bytes = wire::encode(header, msg);
+        match self.fate(now_ns) {
+            Fate::Lost => self.stats.dropped += 1,
+            Fate::Delayed(release) => self.delayed_out.push_back((release, bytes)),
+            Fate::Now => self.transmit(&bytes),
+        }
+    }
+}
+
+enum Fate {
+    Lost,
+    Delayed(StampNs),
+    Now,
 }

@@ -4,18 +4,16 @@
 use std::time::Duration;
 
 use nalgebra::Vector3;
-use tokio::sync::watch;
 use uav_autonomy::world::World;
 use uav_fc::client::{ClientConfig, FcClient};
 use uav_fc::flight::hold_setpoint;
 use uav_fc::link;
-use uav_protocol::Clock;
-use uav_protocol::clock::{NS_PER_S, Stopwatch};
+use uav_protocol::clock::NS_PER_S;
 use uav_protocol::config::load_validated;
 use uav_protocol::msg::Setpoint;
-use uav_sim::Simulation;
 use uav_sim::config::{RawSimConfig, SimConfig};
 use uav_sim::px4::Profile;
+use uav_sim::{Simulation, testing};
 
 /// Simulated seconds per real second in these tests.
 const SPEED: f64 = 20.0;
@@ -36,41 +34,6 @@ fn arena() -> World {
     World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
 }
 
-/// True position and collisions so far.
-type Truth = (Vector3<f64>, u64);
-
-/// Runs `sim` paced at `SPEED`, feeding `clock`, publishing the true position, until `stop`.
-fn start(
-    mut sim: Simulation,
-    stop: watch::Receiver<bool>,
-) -> (Clock, watch::Receiver<Truth>, tokio::task::JoinHandle<Simulation>) {
-    let (clock, feed) = Clock::follower();
-    let (truth_tx, truth_rx) = watch::channel((sim.crafts[0].vehicle.state.position, 0));
-    let task = tokio::spawn(async move {
-        let wall = Stopwatch::start();
-        // Bounded: at most 10 simulated minutes.
-        while !*stop.borrow() && sim.now_ns() < 600 * NS_PER_S {
-            let allowed = (wall.elapsed().as_secs_f64() * SPEED * NS_PER_S as f64) as u64;
-            // Yield now and then: a simulator that never yields starves the client on the same
-            // runtime, and PX4 then (rightly) fails safe for lack of setpoints.
-            let mut batch = 0;
-            while sim.now_ns() < allowed && batch < 20 {
-                batch += 1;
-                for (_, c) in sim.step() {
-                    eprintln!("contact at t = {:.2} s: {c:?}", sim.now_ns() as f64 / NS_PER_S as f64);
-                }
-                feed.set(sim.now_ns());
-                let c = &sim.crafts[0];
-                truth_tx.send_replace((c.vehicle.state.position, c.collisions));
-            }
-            tokio::time::sleep(Duration::from_millis(1)).await;
-        }
-        eprintln!("simulated {:.1} s in {:.1} s", sim.now_ns() as f64 / 1e9, wall.elapsed().as_secs_f64());
-        sim
-    });
-    (clock, truth_rx, task)
-}
-
 /// Distance from `p` to the segment `a`-`b`.
 fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let ab = b - a;
@@ -81,14 +44,14 @@ fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 async fn fly_square(profile: Profile) {
     let sim = Simulation::new(arena(), &config(profile)).unwrap();
     let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let (clock, truth, sim_task) = start(sim, stop_rx);
+    let paced = testing::spawn(sim, SPEED, 600.0);
+    let clock = paced.clock.clone();
     let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
     let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
 
     let hold = fc.takeoff(1.5, 20.0).await.unwrap();
     let start: Vector3<f64> = hold.position.into();
-    let (p, _) = *truth.borrow();
+    let p = paced.now().position;
     assert!((p.z - 1.5).abs() < 0.15, "true altitude after takeoff {p:?}");
 
     // The square: +x, +y, -x, -y, 2 m each, at 0.3 m/s, as a moving position setpoint with the
@@ -110,7 +73,7 @@ async fn fly_square(profile: Profile) {
             let sp =
                 Setpoint { velocity: velocity.into(), ..hold_setpoint(from + leg * s, yaw, clock.now_ns()) };
             fc.set_setpoint(Some(sp)).await.unwrap();
-            let (p, _) = *truth.borrow();
+            let p = paced.now().position;
             worst_m = worst_m.max(to_segment(&p, &from, &to));
             if s >= 1.0 {
                 break;
@@ -122,9 +85,9 @@ async fn fly_square(profile: Profile) {
     // Settle over the start point before landing there, as a pilot would.
     clock.sleep(3 * NS_PER_S).await;
     fc.land(20.0).await.unwrap();
-    let (p, collisions) = *truth.borrow();
-    stop_tx.send_replace(true);
-    let sim = sim_task.await.unwrap();
+    let truth = paced.now();
+    let (p, collisions) = (truth.position, truth.collisions);
+    let sim = paced.stop().await;
     assert!(worst_m < 0.2, "{profile:?}: worst distance from the square {worst_m:.3} m");
     assert!((p.xy() - start.xy()).norm() < 0.3, "landed at the start: {p:?}");
     assert_eq!(p.z, 0.0);
@@ -141,4 +104,37 @@ async fn flies_a_square_in_the_gps_profile() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn flies_a_square_in_the_vio_profile() {
     tokio::time::timeout(Duration::from_mins(1), fly_square(Profile::Vio)).await.unwrap();
+}
+
+/// Switching to offboard without a setpoint stream is refused (PX4's proof of life); the client
+/// reports it with PX4's reason, then recovers by streaming first. Losing the stream in flight
+/// triggers PX4's failsafe, which the client sees in the heartbeat.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn offboard_rules_and_failsafe_are_reported() {
+    let run = async {
+        let sim = Simulation::new(arena(), &config(Profile::Gps)).unwrap();
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+        let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        fc.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected && t.position.is_some())
+            .await
+            .unwrap();
+        let err = fc.set_mode(uav_fc::modes::Px4Mode::Offboard).await.unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("temporarily rejected") && text.contains("offboard signal"), "{text}");
+        let hold = fc.takeoff(1.0, 20.0).await.unwrap();
+        assert_eq!(fc.telemetry().mode, Some(uav_fc::modes::Px4Mode::Offboard));
+        // Stop streaming: PX4 leaves offboard after COM_OF_LOSS_T and returns (NAV_RCL_ACT).
+        fc.set_setpoint(None).await.unwrap();
+        let t = fc.wait_until(uav_fc::flight::Step::Stream, 5.0, |t| t.failsafe).await.unwrap();
+        assert_eq!(t.mode, Some(uav_fc::modes::Px4Mode::Rtl));
+        assert!(t.status_text.contains("Failsafe"), "{}", t.status_text);
+        // Taking control back: stream, switch, hold where the vehicle is.
+        fc.start_offboard(hold).await.unwrap();
+        fc.land(20.0).await.unwrap();
+        assert!(!paced.now().armed);
+        paced.stop().await;
+    };
+    tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
 }

@@ -143,6 +143,8 @@ pub async fn run(
             next_safety = now + safety_period;
             let t = fc.telemetry();
             if t.connected != was_connected {
+                // Link changes are news: publish the state now rather than at the next period.
+                next_state = now;
                 if t.connected {
                     tracing::info!("fc: PX4 connected");
                 } else if was_connected {
@@ -161,6 +163,7 @@ pub async fn run(
                 );
                 override_reason = Some(Override::StalePose);
                 refusal = "pose stale: safety action taken".into();
+                next_state = now;
                 let fc = fc.clone();
                 let action = config.stale_action;
                 tokio::spawn(async move {

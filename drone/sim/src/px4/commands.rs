@@ -161,7 +161,7 @@ impl Px4 {
         let result = if let Some(bad) = unsupported_param(c) {
             self.say(
                 MavSeverity::MAV_SEVERITY_ERROR,
-                &format!("command {:?}: param{bad} not supported", c.command),
+                &format!("param{bad} not supported for {}", c.command as u32),
             );
             MavResult::MAV_RESULT_DENIED
         } else if near_int32_max(c.param5) && near_int32_max(c.param6) {
@@ -293,10 +293,7 @@ impl Px4 {
         }
         let blocked = if mode == Px4Mode::Land { None } else { self.cannot_run(mode, now_ns, s) };
         if let Some(why) = blocked {
-            self.say(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                &format!("Switching to {mode} is currently not possible: {why}"),
-            );
+            self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &format!("{mode} not possible: {why}"));
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
         }
         let mode = if mode == Px4Mode::Land && !Self::local_position_valid(now_ns, s) {

@@ -174,8 +174,14 @@ impl Px4 {
         self.external_vision.filter(|(t, _)| now_ns.saturating_sub(*t) < NS_PER_S / 2).map(|(_, p)| p)
     }
 
+    /// A STATUSTEXT for every link. Texts are kept within one 50-byte frame, as PX4's own are.
     fn say(&mut self, severity: MavSeverity, text: &str) {
         tracing::info!("px4[{}]: {text}", self.sysid);
+        let mut end = text.len().min(50);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let text = &text[..end];
         self.broadcast.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
             severity,
             text: text.into(),
@@ -224,7 +230,7 @@ impl Px4 {
             Px4Mode::Rtl => self.home.is_none().then_some("no home position"),
             Px4Mode::Mission => Some("no valid mission"),
             Px4Mode::Manual | Px4Mode::Altctl | Px4Mode::Posctl | Px4Mode::Stabilized | Px4Mode::Acro => {
-                Some("no manual control input")
+                Some("no manual control")
             }
         }
     }
@@ -236,7 +242,7 @@ impl Px4 {
         } else if s.battery.remaining() < 0.15 {
             Some("low battery".to_string())
         } else {
-            self.cannot_run(self.mode, now_ns, s).map(|why| format!("{} not available: {why}", self.mode))
+            self.cannot_run(self.mode, now_ns, s).map(|why| format!("{}: {why}", self.mode))
         }
     }
 

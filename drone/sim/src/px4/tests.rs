@@ -126,7 +126,8 @@ impl Rig {
                 ceiling_m: 5.0,
             };
             let target = self.px4.update(self.now_ns, 0.004, &s);
-            self.vehicle.step(0.004, target.as_ref(), &e, &Vector3::zeros());
+            let control = *self.estimator.control();
+            self.vehicle.step(0.004, target.as_ref(), &control, &Vector3::zeros());
             self.battery.drain(0.004, self.vehicle.state.thrust_m_s2 / GRAVITY_M_S2);
             self.estimator.update(self.now_ns, 0.004, &self.vehicle.state);
         }

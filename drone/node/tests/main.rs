@@ -1,0 +1,4 @@
+//! The onboard process's nodes against the simulator over real UDP and real Zenoh sessions.
+#![allow(clippy::unwrap_used)]
+
+mod safety;

@@ -1,0 +1,185 @@
+//! The fc node's safety rules against the simulated PX4, each with the fault that triggers it:
+//! an estimate freeze is caught within 0.5 s and the drone lands; a lost PX4 link is reported within
+//! 3 s; setpoints outside the geofence are refused; stopping the process in flight lands.
+
+use std::time::Duration;
+
+use nalgebra::Vector3;
+use tokio::sync::watch;
+use uav_autonomy::world::World;
+use uav_drone::config::{DroneConfig, RawDroneConfig};
+use uav_protocol::clock::{NS_PER_S, secs_to_ns};
+use uav_protocol::config::load_validated;
+use uav_protocol::msg::{FcCommand, FcCommandAck, FcCommandKind, FcState, Header};
+use uav_protocol::{Bus, Id, keys};
+use uav_sim::config::RawSimConfig;
+use uav_sim::faults::{Fault, FaultKind};
+use uav_sim::{Simulation, testing};
+
+const SPEED: f64 = 20.0;
+
+fn arena() -> World {
+    let dir = uav_protocol::config::source_config_dir().unwrap();
+    World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
+}
+
+struct Rig {
+    paced: testing::Paced,
+    ground: Bus,
+    drone_bus: Bus,
+    stop: watch::Sender<bool>,
+    node: tokio::task::JoinHandle<Result<(), uav_drone::nodes::fc::FcNodeError>>,
+    id: Id,
+}
+
+/// Simulator with `faults`, the fc node on its own Zenoh session, and a "ground" session.
+async fn rig(faults: Vec<Fault>) -> Rig {
+    let mut sim_config = load_validated::<RawSimConfig>(None).unwrap();
+    sim_config.mavlink.onboard_local_port = 0;
+    sim_config.mavlink.onboard_remote_port = 0;
+    sim_config.mavlink.gcs_link = false;
+    let world = arena();
+    let bounds = world.bounds;
+    let mut sim = Simulation::new(world, &sim_config).unwrap();
+    sim.set_faults(faults);
+    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+    let paced = testing::spawn(sim, SPEED, 600.0);
+    let (drone_bus, ground, _) = uav_protocol::testing::loopback_pair().await.unwrap();
+    let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+    config.fc.url = format!("udpout://127.0.0.1:{port}");
+    let id = Id::new("1").unwrap();
+    let (stop, stop_rx) = watch::channel(false);
+    let node = tokio::spawn(uav_drone::nodes::fc::run(
+        id.clone(),
+        config.fc,
+        Some(bounds),
+        drone_bus.clone(),
+        paced.clock.clone(),
+        stop_rx,
+    ));
+    Rig { paced, ground, drone_bus, stop, node, id }
+}
+
+impl Rig {
+    async fn command(&self, command: FcCommandKind, altitude_m: f64) -> FcCommandAck {
+        let cmd = FcCommand { header: Header::default(), command, altitude_m };
+        self.ground.query(&keys::fc_cmd(&self.id), &cmd, Duration::from_secs(30)).await.unwrap()
+    }
+
+    /// Waits (simulated time, at most `timeout_s`) for an fc state matching `pred`.
+    async fn state(&self, timeout_s: f64, pred: impl Fn(&FcState) -> bool) -> Option<FcState> {
+        let sub = self.ground.subscriber(&keys::fc_state(&self.id)).await.unwrap();
+        let deadline = self.paced.clock.now_ns() + secs_to_ns(timeout_s);
+        loop {
+            tokio::select! {
+                s = sub.recv() => {
+                    let s = s.unwrap().msg;
+                    if pred(&s) {
+                        return Some(s);
+                    }
+                }
+                () = self.paced.clock.sleep_until(deadline) => return None,
+            }
+        }
+    }
+
+    async fn take_off(&self) {
+        // The node is up (its service declared) once it publishes its state; connected once PX4 is.
+        self.state(10.0, |s| s.connected).await.expect("fc node up and linked to PX4");
+        let t0 = self.paced.clock.now_ns();
+        let ack = self.command(FcCommandKind::Takeoff, 1.5).await;
+        eprintln!(
+            "takeoff from {:.2} s done at {:.2} s: {:?}",
+            t0 as f64 / 1e9,
+            self.paced.clock.now_ns() as f64 / 1e9,
+            self.paced.now()
+        );
+        assert!(ack.accepted, "{}", ack.reason);
+    }
+
+    async fn finish(self) -> Simulation {
+        self.stop.send_replace(true);
+        tokio::time::timeout(Duration::from_secs(30), self.node).await.unwrap().unwrap().unwrap();
+        self.drone_bus.close().await.unwrap();
+        self.ground.close().await.unwrap();
+        self.paced.stop().await
+    }
+}
+
+async fn bounded(test: impl Future<Output = ()>) {
+    tokio::time::timeout(Duration::from_secs(90), test).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_estimate_freeze_is_caught_within_half_a_second_and_the_drone_lands() {
+    bounded(async {
+        let freeze_at_s = 20.0;
+        let freeze = Fault {
+            at_ns: secs_to_ns(freeze_at_s),
+            vehicle: None,
+            kind: FaultKind::EstimateFreeze { duration_ns: 3 * NS_PER_S },
+        };
+        let rig = rig(vec![freeze]).await;
+        rig.take_off().await;
+        assert!(rig.paced.clock.now_ns() < secs_to_ns(freeze_at_s), "took off before the fault");
+        let caught =
+            rig.state(15.0, |s| s.status_text.contains("pose stale")).await.expect("stale pose reported");
+        let delay_s = caught.header.stamp.as_secs_f64() - freeze_at_s;
+        eprintln!("estimate freeze caught after {delay_s:.3} s");
+        assert!(delay_s <= 0.5, "caught after {delay_s:.3} s");
+        // The drone lands instead of flying on; PX4 disarms after touchdown.
+        rig.state(30.0, |s| !s.armed).await.expect("landed and disarmed");
+        let truth = rig.paced.now();
+        assert_eq!(truth.position.z, 0.0);
+        assert_eq!(truth.collisions, 0);
+        rig.finish().await;
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lost_px4_link_is_reported_within_3_s() {
+    bounded(async {
+        let loss_at_s = 20.0;
+        let loss = Fault {
+            at_ns: secs_to_ns(loss_at_s),
+            vehicle: None,
+            kind: FaultKind::MavlinkLoss { duration_ns: 6 * NS_PER_S, probability: 1.0 },
+        };
+        let rig = rig(vec![loss]).await;
+        rig.take_off().await;
+        let lost = rig.state(16.0, |s| !s.connected).await.expect("link loss reported");
+        let delay_s = lost.header.stamp.as_secs_f64() - loss_at_s;
+        eprintln!("link loss reported after {delay_s:.3} s");
+        assert!(delay_s <= 3.3, "reported after {delay_s:.3} s");
+        // Without setpoints PX4 failed safe meanwhile (offboard loss -> Return); the drone says so.
+        let back = rig.state(20.0, |s| s.connected && s.failsafe).await.expect("failsafe reported");
+        assert!(back.connected);
+        rig.finish().await;
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn setpoints_outside_the_geofence_are_refused_and_shutdown_lands() {
+    bounded(async {
+        let rig = rig(Vec::new()).await;
+        rig.take_off().await;
+        let start = rig.paced.now().position;
+        let mut publisher = rig.ground.publisher(&keys::setpoint(&rig.id)).await.unwrap();
+        let outside = uav_fc::flight::hold_setpoint(Vector3::new(9.0, 2.0, 1.5), 0.0, 0);
+        for _ in 0..10 {
+            publisher.put(&outside).await.unwrap();
+            rig.paced.clock.sleep(NS_PER_S / 10).await;
+        }
+        let refused = rig.state(2.0, |s| s.status_text.contains("geofence")).await.expect("refusal reported");
+        assert!(refused.armed);
+        let moved = (rig.paced.now().position - start).norm();
+        assert!(moved < 0.2, "the vehicle stayed put ({moved:.2} m)");
+        // Stopping the node in flight lands the vehicle before the node ends.
+        let sim = rig.finish().await;
+        assert!(!sim.crafts[0].px4.armed());
+        assert_eq!(sim.crafts[0].vehicle.state.position.z, 0.0);
+    })
+    .await;
+}
