@@ -6,3 +6,5 @@ cd "$(dirname "$0")/.."
 source scripts/env.sh
 cargo build --locked -p uav-sim -p uav-drone -p uav-ground
 cargo test --workspace --locked "$@"
+# MAVLink conformance against pymavlink (installs its own Python environment).
+scripts/conformance.sh

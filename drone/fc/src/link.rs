@@ -89,7 +89,8 @@ impl std::fmt::Debug for Fc {
     }
 }
 
-/// Poll period of the link task on its clock, ns (100 Hz: fast enough for 50 Hz setpoints).
+/// Longest sleep of the link task, ns: it wakes when the client has something due, and at least this
+/// often to notice a lost link.
 const POLL_NS: u64 = 10_000_000;
 
 /// Starts the task that runs `client` on `conn` with `clock`; it ends when every [`Fc`] handle is
@@ -155,7 +156,6 @@ async fn run(
         }
         let now = clock.now_ns();
         if now >= next_poll {
-            next_poll = now + POLL_NS;
             for msg in client.poll(now) {
                 let header = client.header();
                 if let Err(e) = conn.send(&header, &msg).await {
@@ -163,6 +163,8 @@ async fn run(
                 }
             }
         }
+        // Whatever happened (a frame may have queued a timesync answer), sleep until the next due.
+        next_poll = client.next_due_ns().clamp(now + 1, now + POLL_NS);
         for (id, outcome) in client.take_outcomes() {
             if let Some(i) = waiting.iter().position(|(w, _)| *w == id) {
                 let (_, reply) = waiting.swap_remove(i);

@@ -101,6 +101,9 @@ impl UdpInstance {
                     }
                     let decoded = wire::decode(&buf[..n]);
                     self.stats.rx_errors += u64::from(decoded.errors);
+                    if decoded.errors > 0 {
+                        tracing::debug!("{} malformed MAVLink frame(s) from {from}", decoded.errors);
+                    }
                     self.stats.rx_frames += decoded.frames.len() as u64;
                     for (header, msg) in decoded.frames {
                         match self.fate(now_ns) {

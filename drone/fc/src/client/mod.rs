@@ -491,7 +491,12 @@ impl FcClient {
         if let Some(sp) = &self.setpoint
             && now_ns >= self.next_setpoint_ns
         {
-            self.next_setpoint_ns = now_ns + (NS_PER_S as f64 / self.config.setpoint_rate_hz) as u64;
+            // Keep the stream's phase (due + period) so a late poll does not stretch every interval;
+            // after a stall longer than a period, restart from now rather than burst.
+            let period = (NS_PER_S as f64 / self.config.setpoint_rate_hz) as u64;
+            let next = self.next_setpoint_ns + period;
+            self.next_setpoint_ns =
+                if self.next_setpoint_ns == 0 || next <= now_ns { now_ns + period } else { next };
             let mut sp = sp.clone();
             sp.time_boot_ms = (now_ns / 1_000_000) as u32;
             out.push(MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp));
@@ -507,6 +512,26 @@ impl FcClient {
         }
         self.poll_commands(now_ns, &mut out);
         out
+    }
+
+    /// When the next poll has something to do (a heartbeat, a setpoint, a command timeout), so the
+    /// link task can sleep exactly until then.
+    pub fn next_due_ns(&self) -> StampNs {
+        let timeout = secs_to_ns(self.config.command_timeout_s);
+        let mut due = self.next_heartbeat_ns;
+        if self.setpoint.is_some() {
+            due = due.min(self.next_setpoint_ns);
+        }
+        if self.telemetry.connected {
+            due = due.min(self.next_timesync_ns);
+        }
+        for p in &self.queue {
+            due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
+        }
+        if !self.outbox.is_empty() {
+            due = 0;
+        }
+        due
     }
 
     fn poll_commands(&mut self, now_ns: StampNs, out: &mut Vec<MavMessage>) {

@@ -1,0 +1,1 @@
+"""pytest configuration for the conformance tests (nothing shared yet)."""
