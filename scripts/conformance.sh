@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # MAVLink conformance of uav-sim against independent peers: pymavlink (the reference Python MAVLink
-# implementation). Installs its own Python environment (PyPI) under the cache, then runs pytest.
+# implementation) and MAVSDK-Python (mavsdk-grpc with its bundled mavsdk_server), which must fly it as
+# it flies PX4 SITL. Installs its own Python environment (PyPI) under the cache, then runs pytest.
 # Needs the uav-sim binary built (scripts/test.sh builds it first).
 set -euo pipefail
 cd "$(dirname "$0")/.."

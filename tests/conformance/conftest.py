@@ -1,1 +1,49 @@
-"""pytest configuration for the conformance tests (nothing shared yet)."""
+"""Shared fixtures: a uav-sim process whose onboard MAVLink link sends to a free local port."""
+
+import os
+import socket
+import subprocess
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def uav_sim(port, profile="gps"):
+    """Runs uav-sim in real time (as PX4 SITL) sending its onboard link to 127.0.0.1:port."""
+    sim = subprocess.Popen(
+        [
+            os.environ.get("UAV_SIM", str(ROOT / "target/debug/uav-sim")),
+            "--world", str(ROOT / "config/worlds/arena_5x5.json"),
+            "--zenoh-config", str(ROOT / "config/zenoh/test.json5"),
+            "--mavlink-port", str(port),
+            "--no-gcs-link",
+            "--profile", profile,
+            # Real time, as PX4 SITL: pymavlink parses some 600 messages/s, about twice what the
+            # onboard link streams, so faster simulations would outrun it.
+            "--speed", "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        yield sim
+    finally:
+        sim.terminate()
+        try:
+            sim.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            sim.kill()

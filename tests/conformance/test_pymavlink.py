@@ -3,57 +3,30 @@ PX4's bytewise integers, and the offboard rule (no switch without a setpoint str
 
 import math
 import os
-import socket
 import struct
-import subprocess
 import time
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # PX4 speaks MAVLink 2; pymavlink picks its dialect at import.
 from pymavlink import mavutil  # noqa: E402
 
 import pytest  # noqa: E402
+from conftest import free_udp_port, uav_sim  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
 NAN = float("nan")
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture()
 def px4():
     """A simulator sending its onboard link to a free port, and pymavlink listening there."""
     port = free_udp_port()
-    sim = subprocess.Popen(
-        [
-            os.environ.get("UAV_SIM", str(ROOT / "target/debug/uav-sim")),
-            "--world", str(ROOT / "config/worlds/arena_5x5.json"),
-            "--zenoh-config", str(ROOT / "config/zenoh/test.json5"),
-            "--mavlink-port", str(port),
-            "--no-gcs-link",
-            # Real time, as PX4 SITL: pymavlink parses some 600 messages/s, about twice what the
-            # onboard link streams, so faster simulations would outrun it.
-            "--speed", "1",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=245, source_component=190)
-    try:
-        hb = conn.wait_heartbeat(timeout=20)
-        assert hb is not None, "no heartbeat from uav-sim"
-        yield conn, hb
-    finally:
-        conn.close()
-        sim.terminate()
+    with uav_sim(port):
+        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=245, source_component=190)
         try:
-            sim.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
+            hb = conn.wait_heartbeat(timeout=20)
+            assert hb is not None, "no heartbeat from uav-sim"
+            yield conn, hb
+        finally:
+            conn.close()
 
 
 def recv(conn, kind, timeout=5.0, cond=lambda m: True):
