@@ -12,7 +12,7 @@ use uav_protocol::Clock;
 
 use crate::client::{CommandId, CommandOutcome, FcClient, Telemetry};
 use mavlink::dialects::common::MavCmd;
-use uav_protocol::msg::Setpoint;
+use uav_protocol::msg::{Odometry, Setpoint};
 
 /// Why a link could not be opened.
 #[derive(Debug, thiserror::Error)]
@@ -73,6 +73,7 @@ pub async fn open(url: &str, signing_key: Option<[u8; 32]>) -> Result<Arc<Connec
 enum Request {
     Command { command: MavCmd, params: [f32; 7], reply: oneshot::Sender<CommandOutcome> },
     Setpoint(Option<Setpoint>),
+    Vision(Box<Odometry>),
 }
 
 /// A handle on a running link: commands, setpoints and the latest telemetry.
@@ -147,6 +148,7 @@ async fn run(
                         waiting.push((client.command(command, params), reply));
                     }
                     Some(Request::Setpoint(sp)) => client.set_setpoint(sp.as_ref(), clock.now_ns()),
+                    Some(Request::Vision(odom)) => client.send_vision(&odom),
                     None => break,
                 }
                 // Send at once rather than at the next poll: a new setpoint or command should not wait.
@@ -204,6 +206,11 @@ impl Fc {
     /// Streams `setpoint` (world frame) from now on; `None` stops the stream.
     pub async fn set_setpoint(&self, setpoint: Option<Setpoint>) -> Result<(), LinkError> {
         self.requests.send(Request::Setpoint(setpoint)).await.map_err(|_| LinkError::Closed)
+    }
+
+    /// Forwards a VIO odometry sample to PX4's EKF (see [`FcClient::send_vision`]).
+    pub async fn send_vision(&self, odom: Odometry) -> Result<(), LinkError> {
+        self.requests.send(Request::Vision(Box::new(odom))).await.map_err(|_| LinkError::Closed)
     }
 
     /// The latest telemetry.

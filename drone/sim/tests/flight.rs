@@ -138,3 +138,44 @@ async fn offboard_rules_and_failsafe_are_reported() {
     };
     tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
 }
+
+/// Two vehicles in one world: PX4 instance numbering (system ids 1 and 2, their own ports), each
+/// flown by its own client without disturbing the other.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_vehicles_are_two_px4_instances() {
+    let run = async {
+        let mut c = config(Profile::Gps);
+        c.vehicles = 2;
+        let sim = Simulation::new(arena(), &c).unwrap();
+        let ports: Vec<u16> = sim.crafts.iter().map(|c| c.links[0].local_addr().unwrap().port()).collect();
+        assert_ne!(ports[0], ports[1]);
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let mut handles = Vec::new();
+        for (i, port) in ports.iter().enumerate() {
+            let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+            let sysid = i as u8 + 1;
+            let client = FcClient::new(ClientConfig {
+                system_id: sysid,
+                target_system: sysid,
+                ..ClientConfig::default()
+            });
+            handles.push(link::spawn(conn, client, paced.clock.clone()).0);
+        }
+        for fc in &handles {
+            fc.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected && t.position.is_some())
+                .await
+                .unwrap();
+        }
+        // Vehicle 2 spawns spacing_m further along x.
+        let x = |fc: &link::Fc| fc.telemetry().position.unwrap().0.x;
+        assert!((x(&handles[1]) - x(&handles[0]) - 1.0).abs() < 0.05);
+        handles[1].takeoff(1.0, 20.0).await.unwrap();
+        let on_ground = handles[0].telemetry();
+        assert!(!on_ground.armed && on_ground.position.unwrap().0.z.abs() < 0.05, "vehicle 1 undisturbed");
+        handles[1].land(20.0).await.unwrap();
+        let sim = paced.stop().await;
+        assert_eq!(sim.crafts[1].px4.sysid(), 2);
+        assert_eq!(uav_sim::vehicle_id(1).as_str(), "2");
+    };
+    tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
+}

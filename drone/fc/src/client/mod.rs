@@ -16,7 +16,7 @@ use mavlink::dialects::common::{
 use nalgebra::{UnitQuaternion, Vector3};
 use uav_protocol::StampNs;
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
-use uav_protocol::msg::{LandedState, Setpoint};
+use uav_protocol::msg::{LandedState, Odometry, Setpoint};
 
 use crate::frames;
 use crate::modes::Px4Mode;
@@ -161,7 +161,13 @@ pub struct FcClient {
     outbox: Vec<MavMessage>,
     /// Frames from other systems or components than the autopilot.
     pub foreign_frames: u64,
+    /// Last external-vision position sent (ENU) and the reset counter sent with it.
+    vision: Option<(Vector3<f64>, u8)>,
 }
+
+/// A jump of the external-vision position larger than this between two samples is a relocalisation:
+/// the reset counter increments so the EKF resets instead of fusing the jump, m.
+const VISION_JUMP_M: f64 = 0.5;
 
 impl FcClient {
     /// A client that has not heard from the autopilot yet.
@@ -184,6 +190,7 @@ impl FcClient {
             clock_offset_ns: None,
             outbox: Vec::new(),
             foreign_frames: 0,
+            vision: None,
         }
     }
 
@@ -399,6 +406,61 @@ impl FcClient {
             attempts: 0,
         });
         id
+    }
+
+    /// Queues a VIO odometry sample (world ENU pose, body FLU twist) for PX4's EKF as ODOMETRY: frame
+    /// LOCAL_FRD (the VIO's own heading), child BODY_FRD, estimator VIO, with the reset counter
+    /// incremented on jumps. Send at 30-50 Hz; EKF2 does not fuse slower streams.
+    pub fn send_vision(&mut self, odom: &Odometry) {
+        let p: Vector3<f64> = odom.pose.pose.position.into();
+        let Some(q) = odom.pose.pose.orientation.to_unit() else { return };
+        if !p.iter().all(|c| c.is_finite()) {
+            return;
+        }
+        let reset = match self.vision {
+            Some((last, counter)) if (p - last).norm() > VISION_JUMP_M => counter.wrapping_add(1),
+            Some((_, counter)) => counter,
+            None => 0,
+        };
+        self.vision = Some((p, reset));
+        let p_frd = frames::enu_to_ned(&p);
+        let q_frd = frames::enu_flu_to_ned_frd(&q);
+        let v_body = frames::flu_to_frd(&odom.twist.twist.linear.into());
+        let w_body = frames::flu_to_frd(&odom.twist.twist.angular.into());
+        // ROS covariance: 6x6 row-major in (x, y, z, roll, pitch, yaw) of ENU/FLU; MAVLink wants the
+        // upper-right triangle in FRD order, NaN first when unknown (all zero in ROS).
+        let c = &odom.pose.covariance;
+        let mut pose_covariance = [f32::NAN; 21];
+        if c.iter().any(|v| *v != 0.0) {
+            pose_covariance = [0.0; 21];
+            // Diagonal entries: x <- ENU y, y <- ENU x, z, roll, pitch <- FLU pitch, yaw.
+            for (index, enu) in [(0, 7), (6, 0), (11, 14), (15, 21), (18, 28), (20, 35)] {
+                pose_covariance[index] = c[enu] as f32;
+            }
+        }
+        let ts = self.clock_offset_ns.map_or(odom.header.stamp.as_ns(), |o| {
+            (odom.header.stamp.as_ns() as i64).saturating_add(o).max(0) as u64
+        });
+        self.outbox.push(MavMessage::ODOMETRY(mavlink::dialects::common::ODOMETRY_DATA {
+            time_usec: ts / 1000,
+            x: p_frd.x as f32,
+            y: p_frd.y as f32,
+            z: p_frd.z as f32,
+            q: frames::quat_to_wxyz_f32(&q_frd),
+            vx: v_body.x as f32,
+            vy: v_body.y as f32,
+            vz: v_body.z as f32,
+            rollspeed: w_body.x as f32,
+            pitchspeed: w_body.y as f32,
+            yawspeed: w_body.z as f32,
+            pose_covariance,
+            velocity_covariance: [f32::NAN; 21],
+            frame_id: MavFrame::MAV_FRAME_LOCAL_FRD,
+            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+            reset_counter: reset,
+            estimator_type: mavlink::dialects::common::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
+            quality: 100,
+        }));
     }
 
     /// Outcomes of finished commands since the last call.

@@ -162,3 +162,25 @@ fn timesync_is_answered_and_measured() {
     assert_eq!(c.telemetry().rtt_ns, Some(2 * MS));
     assert_eq!(c.clock_offset_ns, Some(1_000_000_000));
 }
+
+#[test]
+fn vision_goes_out_as_px4_wants_it() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let mut odom = Odometry::default();
+    odom.pose.pose.position = uav_protocol::msg::Point { x: 1.0, y: 2.0, z: 1.5 };
+    c.send_vision(&odom);
+    odom.pose.pose.position.x = 3.0;
+    c.send_vision(&odom);
+    let out = c.poll(0);
+    let sent: Vec<_> = out
+        .iter()
+        .filter_map(|m| if let MavMessage::ODOMETRY(o) = m { Some(o.clone()) } else { None })
+        .collect();
+    assert_eq!(sent.len(), 2);
+    assert_eq!((sent[0].x, sent[0].y, sent[0].z), (2.0, 1.0, -1.5), "ENU to the VIO's FRD frame");
+    assert_eq!(sent[0].frame_id, MavFrame::MAV_FRAME_LOCAL_FRD);
+    assert_eq!(sent[0].child_frame_id, MavFrame::MAV_FRAME_BODY_FRD);
+    assert_eq!(sent[0].estimator_type, mavlink::dialects::common::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO);
+    assert!(sent[0].pose_covariance[0].is_nan(), "unknown covariance is NaN first");
+    assert_eq!((sent[0].reset_counter, sent[1].reset_counter), (0, 1), "a 2 m jump is a reset");
+}

@@ -2,7 +2,8 @@
 //!
 //! It publishes the pose and odometry in the world frame with the measurement's stamp, and the
 //! flight-controller state; turns setpoints from `uav/<id>/fc/setpoint` into the offboard stream;
-//! serves flight commands on `uav/<id>/fc/cmd`; and keeps the vehicle safe on its own: a stale pose
+//! forwards VIO odometry from `uav/<id>/vio/odom` to PX4's EKF; serves flight commands on
+//! `uav/<id>/fc/cmd`; and keeps the vehicle safe on its own: a stale pose
 //! (an estimate freeze) holds or lands within half a second instead of flying on, setpoints outside
 //! the geofence are refused, a lost PX4 link is reported, and stopping the process lands or holds.
 //!
@@ -70,6 +71,8 @@ pub async fn run(
     let mut odom_pub = bus.publisher(&keys::odom(&id)).await?;
     let mut state_pub = bus.publisher(&keys::fc_state(&id)).await?;
     let setpoints = bus.subscriber(&keys::setpoint(&id)).await?;
+    // External vision (a VIO camera on real hardware) goes to PX4's EKF.
+    let vision = bus.subscriber(&keys::vio_odom(&id)).await?;
     let commands = bus.queryable(&keys::fc_cmd(&id)).await?;
     let mut telemetry = fc.subscribe();
 
@@ -118,6 +121,10 @@ pub async fn run(
                     Err(e) => tracing::warn!("fc: bad setpoint sample: {e}"),
                 }
             }
+            sample = vision.recv() => match sample {
+                Ok(s) => fc.send_vision(s.msg).await.map_err(FcNodeError::Link)?,
+                Err(e) => tracing::warn!("fc: bad VIO sample: {e}"),
+            },
             request = commands.recv() => {
                 match request {
                     Ok((cmd, request)) => {

@@ -302,7 +302,7 @@ impl Px4 {
             mode
         };
         self.failsafe = false;
-        self.enter(mode, now_ns, s);
+        self.enter(mode, s);
         MavResult::MAV_RESULT_ACCEPTED
     }
 

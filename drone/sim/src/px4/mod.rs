@@ -247,7 +247,7 @@ impl Px4 {
     }
 
     /// Switches mode; the target of an auto mode is taken from where the vehicle is now.
-    fn enter(&mut self, mode: Px4Mode, now_ns: StampNs, s: &Sensors) {
+    fn enter(&mut self, mode: Px4Mode, s: &Sensors) {
         if mode != self.mode {
             tracing::debug!("px4[{}]: {} -> {mode}", self.sysid, self.mode);
         }
@@ -277,7 +277,6 @@ impl Px4 {
             }
             _ => self.auto_target = Target::hold(s.estimate.position, yaw),
         }
-        let _ = now_ns;
     }
 
     fn takeoff_height_m(&self) -> f64 {
@@ -322,7 +321,7 @@ impl Px4 {
         }
         self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Failsafe: no offboard signal, {action}"));
         self.failsafe = true;
-        self.enter(action, now_ns, s);
+        self.enter(action, s);
     }
 
     /// One control step: state machine, then the controller's target (`None` = motors off or idle).
@@ -370,7 +369,7 @@ impl Px4 {
                         self.failsafe = true;
                         Px4Mode::Land
                     };
-                    self.enter(next, now_ns, s);
+                    self.enter(next, s);
                 }
                 Some(self.auto_target)
             }
@@ -381,7 +380,7 @@ impl Px4 {
                     Some(self.auto_target)
                 }
             }
-            Px4Mode::Rtl => Some(self.rtl_step(now_ns, dt_s, s)),
+            Px4Mode::Rtl => Some(self.rtl_step(dt_s, s)),
             Px4Mode::Termination => None,
             _ if landed => None,
             _ => Some(self.auto_target),
@@ -394,7 +393,7 @@ impl Px4 {
         })
     }
 
-    fn rtl_step(&mut self, now_ns: StampNs, dt_s: f64, s: &Sensors) -> Target {
+    fn rtl_step(&mut self, dt_s: f64, s: &Sensors) -> Target {
         let home = self.home.unwrap_or(s.estimate.position);
         let return_alt =
             (home.z + self.params.f("RTL_RETURN_ALT")).min(s.ceiling_m).max(s.estimate.position.z);
@@ -415,7 +414,7 @@ impl Px4 {
                     t.position.y = home.y;
                     if (s.estimate.position.xy() - home.xy()).norm() < 0.3 {
                         self.rtl_phase = RtlPhase::Land;
-                        self.enter(Px4Mode::Land, now_ns, s);
+                        self.enter(Px4Mode::Land, s);
                         self.mode = Px4Mode::Rtl;
                     }
                 } else {
