@@ -46,6 +46,30 @@ pub fn decode(bytes: &[u8]) -> Decoded {
 mod tests {
     use super::*;
     use mavlink::dialects::common::HEARTBEAT_DATA;
+    use proptest::prelude::*;
+
+    proptest! {
+        // The fuzz target's property (protocol/fuzz: decode_mavlink), sampled on every test run.
+        #[test]
+        fn arbitrary_bytes_never_panic_and_frames_round_trip(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+            for (header, msg) in decode(&bytes).frames {
+                let again = decode(&encode(header, &msg));
+                prop_assert_eq!(again.frames.len(), 1);
+                prop_assert_eq!(&again.frames[0].1, &msg);
+            }
+        }
+
+        #[test]
+        fn corrupted_frames_are_skipped(flip in 0usize..30, bit in 0u8..8) {
+            let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA { custom_mode: 7, ..Default::default() });
+            let mut bytes = encode(MavHeader::default(), &msg);
+            let i = flip % bytes.len();
+            bytes[i] ^= 1 << bit;
+            let d = decode(&bytes);
+            // A flipped bit breaks the checksum (or the framing): never a wrong message.
+            prop_assert!(d.frames.iter().all(|(_, m)| *m == msg));
+        }
+    }
 
     #[test]
     fn frames_round_trip_and_garbage_is_skipped() {
