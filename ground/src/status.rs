@@ -18,6 +18,8 @@ pub struct DroneStatus {
     pub alive: bool,
     /// The drone's PX4 link is up, if a flight-controller state was heard.
     pub fc_connected: Option<bool>,
+    /// Round trip to the autopilot, ms.
+    pub link_rtt_ms: Option<f32>,
     /// Flight mode, if a flight-controller state was heard.
     pub mode: Option<String>,
     /// Armed.
@@ -60,6 +62,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
             r = fc.recv() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     d.fc_connected = Some(r.msg.connected);
+                    d.link_rtt_ms = r.msg.link_rtt_ms.is_finite().then_some(r.msg.link_rtt_ms);
                     d.mode = Some(format!("{:?}", r.msg.mode));
                     d.armed = Some(r.msg.armed);
                     d.battery = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining);

@@ -36,6 +36,10 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     assert_eq!(drone["alive"], true);
     assert!(drone["memory_rss_bytes"].as_u64().unwrap() > 0);
     assert_eq!(drone["fc_connected"], true);
+    assert!(
+        drone["link_rtt_ms"].as_f64().is_some_and(|ms| ms >= 0.0),
+        "TIMESYNC round trip measured: {drone}"
+    );
     assert_eq!(drone["armed"], false, "disarmed after landing");
     assert!(drone["cpu_pct"].as_f64().unwrap() > 0.0, "the drone measures its CPU");
     assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);

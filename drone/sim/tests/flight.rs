@@ -8,6 +8,7 @@ use uav_autonomy::world::World;
 use uav_fc::client::{ClientConfig, FcClient};
 use uav_fc::flight::hold_setpoint;
 use uav_fc::link;
+use uav_protocol::Clock;
 use uav_protocol::clock::NS_PER_S;
 use uav_protocol::config::load_validated;
 use uav_protocol::msg::Setpoint;
@@ -41,18 +42,13 @@ fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     (a + ab * t - p).norm()
 }
 
-async fn fly_square(profile: Profile) {
-    let sim = Simulation::new(arena(), &config(profile)).unwrap();
-    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-    let paced = testing::spawn(sim, SPEED, 600.0);
-    let clock = paced.clock.clone();
-    let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
-
+/// Takes off to 1.5 m, flies the 2 m square at 0.3 m/s and comes back over the start; returns the
+/// start and the worst distance of `position()` (truth, or telemetry on real PX4) from the square.
+async fn square(fc: &link::Fc, clock: &Clock, position: impl Fn() -> Vector3<f64>) -> (Vector3<f64>, f64) {
     let hold = fc.takeoff(1.5, 20.0).await.unwrap();
     let start: Vector3<f64> = hold.position.into();
-    let p = paced.now().position;
-    assert!((p.z - 1.5).abs() < 0.15, "true altitude after takeoff {p:?}");
+    let p = position();
+    assert!((p.z - start.z).abs() < 0.15, "altitude after takeoff {p:?}");
 
     // The square: +x, +y, -x, -y, 2 m each, at 0.3 m/s, as a moving position setpoint with the
     // velocity as feed-forward, heading along the leg.
@@ -73,8 +69,7 @@ async fn fly_square(profile: Profile) {
             let sp =
                 Setpoint { velocity: velocity.into(), ..hold_setpoint(from + leg * s, yaw, clock.now_ns()) };
             fc.set_setpoint(Some(sp)).await.unwrap();
-            let p = paced.now().position;
-            worst_m = worst_m.max(to_segment(&p, &from, &to));
+            worst_m = worst_m.max(to_segment(&position(), &from, &to));
             if s >= 1.0 {
                 break;
             }
@@ -84,6 +79,18 @@ async fn fly_square(profile: Profile) {
     }
     // Settle over the start point before landing there, as a pilot would.
     clock.sleep(3 * NS_PER_S).await;
+    (start, worst_m)
+}
+
+async fn fly_square(profile: Profile) {
+    let sim = Simulation::new(arena(), &config(profile)).unwrap();
+    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+    let paced = testing::spawn(sim, SPEED, 600.0);
+    let clock = paced.clock.clone();
+    let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
+
+    let (start, worst_m) = square(&fc, &clock, || paced.now().position).await;
     fc.land(20.0).await.unwrap();
     let truth = paced.now();
     let (p, collisions) = (truth.position, truth.collisions);
@@ -94,6 +101,31 @@ async fn fly_square(profile: Profile) {
     assert_eq!(collisions, 0);
     assert!(!sim.crafts[0].px4.armed());
     eprintln!("{profile:?}: worst distance from the square {worst_m:.3} m");
+}
+
+/// The same flight against a real PX4 SITL (`make px4_sitl gz_x500` or any PX4 sending its onboard
+/// link to udp 14540), checked on PX4's own telemetry.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn flies_a_square_on_real_px4_sitl_when_asked() {
+    if std::env::var("PX4_SITL").as_deref() != Ok("1") {
+        eprintln!(
+            "skipped: set PX4_SITL=1 with a PX4 SITL running (onboard link to udp 14540) to fly this on real PX4"
+        );
+        return;
+    }
+    let run = async {
+        let conn = link::open("udpin://0.0.0.0:14540", None).await.unwrap();
+        let clock = Clock::real();
+        let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
+        let telemetry = fc.clone();
+        let (start, worst_m) = square(&fc, &clock, move || telemetry.telemetry().position.unwrap().0).await;
+        fc.land(60.0).await.unwrap();
+        let p = fc.telemetry().position.unwrap().0;
+        assert!(worst_m < 0.3, "PX4 SITL: worst distance from the square {worst_m:.3} m");
+        assert!((p.xy() - start.xy()).norm() < 0.5, "landed near the start: {p:?}");
+        eprintln!("PX4 SITL: worst distance from the square {worst_m:.3} m");
+    };
+    tokio::time::timeout(Duration::from_mins(5), run).await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -31,5 +31,7 @@ float32 battery_remaining
 bool offboard_signal_ok
 bool failsafe
 uint8 estimator_reset_counter
+# Round trip of the last TIMESYNC with the autopilot, ms; NaN until measured.
+float32 link_rtt_ms
 # Last STATUSTEXT or the reason of the last refusal.
 string status_text

@@ -69,6 +69,8 @@ pub struct FcState {
     pub failsafe: bool,
     /// Estimator reset counter (jumps in the estimate).
     pub estimator_reset_counter: u8,
+    /// Round trip of the last TIMESYNC with the autopilot, ms; NaN until measured.
+    pub link_rtt_ms: f32,
     /// Last STATUSTEXT or refusal reason.
     pub status_text: String,
 }

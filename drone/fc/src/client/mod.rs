@@ -38,6 +38,9 @@ pub struct ClientConfig {
     pub command_retries: u32,
     /// Autopilot heartbeat timeout, s.
     pub link_timeout_s: f64,
+    /// Streams to request on every (re)connection: (MAVLink message id, Hz). PX4's onboard defaults
+    /// are 30 Hz for ODOMETRY; the drone's pose key runs at 50.
+    pub stream_rates_hz: Vec<(u32, f64)>,
 }
 
 impl Default for ClientConfig {
@@ -50,6 +53,8 @@ impl Default for ClientConfig {
             command_timeout_s: 0.5,
             command_retries: 3,
             link_timeout_s: 3.0,
+            // ODOMETRY, ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, BATTERY_STATUS.
+            stream_rates_hz: vec![(331, 50.0), (31, 50.0), (245, 5.0), (147, 1.0)],
         }
     }
 }
@@ -163,6 +168,8 @@ pub struct FcClient {
     pub foreign_frames: u64,
     /// Last external-vision position sent (ENU) and the reset counter sent with it.
     vision: Option<(Vector3<f64>, u8)>,
+    /// Commands the client sent on its own (stream rates): their outcomes are not the caller's.
+    fire_and_forget: Vec<CommandId>,
 }
 
 /// A jump of the external-vision position larger than this between two samples is a relocalisation:
@@ -191,6 +198,7 @@ impl FcClient {
             outbox: Vec::new(),
             foreign_frames: 0,
             vision: None,
+            fire_and_forget: Vec::new(),
         }
     }
 
@@ -244,6 +252,7 @@ impl FcClient {
         match msg {
             MavMessage::HEARTBEAT(h) => {
                 self.last_heartbeat_ns = Some(now_ns);
+                let reconnected = !t.connected;
                 t.connected = true;
                 t.armed = h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                 t.custom_mode = h.custom_mode;
@@ -254,6 +263,9 @@ impl FcClient {
                 };
                 t.failsafe =
                     matches!(h.system_status, MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY);
+                if reconnected {
+                    self.request_streams();
+                }
             }
             MavMessage::EXTENDED_SYS_STATE(e) => {
                 t.landed_state = match e.landed_state {
@@ -463,9 +475,33 @@ impl FcClient {
         }));
     }
 
+    /// SET_MESSAGE_INTERVAL for every configured stream (their acks are not waited for: PX4 keeps its
+    /// default rate when it refuses).
+    fn request_streams(&mut self) {
+        let rates = self.config.stream_rates_hz.clone();
+        for (id, hz) in rates {
+            let interval_us = (1e6 / hz.max(0.01)) as f32;
+            let nan = f32::NAN;
+            let cmd = self.command(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id as f32, interval_us, nan, nan, nan, nan, nan],
+            );
+            self.fire_and_forget.push(cmd);
+        }
+    }
+
     /// Outcomes of finished commands since the last call.
     pub fn take_outcomes(&mut self) -> Vec<(CommandId, CommandOutcome)> {
-        std::mem::take(&mut self.outcomes)
+        let mut outcomes = std::mem::take(&mut self.outcomes);
+        outcomes.retain(|(id, outcome)| {
+            let own = self.fire_and_forget.contains(id);
+            if own && *outcome != CommandOutcome::Accepted {
+                tracing::warn!("PX4 kept its default rate for a stream: SET_MESSAGE_INTERVAL {outcome}");
+            }
+            !own
+        });
+        self.fire_and_forget.retain(|id| self.queue.iter().any(|p| p.id == *id));
+        outcomes
     }
 
     /// Starts (or replaces) the setpoint stream with a world-frame setpoint; `None` stops it. The new

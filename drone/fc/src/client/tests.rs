@@ -24,6 +24,10 @@ fn ack(command: MavCmd, result: MavResult) -> MavMessage {
     })
 }
 
+fn ack_for(command: MavCmd, _param1: f32) -> MavMessage {
+    ack(command, MavResult::MAV_RESULT_ACCEPTED)
+}
+
 fn commands(out: &[MavMessage]) -> usize {
     out.iter().filter(|m| matches!(m, MavMessage::COMMAND_LONG(_))).count()
 }
@@ -39,6 +43,22 @@ fn connects_on_the_autopilot_heartbeat_and_loses_it_after_3_s() {
     assert!(!c.telemetry().connected);
     c.on_message(20 * MS, &PX4, &heartbeat(Px4Mode::Offboard, true));
     assert!(c.telemetry().connected && c.telemetry().armed);
+    // On connection the client asks for the stream rates it needs.
+    let intervals: Vec<_> = c
+        .poll(25 * MS)
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_LONG(l) if l.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                Some((l.param1, l.param2))
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(intervals.contains(&(331.0, 20_000.0)), "ODOMETRY at 50 Hz: {intervals:?}");
+    for id in [331.0f32, 31.0, 245.0, 147.0] {
+        c.on_message(26 * MS, &PX4, &ack_for(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id));
+    }
+    assert!(c.take_outcomes().is_empty(), "the client's own commands are not reported");
     assert_eq!(c.telemetry().mode, Some(Px4Mode::Offboard));
     c.poll(3000 * MS);
     assert!(c.telemetry().connected);

@@ -310,6 +310,7 @@ fn fc_state(now_ns: StampNs, t: &Telemetry, refusal: &str) -> FcState {
         offboard_signal_ok: t.mode == Some(uav_fc::modes::Px4Mode::Offboard),
         failsafe: t.failsafe,
         estimator_reset_counter: t.reset_counter,
+        link_rtt_ms: t.rtt_ns.map_or(f32::NAN, |ns| ns as f32 / 1e6),
         status_text: if refusal.is_empty() {
             t.status_text.clone()
         } else {

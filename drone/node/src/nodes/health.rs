@@ -4,8 +4,8 @@
 use uav_protocol::clock::{StampNs, Stopwatch, secs_to_ns};
 use uav_protocol::host::LoopMonitor;
 use uav_protocol::keys::{self, Id};
-use uav_protocol::msg::{Header, Health, NodeLoop};
-use uav_protocol::{Node, Outbox};
+use uav_protocol::msg::{FcState, Header, Health, NodeLoop};
+use uav_protocol::{Envelope, Input, Node, Outbox};
 
 use crate::proc_stats::{self, CpuCounters};
 
@@ -16,6 +16,7 @@ pub struct HealthNode {
     monitor: LoopMonitor,
     last: Option<(Stopwatch, CpuCounters)>,
     cpu_pct: (f32, f32),
+    link_rtt_ms: f32,
 }
 
 /// Shortest real-time window for a CPU figure, s: /proc counts in 10 ms ticks, so shorter windows
@@ -25,7 +26,14 @@ const MIN_CPU_WINDOW_S: f64 = 1.0;
 impl HealthNode {
     /// A health node for drone `id`, reporting at `rate_hz`, reading loop times from `monitor`.
     pub fn new(id: Id, rate_hz: f64, monitor: LoopMonitor) -> Self {
-        Self { id, period_ns: secs_to_ns(1.0 / rate_hz), monitor, last: None, cpu_pct: (0.0, 0.0) }
+        Self {
+            id,
+            period_ns: secs_to_ns(1.0 / rate_hz),
+            monitor,
+            last: None,
+            cpu_pct: (0.0, 0.0),
+            link_rtt_ms: f32::NAN,
+        }
     }
 
     /// Builds one report from the counters since the previous call.
@@ -63,7 +71,7 @@ impl HealthNode {
             memory_system_used_bytes: memory.system_used_bytes,
             memory_system_total_bytes: memory.system_total_bytes,
             loops,
-            link_rtt_ms: f32::NAN,
+            link_rtt_ms: self.link_rtt_ms,
             dropped_frames: 0,
         }
     }
@@ -75,6 +83,16 @@ impl Node for HealthNode {
     }
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
+    }
+    fn inputs(&self) -> Vec<Input> {
+        // The fc node measures the autopilot link's round trip; health reports it with the rest.
+        vec![Input::of(&keys::fc_state(&self.id))]
+    }
+    fn on_message(&mut self, _now_ns: StampNs, msg: &Envelope, _out: &mut Outbox) {
+        match msg.decode::<FcState>() {
+            Ok(state) => self.link_rtt_ms = state.link_rtt_ms,
+            Err(e) => tracing::warn!("health: {e}"),
+        }
     }
     fn on_tick(&mut self, now_ns: StampNs, out: &mut Outbox) {
         let report = self.report(now_ns);
