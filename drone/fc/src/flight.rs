@@ -30,6 +30,8 @@ pub enum Step {
     Arm,
     /// DISARM.
     Disarm,
+    /// Setting a parameter.
+    Param,
     /// Climbing to the takeoff altitude.
     Climb,
     /// Descending and waiting for the auto-disarm.
@@ -185,6 +187,32 @@ impl Fc {
         })
         .await?;
         Ok(hold)
+    }
+
+    /// Takes off with PX4's own AUTO.TAKEOFF to `altitude_m` (MIS_TAKEOFF_ALT), which ends in Hold:
+    /// where PX4 has a global position (outdoors, or indoors with an origin set). Indoors without one,
+    /// use [`Fc::takeoff`].
+    pub async fn takeoff_auto(&self, altitude_m: f64, timeout_s: f64) -> Result<(), FlightError> {
+        let t = self.wait_until(Step::Connect, 10.0, |t| t.connected && t.position.is_some()).await?;
+        let ground_z = t.position.map_or(0.0, |(p, _)| p.z);
+        match self.set_param("MIS_TAKEOFF_ALT", crate::params::ParamValue::Float(altitude_m as f32)).await? {
+            CommandOutcome::Accepted => {}
+            outcome => {
+                return Err(FlightError::Refused {
+                    step: Step::Param,
+                    outcome,
+                    reason: self.telemetry().status_text,
+                });
+            }
+        }
+        self.arm().await?;
+        self.expect(Step::SetMode(Px4Mode::Takeoff), MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]).await?;
+        self.wait_until(Step::Climb, timeout_s, |t| {
+            t.mode == Some(Px4Mode::Hold)
+                && t.position.is_some_and(|(p, _)| (p.z - ground_z - altitude_m).abs() < 0.2)
+        })
+        .await
+        .map(|_| ())
     }
 
     /// Lands where the vehicle is (AUTO.LAND) and waits until PX4 has disarmed after touchdown.

@@ -8,4 +8,5 @@ pub mod flight;
 pub mod frames;
 pub mod link;
 pub mod modes;
+pub mod params;
 pub mod wire;

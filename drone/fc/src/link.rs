@@ -11,6 +11,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use uav_protocol::Clock;
 
 use crate::client::{CommandId, CommandOutcome, FcClient, Telemetry};
+use crate::params::ParamValue;
 use mavlink::dialects::common::MavCmd;
 use uav_protocol::msg::{Odometry, Setpoint};
 
@@ -74,6 +75,7 @@ enum Request {
     Command { command: MavCmd, params: [f32; 7], reply: oneshot::Sender<CommandOutcome> },
     Setpoint(Option<Setpoint>),
     Vision(Box<Odometry>),
+    Param { name: String, value: ParamValue, reply: oneshot::Sender<CommandOutcome> },
 }
 
 /// A handle on a running link: commands, setpoints and the latest telemetry.
@@ -149,6 +151,9 @@ async fn run(
                     }
                     Some(Request::Setpoint(sp)) => client.set_setpoint(sp.as_ref(), clock.now_ns()),
                     Some(Request::Vision(odom)) => client.send_vision(&odom),
+                    Some(Request::Param { name, value, reply }) => {
+                        waiting.push((client.set_param(&name, value), reply));
+                    }
                     None => break,
                 }
                 // Send at once rather than at the next poll: a new setpoint or command should not wait.
@@ -206,6 +211,14 @@ impl Fc {
     /// Streams `setpoint` (world frame) from now on; `None` stops the stream.
     pub async fn set_setpoint(&self, setpoint: Option<Setpoint>) -> Result<(), LinkError> {
         self.requests.send(Request::Setpoint(setpoint)).await.map_err(|_| LinkError::Closed)
+    }
+
+    /// Sets a PX4 parameter and waits until PX4 echoes it.
+    pub async fn set_param(&self, name: &str, value: ParamValue) -> Result<CommandOutcome, LinkError> {
+        let (reply, rx) = oneshot::channel();
+        let name = name.to_string();
+        self.requests.send(Request::Param { name, value, reply }).await.map_err(|_| LinkError::Closed)?;
+        rx.await.map_err(|_| LinkError::Closed)
     }
 
     /// Forwards a VIO odometry sample to PX4's EKF (see [`FcClient::send_vision`]).

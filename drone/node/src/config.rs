@@ -102,16 +102,9 @@ fn signing_key(file: &str, hex: &str) -> Result<Option<[u8; 32]>, ConfigError> {
     if hex.is_empty() {
         return Ok(None);
     }
-    let bad =
-        || ConfigError::invalid(file, "fc.signing_key", "expected 64 hexadecimal digits (a 32-byte key)");
-    if hex.len() != 64 || !hex.is_ascii() {
-        return Err(bad());
-    }
-    let mut key = [0u8; 32];
-    for (i, byte) in key.iter_mut().enumerate() {
-        *byte = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
-    }
-    Ok(Some(key))
+    uav_fc::wire::parse_signing_key(hex)
+        .map(Some)
+        .map_err(|e| ConfigError::invalid(file, "fc.signing_key", e))
 }
 
 impl RawFc {

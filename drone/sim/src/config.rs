@@ -128,6 +128,9 @@ pub struct RawMavlink {
     pub gcs_local_port: u16,
     /// GCS link: where the ground station listens (not offset per instance, as PX4).
     pub gcs_remote_port: u16,
+    /// MAVLink 2 signing key, 64 hex digits; empty = unsigned. With a key the simulator signs what it
+    /// sends and drops unsigned frames, as PX4 does once signing is configured.
+    pub signing_key: String,
 }
 
 impl Default for RawMavlink {
@@ -138,6 +141,7 @@ impl Default for RawMavlink {
             gcs_link: true,
             gcs_local_port: 18570,
             gcs_remote_port: 14550,
+            signing_key: String::new(),
         }
     }
 }
@@ -196,6 +200,10 @@ impl Validate for RawSimConfig {
                 });
             }
         };
+        if !self.mavlink.signing_key.is_empty() {
+            uav_fc::wire::parse_signing_key(&self.mavlink.signing_key)
+                .map_err(|e| ConfigError::invalid(file, "mavlink.signing_key", e))?;
+        }
         let profile = self.physics.profile.parse::<Profile>().map_err(|reason| ConfigError::Invalid {
             file: file.into(),
             key: "physics.profile".into(),

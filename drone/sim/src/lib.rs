@@ -108,6 +108,12 @@ impl Simulation {
             if m.gcs_link {
                 links.push(bind(offset(m.gcs_local_port), remote(m.gcs_remote_port), LinkMode::Normal)?);
             }
+            // Checked when the configuration was validated.
+            if let Ok(key) = uav_fc::wire::parse_signing_key(&m.signing_key) {
+                for link in &mut links {
+                    link.set_signing_key(key);
+                }
+            }
             let rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_add(u64::from(i) * 7919));
             crafts.push(Craft::new(
                 index,

@@ -59,6 +59,16 @@ pub struct UdpInstance {
     rng: ChaCha8Rng,
     delayed_in: VecDeque<(StampNs, MavHeader, MavMessage)>,
     delayed_out: VecDeque<(StampNs, Vec<u8>)>,
+    signing: Option<Signing>,
+}
+
+/// The link's signing state (the key stays out of logs).
+struct Signing(mavlink::SigningData);
+
+impl std::fmt::Debug for Signing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Signing(on)")
+    }
 }
 
 impl UdpInstance {
@@ -79,7 +89,13 @@ impl UdpInstance {
             rng: ChaCha8Rng::seed_from_u64(u64::from(local_port)),
             delayed_in: VecDeque::new(),
             delayed_out: VecDeque::new(),
+            signing: None,
         })
+    }
+
+    /// Signs what is sent and drops unsigned frames from now on.
+    pub fn set_signing_key(&mut self, key: [u8; 32]) {
+        self.signing = Some(Signing(wire::signing(key)));
     }
 
     /// The bound address.
@@ -99,7 +115,7 @@ impl UdpInstance {
                         self.partner = Some(from);
                         self.locked = true;
                     }
-                    let decoded = wire::decode(&buf[..n]);
+                    let decoded = wire::decode_signed(&buf[..n], self.signing.as_ref().map(|s| &s.0));
                     self.stats.rx_errors += u64::from(decoded.errors);
                     if decoded.errors > 0 {
                         tracing::debug!("{} malformed MAVLink frame(s) from {from}", decoded.errors);
@@ -166,7 +182,7 @@ impl UdpInstance {
         }
         let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
         self.sequence = self.sequence.wrapping_add(1);
-        let bytes = wire::encode(header, msg);
+        let bytes = wire::encode_signed(header, msg, self.signing.as_ref().map(|s| &s.0));
         match self.fate(now_ns) {
             Fate::Lost => self.stats.dropped += 1,
             Fate::Delayed(release) => self.delayed_out.push_back((release, bytes)),

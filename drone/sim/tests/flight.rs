@@ -171,6 +171,62 @@ async fn offboard_rules_and_failsafe_are_reported() {
     tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
 }
 
+/// PX4's own takeoff (AUTO.TAKEOFF to MIS_TAKEOFF_ALT, set over the parameter protocol) ends in Hold.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_takeoff_sets_the_altitude_parameter_and_holds() {
+    let run = async {
+        let sim = Simulation::new(arena(), &config(Profile::Gps)).unwrap();
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+        let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        fc.takeoff_auto(1.2, 20.0).await.unwrap();
+        assert!((paced.now().position.z - 1.2).abs() < 0.2, "{:?}", paced.now());
+        fc.land(20.0).await.unwrap();
+        paced.stop().await;
+    };
+    tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
+}
+
+/// MAVLink 2 signing: with the simulator's key the client flies it; without, its commands are
+/// dropped unanswered, as PX4 drops unsigned frames once signing is on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn signed_links_need_the_key() {
+    let run = async {
+        let key_hex = "5a".repeat(32);
+        let key = uav_fc::wire::parse_signing_key(&key_hex).unwrap();
+        let mut c = config(Profile::Gps);
+        c.mavlink.signing_key = key_hex;
+        let sim = Simulation::new(arena(), &c).unwrap();
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let unsigned = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
+        let (intruder, _l1) =
+            link::spawn(unsigned, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        intruder.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected).await.unwrap();
+        let outcome = intruder
+            .command(
+                mavlink::dialects::common::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                uav_fc::client::params2(1.0, f32::NAN),
+            )
+            .await
+            .unwrap();
+        assert_eq!(outcome, uav_fc::client::CommandOutcome::Timeout, "unsigned commands are ignored");
+        drop(intruder);
+        paced.stop().await;
+        // A fresh simulator (the first peer locks the link, as PX4 does): the signed client flies.
+        let sim = Simulation::new(arena(), &c).unwrap();
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let signed = link::open(&format!("udpout://127.0.0.1:{port}"), Some(key)).await.unwrap();
+        let (fc, _l2) = link::spawn(signed, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        fc.takeoff(1.0, 20.0).await.unwrap();
+        fc.land(20.0).await.unwrap();
+        paced.stop().await;
+    };
+    tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
+}
+
 /// Two vehicles in one world: PX4 instance numbering (system ids 1 and 2, their own ports), each
 /// flown by its own client without disturbing the other.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -10,8 +10,8 @@ use std::collections::VecDeque;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage,
-    MavModeFlag, MavResult, MavState, MavType, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    TIMESYNC_DATA,
+    MavModeFlag, MavResult, MavState, MavType, PARAM_SET_DATA, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use uav_protocol::StampNs;
@@ -20,6 +20,7 @@ use uav_protocol::msg::{LandedState, Odometry, Setpoint};
 
 use crate::frames;
 use crate::modes::Px4Mode;
+use crate::params::ParamValue;
 
 /// Our MAVLink identity and the timing rules.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,6 +105,15 @@ impl std::fmt::Display for CommandOutcome {
 pub type CommandId = u64;
 
 #[derive(Debug, Clone)]
+struct PendingParam {
+    id: CommandId,
+    msg: PARAM_SET_DATA,
+    value: ParamValue,
+    sent_ns: Option<StampNs>,
+    attempts: u32,
+}
+
+#[derive(Debug, Clone)]
 struct Pending {
     id: CommandId,
     msg: COMMAND_LONG_DATA,
@@ -170,6 +180,7 @@ pub struct FcClient {
     vision: Option<(Vector3<f64>, u8)>,
     /// Commands the client sent on its own (stream rates): their outcomes are not the caller's.
     fire_and_forget: Vec<CommandId>,
+    params: Vec<PendingParam>,
 }
 
 /// A jump of the external-vision position larger than this between two samples is a relocalisation:
@@ -199,6 +210,7 @@ impl FcClient {
             foreign_frames: 0,
             vision: None,
             fire_and_forget: Vec::new(),
+            params: Vec::new(),
         }
     }
 
@@ -335,6 +347,23 @@ impl FcClient {
                 tracing::info!("PX4: {}", t.status_text);
             }
             MavMessage::HOME_POSITION(_) => t.home_known = true,
+            MavMessage::PARAM_VALUE(v) => {
+                // PX4 echoes a PARAM_SET with the value it now holds.
+                let name = v.param_id.to_str().unwrap_or_default().trim_end_matches('\0').to_string();
+                let value = ParamValue::decode(v.param_value, v.param_type);
+                if let Some(i) = self.params.iter().position(|p| {
+                    p.sent_ns.is_some()
+                        && p.msg.param_id.to_str().is_ok_and(|n| n.trim_end_matches('\0') == name)
+                }) {
+                    let p = self.params.remove(i);
+                    let outcome = if value == Some(p.value) {
+                        CommandOutcome::Accepted
+                    } else {
+                        CommandOutcome::Denied
+                    };
+                    self.outcomes.push((p.id, outcome));
+                }
+            }
             MavMessage::COMMAND_ACK(a) => {
                 self.on_ack(a.command, a.result, a.target_system, a.target_component);
             }
@@ -490,6 +519,28 @@ impl FcClient {
         }
     }
 
+    /// Sets a PX4 parameter (PARAM_SET, bytewise integers); done when PX4 echoes the new value, with
+    /// the same timeout and retries as commands. `Denied` if PX4 echoes another value.
+    pub fn set_param(&mut self, name: &str, value: ParamValue) -> CommandId {
+        let id = self.next_command_id;
+        self.next_command_id += 1;
+        let (param_value, param_type) = value.encode();
+        self.params.push(PendingParam {
+            id,
+            msg: PARAM_SET_DATA {
+                param_value,
+                target_system: self.config.target_system,
+                target_component: 1,
+                param_id: name.into(),
+                param_type,
+            },
+            value,
+            sent_ns: None,
+            attempts: 0,
+        });
+        id
+    }
+
     /// Outcomes of finished commands since the last call.
     pub fn take_outcomes(&mut self) -> Vec<(CommandId, CommandOutcome)> {
         let mut outcomes = std::mem::take(&mut self.outcomes);
@@ -626,6 +677,9 @@ impl FcClient {
         for p in &self.queue {
             due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
         }
+        for p in &self.params {
+            due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
+        }
         if !self.outbox.is_empty() {
             due = 0;
         }
@@ -655,6 +709,22 @@ impl FcClient {
         }
         for id in expired {
             self.queue.retain(|p| p.id != id);
+            self.outcomes.push((id, CommandOutcome::Timeout));
+        }
+        let mut expired = Vec::new();
+        for p in &mut self.params {
+            if p.sent_ns.is_none_or(|t| now_ns.saturating_sub(t) >= timeout) {
+                if p.attempts > self.config.command_retries {
+                    expired.push(p.id);
+                    continue;
+                }
+                p.attempts += 1;
+                p.sent_ns = Some(now_ns);
+                out.push(MavMessage::PARAM_SET(p.msg.clone()));
+            }
+        }
+        for id in expired {
+            self.params.retain(|p| p.id != id);
             self.outcomes.push((id, CommandOutcome::Timeout));
         }
     }

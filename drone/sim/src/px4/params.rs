@@ -1,42 +1,8 @@
-//! PX4 parameters the simulator honours, with PX4's bytewise encoding of integers in PARAM_VALUE
-//! (`MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE`: the int32's bytes carried in the float field).
+//! PX4 parameters the simulator honours, with PX4's bytewise encoding of integers
+//! (`uav_fc::params`).
 
 use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_VALUE_DATA};
-
-/// A parameter value.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Value {
-    /// `MAV_PARAM_TYPE_INT32`.
-    Int(i32),
-    /// `MAV_PARAM_TYPE_REAL32`.
-    Float(f32),
-}
-
-impl Value {
-    /// As a float (integers converted by value).
-    pub fn as_f32(self) -> f32 {
-        match self {
-            Self::Int(i) => i as f32,
-            Self::Float(f) => f,
-        }
-    }
-
-    /// As an integer (floats rounded).
-    pub fn as_i32(self) -> i32 {
-        match self {
-            Self::Int(i) => i,
-            Self::Float(f) => f.round() as i32,
-        }
-    }
-
-    /// The PARAM_VALUE float field and type, bytewise for integers.
-    pub fn encode(self) -> (f32, MavParamType) {
-        match self {
-            Self::Int(i) => (f32::from_bits(i as u32), MavParamType::MAV_PARAM_TYPE_INT32),
-            Self::Float(f) => (f, MavParamType::MAV_PARAM_TYPE_REAL32),
-        }
-    }
-}
+use uav_fc::params::ParamValue as Value;
 
 /// Names and defaults (PX4's, except where the comment says why not).
 const DEFAULTS: [(&str, Value); 22] = [
@@ -117,9 +83,8 @@ impl Params {
             .position(|(n, _)| *n == name)
             .ok_or_else(|| SetError::Unknown(name.into()))?;
         let entry = &mut self.entries[index];
-        entry.1 = match (entry.1, kind) {
-            (Value::Float(_), MavParamType::MAV_PARAM_TYPE_REAL32) => Value::Float(raw),
-            (Value::Int(_), MavParamType::MAV_PARAM_TYPE_INT32) => Value::Int(raw.to_bits() as i32),
+        entry.1 = match (entry.1, Value::decode(raw, kind)) {
+            (Value::Float(_), Some(v @ Value::Float(_))) | (Value::Int(_), Some(v @ Value::Int(_))) => v,
             _ => return Err(SetError::WrongType(name.into())),
         };
         Ok(index)
