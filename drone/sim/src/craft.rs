@@ -69,7 +69,7 @@ impl Craft {
     ) -> Self {
         let vehicle = Vehicle::new(params, spawn, yaw_rad);
         let estimator = Estimator::new(estimator, rng, &vehicle.state);
-        let px4 = Px4::new(index + 1, profile, estimator.latest().0);
+        let px4 = Px4::new(index + 1, profile, &estimator.latest().0);
         Self {
             index,
             vehicle,
@@ -120,18 +120,15 @@ impl Craft {
         wind_m_s: &Vector3<f64>,
     ) -> Vec<Contact> {
         let ceiling_m = world.bounds.max[2] - self.radius_m - 0.2;
-        let (estimate, stamp) = {
-            let (e, t) = self.estimator.latest();
-            (*e, t)
-        };
-        let sensors = Sensors {
-            estimate: &estimate,
-            estimate_stamp_ns: stamp,
-            truth: &self.vehicle.state,
-            battery: &self.battery,
-            reset_counter: self.estimator.reset_counter,
+        let (estimate, stamp) = self.estimator.latest();
+        let sensors = Sensors::of(
+            &estimate,
+            stamp,
+            &self.vehicle.state,
+            &self.battery,
+            self.estimator.reset_counter,
             ceiling_m,
-        };
+        );
         for link in &mut self.links {
             for (header, msg) in link.receive(now_ns) {
                 let replies = self.px4.handle(now_ns, &header, &msg, &mut link.streams, &sensors);
@@ -152,20 +149,17 @@ impl Craft {
     }
 
     fn emit(&mut self, now_ns: StampNs, fresh: bool, ceiling_m: f64) {
-        let (estimate, stamp) = {
-            let (e, t) = self.estimator.latest();
-            (*e, t)
-        };
+        let (estimate, stamp) = self.estimator.latest();
         let broadcast = self.px4.take_broadcast();
         let sysid = self.px4.sysid();
-        let sensors = Sensors {
-            estimate: &estimate,
-            estimate_stamp_ns: stamp,
-            truth: &self.vehicle.state,
-            battery: &self.battery,
-            reset_counter: self.estimator.reset_counter,
+        let sensors = Sensors::of(
+            &estimate,
+            stamp,
+            &self.vehicle.state,
+            &self.battery,
+            self.estimator.reset_counter,
             ceiling_m,
-        };
+        );
         for link in &mut self.links {
             link.flush(now_ns);
             for msg in &broadcast {

@@ -117,8 +117,8 @@ impl Estimator {
     }
 
     /// The latest estimate and the time it was taken.
-    pub fn latest(&self) -> (&Estimate, StampNs) {
-        (&self.latest, self.latest_stamp_ns)
+    pub fn latest(&self) -> (Estimate, StampNs) {
+        (self.latest, self.latest_stamp_ns)
     }
 
     /// Position error of the estimate (estimate minus truth drift part), m.

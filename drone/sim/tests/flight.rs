@@ -35,6 +35,16 @@ fn arena() -> World {
     World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
 }
 
+/// A simulator with `config` running at `SPEED`, and a client linked to vehicle 0 (signed with `key`).
+async fn fly_with(config: &SimConfig, key: Option<[u8; 32]>) -> (testing::Paced, link::Fc) {
+    let sim = Simulation::new(arena(), config).unwrap();
+    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+    let paced = testing::spawn(sim, SPEED, 600.0);
+    let conn = link::open(&format!("udpout://127.0.0.1:{port}"), key).await.unwrap();
+    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+    (paced, fc)
+}
+
 /// Distance from `p` to the segment `a`-`b`.
 fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let ab = b - a;
@@ -83,12 +93,8 @@ async fn square(fc: &link::Fc, clock: &Clock, position: impl Fn() -> Vector3<f64
 }
 
 async fn fly_square(profile: Profile) {
-    let sim = Simulation::new(arena(), &config(profile)).unwrap();
-    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-    let paced = testing::spawn(sim, SPEED, 600.0);
+    let (paced, fc) = fly_with(&config(profile), None).await;
     let clock = paced.clock.clone();
-    let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), clock.clone());
 
     let (start, worst_m) = square(&fc, &clock, || paced.now().position).await;
     fc.land(20.0).await.unwrap();
@@ -144,11 +150,7 @@ async fn flies_a_square_in_the_vio_profile() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn offboard_rules_and_failsafe_are_reported() {
     let run = async {
-        let sim = Simulation::new(arena(), &config(Profile::Gps)).unwrap();
-        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-        let paced = testing::spawn(sim, SPEED, 600.0);
-        let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-        let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        let (paced, fc) = fly_with(&config(Profile::Gps), None).await;
         fc.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected && t.position.is_some())
             .await
             .unwrap();
@@ -175,11 +177,7 @@ async fn offboard_rules_and_failsafe_are_reported() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn auto_takeoff_sets_the_altitude_parameter_and_holds() {
     let run = async {
-        let sim = Simulation::new(arena(), &config(Profile::Gps)).unwrap();
-        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-        let paced = testing::spawn(sim, SPEED, 600.0);
-        let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-        let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        let (paced, fc) = fly_with(&config(Profile::Gps), None).await;
         fc.takeoff_auto(1.2, 20.0).await.unwrap();
         assert!((paced.now().position.z - 1.2).abs() < 0.2, "{:?}", paced.now());
         fc.land(20.0).await.unwrap();
@@ -197,12 +195,7 @@ async fn signed_links_need_the_key() {
         let key = uav_fc::wire::parse_signing_key(&key_hex).unwrap();
         let mut c = config(Profile::Gps);
         c.mavlink.signing_key = key_hex;
-        let sim = Simulation::new(arena(), &c).unwrap();
-        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-        let paced = testing::spawn(sim, SPEED, 600.0);
-        let unsigned = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-        let (intruder, _l1) =
-            link::spawn(unsigned, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        let (paced, intruder) = fly_with(&c, None).await;
         intruder.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected).await.unwrap();
         let outcome = intruder
             .command(
@@ -215,11 +208,7 @@ async fn signed_links_need_the_key() {
         drop(intruder);
         paced.stop().await;
         // A fresh simulator (the first peer locks the link, as PX4 does): the signed client flies.
-        let sim = Simulation::new(arena(), &c).unwrap();
-        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-        let paced = testing::spawn(sim, SPEED, 600.0);
-        let signed = link::open(&format!("udpout://127.0.0.1:{port}"), Some(key)).await.unwrap();
-        let (fc, _l2) = link::spawn(signed, FcClient::new(ClientConfig::default()), paced.clock.clone());
+        let (paced, fc) = fly_with(&c, Some(key)).await;
         fc.takeoff(1.0, 20.0).await.unwrap();
         fc.land(20.0).await.unwrap();
         paced.stop().await;

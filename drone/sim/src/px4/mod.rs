@@ -58,6 +58,21 @@ pub struct Sensors<'a> {
     pub ceiling_m: f64,
 }
 
+impl<'a> Sensors<'a> {
+    /// What the autopilot reads of a vehicle whose latest published estimate is `estimate` at
+    /// `estimate_stamp_ns`.
+    pub fn of(
+        estimate: &'a Estimate,
+        estimate_stamp_ns: StampNs,
+        truth: &'a State,
+        battery: &'a Battery,
+        reset_counter: u8,
+        ceiling_m: f64,
+    ) -> Self {
+        Self { estimate, estimate_stamp_ns, truth, battery, reset_counter, ceiling_m }
+    }
+}
+
 /// A geodetic origin (the EKF's global origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GeoOrigin {

@@ -43,7 +43,7 @@ impl Rig {
             yaw_drift_rad_per_sqrt_s: 0.0,
         };
         let estimator = Estimator::new(quiet, ChaCha8Rng::seed_from_u64(1), &vehicle.state);
-        let px4 = Px4::new(1, profile, estimator.latest().0);
+        let px4 = Px4::new(1, profile, &estimator.latest().0);
         Self {
             px4,
             vehicle,
@@ -56,15 +56,7 @@ impl Rig {
 
     fn send(&mut self, msg: &MavMessage) -> Vec<MavMessage> {
         let (e, t) = self.estimator.latest();
-        let e = *e;
-        let s = Sensors {
-            estimate: &e,
-            estimate_stamp_ns: t,
-            truth: &self.vehicle.state,
-            battery: &self.battery,
-            reset_counter: 0,
-            ceiling_m: 5.0,
-        };
+        let s = Sensors::of(&e, t, &self.vehicle.state, &self.battery, 0, 5.0);
         self.px4.handle(self.now_ns, &CLIENT, msg, &mut self.streams, &s)
     }
 
@@ -116,15 +108,7 @@ impl Rig {
                 self.send(sp);
             }
             let (e, t) = self.estimator.latest();
-            let e = *e;
-            let s = Sensors {
-                estimate: &e,
-                estimate_stamp_ns: t,
-                truth: &self.vehicle.state,
-                battery: &self.battery,
-                reset_counter: 0,
-                ceiling_m: 5.0,
-            };
+            let s = Sensors::of(&e, t, &self.vehicle.state, &self.battery, 0, 5.0);
             let target = self.px4.update(self.now_ns, 0.004, &s);
             let control = *self.estimator.control();
             self.vehicle.step(0.004, target.as_ref(), &control, &Vector3::zeros());
@@ -181,7 +165,6 @@ fn sys_status_bits_follow_the_profile() {
         let mut rig = Rig::new(profile);
         rig.run(0.1, None);
         let (e, t) = rig.estimator.latest();
-        let e = *e;
         let s = Sensors {
             estimate: &e,
             estimate_stamp_ns: t,
