@@ -3,4 +3,5 @@
 //! trajectories, marker detection and pose, inspection viewpoints and the executive core live here, so
 //! the same code runs onboard and on the ground (offloaded planning) and is tested without processes.
 
+pub mod aruco;
 pub mod world;
