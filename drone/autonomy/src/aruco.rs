@@ -171,7 +171,7 @@ fn parse(name: &'static str, text: &str, count: Option<usize>) -> Result<Diction
             [w, ..] if w.starts_with('#') => {}
             ["marker_size", n] => size = Some(n.parse::<usize>().map_err(|_| err(i, "bad marker_size"))?),
             ["max_correction_bits", n] => {
-                correction = Some(n.parse::<u32>().map_err(|_| err(i, "bad correction"))?)
+                correction = Some(n.parse::<u32>().map_err(|_| err(i, "bad correction"))?);
             }
             ["subset", n, "max_correction_bits", c] => {
                 if count == n.parse().ok() {
