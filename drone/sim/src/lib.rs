@@ -7,6 +7,7 @@
 //! Cameras and fault injection are still to come.
 
 pub mod battery;
+pub mod camera;
 pub mod config;
 pub mod craft;
 pub mod estimator;
