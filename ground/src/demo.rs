@@ -115,6 +115,8 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--mavlink-port".into(),
         mavlink_port.to_string(),
         "--no-gcs-link".into(),
+        // Nothing in the scripted flight looks at images yet; rendering them would only slow it.
+        "--no-cameras".into(),
     ];
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;

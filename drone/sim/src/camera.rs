@@ -14,8 +14,6 @@ use uav_autonomy::aruco::Dictionary;
 use uav_autonomy::world::World;
 use uav_protocol::msg::{CameraInfo, Header, Image};
 
-use crate::estimator::gauss;
-
 /// A pinhole camera (no distortion: the D435's colour stream is close to it; the model field says
 /// `plumb_bob` with zero coefficients, as its driver reports).
 #[derive(Debug, Clone, PartialEq)]
@@ -61,7 +59,10 @@ pub fn forward_camera(position_m: Vector3<f64>, pitch_down_deg: f64) -> Isometry
     // Optical axes in body FLU: x right = -y, y down = -z, z forward = x.
     let optical = Rotation3::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
     let pitch = Rotation3::from_axis_angle(&Vector3::y_axis(), pitch_down_deg.to_radians());
-    Isometry3::from_parts(Translation3::from(position_m), UnitQuaternion::from_rotation_matrix(&(pitch * optical)))
+    Isometry3::from_parts(
+        Translation3::from(position_m),
+        UnitQuaternion::from_rotation_matrix(&(pitch * optical)),
+    )
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,10 +91,21 @@ struct MarkerQuad {
     id: u32,
 }
 
+/// A box prepared for ray casting: the trigonometry done once.
+#[derive(Debug, Clone)]
+struct BoxShape {
+    center: Point3<f64>,
+    box_from_world: nalgebra::Matrix3<f64>,
+    world_from_box: nalgebra::Matrix3<f64>,
+    half: Vector3<f64>,
+    radius: f64,
+}
+
 /// The world as the cameras see it.
 #[derive(Debug, Clone)]
 pub struct Scene {
     world: World,
+    boxes: Vec<BoxShape>,
     markers: Vec<MarkerQuad>,
     dictionary: &'static Dictionary,
 }
@@ -124,7 +136,21 @@ impl Scene {
                 })
             })
             .collect();
-        Self { world: world.clone(), markers, dictionary }
+        let boxes = world
+            .boxes
+            .iter()
+            .map(|b| {
+                let r = b.rotation();
+                BoxShape {
+                    center: Point3::from(b.center),
+                    box_from_world: *r.inverse().matrix(),
+                    world_from_box: *r.matrix(),
+                    half: b.half_extents(),
+                    radius: b.half_extents().norm(),
+                }
+            })
+            .collect();
+        Self { world: world.clone(), boxes, markers, dictionary }
     }
 
     /// Follows a changed world (a box that appeared: the obstacle fault).
@@ -132,60 +158,128 @@ impl Scene {
         *self = Self::new(world, self.dictionary);
     }
 
-    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut consider = |hit: Hit| {
-            if hit.t > 1e-6 && best.is_none_or(|b| hit.t < b.t) {
-                best = Some(hit);
+    /// Each box's footprint in the image, `[u_min, u_max, v_min, v_max]` in pixels, found once per
+    /// frame from its corners: a pixel only tests the boxes whose footprint covers it. A box behind
+    /// the camera has none; one that straddles the image plane covers everything.
+    fn footprints(&self, camera: &Pinhole, world_from_camera: &Isometry3<f64>) -> Vec<(usize, [u32; 4])> {
+        let full = [0, camera.width.saturating_sub(1), 0, camera.height.saturating_sub(1)];
+        let mut out = Vec::new();
+        for (i, b) in self.world.boxes.iter().enumerate() {
+            let corners = b.corners().map(|c| world_from_camera.inverse_transform_point(&c));
+            if corners.iter().all(|c| c.z <= 0.0) {
+                continue;
             }
-        };
-        // The hall: floor, walls and ceiling at the bounds (planes facing inwards).
-        let lo = self.world.bounds.min;
-        let hi = self.world.bounds.max;
+            if corners.iter().any(|c| c.z <= 0.05) {
+                out.push((i, full));
+                continue;
+            }
+            let (mut u0, mut u1, mut v0, mut v1) =
+                (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+            for c in &corners {
+                let (u, v) = (camera.fx * c.x / c.z + camera.cx, camera.fy * c.y / c.z + camera.cy);
+                u0 = u0.min(u);
+                u1 = u1.max(u);
+                v0 = v0.min(v);
+                v1 = v1.max(v);
+            }
+            let clamp = |x: f64, max: u32| x.clamp(0.0, f64::from(max)) as u32;
+            if u1 < 0.0 || v1 < 0.0 || u0 > f64::from(camera.width) || v0 > f64::from(camera.height) {
+                continue;
+            }
+            out.push((
+                i,
+                [
+                    clamp(u0.floor() - 1.0, full[1]),
+                    clamp(u1.ceil() + 1.0, full[1]),
+                    clamp(v0.floor() - 1.0, full[3]),
+                    clamp(v1.ceil() + 1.0, full[3]),
+                ],
+            ));
+        }
+        out
+    }
+
+    /// The nearest surface along `dir` from `origin` for pixel column `u`, testing the boxes of
+    /// `row` (the footprints that cover this pixel row).
+    fn cast(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        row: &[(usize, [u32; 4])],
+        u: u32,
+    ) -> Option<Hit> {
+        // Only the ray parameter and what was hit are tracked; the hit point and normal are built
+        // once, for the winner.
+        let (mut best_t, mut best_normal, mut best_surface) =
+            (f64::INFINITY, Vector3::zeros(), Surface::Wall);
+        // The hall: floor, walls and ceiling at the bounds, facing inwards. From inside it a ray can
+        // only reach, on each axis, the wall it heads towards.
+        let (lo, hi) = (self.world.bounds.min, self.world.bounds.max);
         for axis in 0..3 {
             if dir[axis].abs() < 1e-12 {
                 continue;
             }
-            for (plane, inward) in [(lo[axis], 1.0), (hi[axis], -1.0)] {
-                let t = (plane - origin[axis]) / dir[axis];
-                let mut normal = Vector3::zeros();
-                normal[axis] = inward;
-                let surface = if axis == 2 && inward > 0.0 { Surface::Floor } else { Surface::Wall };
-                consider(Hit { t, point: origin + dir * t, normal, surface });
+            let (plane, inward) = if dir[axis] < 0.0 { (lo[axis], 1.0) } else { (hi[axis], -1.0) };
+            let t = (plane - origin[axis]) / dir[axis];
+            if t > 1e-6 && t < best_t {
+                best_t = t;
+                best_normal = Vector3::zeros();
+                best_normal[axis] = inward;
+                best_surface = if axis == 2 && inward > 0.0 { Surface::Floor } else { Surface::Wall };
             }
         }
-        for (i, b) in self.world.boxes.iter().enumerate() {
-            let r = b.rotation();
-            let o = r.inverse() * (origin - Point3::from(b.center));
-            let d = r.inverse() * dir;
-            let h = b.half_extents();
-            let (mut t_near, mut t_far, mut axis_near, mut sign_near) = (f64::NEG_INFINITY, f64::INFINITY, 0, 1.0);
+        let inv_len2 = 1.0 / dir.norm_squared();
+        for &(i, rect) in row {
+            if u < rect[0] || u > rect[1] {
+                continue;
+            }
+            let b = &self.boxes[i];
+            // Bounding sphere first: most rays miss most boxes, and a box beyond the best hit is out.
+            let oc = b.center - origin;
+            let along = oc.dot(dir) * inv_len2;
+            if (oc - dir * along).norm_squared() > b.radius * b.radius
+                || along - b.radius * inv_len2.sqrt() > best_t
+            {
+                continue;
+            }
+            let o = b.box_from_world * (-oc);
+            let d = b.box_from_world * dir;
+            let (mut t_near, mut t_far, mut axis_near, mut sign_near) =
+                (f64::NEG_INFINITY, f64::INFINITY, 0, 1.0);
             let mut miss = false;
             for a in 0..3 {
                 if d[a].abs() < 1e-12 {
-                    if o[a].abs() > h[a] {
+                    if o[a].abs() > b.half[a] {
                         miss = true;
                         break;
                     }
                     continue;
                 }
-                let (t1, t2) = ((-h[a] - o[a]) / d[a], (h[a] - o[a]) / d[a]);
-                let (ta, tb, s) = if t1 < t2 { (t1, t2, -1.0) } else { (t2, t1, 1.0) };
+                let inv = 1.0 / d[a];
+                let (t1, t2) = ((-b.half[a] - o[a]) * inv, (b.half[a] - o[a]) * inv);
+                let (ta, tb, sign) = if t1 < t2 { (t1, t2, -1.0) } else { (t2, t1, 1.0) };
                 if ta > t_near {
                     t_near = ta;
                     axis_near = a;
-                    sign_near = s;
+                    sign_near = sign;
                 }
                 t_far = t_far.min(tb);
             }
-            if miss || t_near > t_far || t_far < 0.0 || t_near <= 0.0 {
+            if miss || t_near > t_far || t_near <= 1e-6 || t_near >= best_t {
                 continue;
             }
             let mut n_local = Vector3::zeros();
             n_local[axis_near] = sign_near;
-            consider(Hit { t: t_near, point: origin + dir * t_near, normal: r * n_local, surface: Surface::Box(i) });
+            best_t = t_near;
+            best_normal = b.world_from_box * n_local;
+            best_surface = Surface::Box(i);
         }
-        best
+        best_t.is_finite().then(|| Hit {
+            t: best_t,
+            point: origin + dir * best_t,
+            normal: best_normal,
+            surface: best_surface,
+        })
     }
 
     /// Marker shade at a box-face hit: `Some(white)` inside a marker or its white margin.
@@ -242,9 +336,44 @@ pub struct ColourModel {
 
 fn texture(p: &Point3<f64>) -> f64 {
     // A cheap, deterministic value noise on a 5 cm lattice: stains and grain on surfaces.
-    let q = (p.coords * 20.0).map(f64::floor);
-    let h = (q.x * 127.1 + q.y * 311.7 + q.z * 74.7).sin() * 43_758.545_3;
-    h - h.floor()
+    let q = (p.coords * 20.0).map(|c| c.floor() as i64 as u64);
+    let mut h = q.x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ q.y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ q.z.wrapping_mul(0x1656_67B1_9E37_79F9);
+    h ^= h >> 29;
+    (h & 0xffff) as f64 / 65_535.0
+}
+
+/// Unit-variance normal samples for per-pixel noise: drawing a fresh one per pixel would cost more
+/// than the ray cast, so each frame reads this fixed table (the same in every run) from an offset
+/// and an odd stride that the caller's seeded generator picks.
+struct NoiseTable {
+    at: usize,
+    stride: usize,
+}
+
+const NOISE_TABLE_LEN: usize = 1 << 16;
+
+fn noise_samples() -> &'static [f32] {
+    static SAMPLES: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    SAMPLES.get_or_init(|| {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0x5eed);
+        (0..NOISE_TABLE_LEN).map(|_| crate::estimator::gauss(&mut rng) as f32).collect()
+    })
+}
+
+impl NoiseTable {
+    fn new(rng: &mut ChaCha8Rng) -> Self {
+        Self {
+            at: rng.random_range(0..NOISE_TABLE_LEN),
+            stride: rng.random_range(0..NOISE_TABLE_LEN / 2) * 2 + 1,
+        }
+    }
+
+    fn next(&mut self) -> f64 {
+        self.at = (self.at + self.stride) & (NOISE_TABLE_LEN - 1);
+        f64::from(noise_samples()[self.at])
+    }
 }
 
 fn base_colour(surface: Surface, world: &World) -> [f64; 3] {
@@ -274,12 +403,22 @@ pub fn render(
     let origin = Point3::from(world_from_camera.translation.vector);
     let r = world_from_camera.rotation;
     let light = Vector3::new(0.3, 0.5, 1.0).normalize();
+    let footprints = scene.footprints(camera, world_from_camera);
+    let mut row = Vec::with_capacity(footprints.len());
+    let mut table = NoiseTable::new(rng);
+    let r = r.to_rotation_matrix();
     for v in 0..h {
+        row.clear();
+        row.extend(footprints.iter().filter(|(_, f)| (f[2]..=f[3]).contains(&(v as u32))));
         for u in 0..w {
-            let d_cam = Vector3::new((u as f64 + 0.5 - camera.cx) / camera.fx, (v as f64 + 0.5 - camera.cy) / camera.fy, 1.0);
+            let d_cam = Vector3::new(
+                (u as f64 + 0.5 - camera.cx) / camera.fx,
+                (v as f64 + 0.5 - camera.cy) / camera.fy,
+                1.0,
+            );
             let dir = r * d_cam;
             let px = &mut data[(v * w + u) * 3..(v * w + u) * 3 + 3];
-            let Some(hit) = scene.cast(&origin, &dir) else { continue };
+            let Some(hit) = scene.cast(&origin, &dir, &row, u as u32) else { continue };
             let rgb = match scene.marker_at(&hit) {
                 Some(true) => [235.0; 3],
                 Some(false) => [20.0; 3],
@@ -287,8 +426,9 @@ pub fn render(
             };
             let shade = 0.45 + 0.55 * hit.normal.dot(&light).abs();
             let grain = 0.9 + 0.2 * texture(&hit.point);
+            // Luminance noise, the same on the three channels, as a sensor's read noise mostly is.
+            let noise = if colour.noise > 0.0 { table.next() * colour.noise } else { 0.0 };
             for c in 0..3 {
-                let noise = if colour.noise > 0.0 { gauss(rng) * colour.noise } else { 0.0 };
                 px[c] = (rgb[c] * shade * grain + noise).clamp(0.0, 255.0) as u8;
             }
         }
@@ -317,18 +457,28 @@ pub fn render_depth(
     let mut data = vec![0u8; w * h * 2];
     let origin = Point3::from(world_from_camera.translation.vector);
     let r = world_from_camera.rotation;
+    let footprints = scene.footprints(camera, world_from_camera);
+    let mut row = Vec::with_capacity(footprints.len());
+    let mut table = NoiseTable::new(rng);
+    let r = r.to_rotation_matrix();
     for v in 0..h {
+        row.clear();
+        row.extend(footprints.iter().filter(|(_, f)| (f[2]..=f[3]).contains(&(v as u32))));
         for u in 0..w {
-            let d_cam = Vector3::new((u as f64 + 0.5 - camera.cx) / camera.fx, (v as f64 + 0.5 - camera.cy) / camera.fy, 1.0);
+            let d_cam = Vector3::new(
+                (u as f64 + 0.5 - camera.cx) / camera.fx,
+                (v as f64 + 0.5 - camera.cy) / camera.fy,
+                1.0,
+            );
             let dir = r * d_cam;
-            let Some(hit) = scene.cast(&origin, &dir) else { continue };
+            let Some(hit) = scene.cast(&origin, &dir, &row, u as u32) else { continue };
             // With the camera-frame z of the ray at 1, the ray parameter is the depth.
             let z = hit.t;
             let cos = hit.normal.dot(&dir.normalize()).abs();
             if z < model.min_m || z > model.max_m || cos < model.grazing_cos {
                 continue;
             }
-            let noisy = z + gauss(rng) * model.noise_per_m * z * z;
+            let noisy = z + table.next() * model.noise_per_m * z * z;
             let mm = (noisy * 1000.0).round().clamp(1.0, f64::from(u16::MAX)) as u16;
             data[(v * w + u) * 2..(v * w + u) * 2 + 2].copy_from_slice(&mm.to_le_bytes());
         }
@@ -403,7 +553,8 @@ mod tests {
         let scene = Scene::new(&world, dict);
         let cam = Pinhole::from_hfov(640, 480, 69.0);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let img = render(&scene, &cam, &facing_marker_1(), &ColourModel::default(), &mut rng, &Header::default());
+        let img =
+            render(&scene, &cam, &facing_marker_1(), &ColourModel::default(), &mut rng, &Header::default());
         // 0.2 m at 1 m: 0.2 * fx px wide, 6 cells; sample each data cell's centre.
         let side_px = 0.2 * cam.fx;
         let cell_px = side_px / 6.0;

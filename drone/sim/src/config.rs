@@ -19,6 +19,131 @@ pub struct RawSimConfig {
     pub estimator: RawEstimator,
     /// `[mavlink]`.
     pub mavlink: RawMavlink,
+    /// `[cameras]`.
+    pub cameras: RawCameras,
+}
+
+/// Raw `[cameras]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCameras {
+    /// Render and publish images.
+    pub enabled: bool,
+    /// OpenCV name of the marker dictionary.
+    pub dictionary: String,
+    /// `[cameras.rgb]`.
+    pub rgb: RawCamera,
+    /// `[cameras.depth]`.
+    pub depth: RawCamera,
+}
+
+impl Default for RawCameras {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dictionary: "DICT_4X4_50".into(),
+            rgb: RawCamera {
+                width: 640,
+                height: 480,
+                hfov_deg: 69.0,
+                rate_hz: 30.0,
+                noise: 2.0,
+                ..RawCamera::default()
+            },
+            depth: RawCamera {
+                width: 424,
+                height: 240,
+                hfov_deg: 87.0,
+                rate_hz: 15.0,
+                ..RawCamera::default()
+            },
+        }
+    }
+}
+
+/// Raw `[cameras.rgb]` / `[cameras.depth]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCamera {
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f64,
+    /// Frame rate, simulated Hz.
+    pub rate_hz: f64,
+    /// Position on the body (FLU), m.
+    pub position_m: [f64; 3],
+    /// Downward tilt, degrees.
+    pub pitch_down_deg: f64,
+    /// RGB: pixel noise, grey levels (1 sigma).
+    pub noise: f64,
+    /// Depth: nearest valid depth, m.
+    pub min_m: f64,
+    /// Depth: farthest valid depth, m.
+    pub max_m: f64,
+    /// Depth: noise sigma per square metre of depth, 1/m.
+    pub noise_per_m: f64,
+}
+
+impl Default for RawCamera {
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            hfov_deg: 69.0,
+            rate_hz: 30.0,
+            position_m: [0.1, 0.0, 0.0],
+            pitch_down_deg: 0.0,
+            noise: 0.0,
+            min_m: 0.3,
+            max_m: 8.0,
+            noise_per_m: 0.002,
+        }
+    }
+}
+
+/// A checked camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// Intrinsics.
+    pub pinhole: crate::camera::Pinhole,
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    /// Mounting.
+    pub position_m: [f64; 3],
+    /// Tilt, degrees.
+    pub pitch_down_deg: f64,
+    /// RGB noise.
+    pub colour: crate::camera::ColourModel,
+    /// Depth model.
+    pub depth: crate::camera::DepthModel,
+}
+
+impl RawCamera {
+    fn validate(&self, file: &str, table: &str) -> Result<CameraConfig, ConfigError> {
+        let key = |k: &str| format!("cameras.{table}.{k}");
+        let width = check_range(file, &key("width"), f64::from(self.width), 16.0, 4096.0)? as u32;
+        let height = check_range(file, &key("height"), f64::from(self.height), 16.0, 4096.0)? as u32;
+        let hfov = check_range(file, &key("hfov_deg"), self.hfov_deg, 10.0, 170.0)?;
+        let min_m = check_range(file, &key("min_m"), self.min_m, 0.01, 100.0)?;
+        Ok(CameraConfig {
+            pinhole: crate::camera::Pinhole::from_hfov(width, height, hfov),
+            rate_hz: check_range(file, &key("rate_hz"), self.rate_hz, 0.1, 120.0)?,
+            position_m: self.position_m,
+            pitch_down_deg: check_range(file, &key("pitch_down_deg"), self.pitch_down_deg, -90.0, 90.0)?,
+            colour: crate::camera::ColourModel {
+                noise: check_range(file, &key("noise"), self.noise, 0.0, 50.0)?,
+            },
+            depth: crate::camera::DepthModel {
+                min_m,
+                max_m: check_range(file, &key("max_m"), self.max_m, min_m, 100.0)?,
+                noise_per_m: check_range(file, &key("noise_per_m"), self.noise_per_m, 0.0, 1.0)?,
+                ..crate::camera::DepthModel::default()
+            },
+        })
+    }
 }
 
 /// Raw `[clock]`.
@@ -177,6 +302,19 @@ pub struct SimConfig {
     pub estimator: crate::estimator::EstimatorParams,
     /// MAVLink ports.
     pub mavlink: RawMavlink,
+    /// Cameras (`None`: disabled).
+    pub cameras: Option<Cameras>,
+}
+
+/// Checked `[cameras]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cameras {
+    /// Marker dictionary.
+    pub dictionary: uav_autonomy::aruco::Predefined,
+    /// The colour camera.
+    pub rgb: CameraConfig,
+    /// The depth camera.
+    pub depth: CameraConfig,
 }
 
 /// Allowed speed-up range.
@@ -209,7 +347,21 @@ impl Validate for RawSimConfig {
             key: "physics.profile".into(),
             reason,
         })?;
+        let cameras = if self.cameras.enabled {
+            Some(Cameras {
+                dictionary: self
+                    .cameras
+                    .dictionary
+                    .parse()
+                    .map_err(|e: String| ConfigError::invalid(file, "cameras.dictionary", e))?,
+                rgb: self.cameras.rgb.validate(file, "rgb")?,
+                depth: self.cameras.depth.validate(file, "depth")?,
+            })
+        } else {
+            None
+        };
         Ok(SimConfig {
+            cameras,
             clock_rate_hz: check_range(file, "clock.rate_hz", self.clock.rate_hz, 10.0, 1000.0)?,
             speed: check_range(file, "clock.speed", self.clock.speed, SPEED_RANGE.0, SPEED_RANGE.1)?,
             physics_rate_hz,

@@ -81,6 +81,39 @@ pub struct Simulation {
     now_ns: StampNs,
     faults: faults::Faults,
     next_fault: usize,
+    cameras: Option<Cameras>,
+}
+
+/// The cameras of every vehicle: configuration, the scene they see, and when each renders next.
+#[derive(Debug)]
+struct Cameras {
+    config: config::Cameras,
+    scene: camera::Scene,
+    /// Per vehicle: next RGB and depth frame times.
+    next_ns: Vec<[StampNs; 2]>,
+    rng: ChaCha8Rng,
+}
+
+/// Which camera a frame comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraKind {
+    /// The colour camera (`rgb8`).
+    Rgb,
+    /// The depth camera (`16UC1`, mm).
+    Depth,
+}
+
+/// A rendered image with its camera's intrinsics.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Vehicle index.
+    pub vehicle: u8,
+    /// Which camera.
+    pub kind: CameraKind,
+    /// The image, stamped with the simulated time it shows.
+    pub image: uav_protocol::msg::Image,
+    /// The camera's intrinsics, same stamp.
+    pub info: uav_protocol::msg::CameraInfo,
 }
 
 impl Simulation {
@@ -129,6 +162,7 @@ impl Simulation {
                 world.drone.radius_m,
             ));
         }
+        let world_for_cameras = world.clone();
         Ok(Self {
             world,
             crafts,
@@ -137,7 +171,56 @@ impl Simulation {
             now_ns: 0,
             faults: Vec::new(),
             next_fault: 0,
+            cameras: config.cameras.clone().map(|c| Cameras {
+                scene: camera::Scene::new(
+                    &world_for_cameras,
+                    uav_autonomy::aruco::Dictionary::predefined(c.dictionary),
+                ),
+                config: c,
+                next_ns: vec![[0, 0]; config.vehicles as usize],
+                rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x00ca_3e7a),
+            }),
         })
+    }
+
+    /// The images due at the current time (render from each vehicle's true pose).
+    pub fn due_frames(&mut self) -> Vec<Frame> {
+        let Some(cams) = self.cameras.as_mut() else { return Vec::new() };
+        let now = self.now_ns;
+        let mut frames = Vec::new();
+        for craft in &self.crafts {
+            let index = usize::from(craft.index);
+            let s = &craft.vehicle.state;
+            let world_from_body =
+                nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(s.position), s.attitude);
+            for (slot, kind) in [(0, CameraKind::Rgb), (1, CameraKind::Depth)] {
+                if now < cams.next_ns[index][slot] {
+                    continue;
+                }
+                let cfg = if kind == CameraKind::Rgb { &cams.config.rgb } else { &cams.config.depth };
+                cams.next_ns[index][slot] = now + (NS_PER_S as f64 / cfg.rate_hz) as u64;
+                let pose = world_from_body
+                    * camera::forward_camera(Vector3::from(cfg.position_m), cfg.pitch_down_deg);
+                let frame_id =
+                    if kind == CameraKind::Rgb { "camera_color_optical" } else { "camera_depth_optical" };
+                let header = Header::new(now, frame_id);
+                let image = match kind {
+                    CameraKind::Rgb => {
+                        camera::render(&cams.scene, &cfg.pinhole, &pose, &cfg.colour, &mut cams.rng, &header)
+                    }
+                    CameraKind::Depth => camera::render_depth(
+                        &cams.scene,
+                        &cfg.pinhole,
+                        &pose,
+                        &cfg.depth,
+                        &mut cams.rng,
+                        &header,
+                    ),
+                };
+                frames.push(Frame { vehicle: craft.index, kind, info: cfg.pinhole.info(header), image });
+            }
+        }
+        frames
     }
 
     /// Schedules `faults` (sorted by time; see [`faults`]).
@@ -153,6 +236,9 @@ impl Simulation {
             tracing::warn!("fault at t = {:.2} s: {:?}", self.now_ns as f64 / NS_PER_S as f64, f.kind);
             if let faults::FaultKind::Obstacle(b) = &f.kind {
                 self.world.boxes.push(b.clone());
+                if let Some(c) = self.cameras.as_mut() {
+                    c.scene.set_world(&self.world);
+                }
                 continue;
             }
             let now = self.now_ns;
@@ -204,6 +290,30 @@ fn check_spawn(world: &World, index: u8, spawn: &Vector3<f64>) -> Result<(), Sim
     Ok(())
 }
 
+/// One vehicle's camera publishers; intrinsics go out once per second, as a driver's do.
+struct ImagePublishers {
+    rgb: uav_protocol::bus::Publisher<uav_protocol::msg::Image>,
+    rgb_info: uav_protocol::bus::Publisher<uav_protocol::msg::CameraInfo>,
+    depth: uav_protocol::bus::Publisher<uav_protocol::msg::Image>,
+    depth_info: uav_protocol::bus::Publisher<uav_protocol::msg::CameraInfo>,
+    next_info_ns: [StampNs; 2],
+}
+
+impl ImagePublishers {
+    async fn publish(&mut self, now_ns: StampNs, frame: Frame) -> Result<(), BusError> {
+        let (image, info, slot) = match frame.kind {
+            CameraKind::Rgb => (&mut self.rgb, &mut self.rgb_info, 0),
+            CameraKind::Depth => (&mut self.depth, &mut self.depth_info, 1),
+        };
+        image.put(&frame.image).await?;
+        if now_ns >= self.next_info_ns[slot] {
+            self.next_info_ns[slot] = now_ns + NS_PER_S;
+            info.put(&frame.info).await?;
+        }
+        Ok(())
+    }
+}
+
 /// Physics steps between two yields of a simulator loop: one that never yields starves the tasks
 /// sharing its runtime thread (the drone's MAVLink client, in tests).
 pub const MAX_STEPS_PER_BATCH: u32 = 20;
@@ -244,10 +354,18 @@ pub async fn run(
     let mut clock_pub = bus.publisher(&keys::sim_clock()).await?;
     let mut truth_pubs = Vec::new();
     let mut collision_pubs = Vec::new();
+    let mut image_pubs = Vec::new();
     for craft in &sim.crafts {
         let id = vehicle_id(craft.index);
         truth_pubs.push(bus.publisher(&keys::truth_pose(&id)).await?);
         collision_pubs.push(bus.publisher(&keys::truth_collision(&id)).await?);
+        image_pubs.push(ImagePublishers {
+            rgb: bus.publisher(&keys::rgb(&id)).await?,
+            rgb_info: bus.publisher(&keys::rgb_info(&id)).await?,
+            depth: bus.publisher(&keys::depth(&id)).await?,
+            depth_info: bus.publisher(&keys::depth_info(&id)).await?,
+            next_info_ns: [0, 0],
+        });
     }
     let clock_period_ns = (NS_PER_S as f64 / config.clock_rate_hz) as u64;
     let truth_period_ns = (NS_PER_S as f64 / config.truth_rate_hz) as u64;
@@ -279,6 +397,9 @@ pub async fn run(
                 collision_pubs[usize::from(index)].put(&msg).await?;
             }
             let now = sim.now_ns();
+            for frame in sim.due_frames() {
+                image_pubs[usize::from(frame.vehicle)].publish(now, frame).await?;
+            }
             if now >= next_truth_ns {
                 next_truth_ns = now + truth_period_ns;
                 for (craft, publisher) in sim.crafts.iter().zip(&mut truth_pubs) {

@@ -36,6 +36,9 @@ struct Cli {
     /// instance i uses PORT+i) (overrides mavlink.onboard_remote_port).
     #[arg(long, value_name = "PORT")]
     mavlink_port: Option<u16>,
+    /// Do not render or publish camera images (overrides cameras.enabled).
+    #[arg(long)]
+    no_cameras: bool,
     /// Do not run the GCS link (to 14550) (overrides mavlink.gcs_link).
     #[arg(long)]
     no_gcs_link: bool,
@@ -70,6 +73,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         config.mavlink.onboard_remote_port = port;
         // A fixed local port would clash with a PX4 SITL or another simulator on the same machine.
         config.mavlink.onboard_local_port = 0;
+    }
+    if cli.no_cameras {
+        config.cameras = None;
     }
     if cli.no_gcs_link {
         config.mavlink.gcs_link = false;

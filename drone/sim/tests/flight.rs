@@ -21,7 +21,7 @@ const SPEED: f64 = 20.0;
 
 /// A simulator on free ports that talks only to whoever sends to it first, so tests in parallel
 /// cannot cross-talk.
-fn config(profile: Profile) -> SimConfig {
+pub fn config(profile: Profile) -> SimConfig {
     let mut c = load_validated::<RawSimConfig>(None).unwrap();
     c.profile = profile;
     c.mavlink.onboard_local_port = 0;
@@ -30,7 +30,7 @@ fn config(profile: Profile) -> SimConfig {
     c
 }
 
-fn arena() -> World {
+pub fn arena() -> World {
     let dir = uav_protocol::config::source_config_dir().unwrap();
     World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
 }
