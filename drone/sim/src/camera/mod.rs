@@ -1,5 +1,5 @@
-//! RGB and depth cameras rendered from the world by ray casting: the floor, the hall's walls (the
-//! world bounds), the boxes, and the markers drawn from the real ArUco dictionary bits with their
+//! RGB and depth cameras rendered from the world by a z-buffer rasterizer (`raster.rs`; tested
+//! against plain ray casting): the floor, the hall's walls (the world bounds), the boxes, and the markers drawn from the real ArUco dictionary bits with their
 //! white margin, at their true size and pose. Box faces are shaded (Lambert plus ambient) with a
 //! procedural texture so images are not trivially clean; depth has noise growing with the square of
 //! range and drops pixels at grazing angles and outside the sensor's range, like a RealSense D435.
@@ -13,6 +13,10 @@ use rand_chacha::ChaCha8Rng;
 use uav_autonomy::aruco::Dictionary;
 use uav_autonomy::world::World;
 use uav_protocol::msg::{CameraInfo, Header, Image};
+
+mod raster;
+
+use raster::{Face, NO_FACE};
 
 /// A pinhole camera (no distortion: the D435's colour stream is close to it; the model field says
 /// `plumb_bob` with zero coefficients, as its driver reports).
@@ -66,19 +70,11 @@ pub fn forward_camera(position_m: Vector3<f64>, pitch_down_deg: f64) -> Isometry
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Surface {
+pub(crate) enum Surface {
     Floor,
     Wall,
     /// Index into the world's boxes.
     Box(usize),
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Hit {
-    t: f64,
-    point: Point3<f64>,
-    normal: Vector3<f64>,
-    surface: Surface,
 }
 
 /// A marker prepared for drawing: its frame and its printed cells.
@@ -91,23 +87,67 @@ struct MarkerQuad {
     id: u32,
 }
 
-/// A box prepared for ray casting: the trigonometry done once.
-#[derive(Debug, Clone)]
-struct BoxShape {
-    center: Point3<f64>,
-    box_from_world: nalgebra::Matrix3<f64>,
-    world_from_box: nalgebra::Matrix3<f64>,
-    half: Vector3<f64>,
-    radius: f64,
-}
-
 /// The world as the cameras see it.
 #[derive(Debug, Clone)]
 pub struct Scene {
     world: World,
-    boxes: Vec<BoxShape>,
+    faces: Vec<Face>,
     markers: Vec<MarkerQuad>,
     dictionary: &'static Dictionary,
+}
+
+/// The scene's faces: the hall (floor, walls, ceiling at the bounds, seen from inside) and every
+/// box's six faces (seen from outside).
+fn faces(world: &World) -> Vec<Face> {
+    let mut out = Vec::new();
+    let (lo, hi) = (Vector3::from(world.bounds.min), Vector3::from(world.bounds.max));
+    let centre = (lo + hi) / 2.0;
+    let half = (hi - lo) / 2.0;
+    let identity = nalgebra::Matrix3::identity();
+    push_cuboid(&mut out, &centre, &identity, &half, -1.0, |axis, sign| {
+        if axis == 2 && sign < 0.0 { Surface::Floor } else { Surface::Wall }
+    });
+    for (i, b) in world.boxes.iter().enumerate() {
+        push_cuboid(
+            &mut out,
+            &Vector3::from(b.center),
+            b.rotation().matrix(),
+            &b.half_extents(),
+            1.0,
+            |_, _| Surface::Box(i),
+        );
+    }
+    out
+}
+
+/// The six faces of a cuboid; `facing` 1 for outward normals (a box), -1 for inward (the hall).
+fn push_cuboid(
+    out: &mut Vec<Face>,
+    centre: &Vector3<f64>,
+    rotation: &nalgebra::Matrix3<f64>,
+    half: &Vector3<f64>,
+    facing: f64,
+    surface: impl Fn(usize, f64) -> Surface,
+) {
+    for axis in 0..3 {
+        let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+        for sign in [-1.0, 1.0] {
+            let corner = |sa: f64, sb: f64| {
+                let mut local = Vector3::zeros();
+                local[axis] = sign * half[axis];
+                local[a] = sa * half[a];
+                local[b] = sb * half[b];
+                Point3::from(centre + rotation * local)
+            };
+            let mut normal = Vector3::zeros();
+            normal[axis] = sign * facing;
+            out.push(Face {
+                corners: vec![corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0)],
+                normal: rotation * normal,
+                surface: surface(axis, sign),
+            });
+        }
+    }
 }
 
 /// The marker frame (x right as seen from the front, y up, z out of the face) for a face normal.
@@ -136,21 +176,7 @@ impl Scene {
                 })
             })
             .collect();
-        let boxes = world
-            .boxes
-            .iter()
-            .map(|b| {
-                let r = b.rotation();
-                BoxShape {
-                    center: Point3::from(b.center),
-                    box_from_world: *r.inverse().matrix(),
-                    world_from_box: *r.matrix(),
-                    half: b.half_extents(),
-                    radius: b.half_extents().norm(),
-                }
-            })
-            .collect();
-        Self { world: world.clone(), boxes, markers, dictionary }
+        Self { world: world.clone(), faces: faces(world), markers, dictionary }
     }
 
     /// Follows a changed world (a box that appeared: the obstacle fault).
@@ -158,135 +184,11 @@ impl Scene {
         *self = Self::new(world, self.dictionary);
     }
 
-    /// Each box's footprint in the image, `[u_min, u_max, v_min, v_max]` in pixels, found once per
-    /// frame from its corners: a pixel only tests the boxes whose footprint covers it. A box behind
-    /// the camera has none; one that straddles the image plane covers everything.
-    fn footprints(&self, camera: &Pinhole, world_from_camera: &Isometry3<f64>) -> Vec<(usize, [u32; 4])> {
-        let full = [0, camera.width.saturating_sub(1), 0, camera.height.saturating_sub(1)];
-        let mut out = Vec::new();
-        for (i, b) in self.world.boxes.iter().enumerate() {
-            let corners = b.corners().map(|c| world_from_camera.inverse_transform_point(&c));
-            if corners.iter().all(|c| c.z <= 0.0) {
-                continue;
-            }
-            if corners.iter().any(|c| c.z <= 0.05) {
-                out.push((i, full));
-                continue;
-            }
-            let (mut u0, mut u1, mut v0, mut v1) =
-                (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-            for c in &corners {
-                let (u, v) = (camera.fx * c.x / c.z + camera.cx, camera.fy * c.y / c.z + camera.cy);
-                u0 = u0.min(u);
-                u1 = u1.max(u);
-                v0 = v0.min(v);
-                v1 = v1.max(v);
-            }
-            let clamp = |x: f64, max: u32| x.clamp(0.0, f64::from(max)) as u32;
-            if u1 < 0.0 || v1 < 0.0 || u0 > f64::from(camera.width) || v0 > f64::from(camera.height) {
-                continue;
-            }
-            out.push((
-                i,
-                [
-                    clamp(u0.floor() - 1.0, full[1]),
-                    clamp(u1.ceil() + 1.0, full[1]),
-                    clamp(v0.floor() - 1.0, full[3]),
-                    clamp(v1.ceil() + 1.0, full[3]),
-                ],
-            ));
-        }
-        out
-    }
-
-    /// The nearest surface along `dir` from `origin` for pixel column `u`, testing the boxes of
-    /// `row` (the footprints that cover this pixel row).
-    fn cast(
-        &self,
-        origin: &Point3<f64>,
-        dir: &Vector3<f64>,
-        row: &[(usize, [u32; 4])],
-        u: u32,
-    ) -> Option<Hit> {
-        // Only the ray parameter and what was hit are tracked; the hit point and normal are built
-        // once, for the winner.
-        let (mut best_t, mut best_normal, mut best_surface) =
-            (f64::INFINITY, Vector3::zeros(), Surface::Wall);
-        // The hall: floor, walls and ceiling at the bounds, facing inwards. From inside it a ray can
-        // only reach, on each axis, the wall it heads towards.
-        let (lo, hi) = (self.world.bounds.min, self.world.bounds.max);
-        for axis in 0..3 {
-            if dir[axis].abs() < 1e-12 {
-                continue;
-            }
-            let (plane, inward) = if dir[axis] < 0.0 { (lo[axis], 1.0) } else { (hi[axis], -1.0) };
-            let t = (plane - origin[axis]) / dir[axis];
-            if t > 1e-6 && t < best_t {
-                best_t = t;
-                best_normal = Vector3::zeros();
-                best_normal[axis] = inward;
-                best_surface = if axis == 2 && inward > 0.0 { Surface::Floor } else { Surface::Wall };
-            }
-        }
-        let inv_len2 = 1.0 / dir.norm_squared();
-        for &(i, rect) in row {
-            if u < rect[0] || u > rect[1] {
-                continue;
-            }
-            let b = &self.boxes[i];
-            // Bounding sphere first: most rays miss most boxes, and a box beyond the best hit is out.
-            let oc = b.center - origin;
-            let along = oc.dot(dir) * inv_len2;
-            if (oc - dir * along).norm_squared() > b.radius * b.radius
-                || along - b.radius * inv_len2.sqrt() > best_t
-            {
-                continue;
-            }
-            let o = b.box_from_world * (-oc);
-            let d = b.box_from_world * dir;
-            let (mut t_near, mut t_far, mut axis_near, mut sign_near) =
-                (f64::NEG_INFINITY, f64::INFINITY, 0, 1.0);
-            let mut miss = false;
-            for a in 0..3 {
-                if d[a].abs() < 1e-12 {
-                    if o[a].abs() > b.half[a] {
-                        miss = true;
-                        break;
-                    }
-                    continue;
-                }
-                let inv = 1.0 / d[a];
-                let (t1, t2) = ((-b.half[a] - o[a]) * inv, (b.half[a] - o[a]) * inv);
-                let (ta, tb, sign) = if t1 < t2 { (t1, t2, -1.0) } else { (t2, t1, 1.0) };
-                if ta > t_near {
-                    t_near = ta;
-                    axis_near = a;
-                    sign_near = sign;
-                }
-                t_far = t_far.min(tb);
-            }
-            if miss || t_near > t_far || t_near <= 1e-6 || t_near >= best_t {
-                continue;
-            }
-            let mut n_local = Vector3::zeros();
-            n_local[axis_near] = sign_near;
-            best_t = t_near;
-            best_normal = b.world_from_box * n_local;
-            best_surface = Surface::Box(i);
-        }
-        best_t.is_finite().then(|| Hit {
-            t: best_t,
-            point: origin + dir * best_t,
-            normal: best_normal,
-            surface: best_surface,
-        })
-    }
-
     /// Marker shade at a box-face hit: `Some(white)` inside a marker or its white margin.
-    fn marker_at(&self, hit: &Hit) -> Option<bool> {
-        let Surface::Box(i) = hit.surface else { return None };
+    fn marker_at(&self, point: &Point3<f64>, surface: Surface) -> Option<bool> {
+        let Surface::Box(i) = surface else { return None };
         for m in self.markers.iter().filter(|m| m.box_index == i) {
-            let local = m.world_from_marker.inverse_transform_point(&hit.point);
+            let local = m.world_from_marker.inverse_transform_point(point);
             if local.z.abs() > 0.01 {
                 continue;
             }
@@ -336,7 +238,13 @@ pub struct ColourModel {
 
 fn texture(p: &Point3<f64>) -> f64 {
     // A cheap, deterministic value noise on a 5 cm lattice: stains and grain on surfaces.
-    let q = (p.coords * 20.0).map(|c| c.floor() as i64 as u64);
+    // Floor by truncation: `f64::floor` is a library call on baseline x86-64 and this runs per pixel.
+    let cell = |c: f64| {
+        let scaled = c * 20.0;
+        let t = scaled as i64;
+        (if (t as f64) > scaled { t - 1 } else { t }) as u64
+    };
+    let q = p.coords.map(cell);
     let mut h = q.x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         ^ q.y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
         ^ q.z.wrapping_mul(0x1656_67B1_9E37_79F9);
@@ -348,6 +256,7 @@ fn texture(p: &Point3<f64>) -> f64 {
 /// than the ray cast, so each frame reads this fixed table (the same in every run) from an offset
 /// and an odd stride that the caller's seeded generator picks.
 struct NoiseTable {
+    samples: &'static [f32],
     at: usize,
     stride: usize,
 }
@@ -365,6 +274,7 @@ fn noise_samples() -> &'static [f32] {
 impl NoiseTable {
     fn new(rng: &mut ChaCha8Rng) -> Self {
         Self {
+            samples: noise_samples(),
             at: rng.random_range(0..NOISE_TABLE_LEN),
             stride: rng.random_range(0..NOISE_TABLE_LEN / 2) * 2 + 1,
         }
@@ -372,7 +282,7 @@ impl NoiseTable {
 
     fn next(&mut self) -> f64 {
         self.at = (self.at + self.stride) & (NOISE_TABLE_LEN - 1);
-        f64::from(noise_samples()[self.at])
+        f64::from(self.samples[self.at])
     }
 }
 
@@ -400,36 +310,51 @@ pub fn render(
 ) -> Image {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut data = vec![0u8; w * h * 3];
-    let origin = Point3::from(world_from_camera.translation.vector);
-    let r = world_from_camera.rotation;
     let light = Vector3::new(0.3, 0.5, 1.0).normalize();
-    let footprints = scene.footprints(camera, world_from_camera);
-    let mut row = Vec::with_capacity(footprints.len());
+    let g = raster::rasterize(&scene.faces, camera, &world_from_camera.inverse());
     let mut table = NoiseTable::new(rng);
-    let r = r.to_rotation_matrix();
+    // Per face, once per frame: its lit colour, and whether a marker lies on it.
+    let looks: Vec<([f64; 3], bool)> = scene
+        .faces
+        .iter()
+        .map(|f| {
+            let shade = 0.45 + 0.55 * f.normal.dot(&light).abs();
+            let base = base_colour(f.surface, &scene.world).map(|c| c * shade);
+            let marked = matches!(f.surface, Surface::Box(b) if scene.markers.iter().any(|m| m.box_index == b
+                && (m.world_from_marker.rotation * Vector3::z()).dot(&f.normal) > 0.99));
+            (base, marked)
+        })
+        .collect();
+    let rot = world_from_camera.rotation.to_rotation_matrix().into_inner();
+    let origin = world_from_camera.translation.vector;
+    let (kx, ky) = (1.0 / camera.fx, 1.0 / camera.fy);
     for v in 0..h {
-        row.clear();
-        row.extend(footprints.iter().filter(|(_, f)| (f[2]..=f[3]).contains(&(v as u32))));
+        let ray_y = (v as f64 + 0.5 - camera.cy) * ky;
         for u in 0..w {
-            let d_cam = Vector3::new(
-                (u as f64 + 0.5 - camera.cx) / camera.fx,
-                (v as f64 + 0.5 - camera.cy) / camera.fy,
-                1.0,
+            let i = v * w + u;
+            let face = g.face[i];
+            if face == NO_FACE {
+                continue;
+            }
+            let z = g.z(i);
+            let point = Point3::from(
+                rot * Vector3::new((u as f64 + 0.5 - camera.cx) * kx * z, ray_y * z, z) + origin,
             );
-            let dir = r * d_cam;
-            let px = &mut data[(v * w + u) * 3..(v * w + u) * 3 + 3];
-            let Some(hit) = scene.cast(&origin, &dir, &row, u as u32) else { continue };
-            let rgb = match scene.marker_at(&hit) {
-                Some(true) => [235.0; 3],
-                Some(false) => [20.0; 3],
-                None => base_colour(hit.surface, &scene.world),
+            let (lit, marked) = looks[face as usize];
+            let f = &scene.faces[face as usize];
+            let marker = if marked { scene.marker_at(&point, f.surface) } else { None };
+            let rgb = match marker {
+                Some(white) => {
+                    [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).abs()); 3]
+                }
+                None => lit,
             };
-            let shade = 0.45 + 0.55 * hit.normal.dot(&light).abs();
-            let grain = 0.9 + 0.2 * texture(&hit.point);
+            let grain = 0.9 + 0.2 * texture(&point);
             // Luminance noise, the same on the three channels, as a sensor's read noise mostly is.
             let noise = if colour.noise > 0.0 { table.next() * colour.noise } else { 0.0 };
+            let px = &mut data[i * 3..i * 3 + 3];
             for c in 0..3 {
-                px[c] = (rgb[c] * shade * grain + noise).clamp(0.0, 255.0) as u8;
+                px[c] = (rgb[c] * grain + noise).clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -455,32 +380,30 @@ pub fn render_depth(
 ) -> Image {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut data = vec![0u8; w * h * 2];
-    let origin = Point3::from(world_from_camera.translation.vector);
-    let r = world_from_camera.rotation;
-    let footprints = scene.footprints(camera, world_from_camera);
-    let mut row = Vec::with_capacity(footprints.len());
+    let camera_from_world = world_from_camera.inverse();
+    let g = raster::rasterize(&scene.faces, camera, &camera_from_world);
     let mut table = NoiseTable::new(rng);
-    let r = r.to_rotation_matrix();
     for v in 0..h {
-        row.clear();
-        row.extend(footprints.iter().filter(|(_, f)| (f[2]..=f[3]).contains(&(v as u32))));
         for u in 0..w {
-            let d_cam = Vector3::new(
+            let i = v * w + u;
+            if g.face[i] == NO_FACE {
+                continue;
+            }
+            let z = g.z(i);
+            // The ray to this pixel and the face's normal, both in the camera frame.
+            let ray = Vector3::new(
                 (u as f64 + 0.5 - camera.cx) / camera.fx,
                 (v as f64 + 0.5 - camera.cy) / camera.fy,
                 1.0,
             );
-            let dir = r * d_cam;
-            let Some(hit) = scene.cast(&origin, &dir, &row, u as u32) else { continue };
-            // With the camera-frame z of the ray at 1, the ray parameter is the depth.
-            let z = hit.t;
-            let cos = hit.normal.dot(&dir.normalize()).abs();
+            let normal = camera_from_world.rotation * scene.faces[g.face[i] as usize].normal;
+            let cos = normal.dot(&ray.normalize()).abs();
             if z < model.min_m || z > model.max_m || cos < model.grazing_cos {
                 continue;
             }
             let noisy = z + table.next() * model.noise_per_m * z * z;
             let mm = (noisy * 1000.0).round().clamp(1.0, f64::from(u16::MAX)) as u16;
-            data[(v * w + u) * 2..(v * w + u) * 2 + 2].copy_from_slice(&mm.to_le_bytes());
+            data[i * 2..i * 2 + 2].copy_from_slice(&mm.to_le_bytes());
         }
     }
     // A small fraction of pixels drop out at random, as structured light does on dark or shiny spots.
@@ -570,6 +493,74 @@ mod tests {
         // The white margin just outside the black border.
         let u = (u0 - cell_px / 2.0) as usize;
         assert!(pixel(&img, u, cam.cy as usize)[0] > 128);
+    }
+
+    /// Distance along `dir` (camera z = 1 scaled) to the first box or hall surface, by plain ray
+    /// casting: an independent reference for the rasterizer.
+    fn ray_cast_depth(world: &World, origin: &Point3<f64>, dir: &Vector3<f64>) -> f64 {
+        let mut best = f64::INFINITY;
+        for axis in 0..3 {
+            for plane in [world.bounds.min[axis], world.bounds.max[axis]] {
+                let t = (plane - origin[axis]) / dir[axis];
+                if t > 0.0 {
+                    best = best.min(t);
+                }
+            }
+        }
+        for b in &world.boxes {
+            let r = b.rotation();
+            let o = r.inverse() * (origin - Point3::from(b.center));
+            let d = r.inverse() * dir;
+            let h = b.half_extents();
+            let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+            for a in 0..3 {
+                let (ta, tb) = ((-h[a] - o[a]) / d[a], (h[a] - o[a]) / d[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            if t0 <= t1 && t0 > 0.0 {
+                best = best.min(t0);
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn rasterized_depth_matches_ray_casting() {
+        let dir = uav_protocol::config::source_config_dir().unwrap();
+        let world = World::load(&dir.join("worlds/plant_20x10.json")).unwrap();
+        let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+        let cam = Pinhole::from_hfov(424, 240, 87.0);
+        let model = DepthModel { noise_per_m: 0.0, grazing_cos: 0.0, min_m: 0.0, max_m: 100.0 };
+        for (x, y, z, yaw) in [(4.0, 4.5, 1.5, 1.3), (1.2, 5.0, 1.5, 0.0), (10.0, 5.0, 2.0, 3.0)] {
+            let body = Isometry3::from_parts(
+                Translation3::new(x, y, z),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            );
+            let pose = body * forward_camera(Vector3::new(0.1, 0.0, 0.0), 10.0);
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let img = render_depth(&scene, &cam, &pose, &model, &mut rng, &Header::default());
+            let origin = Point3::from(pose.translation.vector);
+            let (mut checked, mut worst) = (0, 0.0f64);
+            for v in (3..240).step_by(17) {
+                for u in (5..424).step_by(23) {
+                    let mm = depth_mm(&img, u, v);
+                    if mm == 0 {
+                        continue; // a random dropout
+                    }
+                    let ray = Vector3::new(
+                        (u as f64 + 0.5 - cam.cx) / cam.fx,
+                        (v as f64 + 0.5 - cam.cy) / cam.fy,
+                        1.0,
+                    );
+                    let expected = ray_cast_depth(&world, &origin, &(pose.rotation * ray));
+                    worst = worst.max((f64::from(mm) / 1000.0 - expected).abs());
+                    checked += 1;
+                }
+            }
+            assert!(checked > 100, "{checked} pixels checked");
+            assert!(worst < 0.002, "pose ({x}, {y}): worst difference {worst:.4} m");
+        }
     }
 
     #[test]
