@@ -9,7 +9,7 @@ use uav_protocol::StampNs;
 use crate::battery::Battery;
 use crate::estimator::{Estimator, EstimatorParams};
 use crate::faults::FaultKind;
-use crate::net::{Impairment, UdpInstance};
+use crate::net::{Impairment, Instance};
 use crate::px4::{Profile, Px4, Sensors};
 use crate::vehicle::{GRAVITY_M_S2, Vehicle, VehicleParams};
 
@@ -38,7 +38,7 @@ pub struct Craft {
     /// The autopilot.
     pub px4: Px4,
     /// MAVLink instances (onboard first, then the GCS one if enabled).
-    pub links: Vec<UdpInstance>,
+    pub links: Vec<Instance>,
     /// Collision radius, m.
     pub radius_m: f64,
     /// Contacts counted so far.
@@ -64,7 +64,7 @@ impl Craft {
         estimator: EstimatorParams,
         battery: Battery,
         rng: ChaCha8Rng,
-        links: Vec<UdpInstance>,
+        links: Vec<Instance>,
         radius_m: f64,
     ) -> Self {
         let vehicle = Vehicle::new(params, spawn, yaw_rad);
@@ -86,7 +86,7 @@ impl Craft {
 
     /// Starts a fault on this vehicle (world faults are the simulation's).
     pub fn apply(&mut self, now_ns: StampNs, fault: &FaultKind) {
-        let impair = |links: &mut Vec<UdpInstance>, impairment: Impairment| {
+        let impair = |links: &mut Vec<Instance>, impairment: Impairment| {
             for link in links {
                 link.impairment = Some(impairment);
             }

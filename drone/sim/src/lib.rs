@@ -12,6 +12,7 @@ pub mod config;
 pub mod craft;
 pub mod estimator;
 pub mod faults;
+pub mod lockstep;
 pub mod net;
 pub mod px4;
 pub mod testing;
@@ -32,7 +33,7 @@ use uav_protocol::{Bus, BusError, Id, keys};
 use crate::battery::Battery;
 use crate::config::SimConfig;
 use crate::craft::{Contact, Craft};
-use crate::net::UdpInstance;
+use crate::net::Instance;
 use crate::px4::streams::LinkMode;
 use crate::vehicle::VehicleParams;
 
@@ -120,6 +121,16 @@ impl Simulation {
     /// Builds the world's vehicles and binds their MAVLink ports (PX4 SITL numbering: instance `i`
     /// adds `i` to every port).
     pub fn new(world: World, config: &SimConfig) -> Result<Self, SimError> {
+        Self::build(world, config, false)
+    }
+
+    /// The same simulation with each vehicle's onboard link in memory instead of on UDP (no GCS
+    /// link), for a lockstep host ([`lockstep::Lockstep`]).
+    pub fn in_memory(world: World, config: &SimConfig) -> Result<Self, SimError> {
+        Self::build(world, config, true)
+    }
+
+    fn build(world: World, config: &SimConfig, in_memory: bool) -> Result<Self, SimError> {
         let mut crafts = Vec::new();
         let spawn0 = config.spawn_xy.unwrap_or_else(|| {
             world
@@ -134,12 +145,16 @@ impl Simulation {
             let m = &config.mavlink;
             let offset = |port: u16| if port == 0 { 0 } else { port.saturating_add(u16::from(index)) };
             let remote = |port: u16| (port != 0).then(|| SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
-            let mut links = vec![bind(
-                offset(m.onboard_local_port),
-                remote(offset(m.onboard_remote_port)),
-                LinkMode::Onboard,
-            )?];
-            if m.gcs_link {
+            let mut links = if in_memory {
+                vec![Instance::memory(LinkMode::Onboard, config.seed.wrapping_add(u64::from(i)))]
+            } else {
+                vec![bind(
+                    offset(m.onboard_local_port),
+                    remote(offset(m.onboard_remote_port)),
+                    LinkMode::Onboard,
+                )?]
+            };
+            if m.gcs_link && !in_memory {
                 links.push(bind(offset(m.gcs_local_port), remote(m.gcs_remote_port), LinkMode::Normal)?);
             }
             // Checked when the configuration was validated.
@@ -274,8 +289,8 @@ impl Simulation {
     }
 }
 
-fn bind(local: u16, remote: Option<SocketAddr>, mode: LinkMode) -> Result<UdpInstance, SimError> {
-    UdpInstance::bind(local, remote, mode).map_err(|source| SimError::Bind { port: local, source })
+fn bind(local: u16, remote: Option<SocketAddr>, mode: LinkMode) -> Result<Instance, SimError> {
+    Instance::bind(local, remote, mode).map_err(|source| SimError::Bind { port: local, source })
 }
 
 fn check_spawn(world: &World, index: u8, spawn: &Vector3<f64>) -> Result<(), SimError> {

@@ -1,6 +1,8 @@
-//! One PX4 MAVLink instance on UDP, as PX4 SITL runs it: bind a local port, send to
+//! One PX4 MAVLink instance, as PX4 SITL runs it on UDP: bind a local port, send to
 //! `127.0.0.1:<remote port>` from boot, and on the first packet from localhost (or from anywhere
 //! after 3 s) lock the reply address to that packet's source for good (`mavlink_receiver.cpp`).
+//! The same instance can run in memory instead, its datagrams queued by a lockstep host
+//! ([`crate::lockstep`]), so a whole flight runs deterministically and without sleeping.
 
 use std::collections::VecDeque;
 use std::io::ErrorKind;
@@ -43,12 +45,25 @@ pub struct Impairment {
     pub latency_ns: u64,
 }
 
-/// A MAVLink instance: socket, partner, streams.
+/// Where an instance's datagrams go.
 #[derive(Debug)]
-pub struct UdpInstance {
-    socket: UdpSocket,
-    partner: Option<SocketAddr>,
-    locked: bool,
+enum Transport {
+    Udp {
+        socket: UdpSocket,
+        partner: Option<SocketAddr>,
+        locked: bool,
+    },
+    /// In-process, queued by a lockstep host.
+    Memory {
+        inbox: VecDeque<Vec<u8>>,
+        outbox: Vec<Vec<u8>>,
+    },
+}
+
+/// A MAVLink instance: transport, streams, faults, signing.
+#[derive(Debug)]
+pub struct Instance {
+    transport: Transport,
     sequence: u8,
     /// Stream table of this instance.
     pub streams: StreamTable,
@@ -71,26 +86,48 @@ impl std::fmt::Debug for Signing {
     }
 }
 
-impl UdpInstance {
+impl Instance {
     /// Binds `127.0.0.1:local_port` (0 = any free port) and sends to `remote` until a peer locks in;
     /// with no `remote` it stays silent until the first packet arrives.
     pub fn bind(local_port: u16, remote: Option<SocketAddr>, mode: LinkMode) -> std::io::Result<Self> {
         let socket = UdpSocket::bind(("127.0.0.1", local_port))?;
         socket.set_nonblocking(true)?;
-        Ok(Self {
-            socket,
-            partner: remote,
-            locked: false,
+        Ok(Self::with(Transport::Udp { socket, partner: remote, locked: false }, mode, u64::from(local_port)))
+    }
+
+    /// An in-memory instance (see [`Instance::push_incoming`] and [`Instance::take_outgoing`]).
+    pub fn memory(mode: LinkMode, seed: u64) -> Self {
+        Self::with(Transport::Memory { inbox: VecDeque::new(), outbox: Vec::new() }, mode, seed)
+    }
+
+    fn with(transport: Transport, mode: LinkMode, seed: u64) -> Self {
+        Self {
+            transport,
             sequence: 0,
             streams: StreamTable::new(mode),
             stats: LinkStats::default(),
             impairment: None,
-            // Loss draws are reproducible per port; the port only seeds them.
-            rng: ChaCha8Rng::seed_from_u64(u64::from(local_port)),
+            // Loss draws are reproducible: the port (or the host's seed) seeds them.
+            rng: ChaCha8Rng::seed_from_u64(seed),
             delayed_in: VecDeque::new(),
             delayed_out: VecDeque::new(),
             signing: None,
-        })
+        }
+    }
+
+    /// Queues a datagram from the client (in-memory instances only; UDP ones read their socket).
+    pub fn push_incoming(&mut self, datagram: Vec<u8>) {
+        if let Transport::Memory { inbox, .. } = &mut self.transport {
+            inbox.push_back(datagram);
+        }
+    }
+
+    /// The datagrams sent since the last call (in-memory instances only).
+    pub fn take_outgoing(&mut self) -> Vec<Vec<u8>> {
+        match &mut self.transport {
+            Transport::Memory { outbox, .. } => std::mem::take(outbox),
+            Transport::Udp { .. } => Vec::new(),
+        }
     }
 
     /// Signs what is sent and drops unsigned frames from now on.
@@ -98,9 +135,36 @@ impl UdpInstance {
         self.signing = Some(Signing(wire::signing(key)));
     }
 
-    /// The bound address.
+    /// The bound address (UDP instances only).
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
-        self.socket.local_addr()
+        match &self.transport {
+            Transport::Udp { socket, .. } => socket.local_addr(),
+            Transport::Memory { .. } => {
+                Err(std::io::Error::other("an in-memory MAVLink instance has no address"))
+            }
+        }
+    }
+
+    /// The next datagram that arrived, if any (never blocks).
+    fn next_datagram(&mut self, now_ns: StampNs, buf: &mut [u8]) -> Option<Vec<u8>> {
+        match &mut self.transport {
+            Transport::Memory { inbox, .. } => inbox.pop_front(),
+            Transport::Udp { socket, partner, locked } => loop {
+                match socket.recv_from(buf) {
+                    Ok((n, from)) => {
+                        if !*locked && (from.ip().is_loopback() || now_ns > 3 * NS_PER_S) {
+                            *partner = Some(from);
+                            *locked = true;
+                        }
+                        return Some(buf[..n].to_vec());
+                    }
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => return None,
+                    // ICMP port-unreachable from an earlier send shows up here on some systems; it
+                    // is not an incoming frame.
+                    Err(_) => {}
+                }
+            },
+        }
     }
 
     /// Everything that arrived since the last call (never blocks).
@@ -109,30 +173,19 @@ impl UdpInstance {
         let mut buf = [0u8; 2048];
         // Bounded: at most this many datagrams per step, the rest waits for the next one.
         for _ in 0..256 {
-            match self.socket.recv_from(&mut buf) {
-                Ok((n, from)) => {
-                    if !self.locked && (from.ip().is_loopback() || now_ns > 3 * NS_PER_S) {
-                        self.partner = Some(from);
-                        self.locked = true;
-                    }
-                    let decoded = wire::decode_signed(&buf[..n], self.signing.as_ref().map(|s| &s.0));
-                    self.stats.rx_errors += u64::from(decoded.errors);
-                    if decoded.errors > 0 {
-                        tracing::debug!("{} malformed MAVLink frame(s) from {from}", decoded.errors);
-                    }
-                    self.stats.rx_frames += decoded.frames.len() as u64;
-                    for (header, msg) in decoded.frames {
-                        match self.fate(now_ns) {
-                            Fate::Lost => self.stats.dropped += 1,
-                            Fate::Delayed(release) => self.delayed_in.push_back((release, header, msg)),
-                            Fate::Now => frames.push((header, msg)),
-                        }
-                    }
+            let Some(datagram) = self.next_datagram(now_ns, &mut buf) else { break };
+            let decoded = wire::decode_signed(&datagram, self.signing.as_ref().map(|s| &s.0));
+            self.stats.rx_errors += u64::from(decoded.errors);
+            if decoded.errors > 0 {
+                tracing::debug!("{} malformed MAVLink frame(s)", decoded.errors);
+            }
+            self.stats.rx_frames += decoded.frames.len() as u64;
+            for (header, msg) in decoded.frames {
+                match self.fate(now_ns) {
+                    Fate::Lost => self.stats.dropped += 1,
+                    Fate::Delayed(release) => self.delayed_in.push_back((release, header, msg)),
+                    Fate::Now => frames.push((header, msg)),
                 }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                // ICMP port-unreachable from an earlier send shows up here on some systems; it is not
-                // an incoming frame.
-                Err(_) => {}
             }
         }
         while self.delayed_in.front().is_some_and(|(t, _, _)| *t <= now_ns) {
@@ -162,22 +215,32 @@ impl UdpInstance {
     pub fn flush(&mut self, now_ns: StampNs) {
         while self.delayed_out.front().is_some_and(|(t, _)| *t <= now_ns) {
             if let Some((_, bytes)) = self.delayed_out.pop_front() {
-                self.transmit(&bytes);
+                self.transmit(bytes);
             }
         }
     }
 
-    fn transmit(&mut self, bytes: &[u8]) {
-        let Some(partner) = self.partner else { return };
-        match self.socket.send_to(bytes, partner) {
-            Ok(_) => self.stats.tx_frames += 1,
-            Err(_) => self.stats.tx_errors += 1,
+    fn transmit(&mut self, bytes: Vec<u8>) {
+        match &mut self.transport {
+            Transport::Udp { socket, partner: Some(partner), .. } => match socket.send_to(&bytes, *partner) {
+                Ok(_) => self.stats.tx_frames += 1,
+                Err(_) => self.stats.tx_errors += 1,
+            },
+            Transport::Udp { partner: None, .. } => {}
+            Transport::Memory { outbox, .. } => {
+                outbox.push(bytes);
+                self.stats.tx_frames += 1;
+            }
         }
+    }
+
+    fn has_partner(&self) -> bool {
+        !matches!(self.transport, Transport::Udp { partner: None, .. })
     }
 
     /// Sends `msg` from `sysid`, compid 1 (the autopilot), subject to the active fault.
     pub fn send(&mut self, now_ns: StampNs, sysid: u8, msg: &MavMessage) {
-        if self.partner.is_none() {
+        if !self.has_partner() {
             return;
         }
         let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
@@ -186,7 +249,7 @@ impl UdpInstance {
         match self.fate(now_ns) {
             Fate::Lost => self.stats.dropped += 1,
             Fate::Delayed(release) => self.delayed_out.push_back((release, bytes)),
-            Fate::Now => self.transmit(&bytes),
+            Fate::Now => self.transmit(bytes),
         }
     }
 }

@@ -3,3 +3,4 @@
 
 mod cameras;
 mod flight;
+mod lockstep;
