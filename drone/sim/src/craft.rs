@@ -106,7 +106,8 @@ impl Craft {
                 self.gust = Some((now_ns + duration_ns, Vector3::from(*wind_m_s)));
             }
             FaultKind::LowBattery { remaining } => self.battery.set_remaining(*remaining),
-            FaultKind::Obstacle(_) => {}
+            // World and camera faults belong to the simulation.
+            FaultKind::Obstacle(_) | FaultKind::CameraDropout { .. } => {}
         }
     }
 

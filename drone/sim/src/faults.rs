@@ -10,7 +10,8 @@
 //!
 //! Kinds: `estimate_freeze` (duration_s), `estimate_jump` (offset_m), `mavlink_loss` (duration_s,
 //! probability), `mavlink_latency` (duration_s, latency_ms), `gust` (duration_s, wind_m_s),
-//! `low_battery` (remaining), `obstacle` (center, size, yaw_deg: a box appears in the world).
+//! `low_battery` (remaining), `obstacle` (center, size, yaw_deg: a box appears in the world),
+//! `camera_dropout` (duration_s, camera = "rgb", "depth" or "both").
 
 use serde::Deserialize;
 use uav_autonomy::world::WorldBox;
@@ -55,6 +56,8 @@ pub struct RawFault {
     pub size: Option<[f64; 3]>,
     /// Obstacle yaw, degrees.
     pub yaw_deg: Option<f64>,
+    /// Which camera drops out: `rgb`, `depth` or `both` (default).
+    pub camera: Option<String>,
 }
 
 /// A checked fault.
@@ -98,6 +101,15 @@ pub enum FaultKind {
     },
     /// A box appears.
     Obstacle(WorldBox),
+    /// Cameras deliver no frames.
+    CameraDropout {
+        /// How long, ns.
+        duration_ns: u64,
+        /// The colour camera drops out.
+        rgb: bool,
+        /// The depth camera drops out.
+        depth: bool,
+    },
 }
 
 /// A fault at a time, for one vehicle or all.
@@ -176,13 +188,28 @@ impl Validate for RawFaults {
                     size: need(file, i, "size", f.size)?,
                     yaw_deg: f.yaw_deg.unwrap_or(0.0),
                 }),
+                "camera_dropout" => {
+                    let (rgb, depth) = match f.camera.as_deref().unwrap_or("both") {
+                        "rgb" => (true, false),
+                        "depth" => (false, true),
+                        "both" => (true, true),
+                        other => {
+                            return Err(ConfigError::invalid(
+                                file,
+                                &key("camera"),
+                                format!("`{other}`: expected rgb, depth or both"),
+                            ));
+                        }
+                    };
+                    FaultKind::CameraDropout { duration_ns: duration(&f)?, rgb, depth }
+                }
                 other => {
                     return Err(ConfigError::invalid(
                         file,
                         &key("kind"),
                         format!(
                             "unknown fault `{other}`; known: estimate_freeze, estimate_jump, mavlink_loss, \
-                             mavlink_latency, gust, low_battery, obstacle"
+                             mavlink_latency, gust, low_battery, obstacle, camera_dropout"
                         ),
                     ));
                 }
@@ -221,6 +248,19 @@ mod tests {
         );
         assert_eq!(faults[0].vehicle, Some(1));
         assert_eq!(faults[1].at_ns, 20_000_000_000);
+    }
+
+    #[test]
+    fn camera_dropouts_name_their_camera() {
+        let text = "[[fault]]\nat_s = 3.0\nkind = \"camera_dropout\"\nduration_s = 1.0\ncamera = \"depth\"\n";
+        let faults = parse_toml::<RawFaults>(text, "f.toml").unwrap().validate("f.toml").unwrap();
+        assert_eq!(
+            faults[0].kind,
+            FaultKind::CameraDropout { duration_ns: 1_000_000_000, rgb: false, depth: true }
+        );
+        let bad = text.replace("depth", "thermal");
+        let e = parse_toml::<RawFaults>(&bad, "f.toml").unwrap().validate("f.toml").unwrap_err().to_string();
+        assert!(e.contains("fault[0].camera") && e.contains("rgb, depth or both"), "{e}");
     }
 
     #[test]

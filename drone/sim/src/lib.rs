@@ -92,6 +92,8 @@ struct Cameras {
     scene: camera::Scene,
     /// Per vehicle: next RGB and depth frame times.
     next_ns: Vec<[StampNs; 2]>,
+    /// Per vehicle: RGB and depth deliver nothing until these times (the dropout fault).
+    dropout_until_ns: Vec<[StampNs; 2]>,
     rng: ChaCha8Rng,
 }
 
@@ -193,6 +195,7 @@ impl Simulation {
                 ),
                 config: c,
                 next_ns: vec![[0, 0]; config.vehicles as usize],
+                dropout_until_ns: vec![[0, 0]; config.vehicles as usize],
                 rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x00ca_3e7a),
             }),
         })
@@ -214,6 +217,9 @@ impl Simulation {
                 }
                 let cfg = if kind == CameraKind::Rgb { &cams.config.rgb } else { &cams.config.depth };
                 cams.next_ns[index][slot] = now + (NS_PER_S as f64 / cfg.rate_hz) as u64;
+                if now < cams.dropout_until_ns[index][slot] {
+                    continue;
+                }
                 let pose = world_from_body
                     * camera::forward_camera(Vector3::from(cfg.position_m), cfg.pitch_down_deg);
                 let frame_id =
@@ -257,6 +263,19 @@ impl Simulation {
                 continue;
             }
             let now = self.now_ns;
+            if let faults::FaultKind::CameraDropout { duration_ns, rgb, depth } = f.kind
+                && let Some(c) = self.cameras.as_mut()
+            {
+                for (index, until) in c.dropout_until_ns.iter_mut().enumerate() {
+                    if f.vehicle.is_none_or(|v| usize::from(v) == index) {
+                        for (slot, on) in [(0, rgb), (1, depth)] {
+                            if on {
+                                until[slot] = now + duration_ns;
+                            }
+                        }
+                    }
+                }
+            }
             for craft in self.crafts.iter_mut().filter(|c| f.vehicle.is_none_or(|v| v == c.index)) {
                 craft.apply(now, &f.kind);
             }

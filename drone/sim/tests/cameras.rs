@@ -38,3 +38,32 @@ async fn images_and_intrinsics_arrive_on_the_sensor_keys() {
     };
     tokio::time::timeout(Duration::from_secs(30), run).await.unwrap();
 }
+
+/// The camera dropout fault: the chosen camera delivers nothing for the fault's duration.
+#[test]
+fn a_depth_dropout_silences_only_the_depth_camera() {
+    use uav_sim::faults::{Fault, FaultKind};
+    let mut config = super::flight::config(uav_sim::px4::Profile::Gps);
+    config.cameras.as_mut().unwrap().rgb.rate_hz = 5.0;
+    config.cameras.as_mut().unwrap().depth.rate_hz = 5.0;
+    let mut sim = Simulation::new(super::flight::arena(), &config).unwrap();
+    sim.set_faults(vec![Fault {
+        at_ns: 1_000_000_000,
+        vehicle: None,
+        kind: FaultKind::CameraDropout { duration_ns: 1_000_000_000, rgb: false, depth: true },
+    }]);
+    let mut frames = Vec::new();
+    while sim.now_ns() < 3_000_000_000 {
+        sim.step();
+        frames.extend(sim.due_frames().into_iter().map(|f| (f.kind, f.image.header.stamp.as_ns())));
+    }
+    let during = |kind| {
+        frames.iter().filter(|(k, t)| *k == kind && (1_000_000_000..2_000_000_000).contains(t)).count()
+    };
+    assert_eq!(during(uav_sim::CameraKind::Depth), 0, "{frames:?}");
+    assert_eq!(during(uav_sim::CameraKind::Rgb), 5);
+    assert!(
+        frames.iter().any(|(k, t)| *k == uav_sim::CameraKind::Depth && *t >= 2_000_000_000),
+        "depth comes back"
+    );
+}
