@@ -110,3 +110,12 @@ def test_unknown_commands_are_acked_unsupported(px4):
     first = recv(conn, ["AUTOPILOT_VERSION", "COMMAND_ACK"],
                  cond=lambda m: m.get_type() == "AUTOPILOT_VERSION" or m.command == 512)
     assert first is not None and first.get_type() == "AUTOPILOT_VERSION"
+
+
+def test_mission_download_is_an_empty_list(px4):
+    # QGroundControl downloads missions, fences and rally points on connect; each is an empty list.
+    conn, _ = px4
+    for mission_type in (0, 1, 2):
+        conn.mav.mission_request_list_send(1, 1, mission_type)
+        count = recv(conn, "MISSION_COUNT", cond=lambda m: m.mission_type == mission_type)
+        assert count is not None and count.count == 0

@@ -139,11 +139,15 @@ impl Craft {
             }
         }
         let target = self.px4.update(now_ns, dt_s, &sensors);
+        self.px4.apply_limits(&mut self.vehicle.params);
         let gust = self.gust.filter(|(until, _)| now_ns < *until).map_or_else(Vector3::zeros, |(_, w)| w);
         let control = *self.estimator.control();
         self.vehicle.step(dt_s, target.as_ref(), &control, &(wind_m_s + gust));
         let thrust_ratio = self.vehicle.state.thrust_m_s2 / GRAVITY_M_S2;
         self.battery.drain(dt_s, if self.px4.armed() { thrust_ratio } else { 0.0 });
+        if let Some(external) = self.px4.external_vision(now_ns) {
+            self.estimator.fuse_external(&external, &self.vehicle.state, dt_s);
+        }
         let fresh = self.estimator.update(now_ns, dt_s, &self.vehicle.state);
         self.emit(now_ns, fresh, ceiling_m);
         self.contacts(world)

@@ -111,6 +111,13 @@ impl Estimator {
         true
     }
 
+    /// Fuses an external vision position (an EKF fed by VIO): the estimate is pulled towards it
+    /// with a 0.2 s time constant, so the autopilot follows the external estimate, errors and all.
+    pub fn fuse_external(&mut self, position_m: &Vector3<f64>, truth: &State, dt_s: f64) {
+        let gain = (dt_s / EXTERNAL_TAU_S).min(1.0);
+        self.drift_m += (position_m - (truth.position + self.drift_m)) * gain;
+    }
+
     /// What the autopilot's controller flies on (always current, dead-reckoned while frozen).
     pub fn control(&self) -> &Estimate {
         &self.control
@@ -137,6 +144,9 @@ impl Estimator {
         self.reset_counter = self.reset_counter.wrapping_add(1);
     }
 }
+
+/// Time constant of external-vision fusion, s.
+const EXTERNAL_TAU_S: f64 = 0.2;
 
 /// Growth of the inertial velocity error while vision is frozen, m/s per sqrt(s).
 const DEAD_RECKONING_M_S_PER_SQRT_S: f64 = 0.02;
@@ -179,6 +189,18 @@ mod tests {
         // 100 s at 2 mm/sqrt(s): about 2 cm per axis; never metres.
         let d = run(7).norm();
         assert!(d > 1e-4 && d < 0.2, "drift {d}");
+    }
+
+    #[test]
+    fn external_vision_pulls_the_estimate() {
+        let truth = at_rest();
+        let mut e = Estimator::new(EstimatorParams::default(), ChaCha8Rng::seed_from_u64(3), &truth);
+        let external = truth.position + Vector3::new(0.3, 0.0, 0.0);
+        for k in 0..500u64 {
+            e.fuse_external(&external, &truth, 0.004);
+            e.update(k * 4_000_000, 0.004, &truth);
+        }
+        assert!((e.latest().0.position - external).norm() < 0.03, "{:?}", e.latest().0.position);
     }
 
     #[test]

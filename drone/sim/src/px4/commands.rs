@@ -7,9 +7,9 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, GPS_GLOBAL_ORIGIN_DATA, MESSAGE_INTERVAL_DATA, MavCmd, MavFrame,
-    MavMessage, MavResult, MavSeverity, PositionTargetTypemask as Mask, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    TIMESYNC_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, GPS_GLOBAL_ORIGIN_DATA, MESSAGE_INTERVAL_DATA, MISSION_COUNT_DATA,
+    MavCmd, MavFrame, MavMessage, MavResult, MavSeverity, PositionTargetTypemask as Mask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use uav_fc::frames;
@@ -77,6 +77,17 @@ impl Px4 {
                     Ok(i) => out.extend(self.params.value_message(i)),
                     Err(e) => self.say(MavSeverity::MAV_SEVERITY_ERROR, &format!("param set failed: {e:?}")),
                 }
+            }
+            MavMessage::MISSION_REQUEST_LIST(m) if self.for_us(m.target_system, m.target_component) => {
+                // No missions, fences or rally points here: an empty list of the type asked for, so
+                // QGroundControl's initial download completes.
+                out.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count: 0,
+                    target_system: from.system_id as u8,
+                    target_component: from.component_id,
+                    mission_type: m.mission_type,
+                    opaque_id: 0,
+                }));
             }
             MavMessage::SET_GPS_GLOBAL_ORIGIN(o) if o.target_system == self.sysid || o.target_system == 0 => {
                 self.set_origin(

@@ -184,6 +184,15 @@ impl Px4 {
         std::mem::take(&mut self.broadcast)
     }
 
+    /// The speed and acceleration limits PX4's parameters set for the position controller.
+    pub fn apply_limits(&self, vehicle: &mut crate::vehicle::VehicleParams) {
+        let p = &self.params;
+        vehicle.max_speed_xy_m_s = p.f("MPC_XY_VEL_MAX");
+        vehicle.max_speed_up_m_s = p.f("MPC_Z_VEL_MAX_UP");
+        vehicle.max_speed_down_m_s = p.f("MPC_Z_VEL_MAX_DN");
+        vehicle.max_acc_xy_m_s2 = p.f("MPC_ACC_HOR");
+    }
+
     /// External vision position (ENU) if one arrived within the last 0.5 s.
     pub fn external_vision(&self, now_ns: StampNs) -> Option<Vector3<f64>> {
         self.external_vision.filter(|(t, _)| now_ns.saturating_sub(*t) < NS_PER_S / 2).map(|(_, p)| p)
