@@ -253,12 +253,12 @@ fn texture(p: &Point3<f64>) -> f64 {
 }
 
 /// Unit-variance normal samples for per-pixel noise: drawing a fresh one per pixel would cost more
-/// than the ray cast, so each frame reads this fixed table (the same in every run) from an offset
-/// and an odd stride that the caller's seeded generator picks.
+/// than the rendering, so each frame reads this fixed table (the same in every run) in order from an
+/// offset that the caller's seeded generator picks. In order, because random strides through a
+/// 256 KB table miss the cache on nearly every pixel.
 struct NoiseTable {
     samples: &'static [f32],
     at: usize,
-    stride: usize,
 }
 
 const NOISE_TABLE_LEN: usize = 1 << 16;
@@ -273,15 +273,11 @@ fn noise_samples() -> &'static [f32] {
 
 impl NoiseTable {
     fn new(rng: &mut ChaCha8Rng) -> Self {
-        Self {
-            samples: noise_samples(),
-            at: rng.random_range(0..NOISE_TABLE_LEN),
-            stride: rng.random_range(0..NOISE_TABLE_LEN / 2) * 2 + 1,
-        }
+        Self { samples: noise_samples(), at: rng.random_range(0..NOISE_TABLE_LEN) }
     }
 
     fn next(&mut self) -> f64 {
-        self.at = (self.at + self.stride) & (NOISE_TABLE_LEN - 1);
+        self.at = (self.at + 1) & (NOISE_TABLE_LEN - 1);
         f64::from(self.samples[self.at])
     }
 }
@@ -326,35 +322,39 @@ pub fn render(
         })
         .collect();
     let rot = world_from_camera.rotation.to_rotation_matrix().into_inner();
-    let origin = world_from_camera.translation.vector;
-    let (kx, ky) = (1.0 / camera.fx, 1.0 / camera.fy);
-    for v in 0..h {
-        let ray_y = (v as f64 + 0.5 - camera.cy) * ky;
-        for u in 0..w {
-            let i = v * w + u;
-            let face = g.face[i];
+    let origin = Point3::from(world_from_camera.translation.vector);
+    // The world direction of pixel (u, v)'s ray is column(u) + row(v): split once per frame.
+    let columns: Vec<Vector3<f64>> =
+        (0..w).map(|u| rot.column(0) * ((u as f64 + 0.5 - camera.cx) / camera.fx)).collect();
+    let noisy = colour.noise > 0.0;
+    for (v, (faces, pixels)) in g.face.chunks_exact(w).zip(data.chunks_exact_mut(w * 3)).enumerate() {
+        let row = rot.column(1) * ((v as f64 + 0.5 - camera.cy) / camera.fy) + rot.column(2);
+        let inv_z = &g.inv_z[v * w..(v + 1) * w];
+        for (u, ((&face, px), column)) in
+            faces.iter().zip(pixels.chunks_exact_mut(3)).zip(&columns).enumerate()
+        {
             if face == NO_FACE {
                 continue;
             }
-            let z = g.z(i);
-            let point = Point3::from(
-                rot * Vector3::new((u as f64 + 0.5 - camera.cx) * kx * z, ray_y * z, z) + origin,
-            );
+            let z = 1.0 / f64::from(inv_z[u]);
+            let point = origin + (column + row) * z;
             let (lit, marked) = looks[face as usize];
-            let f = &scene.faces[face as usize];
-            let marker = if marked { scene.marker_at(&point, f.surface) } else { None };
-            let rgb = match marker {
-                Some(white) => {
-                    [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).abs()); 3]
+            let rgb = if marked {
+                let f = &scene.faces[face as usize];
+                match scene.marker_at(&point, f.surface) {
+                    Some(white) => {
+                        [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).abs()); 3]
+                    }
+                    None => lit,
                 }
-                None => lit,
+            } else {
+                lit
             };
             let grain = 0.9 + 0.2 * texture(&point);
             // Luminance noise, the same on the three channels, as a sensor's read noise mostly is.
-            let noise = if colour.noise > 0.0 { table.next() * colour.noise } else { 0.0 };
-            let px = &mut data[i * 3..i * 3 + 3];
-            for c in 0..3 {
-                px[c] = (rgb[c] * grain + noise).clamp(0.0, 255.0) as u8;
+            let noise = if noisy { table.next() * colour.noise } else { 0.0 };
+            for (out, c) in px.iter_mut().zip(rgb) {
+                *out = (c * grain + noise).clamp(0.0, 255.0) as u8;
             }
         }
     }
