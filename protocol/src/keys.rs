@@ -164,6 +164,8 @@ specs! {
     TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, "", 50.0, LatestWins, Topic;
     /// Collision events (tests only).
     TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, "", 0.0, Reliable, Topic;
+    /// The markers truly visible in each RGB frame, with true corners and poses (tests only).
+    TRUTH_MARKERS: SimVehicle, "markers", msg::MarkerDetectionArray, "", 30.0, Reliable, Topic;
 }
 
 /// A drone, ground-station or vehicle id: one key chunk of `[A-Za-z0-9_-]`.
@@ -315,6 +317,8 @@ builders! {
     truth_pose => TRUTH_POSE: msg::PoseStamped;
     /// `sim/truth/<id>/collision`.
     truth_collision => TRUTH_COLLISION: msg::Collision;
+    /// `sim/truth/<id>/markers`.
+    truth_markers => TRUTH_MARKERS: msg::MarkerDetectionArray;
 }
 
 /// `sim/clock`.

@@ -28,7 +28,9 @@ fn render_bench(c: &mut Criterion) {
     let depth = Pinhole::from_hfov(424, 240, 87.0);
     let header = Header::default();
     c.bench_function("render_rgb_640x480_plant", |b| {
-        b.iter(|| black_box(render(&scene, &rgb, &pose, &ColourModel { noise: 3.0 }, &mut rng, &header)));
+        b.iter(|| {
+            black_box(render(&scene, &rgb, &pose, &ColourModel { noise: 3.0, blur_px: 0 }, &mut rng, &header))
+        });
     });
     c.bench_function("render_depth_424x240_plant", |b| {
         b.iter(|| black_box(render_depth(&scene, &depth, &pose, &DepthModel::default(), &mut rng, &header)));

@@ -79,6 +79,8 @@ pub struct RawCamera {
     pub pitch_down_deg: f64,
     /// RGB: pixel noise, grey levels (1 sigma).
     pub noise: f64,
+    /// RGB: box-blur radius, pixels.
+    pub blur_px: u32,
     /// Depth: nearest valid depth, m.
     pub min_m: f64,
     /// Depth: farthest valid depth, m.
@@ -97,6 +99,7 @@ impl Default for RawCamera {
             position_m: [0.1, 0.0, 0.0],
             pitch_down_deg: 0.0,
             noise: 0.0,
+            blur_px: 0,
             min_m: 0.3,
             max_m: 8.0,
             noise_per_m: 0.002,
@@ -135,6 +138,7 @@ impl RawCamera {
             pitch_down_deg: check_range(file, &key("pitch_down_deg"), self.pitch_down_deg, -90.0, 90.0)?,
             colour: crate::camera::ColourModel {
                 noise: check_range(file, &key("noise"), self.noise, 0.0, 50.0)?,
+                blur_px: check_range(file, &key("blur_px"), f64::from(self.blur_px), 0.0, 20.0)? as u32,
             },
             depth: crate::camera::DepthModel {
                 min_m,

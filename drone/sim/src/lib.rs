@@ -117,6 +117,8 @@ pub struct Frame {
     pub image: uav_protocol::msg::Image,
     /// The camera's intrinsics, same stamp.
     pub info: uav_protocol::msg::CameraInfo,
+    /// RGB frames: the markers truly visible in them.
+    pub markers: Vec<uav_protocol::msg::MarkerDetection>,
 }
 
 impl Simulation {
@@ -225,20 +227,37 @@ impl Simulation {
                 let frame_id =
                     if kind == CameraKind::Rgb { "camera_color_optical" } else { "camera_depth_optical" };
                 let header = Header::new(now, frame_id);
-                let image = match kind {
+                let (image, markers) = match kind {
                     CameraKind::Rgb => {
-                        camera::render(&cams.scene, &cfg.pinhole, &pose, &cfg.colour, &mut cams.rng, &header)
+                        let f = camera::render(
+                            &cams.scene,
+                            &cfg.pinhole,
+                            &pose,
+                            &cfg.colour,
+                            &mut cams.rng,
+                            &header,
+                        );
+                        (f.image, f.markers)
                     }
-                    CameraKind::Depth => camera::render_depth(
-                        &cams.scene,
-                        &cfg.pinhole,
-                        &pose,
-                        &cfg.depth,
-                        &mut cams.rng,
-                        &header,
+                    CameraKind::Depth => (
+                        camera::render_depth(
+                            &cams.scene,
+                            &cfg.pinhole,
+                            &pose,
+                            &cfg.depth,
+                            &mut cams.rng,
+                            &header,
+                        ),
+                        Vec::new(),
                     ),
                 };
-                frames.push(Frame { vehicle: craft.index, kind, info: cfg.pinhole.info(header), image });
+                frames.push(Frame {
+                    vehicle: craft.index,
+                    kind,
+                    info: cfg.pinhole.info(header),
+                    image,
+                    markers,
+                });
             }
         }
         frames
@@ -330,6 +349,7 @@ struct ImagePublishers {
     rgb_info: uav_protocol::bus::Publisher<uav_protocol::msg::CameraInfo>,
     depth: uav_protocol::bus::Publisher<uav_protocol::msg::Image>,
     depth_info: uav_protocol::bus::Publisher<uav_protocol::msg::CameraInfo>,
+    markers: uav_protocol::bus::Publisher<uav_protocol::msg::MarkerDetectionArray>,
     next_info_ns: [StampNs; 2],
 }
 
@@ -340,6 +360,13 @@ impl ImagePublishers {
             CameraKind::Depth => (&mut self.depth, &mut self.depth_info, 1),
         };
         image.put(&frame.image).await?;
+        if frame.kind == CameraKind::Rgb {
+            let truth = uav_protocol::msg::MarkerDetectionArray {
+                header: frame.image.header.clone(),
+                detections: frame.markers,
+            };
+            self.markers.put(&truth).await?;
+        }
         if now_ns >= self.next_info_ns[slot] {
             self.next_info_ns[slot] = now_ns + NS_PER_S;
             info.put(&frame.info).await?;
@@ -398,6 +425,7 @@ pub async fn run(
             rgb_info: bus.publisher(&keys::rgb_info(&id)).await?,
             depth: bus.publisher(&keys::depth(&id)).await?,
             depth_info: bus.publisher(&keys::depth_info(&id)).await?,
+            markers: bus.publisher(&keys::truth_markers(&id)).await?,
             next_info_ns: [0, 0],
         });
     }

@@ -12,7 +12,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use uav_autonomy::aruco::Dictionary;
 use uav_autonomy::world::World;
-use uav_protocol::msg::{CameraInfo, Header, Image};
+use uav_protocol::msg::{CameraInfo, Header, Image, MarkerDetection, Pose};
 
 mod raster;
 
@@ -81,6 +81,8 @@ pub(crate) enum Surface {
 #[derive(Debug, Clone)]
 struct MarkerQuad {
     box_index: usize,
+    /// The scene face it is printed on.
+    face: usize,
     world_from_marker: Isometry3<f64>,
     /// Side of the black square, m.
     side_m: f64,
@@ -163,25 +165,92 @@ pub fn marker_frame(center: Vector3<f64>, normal: Vector3<f64>) -> Isometry3<f64
 impl Scene {
     /// The scene of `world` with markers from `dictionary`.
     pub fn new(world: &World, dictionary: &'static Dictionary) -> Self {
+        let scene_faces = faces(world);
         let markers = world
             .markers
             .iter()
             .filter_map(|m| {
                 let box_index = world.boxes.iter().position(|b| b.name == m.on_box)?;
+                let normal = Vector3::from(m.normal).normalize();
+                let face = scene_faces
+                    .iter()
+                    .position(|f| f.surface == Surface::Box(box_index) && f.normal.dot(&normal) > 0.99)?;
                 Some(MarkerQuad {
                     box_index,
+                    face,
                     world_from_marker: marker_frame(Vector3::from(m.center), Vector3::from(m.normal)),
                     side_m: m.side_m,
                     id: m.id,
                 })
             })
             .collect();
-        Self { world: world.clone(), faces: faces(world), markers, dictionary }
+        Self { world: world.clone(), faces: scene_faces, markers, dictionary }
     }
 
     /// Follows a changed world (a box that appeared: the obstacle fault).
     pub fn set_world(&mut self, world: &World) {
         *self = Self::new(world, self.dictionary);
+    }
+
+    /// The markers fully visible in a rasterized frame: the centre and the four corners (pulled in by
+    /// a tenth of the side) project into the image onto the marker's own face at the expected depth.
+    fn visible_markers(
+        &self,
+        g: &raster::GBuffer,
+        camera: &Pinhole,
+        world_from_camera: &Isometry3<f64>,
+    ) -> Vec<MarkerDetection> {
+        let camera_from_world = world_from_camera.inverse();
+        let project = |p: &Point3<f64>| {
+            (p.z > 0.0).then(|| (camera.fx * p.x / p.z + camera.cx, camera.fy * p.y / p.z + camera.cy))
+        };
+        let mut out = Vec::new();
+        'markers: for m in &self.markers {
+            let camera_from_marker = camera_from_world * m.world_from_marker;
+            // Facing the camera: the marker's z axis points towards it.
+            if (camera_from_marker.rotation * Vector3::z()).dot(&camera_from_marker.translation.vector) >= 0.0
+            {
+                continue;
+            }
+            let half = m.side_m / 2.0;
+            let corners = [(-half, half), (half, half), (half, -half), (-half, -half)];
+            let mut corners_px = [0.0; 8];
+            for (k, &(x, y)) in corners.iter().chain(&[(0.0, 0.0)]).enumerate() {
+                let inset = if k < 4 { 0.9 } else { 1.0 };
+                let p = camera_from_marker * Point3::new(x * inset, y * inset, 0.0);
+                let Some((u, v)) = project(&p) else { continue 'markers };
+                if u < 0.0 || v < 0.0 || u >= f64::from(camera.width) || v >= f64::from(camera.height) {
+                    continue 'markers;
+                }
+                let i = v as usize * g.width + u as usize;
+                if g.face[i] as usize != m.face || (g.z(i) - p.z).abs() > 0.02 + 0.01 * p.z {
+                    continue 'markers;
+                }
+                if k < 4 {
+                    let exact = project(&(camera_from_marker * Point3::new(x, y, 0.0)));
+                    let (cu, cv) = exact.unwrap_or((u, v));
+                    corners_px[2 * k] = cu;
+                    corners_px[2 * k + 1] = cv;
+                }
+            }
+            out.push(MarkerDetection {
+                marker_id: m.id,
+                dictionary: self.dictionary.name.to_string(),
+                side_m: m.side_m,
+                corners_px,
+                camera_from_marker: Pose::new(
+                    camera_from_marker.translation.vector,
+                    camera_from_marker.rotation,
+                ),
+                world_from_marker: Pose::new(
+                    m.world_from_marker.translation.vector,
+                    m.world_from_marker.rotation,
+                ),
+                reprojection_error_px: 0.0,
+                covariance: [0.0; 36],
+            });
+        }
+        out
     }
 
     /// Marker shade at a box-face hit: `Some(white)` inside a marker or its white margin.
@@ -234,6 +303,46 @@ impl Default for DepthModel {
 pub struct ColourModel {
     /// Standard deviation of additive noise, grey levels.
     pub noise: f64,
+    /// Box-blur radius, pixels (0 = sharp): defocus and motion blur, roughly.
+    pub blur_px: u32,
+}
+
+/// A separable box blur of radius `r` over an interleaved 8-bit image with `channels` channels.
+fn box_blur(data: &mut [u8], w: usize, h: usize, channels: usize, r: usize) {
+    if r == 0 || w == 0 || h == 0 {
+        return;
+    }
+    // Horizontal (lines are rows), then vertical (lines are columns), each a running sum clamped
+    // at the borders.
+    let mut tmp = vec![0u8; data.len()];
+    blur_pass(data, &mut tmp, w, channels, h, w * channels, channels, r);
+    blur_pass(&tmp, data, h, w * channels, w, channels, channels, r);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn blur_pass(
+    src: &[u8],
+    dst: &mut [u8],
+    len: usize,
+    stride: usize,
+    lines: usize,
+    line_stride: usize,
+    channels: usize,
+    r: usize,
+) {
+    let window = (2 * r + 1) as u32;
+    for line in 0..lines {
+        for c in 0..channels {
+            let at = |k: usize| line * line_stride + k * stride + c;
+            let sample = |k: isize| u32::from(src[at(k.clamp(0, len as isize - 1) as usize)]);
+            let mut sum: u32 = (-(r as isize)..=r as isize).map(sample).sum();
+            for k in 0..len {
+                dst[at(k)] = (sum / window) as u8;
+                sum += sample(k as isize + r as isize + 1);
+                sum -= sample(k as isize - r as isize);
+            }
+        }
+    }
 }
 
 fn texture(p: &Point3<f64>) -> f64 {
@@ -295,7 +404,17 @@ fn base_colour(surface: Surface, world: &World) -> [f64; 3] {
     }
 }
 
-/// Renders a colour image (`rgb8`) from `world_from_camera`.
+/// A colour image and the markers truly visible in it.
+#[derive(Debug, Clone)]
+pub struct ColourFrame {
+    /// The image (`rgb8`).
+    pub image: Image,
+    /// Ground truth of every marker fully visible (in view, facing the camera, not occluded):
+    /// corners in OpenCV's order and poses, for tests of the detector.
+    pub markers: Vec<MarkerDetection>,
+}
+
+/// Renders a colour image (`rgb8`) from `world_from_camera`, with its marker ground truth.
 pub fn render(
     scene: &Scene,
     camera: &Pinhole,
@@ -303,7 +422,7 @@ pub fn render(
     colour: &ColourModel,
     rng: &mut ChaCha8Rng,
     header: &Header,
-) -> Image {
+) -> ColourFrame {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut data = vec![0u8; w * h * 3];
     let light = Vector3::new(0.3, 0.5, 1.0).normalize();
@@ -358,14 +477,19 @@ pub fn render(
             }
         }
     }
-    Image {
-        header: header.clone(),
-        height: camera.height,
-        width: camera.width,
-        encoding: "rgb8".into(),
-        is_bigendian: 0,
-        step: camera.width * 3,
-        data,
+    box_blur(&mut data, w, h, 3, colour.blur_px as usize);
+    let markers = scene.visible_markers(&g, camera, world_from_camera);
+    ColourFrame {
+        image: Image {
+            header: header.clone(),
+            height: camera.height,
+            width: camera.width,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: camera.width * 3,
+            data,
+        },
+        markers,
     }
 }
 
@@ -476,10 +600,20 @@ mod tests {
         let scene = Scene::new(&world, dict);
         let cam = Pinhole::from_hfov(640, 480, 69.0);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let img =
+        let frame =
             render(&scene, &cam, &facing_marker_1(), &ColourModel::default(), &mut rng, &Header::default());
+        let img = frame.image;
         // 0.2 m at 1 m: 0.2 * fx px wide, 6 cells; sample each data cell's centre.
         let side_px = 0.2 * cam.fx;
+        // Ground truth: marker 1, dead ahead at 1 m, corners in OpenCV's order (TL first).
+        assert_eq!(frame.markers.len(), 1);
+        let truth = &frame.markers[0];
+        assert_eq!(truth.marker_id, 1);
+        assert!((truth.camera_from_marker.position.z - 1.0).abs() < 1e-9);
+        assert!((truth.corners_px[0] - (cam.cx - side_px / 2.0)).abs() < 1e-6, "TL x");
+        assert!((truth.corners_px[1] - (cam.cy - side_px / 2.0)).abs() < 1e-6, "TL y");
+        assert!((truth.corners_px[2] - (cam.cx + side_px / 2.0)).abs() < 1e-6, "TR x");
+        assert!((truth.corners_px[5] - (cam.cy + side_px / 2.0)).abs() < 1e-6, "BR y");
         let cell_px = side_px / 6.0;
         let (u0, v0) = (cam.cx - side_px / 2.0, cam.cy - side_px / 2.0);
         for row in 0..6 {
@@ -561,6 +695,44 @@ mod tests {
             assert!(checked > 100, "{checked} pixels checked");
             assert!(worst < 0.002, "pose ({x}, {y}): worst difference {worst:.4} m");
         }
+    }
+
+    #[test]
+    fn an_occluded_marker_is_not_in_the_truth() {
+        let mut world = arena();
+        // A crate between the camera (y = 1.2) and marker 1 (y = 2.2).
+        world.boxes.push(uav_autonomy::world::WorldBox {
+            name: "crate".into(),
+            kind: "cardboard".into(),
+            center: [2.5, 1.7, 0.9],
+            size: [0.3, 0.2, 0.3],
+            yaw_deg: 0.0,
+        });
+        let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+        let cam = Pinhole::from_hfov(640, 480, 69.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let frame =
+            render(&scene, &cam, &facing_marker_1(), &ColourModel::default(), &mut rng, &Header::default());
+        assert!(frame.markers.is_empty(), "{:?}", frame.markers);
+        // Seen from behind its box, a marker is not visible either.
+        let behind = Isometry3::from_parts(
+            Translation3::new(2.5, 3.5, 0.9),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, -std::f64::consts::FRAC_PI_2),
+        ) * forward_camera(Vector3::zeros(), 0.0);
+        let scene = Scene::new(&arena(), Dictionary::predefined(Predefined::Dict4x4_50));
+        let frame = render(&scene, &cam, &behind, &ColourModel::default(), &mut rng, &Header::default());
+        assert!(frame.markers.iter().all(|m| m.marker_id != 1));
+    }
+
+    #[test]
+    fn blur_averages_and_keeps_flat_regions() {
+        let mut flat = vec![100u8; 10 * 4 * 3];
+        box_blur(&mut flat, 10, 4, 3, 2);
+        assert!(flat.iter().all(|&v| v == 100));
+        let mut edge: Vec<u8> = (0..10).flat_map(|x| if x < 5 { [0u8; 3] } else { [255u8; 3] }).collect();
+        box_blur(&mut edge, 10, 1, 3, 1);
+        assert_eq!(edge[4 * 3], 85, "one of three neighbours is white");
+        assert_eq!(edge[5 * 3], 170);
     }
 
     #[test]
