@@ -108,15 +108,32 @@ fn or_dash<T: std::fmt::Display>(v: Option<T>) -> String {
 /// A fixed-width table for terminals.
 pub fn render_table(drones: &[DroneStatus]) -> String {
     let mut out = format!(
-        "{:<8} {:<6} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}\n",
-        "ID", "ALIVE", "MODE", "ARMED", "BATTERY", "PHASE", "EXPLORED", "SPOTS", "CPU%", "RSS", "LAST ERROR"
+        "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}\n",
+        "ID",
+        "ALIVE",
+        "PX4",
+        "MODE",
+        "ARMED",
+        "BATTERY",
+        "PHASE",
+        "EXPLORED",
+        "SPOTS",
+        "CPU%",
+        "RSS",
+        "LAST ERROR"
     );
     for d in drones {
         let _ = writeln!(
             out,
-            "{:<8} {:<6} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}",
+            "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}",
             d.id,
             if d.alive { "yes" } else { "no" },
+            match (d.fc_connected, d.link_rtt_ms) {
+                (Some(true), Some(ms)) => format!("{ms:.1}ms"),
+                (Some(true), None) => "up".into(),
+                (Some(false), _) => "LOST".into(),
+                (None, _) => "-".into(),
+            },
             or_dash(d.mode.as_deref()),
             or_dash(d.armed.map(|a| if a { "yes" } else { "no" })),
             or_dash(d.battery.map(|b| format!("{:.0}%", b * 100.0))),
@@ -132,4 +149,27 @@ pub fn render_table(drones: &[DroneStatus]) -> String {
         out.push_str("(no drone on the network)\n");
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_shows_the_px4_link() {
+        let up = DroneStatus {
+            id: "1".into(),
+            alive: true,
+            fc_connected: Some(true),
+            link_rtt_ms: Some(0.42),
+            ..DroneStatus::default()
+        };
+        let lost = DroneStatus { id: "2".into(), fc_connected: Some(false), ..DroneStatus::default() };
+        let table = render_table(&[up, lost]);
+        let lines: Vec<&str> = table.lines().collect();
+        assert!(lines[0].contains("PX4"));
+        assert!(lines[1].contains("0.4ms"), "{table}");
+        assert!(lines[2].contains("LOST"), "{table}");
+        assert!(render_table(&[]).contains("no drone"));
+    }
 }
