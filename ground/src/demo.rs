@@ -215,8 +215,20 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
 async fn command(bus: &Bus, clock: &Clock, kind: FcCommandKind, altitude_m: f64) -> anyhow::Result<()> {
     let id = Id::new("1")?;
     let cmd = FcCommand { header: Header::new(clock.now_ns(), ""), command: kind, altitude_m };
-    // The drone acks when the vehicle is done (landed, at altitude); minutes of real time at most.
-    let ack: FcCommandAck = bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_mins(2)).await?;
+    // The drone acks when the vehicle is done (landed, at altitude); minutes of real time at most. A
+    // service declared a moment ago may not have reached this session yet: a few bounded retries.
+    let mut attempt = 0;
+    let ack: FcCommandAck = loop {
+        match bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_mins(2)).await {
+            Ok(ack) => break ack,
+            Err(e) if attempt < 5 => {
+                tracing::info!("demo: drone 1 did not answer {kind:?} yet ({e}); retrying");
+                attempt += 1;
+                tokio::time::sleep(Duration::from_millis(500)).await;
+            }
+            Err(e) => return Err(e.into()),
+        }
+    };
     if !ack.accepted {
         bail!("drone 1 refused {kind:?}: {}", ack.reason);
     }

@@ -77,6 +77,15 @@ pub fn hold_setpoint(position: Vector3<f64>, yaw_rad: f64, stamp_ns: StampNs) ->
     }
 }
 
+/// How a hold is kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hold {
+    /// PX4's AUTO.LOITER: PX4 holds on its own.
+    Px4,
+    /// An offboard hold point: it lasts only while this link keeps streaming.
+    Offboard,
+}
+
 /// How long PX4 must see the stream before the switch to offboard, ns (its proof of life).
 const STREAM_BEFORE_SWITCH_NS: u64 = NS_PER_S;
 /// Retries of a TEMPORARILY_REJECTED mode switch, 0.5 s apart.
@@ -226,26 +235,33 @@ impl Fc {
 
     /// Holds the current position: AUTO.LOITER where PX4 can (a global position), otherwise an offboard
     /// hold at the current position (indoors).
-    pub async fn hold(&self) -> Result<(), FlightError> {
-        match self.set_mode(Px4Mode::Hold).await {
-            Ok(()) => {
-                self.set_setpoint(None).await?;
-                Ok(())
-            }
-            Err(FlightError::Refused { .. }) => {
-                let t = self.telemetry();
-                let (p, _) =
-                    t.position.ok_or(FlightError::Timeout { step: Step::Position, timeout_s: 0.0 })?;
-                let yaw = t.attitude.map_or(0.0, |(q, _)| q.euler_angles().2);
-                let hold = hold_setpoint(p, yaw, self.clock().now_ns());
-                if t.mode == Some(Px4Mode::Offboard) {
-                    self.set_setpoint(Some(hold)).await?;
-                    Ok(())
-                } else {
-                    self.start_offboard(hold).await
-                }
-            }
-            Err(e) => Err(e),
+    pub async fn hold(&self) -> Result<Hold, FlightError> {
+        let t = self.telemetry();
+        let here = t.position.map(|(p, _)| {
+            hold_setpoint(p, t.attitude.map_or(0.0, |(q, _)| q.euler_angles().2), self.clock().now_ns())
+        });
+        // In offboard, hold at once by streaming the current position: whatever PX4 says about
+        // AUTO.LOITER next, the vehicle is not flying the old setpoint meanwhile.
+        if t.mode == Some(Px4Mode::Offboard)
+            && let Some(hold) = &here
+        {
+            self.set_setpoint(Some(hold.clone())).await?;
         }
+        // One try at AUTO.LOITER, without retrying a refusal: indoors without a global position PX4
+        // refuses it every time.
+        let (p1, p2, p3) = Px4Mode::Hold.set_mode_params(t.armed);
+        let nan = f32::NAN;
+        if self.command(MavCmd::MAV_CMD_DO_SET_MODE, [p1, p2, p3, nan, nan, nan, nan]).await?
+            == CommandOutcome::Accepted
+        {
+            self.wait_until(Step::VerifyMode(Px4Mode::Hold), 2.0, |t| t.mode == Some(Px4Mode::Hold)).await?;
+            self.set_setpoint(None).await?;
+            return Ok(Hold::Px4);
+        }
+        let hold = here.ok_or(FlightError::Timeout { step: Step::Position, timeout_s: 0.0 })?;
+        if self.telemetry().mode != Some(Px4Mode::Offboard) {
+            self.start_offboard(hold).await?;
+        }
+        Ok(Hold::Offboard)
     }
 }

@@ -113,7 +113,8 @@ async fn run(
     telemetry: watch::Sender<Telemetry>,
 ) {
     let (frame_tx, mut frames) = mpsc::channel::<(MavHeader, MavMessage)>(1024);
-    let reader = {
+    // Aborted when this task ends, whichever way it ends (an aborted `run` included).
+    let _reader = AbortOnDrop({
         let conn = conn.clone();
         tokio::spawn(async move {
             loop {
@@ -123,27 +124,36 @@ async fn run(
                             break;
                         }
                     }
-                    // A closed stream (TCP peer gone, serial unplugged) ends the reader; the link is
-                    // then reported lost by the heartbeat timeout.
+                    // A closed stream (TCP peer gone) ends the reader; the client keeps running and
+                    // reports the link lost on the heartbeat timeout.
                     Err(mavlink::error::MessageReadError::Io(e))
                         if e.kind() == std::io::ErrorKind::UnexpectedEof =>
                     {
                         tracing::warn!("MAVLink connection closed");
                         break;
                     }
-                    Err(e) => tracing::debug!("MAVLink read error: {e}"),
+                    // A device error (serial unplugged) would repeat at once: back off instead of
+                    // spinning.
+                    Err(mavlink::error::MessageReadError::Io(e)) => {
+                        tracing::warn!("MAVLink read error: {e}");
+                        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                    }
+                    Err(e) => tracing::debug!("MAVLink parse error: {e}"),
                 }
             }
         })
-    };
+    });
+    let mut reader_open = true;
     let mut waiting: Vec<(CommandId, oneshot::Sender<CommandOutcome>)> = Vec::new();
     let mut next_poll = clock.now_ns();
     loop {
         tokio::select! {
-            frame = frames.recv() => {
-                let Some((header, msg)) = frame else { break };
-                client.on_message(clock.now_ns(), &header, &msg);
-            }
+            frame = frames.recv(), if reader_open => match frame {
+                Some((header, msg)) => client.on_message(clock.now_ns(), &header, &msg),
+                // The reader stopped; polling goes on, so the loss is reported and commands fail
+                // with a timeout instead of the link task vanishing.
+                None => reader_open = false,
+            },
             request = requests.recv() => {
                 match request {
                     Some(Request::Command { command, params, reply }) => {
@@ -188,13 +198,21 @@ async fn run(
                 || t.landed_state != new.landed_state
                 || t.status_text != new.status_text
                 || t.failsafe != new.failsafe;
-            if changed || t.battery_remaining.to_bits() != new.battery_remaining.to_bits() {
-                *t = new.clone();
-            }
+            // Always keep the copy current (readers poll counters such as `last_message_ns`), but wake
+            // subscribers only for what they act on.
+            *t = new.clone();
             changed
         });
     }
-    reader.abort();
+}
+
+/// Aborts a task when dropped.
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
 }
 
 impl Fc {

@@ -10,7 +10,7 @@ use uav_autonomy::world::World;
 use uav_drone::config::{DroneConfig, RawDroneConfig};
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
 use uav_protocol::config::load_validated;
-use uav_protocol::msg::{FcCommand, FcCommandAck, FcCommandKind, FcState, Header};
+use uav_protocol::msg::{FcCommand, FcCommandAck, FcCommandKind, FcState, FlightMode, Header};
 use uav_protocol::{Bus, Id, keys};
 use uav_sim::config::RawSimConfig;
 use uav_sim::faults::{Fault, FaultKind};
@@ -63,7 +63,15 @@ async fn rig(faults: Vec<Fault>) -> Rig {
 impl Rig {
     async fn command(&self, command: FcCommandKind, altitude_m: f64) -> FcCommandAck {
         let cmd = FcCommand { header: Header::default(), command, altitude_m };
-        self.ground.query(&keys::fc_cmd(&self.id), &cmd, Duration::from_secs(30)).await.unwrap()
+        // A service declared a moment ago may not be known to the other session yet: a bounded retry.
+        for _ in 0..20 {
+            match self.ground.query(&keys::fc_cmd(&self.id), &cmd, Duration::from_secs(30)).await {
+                Ok(ack) => return ack,
+                Err(e) => eprintln!("fc/cmd not answered yet ({e}); retrying"),
+            }
+            self.paced.clock.sleep(NS_PER_S / 5).await;
+        }
+        panic!("fc/cmd never answered");
     }
 
     /// Waits (simulated time, at most `timeout_s`) for an fc state matching `pred`.
@@ -113,7 +121,8 @@ async fn bounded(test: impl Future<Output = ()>) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_estimate_freeze_is_caught_within_half_a_second_and_the_drone_lands() {
     bounded(async {
-        let freeze_at_s = 20.0;
+        // Late enough for Zenoh's start-up (up to 15 s of simulated time here) and the takeoff.
+        let freeze_at_s = 30.0;
         let freeze = Fault {
             at_ns: secs_to_ns(freeze_at_s),
             vehicle: None,
@@ -123,7 +132,7 @@ async fn an_estimate_freeze_is_caught_within_half_a_second_and_the_drone_lands()
         rig.take_off().await;
         assert!(rig.paced.clock.now_ns() < secs_to_ns(freeze_at_s), "took off before the fault");
         let caught =
-            rig.state(15.0, |s| s.status_text.contains("pose stale")).await.expect("stale pose reported");
+            rig.state(30.0, |s| s.status_text.contains("pose stale")).await.expect("stale pose reported");
         let delay_s = caught.header.stamp.as_secs_f64() - freeze_at_s;
         eprintln!("estimate freeze caught after {delay_s:.3} s");
         assert!(delay_s <= 0.5, "caught after {delay_s:.3} s");
@@ -140,21 +149,35 @@ async fn an_estimate_freeze_is_caught_within_half_a_second_and_the_drone_lands()
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_lost_px4_link_is_reported_within_3_s() {
     bounded(async {
-        let loss_at_s = 20.0;
+        // Late enough for Zenoh's start-up (up to 15 s of simulated time here) and the takeoff.
+        let loss_at_s = 30.0;
         let loss = Fault {
             at_ns: secs_to_ns(loss_at_s),
             vehicle: None,
-            kind: FaultKind::MavlinkLoss { duration_ns: 6 * NS_PER_S, probability: 1.0 },
+            // Long enough for the 3 s heartbeat timeout, short enough that PX4 is still failing safe
+            // (Return, then landing) when the link comes back.
+            kind: FaultKind::MavlinkLoss { duration_ns: 4_500_000_000, probability: 1.0 },
         };
         let rig = rig(vec![loss]).await;
         rig.take_off().await;
-        let lost = rig.state(16.0, |s| !s.connected).await.expect("link loss reported");
+        let lost = rig.state(30.0, |s| !s.connected).await.expect("link loss reported");
         let delay_s = lost.header.stamp.as_secs_f64() - loss_at_s;
         eprintln!("link loss reported after {delay_s:.3} s");
         assert!(delay_s <= 3.3, "reported after {delay_s:.3} s");
-        // Without setpoints PX4 failed safe meanwhile (offboard loss -> Return); the drone says so.
-        let back = rig.state(20.0, |s| s.connected && s.failsafe).await.expect("failsafe reported");
+        // Meanwhile both sides acted: PX4 lost the setpoints and failed safe (Return), and the drone saw
+        // its pose go stale and asked for a landing, which goes through once the link is back. Either
+        // way the vehicle comes down, and the drone reports what PX4 is doing.
+        let back = rig
+            .state(20.0, |s| {
+                s.connected
+                    && (s.failsafe
+                        || matches!(s.mode, FlightMode::Rtl | FlightMode::Land | FlightMode::Descend))
+            })
+            .await
+            .expect("PX4's failsafe or the drone's landing reported after the outage");
         assert!(back.connected);
+        rig.state(30.0, |s| !s.armed).await.expect("landed and disarmed");
+        assert_eq!(rig.paced.now().position.z, 0.0);
         rig.finish().await;
     })
     .await;

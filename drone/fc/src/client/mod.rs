@@ -156,6 +156,8 @@ pub struct Telemetry {
     pub rtt_ns: Option<u64>,
     /// A HOME_POSITION has been received.
     pub home_known: bool,
+    /// When the latest message from the autopilot arrived, on our clock.
+    pub last_message_ns: StampNs,
 }
 
 /// The client.
@@ -182,6 +184,9 @@ pub struct FcClient {
     fire_and_forget: Vec<CommandId>,
     params: Vec<PendingParam>,
 }
+
+/// Extra wait after an IN_PROGRESS ack before a command times out, s (MAVSDK waits 3 s in all).
+const IN_PROGRESS_EXTRA_S: f64 = 2.5;
 
 /// A jump of the external-vision position larger than this between two samples is a relocalisation:
 /// the reset counter increments so the EKF resets instead of fusing the jump, m.
@@ -261,6 +266,7 @@ impl FcClient {
             return;
         }
         let t = &mut self.telemetry;
+        t.last_message_ns = now_ns;
         match msg {
             MavMessage::HEARTBEAT(h) => {
                 self.last_heartbeat_ns = Some(now_ns);
@@ -276,6 +282,10 @@ impl FcClient {
                 t.failsafe =
                     matches!(h.system_status, MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY);
                 if reconnected {
+                    // The autopilot may have rebooted: its clock and estimate start over.
+                    self.clock_offset_ns = None;
+                    self.telemetry.position = None;
+                    self.telemetry.attitude = None;
                     self.request_streams();
                 }
             }
@@ -365,7 +375,7 @@ impl FcClient {
                 }
             }
             MavMessage::COMMAND_ACK(a) => {
-                self.on_ack(a.command, a.result, a.target_system, a.target_component);
+                self.on_ack(now_ns, a.command, a.result, a.target_system, a.target_component);
             }
             _ => {}
         }
@@ -380,24 +390,35 @@ impl FcClient {
                 target_system: self.config.target_system,
                 target_component: 1,
             }));
-        } else if let Ok(sent) = u64::try_from(t.ts1) {
+        } else if (t.target_system == 0 || t.target_system == self.config.system_id)
+            && (t.target_component == 0 || t.target_component == self.config.component_id)
+            && let Ok(sent) = u64::try_from(t.ts1)
+        {
             // An answer to ours: ts1 is our send time, tc1 the autopilot's time at reply.
             if sent <= now_ns {
                 let rtt = now_ns - sent;
                 self.telemetry.rtt_ns = Some(rtt);
                 // Samples with a long round trip say little about the offset.
                 if rtt < 50_000_000 {
-                    let sample = t.tc1 - (sent + rtt / 2) as i64;
+                    let Some(sample) = t.tc1.checked_sub((sent + rtt / 2) as i64) else { return };
                     self.clock_offset_ns = Some(match self.clock_offset_ns {
-                        Some(old) => old + (sample - old) / 8,
-                        None => sample,
+                        // A jump of more than 10 ms is a new clock (a reboot), not noise: restart.
+                        Some(old) if old.abs_diff(sample) < 10_000_000 => old + (sample - old) / 8,
+                        _ => sample,
                     });
                 }
             }
         }
     }
 
-    fn on_ack(&mut self, command: MavCmd, result: MavResult, target_system: u8, target_component: u8) {
+    fn on_ack(
+        &mut self,
+        now_ns: StampNs,
+        command: MavCmd,
+        result: MavResult,
+        target_system: u8,
+        target_component: u8,
+    ) {
         // An ack addressed to someone else is not ours (MAVSDK checks the same).
         if target_system != 0
             && (target_system != self.config.system_id || target_component != self.config.component_id)
@@ -414,8 +435,15 @@ impl FcClient {
             MavResult::MAV_RESULT_UNSUPPORTED => CommandOutcome::Unsupported,
             MavResult::MAV_RESULT_FAILED => CommandOutcome::Failed,
             MavResult::MAV_RESULT_CANCELLED => CommandOutcome::Cancelled,
-            // IN_PROGRESS: keep waiting (the autopilot will ack again).
-            MavResult::MAV_RESULT_IN_PROGRESS => return,
+            // IN_PROGRESS: the autopilot works on it and will ack again; wait, as MAVSDK does, for
+            // a longer timeout instead of resending.
+            MavResult::MAV_RESULT_IN_PROGRESS => {
+                if let Some(p) = self.queue.get_mut(index) {
+                    p.sent_ns = Some(now_ns + secs_to_ns(IN_PROGRESS_EXTRA_S));
+                    p.attempts = 0;
+                }
+                return;
+            }
             _ => CommandOutcome::Denied,
         };
         if let Some(p) = self.queue.remove(index) {
@@ -674,7 +702,13 @@ impl FcClient {
         if self.telemetry.connected {
             due = due.min(self.next_timesync_ns);
         }
+        // Only the first queued command per id can go out; those behind it wait for it.
+        let mut in_flight: Vec<MavCmd> = Vec::new();
         for p in &self.queue {
+            if in_flight.contains(&p.msg.command) {
+                continue;
+            }
+            in_flight.push(p.msg.command);
             due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
         }
         for p in &self.params {

@@ -39,6 +39,9 @@ pub enum FcNodeError {
 
 /// Safety checks run at this rate, Hz (a stale pose is caught within stale_pose_s + 1/rate).
 const SAFETY_RATE_HZ: f64 = 20.0;
+/// After the link comes back, how long fresh poses get to arrive before the stale check resumes, s.
+const RECONNECT_GRACE_S: f64 = 0.2;
+
 /// Longest wait for the vehicle to land when the process stops, s.
 const SHUTDOWN_LAND_TIMEOUT_S: f64 = 60.0;
 
@@ -76,10 +79,16 @@ pub async fn run(
     let commands = bus.queryable(&keys::fc_cmd(&id)).await?;
     let mut telemetry = fc.subscribe();
 
+    // One flight operation at a time: a new command aborts the running one; a safety action aborts
+    // it too and cannot be pre-empted by commands until it is done.
+    let mut operation: Option<(tokio::task::JoinHandle<()>, bool)> = None;
     let mut last_pose_stamp: StampNs = 0;
     let mut override_reason: Option<Override> = None;
     let mut refusal = String::new();
     let mut was_connected = false;
+    // When the link (re)appeared: poses from before an outage are old by nature, so the stale check
+    // waits for fresh ones.
+    let mut connected_since_ns: StampNs = 0;
     let safety_period = secs_to_ns(1.0 / SAFETY_RATE_HZ);
     let state_period = secs_to_ns(1.0 / config.state_rate_hz);
     let mut next_safety = clock.now_ns();
@@ -108,7 +117,8 @@ pub async fn run(
                         if override_reason.is_some() {
                             continue;
                         }
-                        match check_geofence(&s.msg, geofence.as_ref(), config.geofence_margin_m) {
+                        let here = fc.telemetry().position.map(|(p, _)| p);
+                        match check_geofence(&s.msg, here, geofence.as_ref(), config.geofence_margin_m) {
                             Ok(()) => fc.set_setpoint(Some(s.msg)).await.map_err(FcNodeError::Link)?,
                             Err(why) => {
                                 if refusal != why {
@@ -128,17 +138,31 @@ pub async fn run(
             request = commands.recv() => {
                 match request {
                     Ok((cmd, request)) => {
-                        // A new command from the executive or the operator lifts a safety override.
+                        if let Some((task, true)) = &operation
+                            && !task.is_finished()
+                        {
+                            let ack = ack(&cmd, Err("a safety action is in progress".into()));
+                            let ack = FcCommandAck { header: Header::new(clock.now_ns(), ""), ..ack };
+                            if let Err(e) = request.reply(&ack).await {
+                                tracing::warn!("fc: cannot answer {:?}: {e}", cmd.command);
+                            }
+                            continue;
+                        }
+                        // A new command from the executive or the operator lifts a safety override
+                        // and replaces whatever operation was running.
                         override_reason = None;
+                        if let Some((task, _)) = operation.take() {
+                            task.abort();
+                        }
                         let fc = fc.clone();
                         let clock = clock.clone();
-                        tokio::spawn(async move {
+                        operation = Some((tokio::spawn(async move {
                             let ack = execute(&fc, &cmd).await;
                             let ack = FcCommandAck { header: Header::new(clock.now_ns(), ""), ..ack };
                             if let Err(e) = request.reply(&ack).await {
                                 tracing::warn!("fc: cannot answer {:?}: {e}", cmd.command);
                             }
-                        });
+                        }), false));
                     }
                     Err(e) => tracing::warn!("fc: bad command: {e}"),
                 }
@@ -152,6 +176,7 @@ pub async fn run(
             if t.connected != was_connected {
                 // Link changes are news: publish the state now rather than at the next period.
                 next_state = now;
+                connected_since_ns = now;
                 if t.connected {
                     tracing::info!("fc: PX4 connected");
                 } else if was_connected {
@@ -159,25 +184,34 @@ pub async fn run(
                 }
                 was_connected = t.connected;
             }
+            let settled =
+                now.saturating_sub(connected_since_ns) > secs_to_ns(config.stale_pose_s + RECONNECT_GRACE_S);
             if override_reason.is_none()
+                && settled
                 && flying(&t)
-                && pose_age_ns(&t, now) > secs_to_ns(config.stale_pose_s)
+                && pose_age_ns(&t) > secs_to_ns(config.stale_pose_s)
             {
                 tracing::error!(
                     "fc: pose stale for {:.2} s while flying; {:?}",
-                    pose_age_ns(&t, now) as f64 / NS_PER_S as f64,
+                    pose_age_ns(&t) as f64 / NS_PER_S as f64,
                     config.stale_action
                 );
                 override_reason = Some(Override::StalePose);
                 refusal = "pose stale: safety action taken".into();
                 next_state = now;
+                if let Some((task, _)) = operation.take() {
+                    task.abort();
+                }
                 let fc = fc.clone();
                 let action = config.stale_action;
-                tokio::spawn(async move {
-                    if let Err(e) = safety(&fc, action).await {
-                        tracing::error!("fc: safety action failed: {e}");
-                    }
-                });
+                operation = Some((
+                    tokio::spawn(async move {
+                        if let Err(e) = safety(&fc, action).await {
+                            tracing::error!("fc: safety action failed: {e}");
+                        }
+                    }),
+                    true,
+                ));
             }
         }
         if now >= next_state {
@@ -185,20 +219,30 @@ pub async fn run(
             state_pub.put(&fc_state(now, &fc.telemetry(), &refusal)).await?;
         }
     }
+    if let Some((task, _)) = operation.take() {
+        task.abort();
+    }
     let t = fc.telemetry();
     if flying(&t) {
         tracing::warn!("fc: stopping while flying: {:?}", config.shutdown_action);
-        match config.shutdown_action {
-            SafetyAction::Land => {
-                if let Err(e) = fc.land(SHUTDOWN_LAND_TIMEOUT_S).await {
-                    tracing::error!("fc: landing on shutdown failed: {e}");
+        let land = match config.shutdown_action {
+            SafetyAction::Land => true,
+            // An offboard hold ends with this process, and PX4 would then fail safe on its own:
+            // land instead where PX4 cannot hold by itself.
+            SafetyAction::Hold => match fc.hold().await {
+                Ok(uav_fc::flight::Hold::Px4) => false,
+                Ok(uav_fc::flight::Hold::Offboard) => {
+                    tracing::warn!("fc: PX4 cannot hold here without this process; landing instead");
+                    true
                 }
-            }
-            SafetyAction::Hold => {
-                if let Err(e) = fc.hold().await {
-                    tracing::error!("fc: hold on shutdown failed: {e}");
+                Err(e) => {
+                    tracing::error!("fc: hold on shutdown failed ({e}); landing instead");
+                    true
                 }
-            }
+            },
+        };
+        if land && let Err(e) = fc.land(SHUTDOWN_LAND_TIMEOUT_S).await {
+            tracing::error!("fc: landing on shutdown failed: {e}");
         }
     }
     state_pub.put(&fc_state(clock.now_ns(), &fc.telemetry(), &refusal)).await?;
@@ -211,15 +255,19 @@ fn flying(t: &Telemetry) -> bool {
     t.connected && t.armed && t.landed_state != LandedState::OnGround
 }
 
-fn pose_age_ns(t: &Telemetry, now_ns: StampNs) -> u64 {
-    t.position.map_or(u64::MAX, |(_, stamp)| now_ns.saturating_sub(stamp))
+/// How old the pose is compared with the autopilot's other messages: an estimate freeze is a pose
+/// that stops while PX4 keeps talking. Measured against our clock instead, a stall of this process
+/// (or a sped-up simulation outrunning it) would look like a freeze; and a silent link is the
+/// link-loss check's business.
+fn pose_age_ns(t: &Telemetry) -> u64 {
+    t.position.map_or(u64::MAX, |(_, stamp)| t.last_message_ns.saturating_sub(stamp))
 }
 
 /// The safety action: land (always possible on PX4) or hold.
 async fn safety(fc: &Fc, action: SafetyAction) -> Result<(), FlightError> {
     match action {
         SafetyAction::Land => fc.land(SHUTDOWN_LAND_TIMEOUT_S).await,
-        SafetyAction::Hold => fc.hold().await,
+        SafetyAction::Hold => fc.hold().await.map(|_| ()),
     }
 }
 
@@ -233,7 +281,7 @@ async fn execute(fc: &Fc, cmd: &FcCommand) -> FcCommandAck {
         }
         FcCommandKind::Takeoff => fc.takeoff(cmd.altitude_m, 30.0).await.map(|_| ()),
         FcCommandKind::Land => fc.land(SHUTDOWN_LAND_TIMEOUT_S).await,
-        FcCommandKind::Hold => fc.hold().await,
+        FcCommandKind::Hold => fc.hold().await.map(|_| ()),
         FcCommandKind::Offboard => {
             let t = fc.telemetry();
             match t.position {
@@ -257,23 +305,51 @@ fn ack(cmd: &FcCommand, result: Result<(), String>) -> FcCommandAck {
     }
 }
 
-/// Refuses a setpoint whose position is outside the geofence shrunk by `margin_m`.
-fn check_geofence(sp: &Setpoint, fence: Option<&Bounds>, margin_m: f64) -> Result<(), String> {
+/// How far ahead a velocity setpoint is checked against the geofence, s: about the time to stop.
+const FENCE_LOOKAHEAD_S: f64 = 1.5;
+
+/// Refuses a setpoint outside the geofence shrunk by `margin_m`: a position outside it, or a velocity
+/// (without a position) that would carry the vehicle at `here` out of it within the look-ahead;
+/// and any infinite component.
+fn check_geofence(
+    sp: &Setpoint,
+    here: Option<Vector3<f64>>,
+    fence: Option<&Bounds>,
+    margin_m: f64,
+) -> Result<(), String> {
     let p: Vector3<f64> = sp.position.into();
+    let v: Vector3<f64> = sp.velocity.into();
+    let a: Vector3<f64> = sp.acceleration.into();
+    let yaws = [sp.yaw_rad, sp.yaw_rate_rad_s];
+    if p.iter().chain(v.iter()).chain(a.iter()).chain(yaws.iter()).any(|x| x.is_infinite()) {
+        return Err("a setpoint component is infinite".into());
+    }
     let Some(fence) = fence else { return Ok(()) };
-    for i in 0..3 {
-        // The floor itself is allowed (landing); a NaN axis is not position-controlled.
-        let lo = if i == 2 { fence.min[2] } else { fence.min[i] + margin_m };
-        let hi = fence.max[i] - margin_m;
-        if p[i].is_finite() && !(lo..=hi).contains(&p[i]) {
+    let inside = |q: &Vector3<f64>| {
+        (0..3).all(|i| {
+            // The floor itself is allowed (landing); a NaN axis is not controlled.
+            let lo = if i == 2 { fence.min[2] } else { fence.min[i] + margin_m };
+            let hi = fence.max[i] - margin_m;
+            !q[i].is_finite() || (lo..=hi).contains(&q[i])
+        })
+    };
+    if !inside(&p) {
+        return Err(format!(
+            "setpoint ({:.2}, {:.2}, {:.2}) is outside the geofence {:?}..{:?} less {margin_m} m",
+            p.x, p.y, p.z, fence.min, fence.max
+        ));
+    }
+    if let Some(here) = here {
+        // Velocity on axes without a position: where it leads within the look-ahead.
+        let ahead = Vector3::from_fn(|i, _| {
+            if p[i].is_nan() && v[i].is_finite() { here[i] + v[i] * FENCE_LOOKAHEAD_S } else { f64::NAN }
+        });
+        if !inside(&ahead) {
             return Err(format!(
-                "setpoint ({:.2}, {:.2}, {:.2}) is outside the geofence {:?}..{:?} less {margin_m} m",
-                p.x, p.y, p.z, fence.min, fence.max
+                "velocity ({:.2}, {:.2}, {:.2}) m/s would leave the geofence",
+                v.x, v.y, v.z
             ));
         }
-    }
-    if !(sp.yaw_rad.is_nan() || sp.yaw_rad.is_finite()) {
-        return Err("infinite yaw".into());
     }
     Ok(())
 }
@@ -330,12 +406,22 @@ mod tests {
     #[test]
     fn geofence_refuses_setpoints_near_or_outside_the_bounds() {
         let fence = Bounds { min: [0.0, 0.0, 0.0], max: [5.0, 5.0, 3.0] };
-        assert!(check_geofence(&at(2.5, 2.5, 1.5), Some(&fence), 0.3).is_ok());
-        assert!(check_geofence(&at(2.5, 2.5, 0.0), Some(&fence), 0.3).is_ok(), "landing on the floor");
-        assert!(check_geofence(&at(4.8, 2.5, 1.5), Some(&fence), 0.3).is_err());
-        assert!(check_geofence(&at(-1.0, 2.5, 1.5), Some(&fence), 0.3).is_err());
-        assert!(check_geofence(&at(2.5, 2.5, 2.9), Some(&fence), 0.3).unwrap_err().contains("geofence"));
-        assert!(check_geofence(&at(f64::NAN, 2.5, 1.5), Some(&fence), 0.3).is_ok(), "x not controlled");
-        assert!(check_geofence(&at(99.0, 0.0, 0.0), None, 0.3).is_ok());
+        let here = Some(Vector3::new(4.0, 2.5, 1.5));
+        assert!(check_geofence(&at(2.5, 2.5, 1.5), here, Some(&fence), 0.3).is_ok());
+        assert!(check_geofence(&at(2.5, 2.5, 0.0), here, Some(&fence), 0.3).is_ok(), "landing on the floor");
+        assert!(check_geofence(&at(4.8, 2.5, 1.5), here, Some(&fence), 0.3).is_err());
+        assert!(check_geofence(&at(-1.0, 2.5, 1.5), here, Some(&fence), 0.3).is_err());
+        assert!(
+            check_geofence(&at(2.5, 2.5, 2.9), here, Some(&fence), 0.3).unwrap_err().contains("geofence")
+        );
+        assert!(check_geofence(&at(f64::NAN, 2.5, 1.5), here, Some(&fence), 0.3).is_ok(), "x not controlled");
+        assert!(check_geofence(&at(99.0, 0.0, 0.0), here, None, 0.3).is_ok());
+        assert!(check_geofence(&at(f64::INFINITY, 2.5, 1.5), here, None, 0.3).is_err(), "infinite");
+        // Velocity only: towards the near wall at 1 m/s leaves the fence within the look-ahead.
+        let mut towards_wall = at(f64::NAN, f64::NAN, 1.5);
+        towards_wall.velocity = uav_protocol::msg::Vector3 { x: 1.0, y: 0.0, z: 0.0 };
+        assert!(check_geofence(&towards_wall, here, Some(&fence), 0.3).unwrap_err().contains("velocity"));
+        towards_wall.velocity.x = -1.0;
+        assert!(check_geofence(&towards_wall, here, Some(&fence), 0.3).is_ok(), "away from it");
     }
 }

@@ -433,7 +433,7 @@ pub fn render(
         .faces
         .iter()
         .map(|f| {
-            let shade = 0.45 + 0.55 * f.normal.dot(&light).abs();
+            let shade = 0.45 + 0.55 * f.normal.dot(&light).max(0.0);
             let base = base_colour(f.surface, &scene.world).map(|c| c * shade);
             let marked = matches!(f.surface, Surface::Box(b) if scene.markers.iter().any(|m| m.box_index == b
                 && (m.world_from_marker.rotation * Vector3::z()).dot(&f.normal) > 0.99));
@@ -462,7 +462,7 @@ pub fn render(
                 let f = &scene.faces[face as usize];
                 match scene.marker_at(&point, f.surface) {
                     Some(white) => {
-                        [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).abs()); 3]
+                        [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).max(0.0)); 3]
                     }
                     None => lit,
                 }
@@ -620,13 +620,14 @@ mod tests {
             for col in 0..6 {
                 let u = (u0 + (col as f64 + 0.5) * cell_px) as usize;
                 let v = (v0 + (row as f64 + 0.5) * cell_px) as usize;
-                let white = pixel(&img, u, v)[0] > 128;
+                // Black cells stay under 25 grey levels; white ones, even in shade, well above 60.
+                let white = pixel(&img, u, v)[0] > 60;
                 assert_eq!(Some(white), dict.printed_cell(1, row, col), "cell ({row}, {col})");
             }
         }
         // The white margin just outside the black border.
         let u = (u0 - cell_px / 2.0) as usize;
-        assert!(pixel(&img, u, cam.cy as usize)[0] > 128);
+        assert!(pixel(&img, u, cam.cy as usize)[0] > 60);
     }
 
     /// Distance along `dir` (camera z = 1 scaled) to the first box or hall surface, by plain ray

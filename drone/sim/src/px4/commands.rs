@@ -39,14 +39,31 @@ impl Px4 {
                 out.extend(self.command(now_ns, *from, c, streams, s));
             }
             MavMessage::COMMAND_INT(c) if self.for_us(c.target_system, c.target_component) => {
-                // COMMAND_INT carries the same commands; x/y hold lat/lon * 1e7 for located ones.
+                // The NaN bit pattern sent as an int is refused, as PX4 does.
+                const NAN_AS_INT: i32 = 0x7ff8_0000;
+                if c.x == NAN_AS_INT && c.y == NAN_AS_INT {
+                    out.push(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result: MavResult::MAV_RESULT_DENIED,
+                        progress: 0,
+                        result_param2: 0,
+                        target_system: from.system_id as u8,
+                        target_component: from.component_id,
+                    }));
+                    return out;
+                }
+                // COMMAND_INT carries the same commands: x/y are lat/lon * 1e7 for the commands with
+                // a location, passed through raw for the others; INT32_MAX means "not set".
+                let scale = if located(c.command) { 1e-7 } else { 1.0 };
+                let coordinate =
+                    |v: i32| if v == i32::MAX { f32::NAN } else { (f64::from(v) * scale) as f32 };
                 let as_long = COMMAND_LONG_DATA {
                     param1: c.param1,
                     param2: c.param2,
                     param3: c.param3,
                     param4: c.param4,
-                    param5: if c.x == i32::MAX { f32::NAN } else { (f64::from(c.x) * 1e-7) as f32 },
-                    param6: if c.y == i32::MAX { f32::NAN } else { (f64::from(c.y) * 1e-7) as f32 },
+                    param5: coordinate(c.x),
+                    param6: coordinate(c.y),
                     param7: c.z,
                     command: c.command,
                     target_system: c.target_system,
@@ -385,11 +402,26 @@ impl Px4 {
     }
 }
 
+/// Commands whose COMMAND_INT x/y are a location (lat/lon * 1e7), as PX4 lists them.
+fn located(command: MavCmd) -> bool {
+    matches!(
+        command,
+        MavCmd::MAV_CMD_NAV_LAND
+            | MavCmd::MAV_CMD_NAV_TAKEOFF
+            | MavCmd::MAV_CMD_DO_REPOSITION
+            | MavCmd::MAV_CMD_DO_SET_HOME
+            | MavCmd::MAV_CMD_DO_SET_ROI_LOCATION
+            | MavCmd::MAV_CMD_DO_ORBIT
+            | MavCmd::MAV_CMD_DO_SET_GLOBAL_ORIGIN
+    )
+}
+
 /// MESSAGE_INTERVAL's id, answered by REQUEST_MESSAGE with param2 as the asked-about message.
 const MESSAGE_INTERVAL_ID: u32 = 244;
 
 fn near_int32_max(v: f32) -> bool {
-    (f64::from(v) - f64::from(i32::MAX)).abs() < 1.0
+    // i32::MAX is not an f32: it rounds to 2^31, exactly 1 away.
+    (f64::from(v) - f64::from(i32::MAX)).abs() <= 1.0
 }
 
 /// The first parameter a command does not support but was given a value other than NaN or 0

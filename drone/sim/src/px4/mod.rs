@@ -325,8 +325,14 @@ impl Px4 {
             // Position, Altitude, Stabilized: all need manual control, which we never have.
             _ => match self.params.i("NAV_RCL_ACT") {
                 1 => Px4Mode::Hold,
-                3 | 6 => Px4Mode::Land,
+                3 => Px4Mode::Land,
                 5 => Px4Mode::Termination,
+                6 => {
+                    self.say(MavSeverity::MAV_SEVERITY_CRITICAL, "Failsafe: no offboard, disarming");
+                    self.armed = false;
+                    self.failsafe = true;
+                    return;
+                }
                 _ => Px4Mode::Rtl,
             },
         };
