@@ -119,6 +119,8 @@ struct Pending {
     msg: COMMAND_LONG_DATA,
     sent_ns: Option<StampNs>,
     attempts: u32,
+    /// After an IN_PROGRESS ack: no resend or timeout before this time.
+    patient_until_ns: StampNs,
 }
 
 /// What the client knows about the autopilot, in the world frame.
@@ -429,6 +431,13 @@ impl FcClient {
         else {
             return;
         };
+        // An ack sooner than half a round trip after the send cannot answer it: it is a late
+        // duplicate for an earlier command with the same id (retried because its ack was slow).
+        if let (Some(sent), Some(rtt)) = (self.queue[index].sent_ns, self.telemetry.rtt_ns)
+            && now_ns < sent.saturating_add(rtt / 2)
+        {
+            return;
+        }
         let outcome = match result {
             MavResult::MAV_RESULT_ACCEPTED => CommandOutcome::Accepted,
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED => CommandOutcome::TemporarilyRejected,
@@ -439,8 +448,7 @@ impl FcClient {
             // a longer timeout instead of resending.
             MavResult::MAV_RESULT_IN_PROGRESS => {
                 if let Some(p) = self.queue.get_mut(index) {
-                    p.sent_ns = Some(now_ns + secs_to_ns(IN_PROGRESS_EXTRA_S));
-                    p.attempts = 0;
+                    p.patient_until_ns = now_ns + secs_to_ns(IN_PROGRESS_EXTRA_S);
                 }
                 return;
             }
@@ -473,6 +481,7 @@ impl FcClient {
             },
             sent_ns: None,
             attempts: 0,
+            patient_until_ns: 0,
         });
         id
     }
@@ -709,7 +718,7 @@ impl FcClient {
                 continue;
             }
             in_flight.push(p.msg.command);
-            due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
+            due = due.min(p.sent_ns.map_or(0, |t| (t + timeout).max(p.patient_until_ns)));
         }
         for p in &self.params {
             due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
@@ -729,7 +738,8 @@ impl FcClient {
                 continue;
             }
             in_flight.push(p.msg.command);
-            let due = p.sent_ns.is_none_or(|t| now_ns.saturating_sub(t) >= timeout);
+            let due =
+                p.sent_ns.is_none_or(|t| now_ns.saturating_sub(t) >= timeout && now_ns >= p.patient_until_ns);
             if !due {
                 continue;
             }

@@ -204,3 +204,52 @@ fn vision_goes_out_as_px4_wants_it() {
     assert!(sent[0].pose_covariance[0].is_nan(), "unknown covariance is NaN first");
     assert_eq!((sent[0].reset_counter, sent[1].reset_counter), (0, 1), "a 2 m jump is a reset");
 }
+
+#[test]
+fn in_progress_waits_longer_without_resending() {
+    let mut c = FcClient::new(ClientConfig::default());
+    let id = c.command(MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]);
+    assert_eq!(commands(&c.poll(0)), 1);
+    c.on_message(100 * MS, &PX4, &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_IN_PROGRESS));
+    let mut resent = 0;
+    for t in (110..2500).step_by(10) {
+        resent += commands(&c.poll(t * MS));
+    }
+    assert_eq!(resent, 0, "no resend while the autopilot works on it");
+    c.on_message(2500 * MS, &PX4, &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(c.take_outcomes(), vec![(id, CommandOutcome::Accepted)]);
+}
+
+#[test]
+fn a_late_duplicate_ack_does_not_complete_the_next_command() {
+    let mut c = FcClient::new(ClientConfig::default());
+    c.on_message(0, &PX4, &heartbeat(Px4Mode::Hold, false));
+    // Measure a 100 ms round trip.
+    let request = c.poll(0).into_iter().find_map(|m| match m {
+        MavMessage::TIMESYNC(t) if t.tc1 == 0 => Some(t),
+        _ => None,
+    });
+    let ts1 = request.unwrap().ts1;
+    c.on_message(
+        100 * MS,
+        &PX4,
+        &MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: ts1 + 50 * MS as i64,
+            ts1,
+            target_system: 1,
+            target_component: 191,
+        }),
+    );
+    let arm = mavlink::dialects::common::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+    let first = c.command(arm, params2(1.0, f32::NAN));
+    let second = c.command(arm, params2(1.0, f32::NAN));
+    c.poll(200 * MS);
+    c.on_message(300 * MS, &PX4, &ack(arm, MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(c.take_outcomes(), vec![(first, CommandOutcome::Accepted)]);
+    c.poll(300 * MS); // the second goes out now
+    // The first command's duplicate ack arrives 10 ms later: too soon to answer the second.
+    c.on_message(310 * MS, &PX4, &ack(arm, MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    assert!(c.take_outcomes().is_empty());
+    c.on_message(400 * MS, &PX4, &ack(arm, MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(c.take_outcomes(), vec![(second, CommandOutcome::Accepted)]);
+}
