@@ -240,7 +240,7 @@ fn a_late_duplicate_ack_does_not_complete_the_next_command() {
             target_component: 191,
         }),
     );
-    let arm = mavlink::dialects::common::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+    let arm = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
     let first = c.command(arm, params2(1.0, f32::NAN));
     let second = c.command(arm, params2(1.0, f32::NAN));
     c.poll(200 * MS);
