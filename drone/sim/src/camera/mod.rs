@@ -473,7 +473,8 @@ pub fn render(
             // Luminance noise, the same on the three channels, as a sensor's read noise mostly is.
             let noise = if noisy { table.next() * colour.noise } else { 0.0 };
             for (out, c) in px.iter_mut().zip(rgb) {
-                *out = (c * grain + noise).clamp(0.0, 255.0) as u8;
+                // `as` saturates to 0..=255 (and NaN to 0): no clamp needed.
+                *out = (c * grain + noise) as u8;
             }
         }
     }
