@@ -14,11 +14,26 @@ fn id(s: &str) -> Id {
     Id::new(s).unwrap()
 }
 
+/// Publishes a probe pose on `uav/1/pose` from `a` until `sub` hears one: a subscription reaches the
+/// other session asynchronously (slower on a loaded machine), and samples sent before are lost.
+async fn until_heard(a: &uav_protocol::Bus, sub: &uav_protocol::bus::Subscriber<PoseStamped>) {
+    let mut probe = a.publisher(&keys::pose(&id("1"))).await.unwrap();
+    for _ in 0..50 {
+        probe.put(&PoseStamped::default()).await.unwrap();
+        if timeout(Duration::from_millis(100), sub.recv()).await.is_ok() {
+            // Drain probes still in flight.
+            while timeout(Duration::from_millis(100), sub.recv()).await.is_ok() {}
+            return;
+        }
+    }
+    panic!("the subscription never reached the other session");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn typed_pub_sub_across_sessions_and_drones() {
     let (a, b, _) = timeout(TIMEOUT, loopback_pair()).await.unwrap().unwrap();
     let all = b.subscriber(&Key::<PoseStamped>::all(&keys::POSE)).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    until_heard(&a, &all).await;
     for drone in ["1", "2"] {
         let mut publisher = a.publisher(&keys::pose(&id(drone))).await.unwrap();
         let msg = PoseStamped { header: Header::new(7, drone), ..PoseStamped::default() };
@@ -33,7 +48,7 @@ async fn typed_pub_sub_across_sessions_and_drones() {
 async fn wrong_type_is_reported_not_misdecoded() {
     let (a, b, _) = timeout(TIMEOUT, loopback_pair()).await.unwrap().unwrap();
     let sub = b.subscriber(&keys::pose(&id("1"))).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    until_heard(&a, &sub).await;
     // A raw publisher announcing FcState on the pose key.
     let raw = a.raw_publisher("uav/1/pose", keys::Qos::Reliable, "uav_msgs/msg/FcState").await.unwrap();
     raw.put(uav_protocol::codec::encode(&FcState::default()).unwrap()).await.unwrap();
@@ -70,7 +85,6 @@ async fn request_reply_and_timeouts() {
         };
         request.reply(&ack).await.unwrap();
     });
-    tokio::time::sleep(Duration::from_millis(200)).await;
     let cmd = MissionCommand {
         header: Header::default(),
         command: CommandKind::Start,
@@ -78,7 +92,19 @@ async fn request_reply_and_timeouts() {
         issuer: "g".into(),
         sequence: 42,
     };
-    let ack: MissionCommandAck = b.query(&key, &cmd, TIMEOUT).await.unwrap();
+    // The queryable's declaration reaches the other session asynchronously (slower on a loaded
+    // machine); until it has, a query finds no server. A bounded retry waits for it.
+    let mut answer = None;
+    for _ in 0..50 {
+        match b.query::<_, MissionCommandAck>(&key, &cmd, TIMEOUT).await {
+            Ok(ack) => {
+                answer = Some(ack);
+                break;
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    }
+    let ack = answer.expect("the service answered within 5 s");
     assert_eq!((ack.sequence, ack.accepted), (42, true));
     timeout(TIMEOUT, server).await.unwrap().unwrap();
     // Nobody serves drone 9: a timeout error, not a hang.

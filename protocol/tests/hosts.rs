@@ -82,13 +82,19 @@ async fn zenoh_host_runs_the_same_pair_across_sessions() {
         assert!((sp.position.z - pose.pose.position.z - 1.0).abs() < 1e-12);
         clock.advance(NS_PER_S / 10);
     }
-    // The follower answers queries through the host.
-    let reply = a
-        .raw_query(&Follower::service_key(&id()), "", Vec::new(), TIMEOUT)
-        .await
-        .unwrap()
-        .decode::<MissionStatus>()
-        .unwrap();
+    // The follower answers queries through the host (its service is known to the other session by
+    // now, as its samples are; a bounded retry covers a slow declaration all the same).
+    let mut reply = None;
+    for _ in 0..50 {
+        match a.raw_query(&Follower::service_key(&id()), "", Vec::new(), TIMEOUT).await {
+            Ok(envelope) => {
+                reply = Some(envelope.decode::<MissionStatus>().unwrap());
+                break;
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    }
+    let reply = reply.expect("the follower's service answered within 5 s");
     assert!(reply.exploration_points_reached >= 3);
     stop_tx.send(true).unwrap();
     timeout(TIMEOUT, h1).await.unwrap().unwrap().unwrap();
