@@ -49,7 +49,7 @@ impl Default for RawFc {
             system_id: 1,
             setpoint_rate_hz: 30.0,
             state_rate_hz: 5.0,
-            stale_pose_s: 0.3,
+            stale_pose_s: 0.25,
             stale_action: "land".into(),
             shutdown_action: "land".into(),
             signing_key: String::new(),

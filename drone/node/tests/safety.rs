@@ -16,7 +16,9 @@ use uav_sim::config::RawSimConfig;
 use uav_sim::faults::{Fault, FaultKind};
 use uav_sim::{Simulation, testing};
 
-const SPEED: f64 = 20.0;
+// Sped up, but not so much that a scheduling stall of the loaded test machine (tens of ms) becomes
+// a simulated second that swamps the half-second figures measured here.
+const SPEED: f64 = 5.0;
 
 fn arena() -> World {
     let dir = uav_protocol::config::source_config_dir().unwrap();

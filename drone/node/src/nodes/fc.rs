@@ -38,7 +38,7 @@ pub enum FcNodeError {
 }
 
 /// Safety checks run at this rate, Hz (a stale pose is caught within stale_pose_s + 1/rate).
-const SAFETY_RATE_HZ: f64 = 20.0;
+const SAFETY_RATE_HZ: f64 = 50.0;
 /// After the link comes back, how long fresh poses get to arrive before the stale check resumes, s.
 const RECONNECT_GRACE_S: f64 = 0.2;
 
