@@ -45,6 +45,8 @@ pub struct Craft {
     pub collisions: u64,
     /// An injected gust: extra wind until a time.
     pub gust: Option<(StampNs, Vector3<f64>)>,
+    /// The parameter revision the vehicle's limits were last taken from.
+    limits_revision: Option<u64>,
     touching: Vec<String>,
 }
 
@@ -80,6 +82,7 @@ impl Craft {
             radius_m,
             collisions: 0,
             gust: None,
+            limits_revision: None,
             touching: Vec::new(),
         }
     }
@@ -139,7 +142,11 @@ impl Craft {
             }
         }
         let target = self.px4.update(now_ns, dt_s, &sensors);
-        self.px4.apply_limits(&mut self.vehicle.params);
+        // The controller's limits follow PX4's parameters, re-read only when one changed.
+        if self.limits_revision != Some(self.px4.params.revision()) {
+            self.limits_revision = Some(self.px4.params.revision());
+            self.px4.apply_limits(&mut self.vehicle.params);
+        }
         let gust = self.gust.filter(|(until, _)| now_ns < *until).map_or_else(Vector3::zeros, |(_, w)| w);
         let control = *self.estimator.control();
         self.vehicle.step(dt_s, target.as_ref(), &control, &(wind_m_s + gust));

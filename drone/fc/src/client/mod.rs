@@ -109,18 +109,51 @@ struct PendingParam {
     id: CommandId,
     msg: PARAM_SET_DATA,
     value: ParamValue,
-    sent_ns: Option<StampNs>,
-    attempts: u32,
+    retry: Retry,
 }
 
 #[derive(Debug, Clone)]
 struct Pending {
     id: CommandId,
     msg: COMMAND_LONG_DATA,
+    retry: Retry,
+}
+
+/// The send-and-retry schedule shared by commands and parameter sets: sent, then resent after each
+/// timeout, until the retries run out.
+#[derive(Debug, Clone, Copy, Default)]
+struct Retry {
     sent_ns: Option<StampNs>,
     attempts: u32,
     /// After an IN_PROGRESS ack: no resend or timeout before this time.
     patient_until_ns: StampNs,
+}
+
+/// What a [`Retry`] says to do now.
+enum Attempt {
+    Send,
+    Wait,
+    Expired,
+}
+
+impl Retry {
+    /// When the next send or the expiry is due.
+    fn due_ns(&self, timeout_ns: u64) -> StampNs {
+        self.sent_ns.map_or(0, |t| (t + timeout_ns).max(self.patient_until_ns))
+    }
+
+    /// Decides at `now_ns`, counting the attempt when it says send.
+    fn attempt(&mut self, now_ns: StampNs, timeout_ns: u64, retries: u32) -> Attempt {
+        if self.sent_ns.is_some() && now_ns < self.due_ns(timeout_ns) {
+            return Attempt::Wait;
+        }
+        if self.attempts > retries {
+            return Attempt::Expired;
+        }
+        self.attempts += 1;
+        self.sent_ns = Some(now_ns);
+        Attempt::Send
+    }
 }
 
 /// What the client knows about the autopilot, in the world frame.
@@ -364,7 +397,7 @@ impl FcClient {
                 let name = v.param_id.to_str().unwrap_or_default().trim_end_matches('\0').to_string();
                 let value = ParamValue::decode(v.param_value, v.param_type);
                 if let Some(i) = self.params.iter().position(|p| {
-                    p.sent_ns.is_some()
+                    p.retry.sent_ns.is_some()
                         && p.msg.param_id.to_str().is_ok_and(|n| n.trim_end_matches('\0') == name)
                 }) {
                     let p = self.params.remove(i);
@@ -427,13 +460,14 @@ impl FcClient {
         {
             return;
         }
-        let Some(index) = self.queue.iter().position(|p| p.msg.command == command && p.sent_ns.is_some())
+        let Some(index) =
+            self.queue.iter().position(|p| p.msg.command == command && p.retry.sent_ns.is_some())
         else {
             return;
         };
         // An ack sooner than half a round trip after the send cannot answer it: it is a late
         // duplicate for an earlier command with the same id (retried because its ack was slow).
-        if let (Some(sent), Some(rtt)) = (self.queue[index].sent_ns, self.telemetry.rtt_ns)
+        if let (Some(sent), Some(rtt)) = (self.queue[index].retry.sent_ns, self.telemetry.rtt_ns)
             && now_ns < sent.saturating_add(rtt / 2)
         {
             return;
@@ -448,7 +482,7 @@ impl FcClient {
             // a longer timeout instead of resending.
             MavResult::MAV_RESULT_IN_PROGRESS => {
                 if let Some(p) = self.queue.get_mut(index) {
-                    p.patient_until_ns = now_ns + secs_to_ns(IN_PROGRESS_EXTRA_S);
+                    p.retry.patient_until_ns = now_ns + secs_to_ns(IN_PROGRESS_EXTRA_S);
                 }
                 return;
             }
@@ -479,9 +513,7 @@ impl FcClient {
                 target_component: 1,
                 confirmation: 0,
             },
-            sent_ns: None,
-            attempts: 0,
-            patient_until_ns: 0,
+            retry: Retry::default(),
         });
         id
     }
@@ -572,8 +604,7 @@ impl FcClient {
                 param_type,
             },
             value,
-            sent_ns: None,
-            attempts: 0,
+            retry: Retry::default(),
         });
         id
     }
@@ -718,10 +749,10 @@ impl FcClient {
                 continue;
             }
             in_flight.push(p.msg.command);
-            due = due.min(p.sent_ns.map_or(0, |t| (t + timeout).max(p.patient_until_ns)));
+            due = due.min(p.retry.due_ns(timeout));
         }
         for p in &self.params {
-            due = due.min(p.sent_ns.map_or(0, |t| t + timeout));
+            due = due.min(p.retry.due_ns(timeout));
         }
         if !self.outbox.is_empty() {
             due = 0;
@@ -732,42 +763,28 @@ impl FcClient {
     fn poll_commands(&mut self, now_ns: StampNs, out: &mut Vec<MavMessage>) {
         let timeout = secs_to_ns(self.config.command_timeout_s);
         let mut in_flight: Vec<MavCmd> = Vec::new();
+        let retries = self.config.command_retries;
         let mut expired = Vec::new();
         for p in &mut self.queue {
             if in_flight.contains(&p.msg.command) {
                 continue;
             }
             in_flight.push(p.msg.command);
-            let due =
-                p.sent_ns.is_none_or(|t| now_ns.saturating_sub(t) >= timeout && now_ns >= p.patient_until_ns);
-            if !due {
-                continue;
+            match p.retry.attempt(now_ns, timeout, retries) {
+                Attempt::Send => out.push(MavMessage::COMMAND_LONG(p.msg.clone())),
+                Attempt::Expired => expired.push(p.id),
+                Attempt::Wait => {}
             }
-            if p.attempts > self.config.command_retries {
-                expired.push(p.id);
-                continue;
+        }
+        for p in &mut self.params {
+            match p.retry.attempt(now_ns, timeout, retries) {
+                Attempt::Send => out.push(MavMessage::PARAM_SET(p.msg.clone())),
+                Attempt::Expired => expired.push(p.id),
+                Attempt::Wait => {}
             }
-            p.attempts += 1;
-            p.sent_ns = Some(now_ns);
-            out.push(MavMessage::COMMAND_LONG(p.msg.clone()));
         }
         for id in expired {
             self.queue.retain(|p| p.id != id);
-            self.outcomes.push((id, CommandOutcome::Timeout));
-        }
-        let mut expired = Vec::new();
-        for p in &mut self.params {
-            if p.sent_ns.is_none_or(|t| now_ns.saturating_sub(t) >= timeout) {
-                if p.attempts > self.config.command_retries {
-                    expired.push(p.id);
-                    continue;
-                }
-                p.attempts += 1;
-                p.sent_ns = Some(now_ns);
-                out.push(MavMessage::PARAM_SET(p.msg.clone()));
-            }
-        }
-        for id in expired {
             self.params.retain(|p| p.id != id);
             self.outcomes.push((id, CommandOutcome::Timeout));
         }

@@ -44,11 +44,12 @@ pub enum SetError {
 #[derive(Debug, Clone)]
 pub struct Params {
     entries: Vec<(&'static str, Value)>,
+    revision: u64,
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Self { entries: DEFAULTS.to_vec() }
+        Self { entries: DEFAULTS.to_vec(), revision: 0 }
     }
 }
 
@@ -65,7 +66,12 @@ impl Params {
         self.entries.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
     }
 
-    /// A float parameter (integers converted), or `fallback` if missing.
+    /// Increments on every successful set: users that derive settings from the table compare it.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// A float parameter (integers converted), NaN if missing.
     pub fn f(&self, name: &str) -> f64 {
         self.get(name).map_or(f64::NAN, |v| f64::from(v.as_f32()))
     }
@@ -87,6 +93,7 @@ impl Params {
             (Value::Float(_), Some(v @ Value::Float(_))) | (Value::Int(_), Some(v @ Value::Int(_))) => v,
             _ => return Err(SetError::WrongType(name.into())),
         };
+        self.revision += 1;
         Ok(index)
     }
 
