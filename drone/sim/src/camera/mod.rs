@@ -15,6 +15,7 @@ use uav_autonomy::world::World;
 use uav_protocol::msg::{CameraInfo, Header, Image, MarkerDetection, Pose};
 
 mod raster;
+mod shade;
 
 use raster::{Face, NO_FACE};
 
@@ -80,7 +81,6 @@ pub(crate) enum Surface {
 /// A marker prepared for drawing: its frame and its printed cells.
 #[derive(Debug, Clone)]
 struct MarkerQuad {
-    box_index: usize,
     /// The scene face it is printed on.
     face: usize,
     world_from_marker: Isometry3<f64>,
@@ -176,7 +176,6 @@ impl Scene {
                     .iter()
                     .position(|f| f.surface == Surface::Box(box_index) && f.normal.dot(&normal) > 0.99)?;
                 Some(MarkerQuad {
-                    box_index,
                     face,
                     world_from_marker: marker_frame(Vector3::from(m.center), Vector3::from(m.normal)),
                     side_m: m.side_m,
@@ -252,31 +251,6 @@ impl Scene {
         }
         out
     }
-
-    /// Marker shade at a box-face hit: `Some(white)` inside a marker or its white margin.
-    fn marker_at(&self, point: &Point3<f64>, surface: Surface) -> Option<bool> {
-        let Surface::Box(i) = surface else { return None };
-        for m in self.markers.iter().filter(|m| m.box_index == i) {
-            let local = m.world_from_marker.inverse_transform_point(point);
-            if local.z.abs() > 0.01 {
-                continue;
-            }
-            let cells = self.dictionary.marker_size + 2;
-            let cell = m.side_m / cells as f64;
-            let half = m.side_m / 2.0;
-            // One cell of white margin around the black border, as printed.
-            if local.x.abs() > half + cell || local.y.abs() > half + cell {
-                continue;
-            }
-            if local.x.abs() > half || local.y.abs() > half {
-                return Some(true);
-            }
-            let col = (((local.x + half) / cell) as usize).min(cells - 1);
-            let row = (((half - local.y) / cell) as usize).min(cells - 1);
-            return self.dictionary.printed_cell(m.id, row, col);
-        }
-        None
-    }
 }
 
 /// Depth sensor limits and noise.
@@ -345,22 +319,6 @@ fn blur_pass(
     }
 }
 
-fn texture(p: &Point3<f64>) -> f64 {
-    // A cheap, deterministic value noise on a 5 cm lattice: stains and grain on surfaces.
-    // Floor by truncation: `f64::floor` is a library call on baseline x86-64 and this runs per pixel.
-    let cell = |c: f64| {
-        let scaled = c * 20.0;
-        let t = scaled as i64;
-        (if (t as f64) > scaled { t - 1 } else { t }) as u64
-    };
-    let q = p.coords.map(cell);
-    let mut h = q.x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ q.y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-        ^ q.z.wrapping_mul(0x1656_67B1_9E37_79F9);
-    h ^= h >> 29;
-    (h & 0xffff) as f64 / 65_535.0
-}
-
 /// Unit-variance normal samples for per-pixel noise: drawing a fresh one per pixel would cost more
 /// than the rendering, so each frame reads this fixed table (the same in every run) in order from an
 /// offset that the caller's seeded generator picks. In order, because random strides through a
@@ -383,6 +341,23 @@ fn noise_samples() -> &'static [f32] {
 impl NoiseTable {
     fn new(rng: &mut ChaCha8Rng) -> Self {
         Self { samples: noise_samples(), at: rng.random_range(0..NOISE_TABLE_LEN) }
+    }
+
+    /// The next `out.len()` samples times `scale` (zeros when it is zero).
+    fn fill(&mut self, out: &mut [f32], scale: f32) {
+        if scale == 0.0 {
+            out.fill(0.0);
+            return;
+        }
+        let mut done = 0;
+        while done < out.len() {
+            let take = (out.len() - done).min(NOISE_TABLE_LEN - self.at);
+            for (o, &x) in out[done..done + take].iter_mut().zip(&self.samples[self.at..self.at + take]) {
+                *o = x * scale;
+            }
+            done += take;
+            self.at = (self.at + take) & (NOISE_TABLE_LEN - 1);
+        }
     }
 
     fn next(&mut self) -> f64 {
@@ -425,59 +400,10 @@ pub fn render(
 ) -> ColourFrame {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut data = vec![0u8; w * h * 3];
-    let light = Vector3::new(0.3, 0.5, 1.0).normalize();
     let g = raster::rasterize(&scene.faces, camera, &world_from_camera.inverse());
     let mut table = NoiseTable::new(rng);
-    // Per face, once per frame: its lit colour, and whether a marker lies on it.
-    let looks: Vec<([f64; 3], bool)> = scene
-        .faces
-        .iter()
-        .map(|f| {
-            let shade = 0.45 + 0.55 * f.normal.dot(&light).max(0.0);
-            let base = base_colour(f.surface, &scene.world).map(|c| c * shade);
-            let marked = matches!(f.surface, Surface::Box(b) if scene.markers.iter().any(|m| m.box_index == b
-                && (m.world_from_marker.rotation * Vector3::z()).dot(&f.normal) > 0.99));
-            (base, marked)
-        })
-        .collect();
-    let rot = world_from_camera.rotation.to_rotation_matrix().into_inner();
-    let origin = Point3::from(world_from_camera.translation.vector);
-    // The world direction of pixel (u, v)'s ray is column(u) + row(v): split once per frame.
-    let columns: Vec<Vector3<f64>> =
-        (0..w).map(|u| rot.column(0) * ((u as f64 + 0.5 - camera.cx) / camera.fx)).collect();
-    let noisy = colour.noise > 0.0;
-    for (v, (faces, pixels)) in g.face.chunks_exact(w).zip(data.chunks_exact_mut(w * 3)).enumerate() {
-        let row = rot.column(1) * ((v as f64 + 0.5 - camera.cy) / camera.fy) + rot.column(2);
-        let inv_z = &g.inv_z[v * w..(v + 1) * w];
-        for (u, ((&face, px), column)) in
-            faces.iter().zip(pixels.chunks_exact_mut(3)).zip(&columns).enumerate()
-        {
-            if face == NO_FACE {
-                continue;
-            }
-            let z = 1.0 / f64::from(inv_z[u]);
-            let point = origin + (column + row) * z;
-            let (lit, marked) = looks[face as usize];
-            let rgb = if marked {
-                let f = &scene.faces[face as usize];
-                match scene.marker_at(&point, f.surface) {
-                    Some(white) => {
-                        [if white { 235.0 } else { 20.0 } * (0.45 + 0.55 * f.normal.dot(&light).max(0.0)); 3]
-                    }
-                    None => lit,
-                }
-            } else {
-                lit
-            };
-            let grain = 0.9 + 0.2 * texture(&point);
-            // Luminance noise, the same on the three channels, as a sensor's read noise mostly is.
-            let noise = if noisy { table.next() * colour.noise } else { 0.0 };
-            for (out, c) in px.iter_mut().zip(rgb) {
-                // `as` saturates to 0..=255 (and NaN to 0): no clamp needed.
-                *out = (c * grain + noise) as u8;
-            }
-        }
-    }
+    let amplitude = colour.noise as f32;
+    shade::shade(scene, camera, world_from_camera, &g, &mut data, |row| table.fill(row, amplitude));
     box_blur(&mut data, w, h, 3, colour.blur_px as usize);
     let markers = scene.visible_markers(&g, camera, world_from_camera);
     ColourFrame {
