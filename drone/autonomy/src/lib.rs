@@ -4,4 +4,5 @@
 //! the same code runs onboard and on the ground (offloaded planning) and is tested without processes.
 
 pub mod aruco;
+pub mod map;
 pub mod world;

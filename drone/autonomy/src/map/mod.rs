@@ -1,0 +1,404 @@
+//! A probabilistic 3D occupancy map with OctoMap's update semantics, built for speed.
+//!
+//! Semantics (OctoMap's `insertPointCloud`, `discretize = false`): log-odds per voxel, a hit adds
+//! `logit(0.7)`, a miss `logit(0.4)`, clamped to `[logit(0.12), logit(0.97)]`; occupied at or above
+//! `logit(0.5)`; unknown until observed. Each scan casts a ray from the sensor origin to every point
+//! and marks the voxels it passes free; the voxel of each endpoint within the maximum range is a hit;
+//! a ray beyond the range clears free space up to the range and inserts no hit. Every voxel changes
+//! at most once per scan, and a voxel that is both a hit and on some ray counts as a hit. Keys and
+//! ray walks use OctoMap's exact floating-point steps (`key.rs`), so both maps label the same voxels.
+//!
+//! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
+//! blocks of `f32` log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
+//! almost always in the same block, so the walk costs an index computation per voxel and one hash
+//! lookup per block crossed, where an octree descends 16 levels per voxel and OctoMap adds two hash
+//! sets per scan. The per-scan "at most once" rule is kept with a mark byte per voxel in a scratch
+//! slab per touched block (reused from scan to scan), not with sets. Memory is 4 bytes per observed
+//! voxel plus the block overhead, below OctoMap's 16 bytes per node even before its pruning.
+
+mod blocks;
+pub mod bt;
+pub mod delta;
+pub mod key;
+pub mod pcd;
+pub mod query;
+
+use nalgebra::Point3;
+use serde::Deserialize;
+
+use blocks::{BLOCK_VOXELS, Blocks, UNKNOWN, join, split};
+pub use delta::MapDelta;
+pub use key::{Grid, VoxelKey};
+
+/// Classification of a voxel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Occupancy {
+    /// Never observed.
+    Unknown,
+    /// Observed, below the occupancy threshold.
+    Free,
+    /// Observed, at or above the occupancy threshold.
+    Occupied,
+}
+
+/// The map's parameters (`[mapping]` in `drone.toml`); the defaults are OctoMap's semantics of the
+/// issue: hit 0.7, miss 0.4, clamps 0.12 / 0.97, occupied above 0.5.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapParams {
+    /// Voxel edge, m (0.05-0.2 in use).
+    pub resolution_m: f64,
+    /// Rays longer than this clear free space up to it and insert no hit, m; negative = no limit.
+    pub max_range_m: f64,
+    /// Probability a hit means occupied.
+    pub prob_hit: f64,
+    /// Probability a miss means occupied.
+    pub prob_miss: f64,
+    /// Lower clamp, probability.
+    pub clamp_min: f64,
+    /// Upper clamp, probability.
+    pub clamp_max: f64,
+    /// Occupied at or above this probability.
+    pub occupied_threshold: f64,
+}
+
+impl Default for MapParams {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.1,
+            max_range_m: 8.0,
+            prob_hit: 0.7,
+            prob_miss: 0.4,
+            clamp_min: 0.12,
+            clamp_max: 0.97,
+            occupied_threshold: 0.5,
+        }
+    }
+}
+
+/// Parameters that make no map.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("mapping: {0}")]
+pub struct ParamsError(String);
+
+impl MapParams {
+    /// Checks the ranges the update rule needs.
+    pub fn validate(&self) -> Result<(), ParamsError> {
+        let open = |name: &str, p: f64| {
+            if p > 0.0 && p < 1.0 {
+                Ok(())
+            } else {
+                Err(ParamsError(format!("{name} = {p} must be in (0, 1)")))
+            }
+        };
+        if !(self.resolution_m >= 0.001 && self.resolution_m <= 10.0) {
+            return Err(ParamsError(format!(
+                "resolution_m = {} must be in [0.001, 10] m",
+                self.resolution_m
+            )));
+        }
+        for (name, p) in [
+            ("prob_hit", self.prob_hit),
+            ("prob_miss", self.prob_miss),
+            ("clamp_min", self.clamp_min),
+            ("clamp_max", self.clamp_max),
+            ("occupied_threshold", self.occupied_threshold),
+        ] {
+            open(name, p)?;
+        }
+        if self.prob_hit <= 0.5 || self.prob_miss >= 0.5 {
+            return Err(ParamsError("prob_hit must be above 0.5 and prob_miss below it".into()));
+        }
+        if !(self.clamp_min < self.occupied_threshold && self.occupied_threshold < self.clamp_max) {
+            return Err(ParamsError("need clamp_min < occupied_threshold < clamp_max".into()));
+        }
+        if self.max_range_m.is_nan() {
+            return Err(ParamsError("max_range_m is NaN".into()));
+        }
+        Ok(())
+    }
+}
+
+/// `log(p / (1 - p))` rounded to `f32`, as OctoMap stores it.
+fn logit(p: f64) -> f32 {
+    (p / (1.0 - p)).ln() as f32
+}
+
+/// Log-odds constants of the update rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Rule {
+    hit: f32,
+    miss: f32,
+    min: f32,
+    max: f32,
+    occupied: f32,
+}
+
+impl Rule {
+    fn classify(&self, log_odds: f32) -> Occupancy {
+        if log_odds.is_nan() {
+            Occupancy::Unknown
+        } else if log_odds >= self.occupied {
+            Occupancy::Occupied
+        } else {
+            Occupancy::Free
+        }
+    }
+
+    /// OctoMap's `updateNodeLogOdds` with its early abort at the clamps.
+    fn update(&self, log_odds: f32, hit: bool) -> f32 {
+        let change = if hit { self.hit } else { self.miss };
+        let lo = if log_odds.is_nan() { 0.0 } else { log_odds };
+        if (change >= 0.0 && lo >= self.max) || (change <= 0.0 && lo <= self.min) {
+            return lo;
+        }
+        (lo + change).clamp(self.min, self.max)
+    }
+}
+
+/// Marks of one scan (one byte per voxel of a touched block).
+const MARK_NONE: u8 = 0;
+const MARK_FREE: u8 = 1;
+const MARK_HIT: u8 = 2;
+
+/// The occupancy map.
+#[derive(Debug, Clone)]
+pub struct OccupancyMap {
+    params: MapParams,
+    grid: Grid,
+    rule: Rule,
+    blocks: Blocks,
+    /// Bumped by every integration that changed a classification (and by every applied delta).
+    version: u64,
+    /// Scans inserted (marks bookkeeping; 0 = never).
+    scan: u32,
+    /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
+    touched: Vec<u32>,
+    marks: Vec<[u8; BLOCK_VOXELS]>,
+    /// Key bounds of the known voxels (inclusive), if any.
+    known_keys: Option<(VoxelKey, VoxelKey)>,
+}
+
+impl OccupancyMap {
+    /// An empty map (every voxel unknown).
+    pub fn new(params: MapParams) -> Result<Self, ParamsError> {
+        params.validate()?;
+        let rule = Rule {
+            hit: logit(params.prob_hit),
+            miss: logit(params.prob_miss),
+            min: logit(params.clamp_min),
+            max: logit(params.clamp_max),
+            occupied: logit(params.occupied_threshold),
+        };
+        Ok(Self {
+            grid: Grid::new(params.resolution_m),
+            params,
+            rule,
+            blocks: Blocks::default(),
+            version: 0,
+            scan: 0,
+            touched: Vec::new(),
+            marks: Vec::new(),
+            known_keys: None,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &MapParams {
+        &self.params
+    }
+
+    /// The key grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Voxel edge, m.
+    pub fn resolution_m(&self) -> f64 {
+        self.params.resolution_m
+    }
+
+    /// Version: the number of changing integrations (or the last applied delta's).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Classification of a voxel.
+    pub fn state(&self, key: &VoxelKey) -> Occupancy {
+        self.rule.classify(self.blocks.get(key))
+    }
+
+    /// Classification at a point (unknown outside the key range).
+    pub fn state_at(&self, p: &Point3<f64>) -> Occupancy {
+        self.grid.key_f64(p).map_or(Occupancy::Unknown, |k| self.state(&k))
+    }
+
+    /// Log-odds of a voxel, NaN when unknown.
+    pub fn log_odds(&self, key: &VoxelKey) -> f32 {
+        self.blocks.get(key)
+    }
+
+    /// Heap bytes held by the map (scratch of insertion included).
+    pub fn memory_bytes(&self) -> usize {
+        self.blocks.memory_bytes() + self.marks.capacity() * BLOCK_VOXELS + self.touched.capacity() * 4
+    }
+
+    /// Every known voxel with its classification, in no particular order.
+    pub fn known(&self) -> impl Iterator<Item = (VoxelKey, Occupancy)> + '_ {
+        self.blocks.iter().flat_map(move |(coord, block)| {
+            block
+                .log_odds
+                .iter()
+                .enumerate()
+                .filter(|(_, lo)| !lo.is_nan())
+                .map(move |(i, &lo)| (join(coord, i), self.rule.classify(lo)))
+        })
+    }
+
+    /// Counts of (free, occupied) voxels.
+    pub fn counts(&self) -> (usize, usize) {
+        self.known()
+            .fold((0, 0), |(f, o), (_, s)| if s == Occupancy::Occupied { (f, o + 1) } else { (f + 1, o) })
+    }
+
+    /// Inserts one scan: `points` in the world frame seen from the sensor at `origin`. Returns the
+    /// voxels whose classification changed (empty, and the version unchanged, when none did).
+    pub fn insert_scan(&mut self, origin: &Point3<f32>, points: &[Point3<f32>]) -> MapDelta {
+        self.scan = self.scan.wrapping_add(1).max(1);
+        self.touched.clear();
+        let max_range = self.params.max_range_m;
+        let in_range = |p: &Point3<f32>| max_range < 0.0 || f64::from((p - origin).norm()) <= max_range;
+        let mut marker = Marker::new(self);
+        for p in points.iter().filter(|p| in_range(p)) {
+            if let Some(key) = marker.grid.key(p) {
+                marker.mark(&key, MARK_HIT);
+            }
+        }
+        for p in points {
+            let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
+            let grid = marker.grid;
+            grid.ray_keys(origin, &end, |key| marker.mark(&key, MARK_FREE));
+        }
+        self.apply_marks()
+    }
+
+    /// Updates every marked voxel once and collects the changes.
+    fn apply_marks(&mut self) -> MapDelta {
+        let mut changes = Vec::new();
+        let rule = self.rule;
+        for (n, &slot) in self.touched.iter().enumerate() {
+            let coord = *self.blocks.coord(slot);
+            let marks = &self.marks[n];
+            let block = self.blocks.block_mut(slot);
+            for (i, &mark) in marks.iter().enumerate() {
+                if mark == MARK_NONE {
+                    continue;
+                }
+                let before = block.log_odds[i];
+                let after = rule.update(before, mark == MARK_HIT);
+                block.log_odds[i] = after;
+                let (was, is) = (rule.classify(before), rule.classify(after));
+                if was != is {
+                    changes.push((join(&coord, i), is));
+                }
+            }
+        }
+        for (key, _) in &changes {
+            self.extend_known(key);
+        }
+        self.finish_delta(changes)
+    }
+
+    fn finish_delta(&mut self, changes: Vec<(VoxelKey, Occupancy)>) -> MapDelta {
+        let from_version = self.version;
+        if !changes.is_empty() {
+            self.version += 1;
+        }
+        MapDelta { from_version, to_version: self.version, resolution_m: self.params.resolution_m, changes }
+    }
+
+    fn extend_known(&mut self, key: &VoxelKey) {
+        let (lo, hi) = self.known_keys.get_or_insert((*key, *key));
+        for i in 0..3 {
+            lo[i] = lo[i].min(key[i]);
+            hi[i] = hi[i].max(key[i]);
+        }
+    }
+
+    /// Sets a voxel's classification directly, as a mirror following deltas does: the log-odds
+    /// become the clamp on that side (or unknown).
+    fn set_state(&mut self, key: &VoxelKey, state: Occupancy) {
+        let (b, i) = split(key);
+        let slot = self.blocks.find_or_insert(&b);
+        self.blocks.block_mut(slot).log_odds[i] = match state {
+            Occupancy::Unknown => UNKNOWN,
+            Occupancy::Free => self.rule.min,
+            Occupancy::Occupied => self.rule.max,
+        };
+        if state != Occupancy::Unknown {
+            self.extend_known(key);
+        }
+    }
+}
+
+/// Marks voxels of one scan, caching the block of the last voxel (a ray's next voxel is nearly
+/// always in it).
+struct Marker<'a> {
+    grid: Grid,
+    scan: u32,
+    blocks: &'a mut Blocks,
+    touched: &'a mut Vec<u32>,
+    marks: &'a mut Vec<[u8; BLOCK_VOXELS]>,
+    cached: Option<(blocks::BlockCoord, usize)>,
+}
+
+impl<'a> Marker<'a> {
+    fn new(map: &'a mut OccupancyMap) -> Self {
+        Self {
+            grid: map.grid,
+            scan: map.scan,
+            blocks: &mut map.blocks,
+            touched: &mut map.touched,
+            marks: &mut map.marks,
+            cached: None,
+        }
+    }
+
+    #[inline]
+    fn mark(&mut self, key: &VoxelKey, mark: u8) {
+        let (coord, i) = split(key);
+        let slab = match self.cached {
+            Some((c, slab)) if c == coord => slab,
+            _ => {
+                let slab = self.slab(&coord);
+                self.cached = Some((coord, slab));
+                slab
+            }
+        };
+        let m = &mut self.marks[slab][i];
+        if mark == MARK_HIT || *m == MARK_NONE {
+            *m = mark;
+        }
+    }
+
+    /// The marks slab of a block for this scan, taken (and cleared) on its first touch.
+    fn slab(&mut self, coord: &blocks::BlockCoord) -> usize {
+        let slot = self.blocks.find_or_insert(coord);
+        let block = self.blocks.block_mut(slot);
+        if block.scan != self.scan {
+            block.scan = self.scan;
+            block.marks = self.touched.len() as u32;
+            self.touched.push(slot);
+            let n = block.marks as usize;
+            if n < self.marks.len() {
+                self.marks[n] = [MARK_NONE; BLOCK_VOXELS];
+            } else {
+                self.marks.push([MARK_NONE; BLOCK_VOXELS]);
+            }
+        }
+        block.marks as usize
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,273 @@
+//! The update semantics against worked examples, deltas, the `.bt` and PCD round trips, queries.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+
+fn map(res: f64, max_range_m: f64) -> OccupancyMap {
+    OccupancyMap::new(MapParams { resolution_m: res, max_range_m, ..MapParams::default() }).unwrap()
+}
+
+fn p(x: f32, y: f32, z: f32) -> Point3<f32> {
+    Point3::new(x, y, z)
+}
+
+const HIT: f32 = 0.847_297_9; // logit(0.7)
+const MISS: f32 = -0.405_465_1; // logit(0.4)
+
+#[test]
+fn a_single_ray_frees_its_path_and_hits_its_end() {
+    let mut m = map(0.1, -1.0);
+    let delta = m.insert_scan(&p(0.05, 0.05, 0.05), &[p(1.05, 0.05, 0.05)]);
+    for x in 0..10 {
+        assert_eq!(m.state(&[x, 0, 0]), Occupancy::Free, "voxel {x}");
+        assert!((m.log_odds(&[x, 0, 0]) - MISS).abs() < 1e-6);
+    }
+    assert_eq!(m.state(&[10, 0, 0]), Occupancy::Occupied);
+    assert!((m.log_odds(&[10, 0, 0]) - HIT).abs() < 1e-6);
+    assert_eq!(m.state(&[11, 0, 0]), Occupancy::Unknown);
+    assert_eq!(m.state(&[0, 1, 0]), Occupancy::Unknown);
+    assert_eq!((delta.from_version, delta.to_version, delta.changes.len()), (0, 1, 11));
+}
+
+#[test]
+fn repeated_hits_and_misses_stop_at_the_clamps() {
+    let mut m = map(0.1, -1.0);
+    let (origin, end) = (p(0.05, 0.05, 0.05), p(0.55, 0.05, 0.05));
+    for _ in 0..20 {
+        m.insert_scan(&origin, &[end]);
+    }
+    assert!((m.log_odds(&[5, 0, 0]) - logit(0.97)).abs() < 1e-6, "upper clamp");
+    assert!((m.log_odds(&[2, 0, 0]) - logit(0.12)).abs() < 1e-6, "lower clamp");
+    // From the upper clamp a free observation takes one miss off.
+    m.insert_scan(&origin, &[p(1.05, 0.05, 0.05)]);
+    assert!((m.log_odds(&[5, 0, 0]) - (logit(0.97) + MISS)).abs() < 1e-5);
+}
+
+#[test]
+fn an_occupied_voxel_needs_three_misses_to_turn_free() {
+    let mut m = map(0.1, -1.0);
+    let origin = p(0.05, 0.05, 0.05);
+    m.insert_scan(&origin, &[p(0.55, 0.05, 0.05)]);
+    let mut states = Vec::new();
+    for _ in 0..3 {
+        let delta = m.insert_scan(&origin, &[p(0.95, 0.05, 0.05)]);
+        states.push((m.state(&[5, 0, 0]), delta.changes.iter().any(|(k, _)| *k == [5, 0, 0])));
+    }
+    // 0.847 - 0.405 = 0.442, then 0.036 (still >= 0: occupied), then -0.369: free.
+    assert_eq!(states, [(Occupancy::Occupied, false), (Occupancy::Occupied, false), (Occupancy::Free, true)]);
+}
+
+#[test]
+fn a_voxel_both_hit_and_crossed_in_one_scan_counts_as_a_hit_once() {
+    let mut m = map(0.1, -1.0);
+    let origin = p(0.05, 0.05, 0.05);
+    // The second ray passes through the first ray's endpoint voxel, twice over.
+    m.insert_scan(&origin, &[p(0.55, 0.05, 0.05), p(1.05, 0.05, 0.05), p(1.05, 0.06, 0.05)]);
+    assert!((m.log_odds(&[5, 0, 0]) - HIT).abs() < 1e-6);
+    assert!((m.log_odds(&[3, 0, 0]) - MISS).abs() < 1e-6, "once per scan, not once per ray");
+}
+
+#[test]
+fn rays_beyond_the_maximum_range_clear_up_to_it_without_a_hit() {
+    let mut m = map(0.1, 0.5);
+    m.insert_scan(&p(0.05, 0.05, 0.05), &[p(2.05, 0.05, 0.05)]);
+    // Cleared to 0.55 (the truncated end's voxel, 5, is not included, as OctoMap).
+    for x in 0..5 {
+        assert_eq!(m.state(&[x, 0, 0]), Occupancy::Free);
+    }
+    assert_eq!(m.state(&[5, 0, 0]), Occupancy::Unknown);
+    assert_eq!(m.state(&[20, 0, 0]), Occupancy::Unknown, "no hit");
+    // Within range: a hit.
+    m.insert_scan(&p(0.05, 0.05, 0.05), &[p(0.45, 0.05, 0.05)]);
+    assert_eq!(m.state(&[4, 0, 0]), Occupancy::Occupied);
+}
+
+/// Random scans of a room-like set of points from moving origins.
+fn random_scans(seed: u64, n: usize) -> Vec<(Point3<f32>, Vec<Point3<f32>>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let origin =
+                p(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(0.5..1.5));
+            let points = (0..300)
+                .map(|_| {
+                    let d = Vector3::new(
+                        rng.random_range(-1.0f32..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-0.5..0.5),
+                    );
+                    let wall = 1.5 + rng.random_range(0.0..2.5);
+                    origin + d.normalize() * wall
+                })
+                .collect();
+            (origin, points)
+        })
+        .collect()
+}
+
+#[test]
+fn deltas_replayed_in_order_reproduce_the_map() {
+    let mut source = map(0.1, 3.0);
+    let mut mirror = map(0.1, 3.0);
+    let mut late = None;
+    for (i, (origin, points)) in random_scans(7, 30).into_iter().enumerate() {
+        let delta = source.insert_scan(&origin, &points);
+        mirror.apply_delta(&delta).unwrap();
+        if i == 10 {
+            late = Some(source.snapshot());
+        }
+        assert_eq!(mirror.version(), source.version());
+    }
+    assert_eq!(mirror.checksum(), source.checksum());
+    assert_eq!(mirror.counts(), source.counts());
+    assert!(source.counts().1 > 100, "{:?}", source.counts());
+    // A late joiner: the snapshot at scan 10, then only the later deltas.
+    let mut joiner = map(0.1, 3.0);
+    joiner.apply_delta(&late.unwrap()).unwrap();
+    let mut again = map(0.1, 3.0);
+    for (i, (origin, points)) in random_scans(7, 30).into_iter().enumerate() {
+        let delta = again.insert_scan(&origin, &points);
+        if i > 10 {
+            joiner.apply_delta(&delta).unwrap();
+        }
+    }
+    assert_eq!(joiner.checksum(), source.checksum());
+}
+
+#[test]
+fn a_missed_delta_is_a_gap_and_a_duplicate_is_ignored() {
+    let mut source = map(0.1, 3.0);
+    let scans = random_scans(3, 3);
+    let d1 = source.insert_scan(&scans[0].0, &scans[0].1);
+    let _d2 = source.insert_scan(&scans[1].0, &scans[1].1);
+    let d3 = source.insert_scan(&scans[2].0, &scans[2].1);
+    let mut mirror = map(0.1, 3.0);
+    mirror.apply_delta(&d1).unwrap();
+    mirror.apply_delta(&d1).unwrap();
+    assert!(matches!(mirror.apply_delta(&d3), Err(delta::DeltaError::Gap { have: 1, from: 2, to: 3 })));
+    assert!(matches!(map(0.05, 3.0).apply_delta(&d1), Err(delta::DeltaError::Resolution { .. })));
+}
+
+#[test]
+fn a_bt_file_reads_back_identically() {
+    let mut m = map(0.05, 3.0);
+    for (origin, points) in random_scans(11, 10) {
+        m.insert_scan(&origin, &points);
+    }
+    let mut bytes = Vec::new();
+    bt::write(&m, &mut bytes).unwrap();
+    let text_end = bytes.windows(5).position(|w| w == b"data\n").unwrap();
+    let header = String::from_utf8_lossy(&bytes[..text_end]);
+    assert!(
+        header.starts_with("# Octomap OcTree binary file\n")
+            && header.contains("id OcTree\n")
+            && header.contains("res 0.05\n"),
+        "{header}"
+    );
+    let back = bt::read(&mut bytes.as_slice(), m.params()).unwrap();
+    assert_eq!(back.checksum(), m.checksum());
+    assert_eq!(back.counts(), m.counts());
+    // A full uniform 2 x 2 x 2 group is one pruned leaf, expanded again on reading.
+    let mut cube = map(0.1, -1.0);
+    for x in 0..2 {
+        for y in 0..2 {
+            for z in 0..2 {
+                cube.set_state(&[x, y, z], Occupancy::Occupied);
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    bt::write(&cube, &mut bytes).unwrap();
+    let header = String::from_utf8_lossy(&bytes);
+    assert!(header.contains("size 16\n"), "root + 14 inner + one leaf: {header}");
+    let back = bt::read(&mut bytes.as_slice(), cube.params()).unwrap();
+    assert_eq!(back.counts(), (0, 8));
+}
+
+#[test]
+fn bad_bt_files_are_errors_not_panics() {
+    let params = MapParams::default();
+    for bad in [
+        &b""[..],
+        b"hello\n",
+        b"# Octomap OcTree binary file\nid ColorOcTree\nsize 1\nres 0.1\ndata\n\0\0",
+        b"# Octomap OcTree binary file\nid OcTree\nsize 3\nres 0.1\ndata\n\xff",
+        b"# Octomap OcTree binary file\nid OcTree\nsize 1\nres abc\ndata\n",
+        b"# Octomap OcTree binary file\nid OcTree\nsize 2\nres 0.1\ndata\n\x00\x00",
+    ] {
+        assert!(bt::read(&mut &bad[..], &params).is_err(), "{:?}", String::from_utf8_lossy(bad));
+    }
+}
+
+#[test]
+fn pcd_scans_round_trip_and_ascii_parses() {
+    let scan = pcd::Scan {
+        world_from_sensor: Isometry3::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.0, 0.0, 0.5)),
+        points: vec![p(1.0, 0.0, 0.0), p(0.0, 2.0, -1.5)],
+    };
+    let mut bytes = Vec::new();
+    pcd::write(&scan, &mut bytes).unwrap();
+    let back = pcd::read(&mut bytes.as_slice()).unwrap();
+    assert_eq!(back.points, scan.points);
+    assert!(
+        (back.world_from_sensor.translation.vector - scan.world_from_sensor.translation.vector).norm() < 1e-9
+    );
+    let ascii = "VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3 0\nnan nan nan 0\n";
+    let s = pcd::read(&mut ascii.as_bytes()).unwrap();
+    assert_eq!(s.points, vec![p(1.0, 2.0, 3.0)], "NaN points dropped");
+    for bad in [
+        "",
+        "FIELDS x y\nSIZE 4 4\nTYPE F F\nPOINTS 1\nDATA ascii\n1 2\n",
+        "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 3\nDATA ascii\n1 2 3\n",
+        "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1\nDATA binary_compressed\n",
+    ] {
+        assert!(pcd::read(&mut bad.as_bytes()).is_err(), "{bad:?}");
+    }
+}
+
+#[test]
+fn queries_answer_from_the_map() {
+    let mut m = map(0.1, -1.0);
+    // A wall of hits at x = 2.05 seen from the origin.
+    let points: Vec<_> = (-10..=10)
+        .flat_map(|y| (0..=10).map(move |z| p(2.05, y as f32 * 0.1 + 0.05, z as f32 * 0.1 + 0.05)))
+        .collect();
+    m.insert_scan(&p(0.05, 0.05, 0.55), &points);
+    assert_eq!(m.state_at(&Point3::new(2.05, 0.05, 0.55)), Occupancy::Occupied);
+    assert_eq!(m.state_at(&Point3::new(1.0, 0.05, 0.55)), Occupancy::Free);
+    assert_eq!(m.state_at(&Point3::new(-3.0, 0.0, 0.0)), Occupancy::Unknown);
+    let hit = m.cast_ray(&Point3::new(0.05, 0.05, 0.55), &Vector3::x(), 5.0).unwrap();
+    assert_eq!(hit.key, [20, 0, 5]);
+    assert!((hit.distance_m - 1.95).abs() < 1e-9, "{}", hit.distance_m);
+    assert!(m.cast_ray(&Point3::new(0.05, 0.05, 0.55), &-Vector3::x(), 5.0).is_none());
+    let c = m.clearance(&Point3::new(1.5, 0.05, 0.55), 1.0).unwrap();
+    assert!((c - 0.5).abs() < 1e-9, "to the wall's face at x = 2.0: {c}");
+    assert!(m.clearance(&Point3::new(0.5, 0.05, 0.55), 1.0).is_none());
+    let inside = m.occupied_in_box(&Point3::new(2.0, 0.0, 0.0), &Point3::new(2.1, 0.3, 0.3));
+    assert_eq!(inside.len(), 9);
+    let (lo, hi) = m.known_bounds().unwrap();
+    assert!(lo.x <= 0.0 && hi.x >= 2.1 && lo.y <= -0.95 && hi.y >= 1.05, "{lo} {hi}");
+    let slice = m.slice(0.55).unwrap();
+    assert_eq!(slice.cells.len(), slice.width * slice.height);
+    let at = |x: f64, y: f64| {
+        let (i, j) = (((x - slice.origin_m[0]) / 0.1) as usize, ((y - slice.origin_m[1]) / 0.1) as usize);
+        slice.cells[j * slice.width + i]
+    };
+    assert_eq!(at(2.05, 0.05), 100);
+    assert_eq!(at(1.05, 0.05), 0);
+}
+
+#[test]
+fn bad_parameters_are_refused() {
+    for bad in [
+        MapParams { resolution_m: 0.0, ..MapParams::default() },
+        MapParams { prob_hit: 0.4, ..MapParams::default() },
+        MapParams { clamp_min: 0.6, ..MapParams::default() },
+        MapParams { max_range_m: f64::NAN, ..MapParams::default() },
+    ] {
+        assert!(OccupancyMap::new(bad).is_err());
+    }
+}
