@@ -5,4 +5,5 @@
 
 pub mod aruco;
 pub mod map;
+pub mod pose_buffer;
 pub mod world;

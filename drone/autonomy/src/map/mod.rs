@@ -19,6 +19,7 @@
 mod blocks;
 pub mod bt;
 pub mod delta;
+pub mod depth;
 pub mod key;
 pub mod pcd;
 pub mod query;

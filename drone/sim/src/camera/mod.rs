@@ -45,14 +45,17 @@ impl Pinhole {
         Self { width, height, fx, fy: fx, cx: f64::from(width) / 2.0, cy: f64::from(height) / 2.0 }
     }
 
-    /// `sensor_msgs/CameraInfo` for this camera.
+    /// `sensor_msgs/CameraInfo` for this camera. ROS and OpenCV put pixel u's centre at coordinate u,
+    /// where the renderer (pixel u spans [u, u + 1)) has it at u + 0.5: the published principal
+    /// point is half a pixel less.
     pub fn info(&self, header: Header) -> CameraInfo {
+        let (cx, cy) = (self.cx - 0.5, self.cy - 0.5);
         CameraInfo {
             header,
             height: self.height,
             width: self.width,
-            k: [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0],
-            p: [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            k: [self.fx, 0.0, cx, 0.0, self.fy, cy, 0.0, 0.0, 1.0],
+            p: [self.fx, 0.0, cx, 0.0, 0.0, self.fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
             ..CameraInfo::default()
         }
     }
@@ -228,8 +231,9 @@ impl Scene {
                 if k < 4 {
                     let exact = project(&(camera_from_marker * Point3::new(x, y, 0.0)));
                     let (cu, cv) = exact.unwrap_or((u, v));
-                    corners_px[2 * k] = cu;
-                    corners_px[2 * k + 1] = cv;
+                    // In OpenCV's pixel convention, as the camera info (centres at integers).
+                    corners_px[2 * k] = cu - 0.5;
+                    corners_px[2 * k + 1] = cv - 0.5;
                 }
             }
             out.push(MarkerDetection {
@@ -537,10 +541,11 @@ mod tests {
         let truth = &frame.markers[0];
         assert_eq!(truth.marker_id, 1);
         assert!((truth.camera_from_marker.position.z - 1.0).abs() < 1e-9);
-        assert!((truth.corners_px[0] - (cam.cx - side_px / 2.0)).abs() < 1e-6, "TL x");
-        assert!((truth.corners_px[1] - (cam.cy - side_px / 2.0)).abs() < 1e-6, "TL y");
-        assert!((truth.corners_px[2] - (cam.cx + side_px / 2.0)).abs() < 1e-6, "TR x");
-        assert!((truth.corners_px[5] - (cam.cy + side_px / 2.0)).abs() < 1e-6, "BR y");
+        let (cx, cy) = (cam.cx - 0.5, cam.cy - 0.5);
+        assert!((truth.corners_px[0] - (cx - side_px / 2.0)).abs() < 1e-6, "TL x");
+        assert!((truth.corners_px[1] - (cy - side_px / 2.0)).abs() < 1e-6, "TL y");
+        assert!((truth.corners_px[2] - (cx + side_px / 2.0)).abs() < 1e-6, "TR x");
+        assert!((truth.corners_px[5] - (cy + side_px / 2.0)).abs() < 1e-6, "BR y");
         let cell_px = side_px / 6.0;
         let (u0, v0) = (cam.cx - side_px / 2.0, cam.cy - side_px / 2.0);
         for row in 0..6 {
@@ -667,7 +672,7 @@ mod tests {
     fn info_carries_the_intrinsics() {
         let cam = Pinhole::from_hfov(640, 480, 90.0);
         let info = cam.info(Header::default());
-        assert!((info.k[0] - 320.0).abs() < 1e-9 && (info.k[2] - 320.0).abs() < 1e-9);
+        assert!((info.k[0] - 320.0).abs() < 1e-9 && (info.k[2] - 319.5).abs() < 1e-9);
         assert_eq!(info.distortion_model, "plumb_bob");
     }
 }
