@@ -4,7 +4,7 @@ use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
 /// Node names `uav-drone run` can host.
-pub const KNOWN_NODES: &[&str] = &["fc", "health"];
+pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping"];
 
 /// Raw `drone.toml`.
 #[derive(Debug, Clone, Deserialize)]
@@ -16,6 +16,10 @@ pub struct RawDroneConfig {
     pub health: RawHealth,
     /// `[fc]`.
     pub fc: RawFc,
+    /// `[cameras]`.
+    pub cameras: crate::config_sensing::RawCameras,
+    /// `[mapping]`.
+    pub mapping: crate::config_sensing::RawMapping,
 }
 
 /// Raw `[fc]`.
@@ -135,7 +139,13 @@ pub struct RawHealth {
 
 impl Default for RawDroneConfig {
     fn default() -> Self {
-        Self { nodes: vec!["fc".into(), "health".into()], health: RawHealth::default(), fc: RawFc::default() }
+        Self {
+            nodes: vec!["fc".into(), "health".into(), "mapping".into()],
+            health: RawHealth::default(),
+            fc: RawFc::default(),
+            cameras: crate::config_sensing::RawCameras::default(),
+            mapping: crate::config_sensing::RawMapping::default(),
+        }
     }
 }
 
@@ -154,6 +164,10 @@ pub struct DroneConfig {
     pub health_rate_hz: f64,
     /// The fc node.
     pub fc: FcConfig,
+    /// Camera extrinsics.
+    pub cameras: crate::config_sensing::Cameras,
+    /// The mapping node.
+    pub mapping: crate::config_sensing::MappingConfig,
 }
 
 /// Checks a node list against [`KNOWN_NODES`].
@@ -180,6 +194,8 @@ impl Validate for RawDroneConfig {
             nodes: check_nodes(file, "nodes", &self.nodes)?,
             health_rate_hz: check_range(file, "health.rate_hz", self.health.rate_hz, 0.1, 10.0)?,
             fc: self.fc.validate(file)?,
+            cameras: self.cameras.validate(file)?,
+            mapping: self.mapping.validate(file)?,
         })
     }
 }

@@ -3,6 +3,8 @@
 //! default; `--nodes` selects a subset so they can be split across processes or machines.
 
 pub mod config;
+pub mod config_sensing;
+pub mod map_tool;
 pub mod nodes;
 pub mod proc_stats;
 
@@ -40,6 +42,8 @@ pub async fn run(
     let token = bus.liveliness_token(&keys::drone_alive(&id)).await?;
     let mut host = ZenohHost::new(bus.clone(), clock.clone());
     let mut fc_task = None;
+    let mut tasks = tokio::task::JoinSet::new();
+    let mapping_stats = std::sync::Arc::new(nodes::mapping::MappingStats::default());
     for name in nodes {
         match name.as_str() {
             "fc" => {
@@ -54,11 +58,24 @@ pub async fn run(
                 fc_task = Some(tokio::spawn(task));
             }
             "health" => {
-                host.add(Box::new(nodes::health::HealthNode::new(
+                let node = nodes::health::HealthNode::new(id.clone(), config.health_rate_hz, host.monitor());
+                let node = if nodes.iter().any(|n| n == "mapping") {
+                    node.with_mapping(mapping_stats.clone())
+                } else {
+                    node
+                };
+                host.add(Box::new(node));
+            }
+            "mapping" => {
+                tasks.spawn(nodes::mapping::run(
                     id.clone(),
-                    config.health_rate_hz,
-                    host.monitor(),
-                )));
+                    config.mapping.clone(),
+                    config.cameras.body_from_depth,
+                    bus.clone(),
+                    clock.clone(),
+                    shutdown.clone(),
+                    mapping_stats.clone(),
+                ));
             }
             // `config::check_nodes` rejects every other name before we get here.
             other => tracing::error!("unknown node {other}"),
@@ -66,6 +83,12 @@ pub async fn run(
     }
     tracing::info!("drone {id} up with nodes {}", nodes.join(","));
     host.run(shutdown).await?;
+    while let Some(done) = tasks.join_next().await {
+        match done {
+            Ok(result) => result?,
+            Err(e) => tracing::error!("a node panicked: {e}"),
+        }
+    }
     // The fc node may still be landing the vehicle; the process stays alive until it is done.
     if let Some(task) = fc_task {
         match task.await {

@@ -36,6 +36,34 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         world: Option<std::path::PathBuf>,
     },
+    /// The occupancy map offline: build an OctoMap .bt from PCD scans, or describe one.
+    #[command(subcommand)]
+    Map(MapCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum MapCommand {
+    /// Insert PCD scans in order (points in the sensor frame, VIEWPOINT the sensor pose in the
+    /// world, as PCL writes them) and write the map as an OctoMap .bt file.
+    Build {
+        /// Voxel edge, m.
+        #[arg(long, default_value_t = 0.1)]
+        resolution: f64,
+        /// Rays beyond this clear free space up to it and insert no hit, m (negative: no limit).
+        #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
+        max_range: f64,
+        /// Output .bt file.
+        #[arg(long, value_name = "FILE")]
+        out: std::path::PathBuf,
+        /// Scans (.pcd, ascii or binary).
+        #[arg(required = true, value_name = "SCAN.pcd")]
+        scans: Vec<std::path::PathBuf>,
+    },
+    /// Print a .bt map's resolution, voxel counts, free and occupied volume and bounds.
+    Info {
+        /// The map.
+        map: std::path::PathBuf,
+    },
 }
 
 #[tokio::main]
@@ -47,7 +75,23 @@ async fn main() -> ExitCode {
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawDroneConfig>(cli.common.config.as_deref())?;
-    let Command::Run { nodes, sim_time, world, fc_url } = cli.command;
+    let (nodes, sim_time, world, fc_url) = match cli.command {
+        Command::Run { nodes, sim_time, world, fc_url } => (nodes, sim_time, world, fc_url),
+        Command::Map(MapCommand::Build { resolution, max_range, out, scans }) => {
+            let params = uav_autonomy::map::MapParams {
+                resolution_m: resolution,
+                max_range_m: max_range,
+                ..config.mapping.map.clone()
+            };
+            let map = uav_drone::map_tool::build(params, &scans, &out)?;
+            println!("{}wrote {}", uav_drone::map_tool::info(&map), out.display());
+            return Ok(());
+        }
+        Command::Map(MapCommand::Info { map }) => {
+            print!("{}", uav_drone::map_tool::info(&uav_drone::map_tool::read(&map)?));
+            return Ok(());
+        }
+    };
     let mut config = config;
     if let Some(url) = fc_url {
         uav_fc::link::to_mavlink_address(&url)?;

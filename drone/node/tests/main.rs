@@ -1,4 +1,5 @@
 //! The onboard process's nodes against the simulator over real UDP and real Zenoh sessions.
 #![allow(clippy::unwrap_used)]
 
+mod mapping;
 mod safety;

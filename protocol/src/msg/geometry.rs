@@ -153,6 +153,13 @@ impl Quaternion {
 }
 
 impl Pose {
+    /// As an isometry; a non-finite position or a degenerate orientation becomes `None`.
+    pub fn to_isometry(&self) -> Option<nalgebra::Isometry3<f64>> {
+        let p = nalgebra::Vector3::new(self.position.x, self.position.y, self.position.z);
+        let q = self.orientation.to_unit()?;
+        p.iter().all(|c| c.is_finite()).then(|| nalgebra::Isometry3::from_parts(p.into(), q))
+    }
+
     /// A pose from a position and a rotation.
     pub fn new(position: nalgebra::Vector3<f64>, orientation: nalgebra::UnitQuaternion<f64>) -> Self {
         Self { position: position.into(), orientation: orientation.into() }

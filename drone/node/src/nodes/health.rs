@@ -17,6 +17,7 @@ pub struct HealthNode {
     last: Option<(Stopwatch, CpuCounters)>,
     cpu_pct: (f32, f32),
     link_rtt_ms: f32,
+    mapping: Option<std::sync::Arc<crate::nodes::mapping::MappingStats>>,
 }
 
 /// Shortest real-time window for a CPU figure, s: /proc counts in 10 ms ticks, so shorter windows
@@ -33,7 +34,15 @@ impl HealthNode {
             last: None,
             cpu_pct: (0.0, 0.0),
             link_rtt_ms: f32::NAN,
+            mapping: None,
         }
+    }
+
+    /// Also reports the mapping node's dropped frames.
+    #[must_use]
+    pub fn with_mapping(mut self, stats: std::sync::Arc<crate::nodes::mapping::MappingStats>) -> Self {
+        self.mapping = Some(stats);
+        self
     }
 
     /// Builds one report from the counters since the previous call.
@@ -72,7 +81,10 @@ impl HealthNode {
             memory_system_total_bytes: memory.system_total_bytes,
             loops,
             link_rtt_ms: self.link_rtt_ms,
-            dropped_frames: 0,
+            dropped_frames: self
+                .mapping
+                .as_ref()
+                .map_or(0, |m| m.dropped_frames.load(std::sync::atomic::Ordering::Relaxed)),
         }
     }
 }

@@ -2,3 +2,4 @@
 
 pub mod fc;
 pub mod health;
+pub mod mapping;

@@ -61,17 +61,7 @@ impl Pinhole {
     }
 }
 
-/// `body_from_camera` for a camera at `position_m` (body FLU) looking along body x, tilted down by
-/// `pitch_down_deg`.
-pub fn forward_camera(position_m: Vector3<f64>, pitch_down_deg: f64) -> Isometry3<f64> {
-    // Optical axes in body FLU: x right = -y, y down = -z, z forward = x.
-    let optical = Rotation3::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
-    let pitch = Rotation3::from_axis_angle(&Vector3::y_axis(), pitch_down_deg.to_radians());
-    Isometry3::from_parts(
-        Translation3::from(position_m),
-        UnitQuaternion::from_rotation_matrix(&(pitch * optical)),
-    )
-}
+pub use uav_autonomy::camera_mount::forward_camera;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Surface {

@@ -1,0 +1,385 @@
+//! The mapping node: depth images and the pose into the occupancy map, and the map out to whoever
+//! follows it.
+//!
+//! Each depth frame is placed with the body pose interpolated at the image's own stamp and the depth
+//! camera's extrinsics, back-projected and inserted (`uav_autonomy::map`). The changes are merged
+//! and published as versioned deltas (reliable) at most `delta_rate_hz`; the full map is served as a
+//! snapshot on `map/snapshot` for late joiners; occupied voxel centres go out as a point cloud for
+//! viewers at `cloud_rate_hz`. Frames wait in a queue of `queue_frames`: when integration falls
+//! behind, the oldest is dropped and counted (health's `dropped_frames`), so memory and latency stay
+//! bounded. Integration runs on a blocking thread, off the async runtime.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+
+use nalgebra::Isometry3;
+use tokio::sync::{Notify, watch};
+use uav_autonomy::map::depth::{DepthError, DepthIntrinsics, DepthPixels, world_points};
+use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
+use uav_autonomy::pose_buffer::{PoseBuffer, PoseLookupError};
+use uav_protocol::clock::secs_to_ns;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{self, CameraInfo, Header, Image, PointCloud2, PointField, VoxelState};
+use uav_protocol::{Bus, BusError, Clock, StampNs};
+
+use crate::config_sensing::MappingConfig;
+
+/// Poses kept for placing frames: 4 s at PX4's 50 Hz odometry.
+const POSE_BUFFER_LEN: usize = 200;
+/// A frame stamped up to this much after the latest pose gets the latest pose, ns.
+const POSE_NEWER_TOLERANCE_NS: i64 = 50_000_000;
+
+/// Counters the health node reports.
+#[derive(Debug, Default)]
+pub struct MappingStats {
+    /// Frames dropped because integration fell behind.
+    pub dropped_frames: AtomicU64,
+    /// Frames integrated.
+    pub integrated_frames: AtomicU64,
+    /// Frames that could not be placed (no pose or intrinsics at their stamp, bad image).
+    pub rejected_frames: AtomicU64,
+}
+
+/// Why a frame was not integrated.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// No camera info yet.
+    #[error("no depth camera info received yet")]
+    NoIntrinsics,
+    /// No pose at the stamp.
+    #[error("no pose at the frame's stamp: {0}")]
+    Pose(#[from] PoseLookupError),
+    /// The image itself.
+    #[error(transparent)]
+    Depth(#[from] DepthError),
+}
+
+/// Intrinsics from `sensor_msgs/CameraInfo`.
+pub fn intrinsics(info: &CameraInfo) -> DepthIntrinsics {
+    DepthIntrinsics {
+        width: info.width,
+        height: info.height,
+        fx: info.k[0],
+        fy: info.k[4],
+        cx: info.k[2],
+        cy: info.k[5],
+    }
+}
+
+/// The map-building core, without I/O: frames in, deltas out.
+pub struct Integrator {
+    /// The map.
+    pub map: OccupancyMap,
+    body_from_camera: Isometry3<f64>,
+    filter: uav_autonomy::map::depth::DepthFilter,
+    points: Vec<nalgebra::Point3<f32>>,
+}
+
+impl Integrator {
+    /// An empty map with `config`'s parameters and the depth camera at `body_from_camera`.
+    pub fn new(config: &MappingConfig, body_from_camera: Isometry3<f64>) -> Self {
+        Self {
+            map: OccupancyMap::new(config.map.clone())
+                .expect("mapping parameters are validated with the config"),
+            body_from_camera,
+            filter: config.depth,
+            points: Vec::new(),
+        }
+    }
+
+    /// Inserts one depth frame placed with the pose at its stamp.
+    pub fn integrate(
+        &mut self,
+        image: &Image,
+        k: &DepthIntrinsics,
+        poses: &PoseBuffer,
+    ) -> Result<MapDelta, FrameError> {
+        let world_from_body = poses.at(image.header.stamp.as_ns() as i64)?;
+        let world_from_camera = world_from_body * self.body_from_camera;
+        let pixels = DepthPixels::from_encoding(&image.encoding, &image.data)?;
+        let k = DepthIntrinsics { width: image.width, height: image.height, ..*k };
+        world_points(pixels, &k, &world_from_camera, &self.filter, &mut self.points)?;
+        let origin = world_from_camera.translation.vector.cast::<f32>().into();
+        Ok(self.map.insert_scan(&origin, &self.points))
+    }
+}
+
+/// Deltas merged between publications: the first base version, the last version, the newest state
+/// per voxel.
+#[derive(Debug, Default)]
+pub struct PendingDelta {
+    from_version: Option<u64>,
+    to_version: u64,
+    changes: HashMap<VoxelKey, Occupancy>,
+}
+
+impl PendingDelta {
+    /// Adds a delta (empty ones change nothing).
+    pub fn merge(&mut self, delta: MapDelta) {
+        if delta.changes.is_empty() {
+            return;
+        }
+        self.from_version.get_or_insert(delta.from_version);
+        self.to_version = delta.to_version;
+        self.changes.extend(delta.changes);
+    }
+
+    /// The merged delta, if any, leaving this empty.
+    pub fn take(&mut self, resolution_m: f64) -> Option<MapDelta> {
+        let from_version = self.from_version.take()?;
+        Some(MapDelta {
+            from_version,
+            to_version: self.to_version,
+            resolution_m,
+            changes: std::mem::take(&mut self.changes).into_iter().collect(),
+        })
+    }
+}
+
+fn wire_state(s: Occupancy) -> VoxelState {
+    match s {
+        Occupancy::Unknown => VoxelState::Unknown,
+        Occupancy::Free => VoxelState::Free,
+        Occupancy::Occupied => VoxelState::Occupied,
+    }
+}
+
+fn map_state(s: VoxelState) -> Occupancy {
+    match s {
+        VoxelState::Unknown => Occupancy::Unknown,
+        VoxelState::Free => Occupancy::Free,
+        VoxelState::Occupied => Occupancy::Occupied,
+    }
+}
+
+fn flat_keys(delta: &MapDelta) -> (Vec<i32>, Vec<VoxelState>) {
+    (
+        delta.changes.iter().flat_map(|(k, _)| *k).collect(),
+        delta.changes.iter().map(|(_, s)| wire_state(*s)).collect(),
+    )
+}
+
+fn changes(keys: &[i32], states: &[VoxelState]) -> Result<Vec<(VoxelKey, Occupancy)>, String> {
+    if keys.len() != 3 * states.len() {
+        return Err(format!("{} keys for {} states: need three per state", keys.len(), states.len()));
+    }
+    Ok(keys.chunks_exact(3).zip(states).map(|(k, s)| ([k[0], k[1], k[2]], map_state(*s))).collect())
+}
+
+/// A delta on the wire.
+pub fn delta_to_msg(delta: &MapDelta, stamp_ns: StampNs) -> msg::MapDelta {
+    let (keys, states) = flat_keys(delta);
+    msg::MapDelta {
+        header: Header::new(stamp_ns, "world"),
+        from_version: delta.from_version,
+        to_version: delta.to_version,
+        resolution_m: delta.resolution_m,
+        keys,
+        states,
+    }
+}
+
+/// A delta from the wire (malformed key arrays are an error, not a panic).
+pub fn delta_from_msg(m: &msg::MapDelta) -> Result<MapDelta, String> {
+    Ok(MapDelta {
+        from_version: m.from_version,
+        to_version: m.to_version,
+        resolution_m: m.resolution_m,
+        changes: changes(&m.keys, &m.states)?,
+    })
+}
+
+/// A snapshot on the wire.
+pub fn snapshot_to_msg(snapshot: &MapDelta, stamp_ns: StampNs) -> msg::MapSnapshot {
+    let (keys, states) = flat_keys(snapshot);
+    msg::MapSnapshot {
+        header: Header::new(stamp_ns, "world"),
+        version: snapshot.to_version,
+        resolution_m: snapshot.resolution_m,
+        keys,
+        states,
+    }
+}
+
+/// A snapshot from the wire, as the delta from version 0 it is.
+pub fn snapshot_from_msg(m: &msg::MapSnapshot) -> Result<MapDelta, String> {
+    Ok(MapDelta {
+        from_version: 0,
+        to_version: m.version,
+        resolution_m: m.resolution_m,
+        changes: changes(&m.keys, &m.states)?,
+    })
+}
+
+/// The occupied voxel centres as an unordered `x y z` float32 cloud in the world frame.
+pub fn occupied_cloud(map: &OccupancyMap, stamp_ns: StampNs) -> PointCloud2 {
+    let mut data = Vec::new();
+    let mut n = 0u32;
+    for (key, state) in map.known() {
+        if state == Occupancy::Occupied {
+            let c = map.grid().centre(&key);
+            for v in [c.x, c.y, c.z] {
+                data.extend_from_slice(&(v as f32).to_le_bytes());
+            }
+            n += 1;
+        }
+    }
+    let field = |name: &str, offset| PointField {
+        name: name.into(),
+        offset,
+        datatype: PointField::FLOAT32,
+        count: 1,
+    };
+    PointCloud2 {
+        header: Header::new(stamp_ns, "world"),
+        height: 1,
+        width: n,
+        fields: vec![field("x", 0), field("y", 4), field("z", 8)],
+        is_bigendian: false,
+        point_step: 12,
+        row_step: 12 * n,
+        data,
+        is_dense: true,
+    }
+}
+
+/// What the subscriber tasks share with the integration loop.
+struct Shared {
+    poses: Mutex<PoseBuffer>,
+    intrinsics: Mutex<Option<DepthIntrinsics>>,
+    frames: Mutex<VecDeque<Image>>,
+    ready: Notify,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Runs the mapping node for drone `id` until `shutdown`.
+pub async fn run(
+    id: Id,
+    config: MappingConfig,
+    body_from_depth: Isometry3<f64>,
+    bus: Bus,
+    clock: Clock,
+    mut shutdown: watch::Receiver<bool>,
+    stats: Arc<MappingStats>,
+) -> Result<(), BusError> {
+    let depth = bus.subscriber(&keys::depth(&id)).await?;
+    let info = bus.subscriber(&keys::depth_info(&id)).await?;
+    let pose = bus.subscriber(&keys::pose(&id)).await?;
+    let snapshots = bus.queryable(&keys::map_snapshot(&id)).await?;
+    let mut delta_pub = bus.publisher(&keys::map_delta(&id)).await?;
+    let mut cloud_pub = bus.publisher(&keys::map_cloud(&id)).await?;
+    let shared = Arc::new(Shared {
+        poses: Mutex::new(PoseBuffer::new(POSE_BUFFER_LEN, POSE_NEWER_TOLERANCE_NS)),
+        intrinsics: Mutex::new(None),
+        frames: Mutex::new(VecDeque::new()),
+        ready: Notify::new(),
+    });
+    let mut tasks = tokio::task::JoinSet::new();
+    let s = shared.clone();
+    tasks.spawn(async move {
+        while let Ok(m) = pose.recv().await {
+            if let Some(p) = m.msg.pose.to_isometry() {
+                lock(&s.poses).push(m.msg.header.stamp.as_ns() as i64, p);
+            }
+        }
+    });
+    let s = shared.clone();
+    tasks.spawn(async move {
+        while let Ok(m) = info.recv().await {
+            *lock(&s.intrinsics) = Some(intrinsics(&m.msg));
+        }
+    });
+    let (s, st, queue_frames) = (shared.clone(), stats.clone(), config.queue_frames);
+    tasks.spawn(async move {
+        while let Ok(m) = depth.recv().await {
+            let mut frames = lock(&s.frames);
+            frames.push_back(m.msg);
+            while frames.len() > queue_frames {
+                frames.pop_front();
+                st.dropped_frames.fetch_add(1, Ordering::Relaxed);
+            }
+            drop(frames);
+            s.ready.notify_one();
+        }
+    });
+
+    let integrator = Arc::new(Mutex::new(Integrator::new(&config, body_from_depth)));
+    let mut pending = PendingDelta::default();
+    let integrate_period = secs_to_ns(1.0 / config.integrate_rate_hz);
+    let delta_period = secs_to_ns(1.0 / config.delta_rate_hz);
+    let cloud_period = secs_to_ns(1.0 / config.cloud_rate_hz);
+    let (mut next_integrate, mut next_delta, mut next_cloud) = (0, 0, clock.now_ns());
+    // One warning per run for frames that cannot be placed; the count is in the stats.
+    let resolution_m = config.map.resolution_m;
+    let mut warned = false;
+    loop {
+        let next_publish =
+            if pending.from_version.is_some() { next_delta.min(next_cloud) } else { next_cloud };
+        let has_frame = !lock(&shared.frames).is_empty();
+        let integrate_at = async {
+            if has_frame { clock.sleep_until(next_integrate).await } else { std::future::pending().await }
+        };
+        tokio::select! {
+            biased;
+            _ = shutdown.changed() => if *shutdown.borrow() { break },
+            () = integrate_at => {
+                let Some(frame) = lock(&shared.frames).pop_front() else { continue };
+                let started = clock.now_ns();
+                let (integrator, shared) = (integrator.clone(), shared.clone());
+                let done = tokio::task::spawn_blocking(move || {
+                    let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
+                    let poses = lock(&shared.poses).clone();
+                    lock(&integrator).integrate(&frame, &k, &poses)
+                })
+                .await;
+                match done {
+                    Ok(Ok(delta)) => {
+                        // Only an integrated frame uses up the rate.
+                        next_integrate = started.saturating_add(integrate_period);
+                        stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
+                        pending.merge(delta);
+                    }
+                    Ok(Err(e)) => {
+                        stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
+                        if !warned {
+                            tracing::warn!("mapping: frame skipped: {e}");
+                            warned = true;
+                        }
+                    }
+                    Err(e) => tracing::error!("mapping: integration task failed: {e}"),
+                }
+            }
+            () = shared.ready.notified(), if !has_frame => {}
+            request = snapshots.recv() => {
+                let Ok((_, request)) = request else { break };
+                let snapshot = lock(&integrator).map.snapshot();
+                let reply = snapshot_to_msg(&snapshot, clock.now_ns());
+                if let Err(e) = request.reply(&reply).await {
+                    tracing::warn!("mapping: snapshot reply failed: {e}");
+                }
+            }
+            () = clock.sleep_until(next_publish) => {
+                let now = clock.now_ns();
+                if now >= next_delta && let Some(delta) = pending.take(resolution_m) {
+                    delta_pub.put(&delta_to_msg(&delta, now)).await?;
+                    next_delta = now.saturating_add(delta_period);
+                }
+                if now >= next_cloud {
+                    let cloud = occupied_cloud(&lock(&integrator).map, now);
+                    cloud_pub.put(&cloud).await?;
+                    next_cloud = now.saturating_add(cloud_period);
+                }
+            }
+        }
+    }
+    // What was integrated is not lost: the last changes go out before the node stops.
+    if let Some(delta) = pending.take(resolution_m) {
+        delta_pub.put(&delta_to_msg(&delta, clock.now_ns())).await?;
+    }
+    tasks.abort_all();
+    Ok(())
+}
