@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# MAVLink conformance of uav-sim against independent peers: pymavlink (the reference Python MAVLink
+# Conformance against independent peers. MAVLink: uav-sim against pymavlink (the reference Python MAVLink
 # implementation) and MAVSDK-Python (mavsdk-grpc with its bundled mavsdk_server), which must fly it as
-# it flies PX4 SITL. Installs its own Python environment (PyPI) under the cache, then runs pytest.
+# it flies PX4 SITL. Occupancy map: our .bt files against OctoMap's own reader and labels. Installs
+# its own Python environment (PyPI) and OctoMap (Debian) when missing, then runs pytest.
 # Needs the uav-sim binary built (scripts/test.sh builds it first).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,4 +12,8 @@ if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/conformance/requirements.txt
-UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" "$venv/bin/python" -m pytest -q tests/conformance "$@"
+# OctoMap itself, for the occupancy map's .bt files and labels (installs liboctomap-dev if missing).
+OCTOMAP_REF=$(scripts/octomap-ref.sh)
+export OCTOMAP_REF
+UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" UAV_DRONE="$CARGO_TARGET_DIR/debug/uav-drone" \
+  "$venv/bin/python" -m pytest -q tests/conformance "$@"

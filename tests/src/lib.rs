@@ -1,3 +1,5 @@
 //! End-to-end tests that start the simulator, the drone and the ground station together, as real
 //! processes over Zenoh on loopback or in the deterministic lockstep host, and assert on the
 //! simulator's ground truth.
+
+pub mod plant_scans;

@@ -2,4 +2,5 @@
 #![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
 
 mod configs;
+mod map_accuracy;
 mod processes;

@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
-use super::key::VoxelKey;
+use super::key::{PackedKey, VoxelKey, pack, unpack};
 
 /// log2 of the block edge in voxels.
 pub const BLOCK_BITS: i32 = 3;
@@ -51,10 +51,21 @@ pub struct Block {
     pub marks: u32,
 }
 
-/// Packs block coordinates into one word (21 bits per axis: keys are 16-bit, blocks 13).
-fn pack(b: &BlockCoord) -> u64 {
-    let m = (1u64 << 21) - 1;
-    ((b[0] as u64) & m) | (((b[1] as u64) & m) << 21) | (((b[2] as u64) & m) << 42)
+/// A block's id: the packed key of its first voxel (the low three bits of every axis cleared).
+pub type BlockId = u64;
+
+/// The low `BLOCK_BITS` of every axis of a packed key.
+const LOW_BITS: u64 = 7 | (7 << 21) | (7 << 42);
+
+/// The block of a packed key and the voxel's index inside it.
+#[inline]
+pub fn split_packed(p: PackedKey) -> (BlockId, usize) {
+    let index = (p & 7) | (((p >> 21) & 7) << 3) | (((p >> 42) & 7) << 6);
+    (p & !LOW_BITS, index as usize)
+}
+
+fn block_id(b: &BlockCoord) -> BlockId {
+    pack(&[b[0] << BLOCK_BITS, b[1] << BLOCK_BITS, b[2] << BLOCK_BITS])
 }
 
 /// A multiplicative hash for packed block coordinates: the std SipHash costs more than the walk.
@@ -90,16 +101,23 @@ impl Blocks {
     /// The block's slot, if it exists.
     #[inline]
     pub fn find(&self, b: &BlockCoord) -> Option<u32> {
-        self.index.get(&pack(b)).copied()
+        self.index.get(&block_id(b)).copied()
     }
 
     /// The block's slot, created all unknown if needed.
     #[inline]
     pub fn find_or_insert(&mut self, b: &BlockCoord) -> u32 {
+        self.find_or_insert_id(block_id(b))
+    }
+
+    /// The slot of the block with this id, created all unknown if needed.
+    #[inline]
+    pub fn find_or_insert_id(&mut self, id: BlockId) -> u32 {
         let next = self.slots.len() as u32;
-        let slot = *self.index.entry(pack(b)).or_insert(next);
+        let slot = *self.index.entry(id).or_insert(next);
         if slot == next {
-            self.coords.push(*b);
+            let first = unpack(id);
+            self.coords.push([first[0] >> BLOCK_BITS, first[1] >> BLOCK_BITS, first[2] >> BLOCK_BITS]);
             self.slots.push(Block { log_odds: [UNKNOWN; BLOCK_VOXELS], scan: 0, marks: 0 });
         }
         slot
@@ -150,5 +168,9 @@ mod tests {
             assert_eq!(join(&b, i), key);
         }
         assert_eq!(split(&[-1, 0, 0]).0, [-1, 0, 0]);
+        for key in [[0, 0, 0], [-1, -1, -1], [7, 8, -9], [-32_768, 32_767, 123]] {
+            let (b, i) = split(&key);
+            assert_eq!(split_packed(pack(&key)), (block_id(&b), i));
+        }
     }
 }

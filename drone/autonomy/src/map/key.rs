@@ -13,6 +13,35 @@ pub const OCTOMAP_KEY_OFFSET: i32 = 32_768;
 /// A voxel's integer coordinates: `floor(coord / resolution)` per axis.
 pub type VoxelKey = [i32; 3];
 
+/// A voxel key packed in one word, 21 bits per axis (x lowest), each offset to be non-negative:
+/// the ray walk steps, compares and splits it with single integer operations.
+pub type PackedKey = u64;
+
+const FIELD_BITS: u32 = 21;
+const FIELD_OFFSET: i64 = 1 << 20;
+const FIELD_MASK: u64 = (1 << FIELD_BITS) - 1;
+
+/// Packs a key (every key of OctoMap's range fits).
+#[inline]
+pub fn pack(k: &VoxelKey) -> PackedKey {
+    let f = |v: i32| ((i64::from(v) + FIELD_OFFSET) as u64) & FIELD_MASK;
+    f(k[0]) | (f(k[1]) << FIELD_BITS) | (f(k[2]) << (2 * FIELD_BITS))
+}
+
+/// The key of a packed key.
+#[inline]
+pub fn unpack(p: PackedKey) -> VoxelKey {
+    let f = |shift: u32| (((p >> shift) & FIELD_MASK) as i64 - FIELD_OFFSET) as i32;
+    [f(0), f(FIELD_BITS), f(2 * FIELD_BITS)]
+}
+
+/// What adding one step along `axis` in direction `sign` adds to a packed key (wrapping).
+#[inline]
+fn packed_step(axis: usize, sign: i32) -> u64 {
+    let unit = 1u64 << (FIELD_BITS * axis as u32);
+    if sign >= 0 { unit } else { unit.wrapping_neg() }
+}
+
 /// Key arithmetic for one resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
@@ -65,49 +94,63 @@ impl Grid {
     /// Calls `visit` with every key OctoMap's `computeRayKeys(origin, end)` yields: the voxels the
     /// segment passes through, the origin's included and the end's excluded; none when both lie in
     /// one voxel. Returns false (visiting nothing) when an end is outside the key range.
-    #[inline]
     pub fn ray_keys(&self, origin: &Point3<f32>, end: &Point3<f32>, mut visit: impl FnMut(VoxelKey)) -> bool {
+        self.ray_walk(origin, end, |p| visit(unpack(p)))
+    }
+
+    /// `ray_keys` with packed keys: the insertion's hot loop.
+    #[inline]
+    pub fn ray_walk(
+        &self,
+        origin: &Point3<f32>,
+        end: &Point3<f32>,
+        mut visit: impl FnMut(PackedKey),
+    ) -> bool {
         let (Some(key_origin), Some(key_end)) = (self.key(origin), self.key(end)) else { return false };
         if key_origin == key_end {
             return true;
         }
-        visit(key_origin);
+        let mut key = pack(&key_origin);
+        let end_key = pack(&key_end);
+        visit(key);
         let mut direction = end - origin;
         let length = direction.norm();
         direction /= length;
-        let mut step = [0i32; 3];
+        let mut step = [0u64; 3];
         let mut t_max = [f64::MAX; 3];
         let mut t_delta = [f64::MAX; 3];
         for i in 0..3 {
             let d = direction[i];
-            step[i] = if d > 0.0 {
-                1
-            } else if d < 0.0 {
-                -1
-            } else {
-                0
-            };
-            if step[i] != 0 {
+            if d != 0.0 {
+                let sign = if d > 0.0 { 1 } else { -1 };
+                step[i] = packed_step(i, sign);
+                // OctoMap adds the half voxel rounded to f32 to a border computed in f64.
                 let border = self.centre_coord(key_origin[i])
-                    + f64::from((f64::from(step[i]) * self.resolution_m * 0.5) as f32);
+                    + f64::from((f64::from(sign) * self.resolution_m * 0.5) as f32);
                 t_max[i] = (border - f64::from(origin[i])) / f64::from(d);
                 t_delta[i] = self.resolution_m / f64::from(d.abs());
             }
         }
         let length = f64::from(length);
-        let mut key = key_origin;
+        // Three scalars rather than arrays indexed by the axis: an indexed store and reload here is
+        // a store-forwarding wait on every step.
+        let ([sx, sy, sz], [dx, dy, dz]) = (step, t_delta);
+        let [mut tx, mut ty, mut tz] = t_max;
         loop {
-            let dim = if t_max[0] < t_max[1] {
-                if t_max[0] < t_max[2] { 0 } else { 2 }
-            } else if t_max[1] < t_max[2] {
-                1
+            // OctoMap's choice: x if strictly smallest, else y if smaller than z, else z.
+            // (Never NaN: finite, or f64::MAX on an axis the ray does not move along.)
+            if tx < ty && tx < tz {
+                key = key.wrapping_add(sx);
+                tx += dx;
+            } else if tx >= ty && ty < tz {
+                key = key.wrapping_add(sy);
+                ty += dy;
             } else {
-                2
-            };
-            key[dim] += step[dim];
-            t_max[dim] += t_delta[dim];
+                key = key.wrapping_add(sz);
+                tz += dz;
+            }
             // Inaccurate stepping can walk past the end without meeting its key: stop at the length.
-            if key == key_end || t_max[0].min(t_max[1]).min(t_max[2]) > length {
+            if key == end_key || (tx > length && ty > length && tz > length) {
                 return true;
             }
             visit(key);
@@ -123,6 +166,15 @@ mod tests {
         let mut out = Vec::new();
         g.ray_keys(&Point3::from(a), &Point3::from(b), |k| out.push(k));
         out
+    }
+
+    #[test]
+    fn packed_keys_round_trip_and_step() {
+        for k in [[0, 0, 0], [-32_768, 32_767, -1], [5, -7, 9]] {
+            assert_eq!(unpack(pack(&k)), k);
+        }
+        assert_eq!(unpack(pack(&[0, -1, 3]).wrapping_add(packed_step(1, -1))), [0, -2, 3]);
+        assert_eq!(unpack(pack(&[-1, 0, 0]).wrapping_add(packed_step(0, 1))), [0, 0, 0]);
     }
 
     #[test]

@@ -272,13 +272,13 @@ impl OccupancyMap {
         let mut marker = Marker::new(self);
         for p in points.iter().filter(|p| in_range(p)) {
             if let Some(key) = marker.grid.key(p) {
-                marker.mark(&key, MARK_HIT);
+                marker.mark(key::pack(&key), MARK_HIT);
             }
         }
         for p in points {
             let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
             let grid = marker.grid;
-            grid.ray_keys(origin, &end, |key| marker.mark(&key, MARK_FREE));
+            grid.ray_walk(origin, &end, |key| marker.mark(key, MARK_FREE));
         }
         self.apply_marks()
     }
@@ -350,8 +350,15 @@ struct Marker<'a> {
     blocks: &'a mut Blocks,
     touched: &'a mut Vec<u32>,
     marks: &'a mut Vec<[u8; BLOCK_VOXELS]>,
-    cached: Option<(blocks::BlockCoord, usize)>,
+    /// The last block's id and its marks slab (`u64::MAX`: none yet).
+    cached: (blocks::BlockId, usize),
+    /// A direct-mapped cache of recent blocks' slabs in front of the hash map: every ray of a
+    /// scan starts at the same origin, so the blocks near it are crossed by nearly all of them.
+    recent: Box<[(blocks::BlockId, u32); RECENT_BLOCKS]>,
 }
+
+/// Entries of `Marker::recent` (a power of two).
+const RECENT_BLOCKS: usize = 1024;
 
 impl<'a> Marker<'a> {
     fn new(map: &'a mut OccupancyMap) -> Self {
@@ -361,20 +368,27 @@ impl<'a> Marker<'a> {
             blocks: &mut map.blocks,
             touched: &mut map.touched,
             marks: &mut map.marks,
-            cached: None,
+            cached: (u64::MAX, 0),
+            recent: Box::new([(u64::MAX, 0); RECENT_BLOCKS]),
         }
     }
 
     #[inline]
-    fn mark(&mut self, key: &VoxelKey, mark: u8) {
-        let (coord, i) = split(key);
-        let slab = match self.cached {
-            Some((c, slab)) if c == coord => slab,
-            _ => {
-                let slab = self.slab(&coord);
-                self.cached = Some((coord, slab));
+    fn mark(&mut self, key: key::PackedKey, mark: u8) {
+        let (block, i) = blocks::split_packed(key);
+        let slab = if self.cached.0 == block {
+            self.cached.1
+        } else {
+            let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
+            let slab = if self.recent[h].0 == block {
+                self.recent[h].1 as usize
+            } else {
+                let slab = self.slab(block);
+                self.recent[h] = (block, slab as u32);
                 slab
-            }
+            };
+            self.cached = (block, slab);
+            slab
         };
         let m = &mut self.marks[slab][i];
         if mark == MARK_HIT || *m == MARK_NONE {
@@ -383,8 +397,9 @@ impl<'a> Marker<'a> {
     }
 
     /// The marks slab of a block for this scan, taken (and cleared) on its first touch.
-    fn slab(&mut self, coord: &blocks::BlockCoord) -> usize {
-        let slot = self.blocks.find_or_insert(coord);
+    #[inline(never)]
+    fn slab(&mut self, block: blocks::BlockId) -> usize {
+        let slot = self.blocks.find_or_insert_id(block);
         let block = self.blocks.block_mut(slot);
         if block.scan != self.scan {
             block.scan = self.scan;
