@@ -81,6 +81,8 @@ pub struct RawMapping {
     pub clamp_max: f64,
     /// Occupied at or above this probability.
     pub occupied_threshold: f64,
+    /// Walk every point's ray (OctoMap's exact labels) instead of one per endpoint sub-voxel.
+    pub every_ray: bool,
     /// Depth readings nearer than this are skipped, m.
     pub depth_min_m: f64,
     /// Depth readings farther than this are skipped, m.
@@ -108,6 +110,7 @@ impl Default for RawMapping {
             clamp_min: m.clamp_min,
             clamp_max: m.clamp_max,
             occupied_threshold: m.occupied_threshold,
+            every_ray: m.every_ray,
             depth_min_m: 0.3,
             depth_max_m: 10.0,
             pixel_stride: 1,
@@ -147,6 +150,7 @@ impl RawMapping {
             clamp_min: self.clamp_min,
             clamp_max: self.clamp_max,
             occupied_threshold: self.occupied_threshold,
+            every_ray: self.every_ray,
         };
         map.validate().map_err(|e| ConfigError::invalid(file, "mapping", e.to_string()))?;
         let depth_min_m = check_range(file, "mapping.depth_min_m", self.depth_min_m, 0.0, 10.0)?;

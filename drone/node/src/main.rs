@@ -52,6 +52,10 @@ enum MapCommand {
         /// Rays beyond this clear free space up to it and insert no hit, m (negative: no limit).
         #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
         max_range: f64,
+        /// Walk every point's ray, as OctoMap does (exact labels), instead of one per endpoint
+        /// sub-voxel (several times faster, 99.9% alike).
+        #[arg(long)]
+        every_ray: bool,
         /// Output .bt file.
         #[arg(long, value_name = "FILE")]
         out: std::path::PathBuf,
@@ -77,10 +81,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawDroneConfig>(cli.common.config.as_deref())?;
     let (nodes, sim_time, world, fc_url) = match cli.command {
         Command::Run { nodes, sim_time, world, fc_url } => (nodes, sim_time, world, fc_url),
-        Command::Map(MapCommand::Build { resolution, max_range, out, scans }) => {
+        Command::Map(MapCommand::Build { resolution, max_range, every_ray, out, scans }) => {
             let params = uav_autonomy::map::MapParams {
                 resolution_m: resolution,
                 max_range_m: max_range,
+                every_ray,
                 ..config.mapping.map.clone()
             };
             let map = uav_drone::map_tool::build(params, &scans, &out)?;

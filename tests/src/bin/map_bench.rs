@@ -91,7 +91,12 @@ fn load(files: &[PathBuf]) -> anyhow::Result<Vec<WorldScan>> {
 }
 
 fn params(res: f64) -> MapParams {
-    MapParams { resolution_m: res, max_range_m: 8.0, ..MapParams::default() }
+    MapParams {
+        resolution_m: res,
+        max_range_m: 8.0,
+        every_ray: std::env::var_os("MAP_BENCH_EVERY_RAY").is_some(),
+        ..MapParams::default()
+    }
 }
 
 fn key_values(text: &str) -> BTreeMap<String, String> {

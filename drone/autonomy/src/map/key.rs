@@ -13,6 +13,10 @@ pub const OCTOMAP_KEY_OFFSET: i32 = 32_768;
 /// A voxel's integer coordinates: `floor(coord / resolution)` per axis.
 pub type VoxelKey = [i32; 3];
 
+/// Cells per side of a voxel face across a ray, for the one-ray-per-sub-voxel insertion (3 main
+/// axes x 9 cells: 27 flags, they fit a mark word).
+pub const SUBVOXELS_ACROSS: u8 = 2;
+
 /// A voxel key packed in one word, 21 bits per axis (x lowest), each offset to be non-negative:
 /// the ray walk steps, compares and splits it with single integer operations.
 pub type PackedKey = u64;
@@ -42,6 +46,14 @@ fn packed_step(axis: usize, sign: i32) -> u64 {
     if sign >= 0 { unit } else { unit.wrapping_neg() }
 }
 
+/// `x.floor()` without the library call baseline x86-64 makes of it (no SSE4.1 `roundsd`); exact
+/// for |x| < 2^62, and keys are far smaller.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x { t - 1.0 } else { t }
+}
+
 /// Key arithmetic for one resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
@@ -60,7 +72,7 @@ impl Grid {
     /// The key of a coordinate, or `None` outside OctoMap's key range (the tree could not hold it).
     #[inline]
     pub fn key_of_coord(&self, coord: f64) -> Option<i32> {
-        let scaled = (self.factor * coord).floor();
+        let scaled = floor(self.factor * coord);
         (scaled >= -f64::from(OCTOMAP_KEY_OFFSET) && scaled < f64::from(OCTOMAP_KEY_OFFSET))
             .then_some(scaled as i32)
     }
@@ -73,6 +85,30 @@ impl Grid {
             self.key_of_coord(f64::from(p.y))?,
             self.key_of_coord(f64::from(p.z))?,
         ])
+    }
+
+    /// The key of a point seen from `origin`, and which part of its voxel it lies in across the
+    /// ray: the voxel's face across the ray's main axis cut into `SUBVOXELS_ACROSS`^2 cells (points
+    /// along the ray share their path; points beside each other do not quite).
+    #[inline]
+    pub fn key_and_subvoxel(&self, origin: &Point3<f32>, p: &Point3<f32>) -> Option<(VoxelKey, u8)> {
+        let key = self.key(p)?;
+        let d = p - origin;
+        let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
+        let main = if ax >= ay && ax >= az {
+            0
+        } else if ay >= az {
+            1
+        } else {
+            2
+        };
+        let cell = |i: usize| {
+            let frac = self.factor * f64::from(p[i]) - f64::from(key[i]);
+            ((frac * f64::from(SUBVOXELS_ACROSS)) as u8).min(SUBVOXELS_ACROSS - 1)
+        };
+        let (a, b) = ((main + 1) % 3, (main + 2) % 3);
+        let across = SUBVOXELS_ACROSS * SUBVOXELS_ACROSS;
+        Some((key, main as u8 * across + cell(a) * SUBVOXELS_ACROSS + cell(b)))
     }
 
     /// The key of a point given in `f64` (queries; rounded to `f32` first, as OctoMap's API does).

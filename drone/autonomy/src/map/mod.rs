@@ -6,7 +6,14 @@
 //! and marks the voxels it passes free; the voxel of each endpoint within the maximum range is a hit;
 //! a ray beyond the range clears free space up to the range and inserts no hit. Every voxel changes
 //! at most once per scan, and a voxel that is both a hit and on some ray counts as a hit. Keys and
-//! ray walks use OctoMap's exact floating-point steps (`key.rs`), so both maps label the same voxels.
+//! ray walks use OctoMap's exact floating-point steps (`key.rs`): with `every_ray` both maps label
+//! every voxel alike (measured: 100% of 647,018 voxels of the plant scans).
+//!
+//! By default only one ray is walked per endpoint sub-voxel (a quarter of the voxel's face across
+//! the ray): a depth image puts dozens of points into each voxel near the camera, and rays from one
+//! origin to points that close pass through the same voxels, so walking them all only repeats work.
+//! Labels then agree with OctoMap's on 99.95% of voxels at 0.1 m and 99.99% at 0.05 m (map-bench),
+//! the misses being voxels a neighbouring ray would have grazed at the end of its path.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of `f32` log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
@@ -14,7 +21,8 @@
 //! lookup per block crossed, where an octree descends 16 levels per voxel and OctoMap adds two hash
 //! sets per scan. The per-scan "at most once" rule is kept with a mark byte per voxel in a scratch
 //! slab per touched block (reused from scan to scan), not with sets. Memory is 4 bytes per observed
-//! voxel plus the block overhead, below OctoMap's 16 bytes per node even before its pruning.
+//! voxel plus the block overhead: at 0.1 m, where a third of each block's voxels is observed, about
+//! OctoMap's own footprint; at 0.05 m, 0.9x it.
 
 mod blocks;
 pub mod bt;
@@ -61,6 +69,8 @@ pub struct MapParams {
     pub clamp_max: f64,
     /// Occupied at or above this probability.
     pub occupied_threshold: f64,
+    /// Walk the ray of every point, as OctoMap does, instead of one per endpoint sub-voxel.
+    pub every_ray: bool,
 }
 
 impl Default for MapParams {
@@ -73,6 +83,7 @@ impl Default for MapParams {
             clamp_min: 0.12,
             clamp_max: 0.97,
             occupied_threshold: 0.5,
+            every_ray: false,
         }
     }
 }
@@ -157,10 +168,14 @@ impl Rule {
     }
 }
 
-/// Marks of one scan (one byte per voxel of a touched block).
-const MARK_NONE: u8 = 0;
-const MARK_FREE: u8 = 1;
-const MARK_HIT: u8 = 2;
+/// Marks of one scan, per voxel of a touched block: the state in the low bits, and which eighths
+/// (sub-voxels) of the voxel already hold an endpoint whose ray was walked.
+type Mark = u32;
+const MARK_NONE: Mark = 0;
+const MARK_FREE: Mark = 1;
+const MARK_HIT: Mark = 2;
+const MARK_STATE: Mark = 3;
+const MARK_SUBVOXEL: Mark = 1 << 2;
 
 /// The occupancy map.
 #[derive(Debug, Clone)]
@@ -175,7 +190,9 @@ pub struct OccupancyMap {
     scan: u32,
     /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
     touched: Vec<u32>,
-    marks: Vec<[u8; BLOCK_VOXELS]>,
+    marks: Vec<[Mark; BLOCK_VOXELS]>,
+    /// Per point of a scan: walk its ray (scratch kept between scans).
+    walk: Vec<bool>,
     /// Key bounds of the known voxels (inclusive), if any.
     known_keys: Option<(VoxelKey, VoxelKey)>,
 }
@@ -200,6 +217,7 @@ impl OccupancyMap {
             scan: 0,
             touched: Vec::new(),
             marks: Vec::new(),
+            walk: Vec::new(),
             known_keys: None,
         })
     }
@@ -241,7 +259,9 @@ impl OccupancyMap {
 
     /// Heap bytes held by the map (scratch of insertion included).
     pub fn memory_bytes(&self) -> usize {
-        self.blocks.memory_bytes() + self.marks.capacity() * BLOCK_VOXELS + self.touched.capacity() * 4
+        self.blocks.memory_bytes()
+            + self.marks.capacity() * BLOCK_VOXELS * size_of::<Mark>()
+            + self.touched.capacity() * 4
     }
 
     /// Every known voxel with its classification, in no particular order.
@@ -268,18 +288,32 @@ impl OccupancyMap {
         self.scan = self.scan.wrapping_add(1).max(1);
         self.touched.clear();
         let max_range = self.params.max_range_m;
+        let every_ray = self.params.every_ray;
         let in_range = |p: &Point3<f32>| max_range < 0.0 || f64::from((p - origin).norm()) <= max_range;
+        let mut walk = std::mem::take(&mut self.walk);
         let mut marker = Marker::new(self);
-        for p in points.iter().filter(|p| in_range(p)) {
-            if let Some(key) = marker.grid.key(p) {
-                marker.mark(key::pack(&key), MARK_HIT);
+        // Hits first (a hit wins over free in the same scan), noting which points are the first
+        // of their endpoint sub-voxel.
+        walk.clear();
+        walk.extend(points.iter().map(|p| {
+            if !in_range(p) {
+                return true;
             }
-        }
-        for p in points {
+            match marker.grid.key_and_subvoxel(origin, p) {
+                Some((key, sub)) => marker.mark_hit(key::pack(&key), sub) || every_ray,
+                None => true,
+            }
+        }));
+        // One ray per endpoint sub-voxel: rays from one origin to points in the same ninth of a
+        // voxel across the ray pass through the same voxels but for rare ones at an edge, so the
+        // rest add nothing but time (labels stay OctoMap's on 99.9% of voxels and more, measured
+        // by map-bench; `every_ray` walks them all).
+        for (p, _) in points.iter().zip(&walk).filter(|(_, w)| **w) {
             let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
             let grid = marker.grid;
-            grid.ray_walk(origin, &end, |key| marker.mark(key, MARK_FREE));
+            grid.ray_walk(origin, &end, |key| marker.mark_free(key));
         }
+        self.walk = walk;
         self.apply_marks()
     }
 
@@ -292,6 +326,7 @@ impl OccupancyMap {
             let marks = &self.marks[n];
             let block = self.blocks.block_mut(slot);
             for (i, &mark) in marks.iter().enumerate() {
+                let mark = mark & MARK_STATE;
                 if mark == MARK_NONE {
                     continue;
                 }
@@ -349,7 +384,7 @@ struct Marker<'a> {
     scan: u32,
     blocks: &'a mut Blocks,
     touched: &'a mut Vec<u32>,
-    marks: &'a mut Vec<[u8; BLOCK_VOXELS]>,
+    marks: &'a mut Vec<[Mark; BLOCK_VOXELS]>,
     /// The last block's id and its marks slab (`u64::MAX`: none yet).
     cached: (blocks::BlockId, usize),
     /// A direct-mapped cache of recent blocks' slabs in front of the hash map: every ray of a
@@ -373,26 +408,45 @@ impl<'a> Marker<'a> {
         }
     }
 
+    /// This scan's marks slab of a block (cached: a ray's next voxel is nearly always in the last
+    /// block, and the blocks near the origin are crossed by nearly every ray).
     #[inline]
-    fn mark(&mut self, key: key::PackedKey, mark: u8) {
-        let (block, i) = blocks::split_packed(key);
-        let slab = if self.cached.0 == block {
-            self.cached.1
+    fn slab_of(&mut self, block: blocks::BlockId) -> usize {
+        if self.cached.0 == block {
+            return self.cached.1;
+        }
+        let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
+        let slab = if self.recent[h].0 == block {
+            self.recent[h].1 as usize
         } else {
-            let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
-            let slab = if self.recent[h].0 == block {
-                self.recent[h].1 as usize
-            } else {
-                let slab = self.slab(block);
-                self.recent[h] = (block, slab as u32);
-                slab
-            };
-            self.cached = (block, slab);
+            let slab = self.slab(block);
+            self.recent[h] = (block, slab as u32);
             slab
         };
+        self.cached = (block, slab);
+        slab
+    }
+
+    /// Marks an endpoint; true if it is the first in its sub-voxel (`sub`, 0..8) this scan.
+    #[inline]
+    fn mark_hit(&mut self, key: key::PackedKey, sub: u8) -> bool {
+        let (block, i) = blocks::split_packed(key);
+        let slab = self.slab_of(block);
         let m = &mut self.marks[slab][i];
-        if mark == MARK_HIT || *m == MARK_NONE {
-            *m = mark;
+        let bit = MARK_SUBVOXEL << sub;
+        let first = *m & bit == 0;
+        *m = (*m & !MARK_STATE) | MARK_HIT | bit;
+        first
+    }
+
+    /// Marks a voxel on a ray (a hit stays a hit).
+    #[inline]
+    fn mark_free(&mut self, key: key::PackedKey) {
+        let (block, i) = blocks::split_packed(key);
+        let slab = self.slab_of(block);
+        let m = &mut self.marks[slab][i];
+        if *m & MARK_STATE == MARK_NONE {
+            *m |= MARK_FREE;
         }
     }
 

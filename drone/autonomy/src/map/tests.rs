@@ -271,3 +271,43 @@ fn bad_parameters_are_refused() {
         assert!(OccupancyMap::new(bad).is_err());
     }
 }
+
+#[test]
+fn one_ray_per_subvoxel_labels_like_every_ray_on_nearly_all_voxels() {
+    // Depth-camera-like scans: a 160 x 120 grid of rays over 80 x 60 degrees onto a wall 3-4 m
+    // away and the floor, from a few poses.
+    let scan = |origin: Point3<f32>, yaw: f32| -> Vec<Point3<f32>> {
+        let mut out = Vec::new();
+        for v in 0..120 {
+            for u in 0..160 {
+                let (az, el) = (yaw + (u as f32 / 159.0 - 0.5) * 1.4, (v as f32 / 119.0 - 0.5) * 1.05);
+                let d = Vector3::new(az.cos() * el.cos(), az.sin() * el.cos(), el.sin());
+                let to_wall = (4.0 - origin.x) / d.x.max(1e-3);
+                let to_floor = if d.z < 0.0 { -origin.z / d.z } else { f32::INFINITY };
+                out.push(origin + d * to_wall.min(to_floor));
+            }
+        }
+        out
+    };
+    let build = |every_ray| {
+        let mut m = OccupancyMap::new(MapParams {
+            resolution_m: 0.1,
+            max_range_m: 8.0,
+            every_ray,
+            ..MapParams::default()
+        })
+        .unwrap();
+        for (o, yaw) in [(p(0.03, 0.07, 1.21), 0.1), (p(0.5, -0.4, 1.5), -0.3), (p(0.9, 0.6, 0.8), 0.4)] {
+            m.insert_scan(&o, &scan(o, yaw));
+        }
+        m
+    };
+    let (fast, exact) = (build(false), build(true));
+    let (mut known, mut alike) = (0, 0);
+    for (key, state) in exact.known() {
+        known += 1;
+        alike += usize::from(fast.state(&key) == state);
+    }
+    assert!(known > 10_000, "{known}");
+    assert!(alike as f64 / known as f64 >= 0.999, "{alike} of {known}");
+}
