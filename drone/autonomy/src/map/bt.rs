@@ -18,7 +18,7 @@ const TREE_DEPTH: u32 = 16;
 /// The first line of every `.bt` file.
 const HEADER: &str = "# Octomap OcTree binary file";
 /// Expanding pruned leaves beyond this many voxels is refused (a map this tool cannot hold).
-const MAX_VOXELS_READ: u64 = 1 << 28;
+const MAX_VOXELS_READ: u64 = 1 << 27;
 
 /// A `.bt` file that cannot be read.
 #[derive(Debug, thiserror::Error)]
@@ -271,10 +271,8 @@ impl<R: Read> NodeReader<'_, R> {
         if self.voxels > MAX_VOXELS_READ {
             return Err(BtError::Format(format!("expands to more than {MAX_VOXELS_READ} voxels")));
         }
-        let first = code << (3 * level);
-        for m in first..first + n {
-            self.map.set_state(&unmorton(m), state);
-        }
+        let first = unmorton(code << (3 * level));
+        self.map.fill_cube(&first, 1 << level, state);
         Ok(())
     }
 }

@@ -14,7 +14,7 @@ pub const OCTOMAP_KEY_OFFSET: i32 = 32_768;
 pub type VoxelKey = [i32; 3];
 
 /// Cells per side of a voxel face across a ray, for the one-ray-per-sub-voxel insertion (3 main
-/// axes x 9 cells: 27 flags, they fit a mark word).
+/// axes x 4 cells: 12 flags, they fit a 16-bit mark beside its 2 state bits).
 pub const SUBVOXELS_ACROSS: u8 = 2;
 
 /// A voxel key packed in one word, 21 bits per axis (x lowest), each offset to be non-negative:

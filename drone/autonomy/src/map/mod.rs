@@ -170,7 +170,7 @@ impl Rule {
 
 /// Marks of one scan, per voxel of a touched block: the state in the low bits, and which eighths
 /// (sub-voxels) of the voxel already hold an endpoint whose ray was walked.
-type Mark = u32;
+type Mark = u16;
 const MARK_NONE: Mark = 0;
 const MARK_FREE: Mark = 1;
 const MARK_HIT: Mark = 2;
@@ -304,7 +304,7 @@ impl OccupancyMap {
                 None => true,
             }
         }));
-        // One ray per endpoint sub-voxel: rays from one origin to points in the same ninth of a
+        // One ray per endpoint sub-voxel: rays from one origin to points in the same quarter of a
         // voxel across the ray pass through the same voxels but for rare ones at an edge, so the
         // rest add nothing but time (labels stay OctoMap's on 99.9% of voxels and more, measured
         // by map-bench; `every_ray` walks them all).
@@ -361,16 +361,51 @@ impl OccupancyMap {
         }
     }
 
+    /// Sets every voxel of the cube of `side` voxels from `min` (a pruned `.bt` leaf); whole blocks
+    /// at once where the cube covers them.
+    fn fill_cube(&mut self, min: &VoxelKey, side: i32, state: Occupancy) {
+        let edge = blocks::BLOCK_EDGE;
+        if side < edge || min.iter().any(|k| k % edge != 0) {
+            for z in 0..side {
+                for y in 0..side {
+                    for x in 0..side {
+                        self.set_state(&[min[0] + x, min[1] + y, min[2] + z], state);
+                    }
+                }
+            }
+            return;
+        }
+        let value = self.value_of(state);
+        for z in (0..side).step_by(edge as usize) {
+            for y in (0..side).step_by(edge as usize) {
+                for x in (0..side).step_by(edge as usize) {
+                    let key = [min[0] + x, min[1] + y, min[2] + z];
+                    let slot = self.blocks.find_or_insert(&split(&key).0);
+                    self.blocks.block_mut(slot).log_odds = [value; BLOCK_VOXELS];
+                }
+            }
+        }
+        if state != Occupancy::Unknown {
+            self.extend_known(min);
+            self.extend_known(&[min[0] + side - 1, min[1] + side - 1, min[2] + side - 1]);
+        }
+    }
+
+    /// The log-odds a mirror stores for a classification: the clamp on its side, or unknown.
+    fn value_of(&self, state: Occupancy) -> f32 {
+        match state {
+            Occupancy::Unknown => UNKNOWN,
+            Occupancy::Free => self.rule.min,
+            Occupancy::Occupied => self.rule.max,
+        }
+    }
+
     /// Sets a voxel's classification directly, as a mirror following deltas does: the log-odds
     /// become the clamp on that side (or unknown).
     fn set_state(&mut self, key: &VoxelKey, state: Occupancy) {
         let (b, i) = split(key);
         let slot = self.blocks.find_or_insert(&b);
-        self.blocks.block_mut(slot).log_odds[i] = match state {
-            Occupancy::Unknown => UNKNOWN,
-            Occupancy::Free => self.rule.min,
-            Occupancy::Occupied => self.rule.max,
-        };
+        self.blocks.block_mut(slot).log_odds[i] = self.value_of(state);
         if state != Occupancy::Unknown {
             self.extend_known(key);
         }

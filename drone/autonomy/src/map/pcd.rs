@@ -105,7 +105,7 @@ pub fn read(input: &mut impl BufRead) -> Result<Scan, PcdError> {
     let rotation = UnitQuaternion::try_new(Quaternion::new(v[3], v[4], v[5], v[6]), 1e-9)
         .ok_or_else(|| bad("VIEWPOINT quaternion is zero"))?;
     let world_from_sensor = Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), rotation);
-    let mut points = Vec::with_capacity(n.min(1 << 24));
+    let mut points = Vec::with_capacity(n.min(1 << 20));
     match h.data.as_str() {
         "ascii" => {
             let mut line = String::new();

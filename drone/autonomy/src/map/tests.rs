@@ -311,3 +311,35 @@ fn one_ray_per_subvoxel_labels_like_every_ray_on_nearly_all_voxels() {
     assert!(known > 10_000, "{known}");
     assert!(alike as f64 / known as f64 >= 0.999, "{alike} of {known}");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+    /// The readers' fuzz property (protocol/fuzz: read_bt, read_pcd), sampled on every test run:
+    /// arbitrary bytes and corrupted files are maps or errors, never panics.
+    #[test]
+    fn readers_never_panic(data in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600), at in 0usize..4096, byte in proptest::prelude::any::<u8>()) {
+        let _ = bt::read(&mut data.as_slice(), &MapParams::default());
+        let _ = pcd::read(&mut data.as_slice());
+        let mut m = map(0.1, 3.0);
+        let scans = random_scans(9, 2);
+        for (origin, points) in &scans {
+            m.insert_scan(origin, points);
+        }
+        let mut file = Vec::new();
+        bt::write(&m, &mut file).unwrap();
+        let i = at % file.len();
+        file[i] = byte;
+        if let Ok(back) = bt::read(&mut file.as_slice(), &MapParams::default()) {
+            let mut again = Vec::new();
+            bt::write(&back, &mut again).unwrap();
+            proptest::prop_assert_eq!(bt::read(&mut again.as_slice(), &MapParams::default()).unwrap().checksum(), back.checksum());
+        }
+        let scan = pcd::Scan { world_from_sensor: Isometry3::identity(), points: scans[0].1.clone() };
+        let mut file = Vec::new();
+        pcd::write(&scan, &mut file).unwrap();
+        let i = at % file.len();
+        file[i] = byte;
+        let _ = pcd::read(&mut file.as_slice());
+    }
+}
