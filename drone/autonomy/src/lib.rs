@@ -6,5 +6,6 @@
 pub mod aruco;
 pub mod camera_mount;
 pub mod map;
+pub mod plan;
 pub mod pose_buffer;
 pub mod world;

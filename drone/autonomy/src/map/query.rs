@@ -91,11 +91,23 @@ impl OccupancyMap {
     /// Distance from `p` to the nearest point of an occupied voxel (its cube, not its centre), if
     /// one lies within `radius_m`: the clearance a drone-shaped check needs.
     pub fn clearance(&self, p: &Point3<f64>, radius_m: f64) -> Option<f64> {
+        self.clearance_to(p, radius_m, Occupancy::Occupied)
+    }
+
+    /// Distance from `p` to the nearest voxel in `state` within `radius_m` (unknown voxels lie
+    /// everywhere outside the known bounds too).
+    pub fn clearance_to(&self, p: &Point3<f64>, radius_m: f64, state: Occupancy) -> Option<f64> {
         let r = Vector3::repeat(radius_m);
-        let range = self.key_box(&(p - r), &(p + r))?;
+        let range = if state == Occupancy::Unknown {
+            let g = self.grid();
+            let (lo, hi) = (g.key_f64(&(p - r))?, g.key_f64(&(p + r))?);
+            (lo, hi)
+        } else {
+            self.key_box(&(p - r), &(p + r))?
+        };
         let half = self.resolution_m() / 2.0;
         let mut best = f64::INFINITY;
-        self.for_each_in(range, Occupancy::Occupied, |k| {
+        self.for_each_in(range, state, |k| {
             let c = self.grid().centre(&k);
             let outside = (p - c).map(|d| (d.abs() - half).max(0.0));
             best = best.min(outside.norm());

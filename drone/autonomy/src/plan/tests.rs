@@ -1,0 +1,238 @@
+//! Planners on every shipped world over fixed problems, checked independently; the simplifier; the
+//! quintic trajectories' boundary conditions and limits.
+
+use std::collections::{BinaryHeap, HashMap};
+
+use nalgebra::{Point3, Vector3};
+
+use super::env::{DroneShape, Environment, Validity};
+use super::rrt_star::{RrtStarConfig, solve};
+use super::simplify::simplify;
+use super::trajectory::{Heading, Limits, Quintic, Trajectory, unwrap_near};
+use super::{Problem, Status, Termination, path_length};
+use crate::world::World;
+
+fn world(name: &str) -> World {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds");
+    World::load(&dir.join(name)).unwrap()
+}
+
+const RADIUS_M: f64 = 0.35;
+
+/// Independent check: every centimetre of the path keeps the sphere off every box and wall (to
+/// within the motion validator's guarantee, a tenth of its 5 cm resolution).
+fn path_is_free(w: &World, path: &[Point3<f64>]) -> bool {
+    path.windows(2).all(|seg| {
+        let n = ((seg[1] - seg[0]).norm() / 0.01).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let p = seg[0] + (seg[1] - seg[0]) * (k as f64 / n as f64);
+            let walls = (0..3).all(|i| {
+                p[i] - w.bounds.min[i] >= RADIUS_M - 0.005 && w.bounds.max[i] - p[i] >= RADIUS_M - 0.005
+            });
+            walls && w.boxes.iter().all(|b| b.signed_distance(&p) >= RADIUS_M - 0.005)
+        })
+    })
+}
+
+/// Shortest 26-connected path on a 0.1 m grid of valid cells: a reference optimum (a grid path is
+/// at most about 8% longer than the true shortest path, never shorter than it by more than a cell).
+fn grid_optimum(v: &Validity<'_>, w: &World, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let res = 0.1;
+    let lo = Vector3::from(w.bounds.min);
+    let key = |p: &Point3<f64>| ((p.coords - lo) / res).map(|c| c.round() as i32);
+    let centre = |k: &Vector3<i32>| Point3::from(lo + k.map(f64::from) * res);
+    let (start, goal) = (key(a), key(b));
+    let mut free: HashMap<Vector3<i32>, bool> = HashMap::new();
+    let mut is_free = |k: &Vector3<i32>| *free.entry(*k).or_insert_with(|| v.is_valid(&centre(k)));
+    let mut dist: HashMap<Vector3<i32>, f64> = HashMap::new();
+    let mut heap = BinaryHeap::new();
+    let h = |k: &Vector3<i32>| (centre(k) - centre(&goal)).norm();
+    dist.insert(start, 0.0);
+    heap.push((std::cmp::Reverse((h(&start) * 1e6) as i64), start.x, start.y, start.z));
+    while let Some((_, x, y, z)) = heap.pop() {
+        let k = Vector3::new(x, y, z);
+        let g = dist[&k];
+        if k == goal {
+            return g + (a - centre(&start)).norm() + (b - centre(&goal)).norm();
+        }
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let n = k + Vector3::new(dx, dy, dz);
+                    if n == k || !is_free(&n) {
+                        continue;
+                    }
+                    let ng = g + res * f64::from(dx * dx + dy * dy + dz * dz).sqrt();
+                    if dist.get(&n).is_none_or(|&d| ng < d - 1e-12) {
+                        dist.insert(n, ng);
+                        heap.push((std::cmp::Reverse(((ng + h(&n)) * 1e6) as i64), n.x, n.y, n.z));
+                    }
+                }
+            }
+        }
+    }
+    f64::INFINITY
+}
+
+fn problems(w: &World) -> Vec<Problem> {
+    let pts: Vec<Point3<f64>> = w.exploration_points.iter().map(|p| Point3::from(*p)).collect();
+    let n = pts.len();
+    (0..n)
+        .map(|i| Problem { start: pts[i], goal: pts[(i + n / 2) % n], goal_tolerance_m: 0.05 })
+        .filter(|p| (p.goal - p.start).norm() > 1.0)
+        .collect()
+}
+
+#[test]
+fn rrt_star_solves_every_world_with_free_and_near_optimal_paths() {
+    for name in ["arena_5x5.json", "plant_20x10.json"] {
+        let w = world(name);
+        let env = Environment::world(&w);
+        let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
+        for (i, problem) in problems(&w).iter().enumerate() {
+            let config = RrtStarConfig { seed: i as u64 + 1, ..RrtStarConfig::default() };
+            let raw = solve(problem, &v, &config, &Termination::iterations(4_000));
+            assert_eq!(raw.status, Status::Exact, "{name} problem {i}: {:?}", raw.status);
+            assert!(path_is_free(&w, &raw.path), "{name} problem {i}: raw path collides");
+            assert!((raw.path[0] - problem.start).norm() < 1e-9);
+            assert!((raw.path.last().unwrap() - problem.goal).norm() <= problem.goal_tolerance_m);
+            let short = simplify(&raw.path, &v, &Termination::iterations(500), 1);
+            assert!(path_is_free(&w, &short), "{name} problem {i}: simplified path collides");
+            assert!(path_length(&short) <= raw.cost_m + 1e-9);
+            let optimum = grid_optimum(&v, &w, &problem.start, &problem.goal);
+            let ratio = path_length(&short) / optimum;
+            assert!(ratio < 1.08, "{name} problem {i}: simplified path {ratio:.3} of the grid optimum");
+            assert!(
+                raw.cost_m / optimum < 1.35,
+                "{name} problem {i}: raw path {:.3} of the grid optimum",
+                raw.cost_m / optimum
+            );
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_plans_the_same_path() {
+    let w = world("plant_20x10.json");
+    let env = Environment::world(&w);
+    let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
+    let p = &problems(&w)[0];
+    let a = solve(p, &v, &RrtStarConfig::default(), &Termination::iterations(1_500));
+    let b = solve(p, &v, &RrtStarConfig::default(), &Termination::iterations(1_500));
+    assert_eq!(a.path, b.path);
+    assert!(a.state_checks > 0 && a.motion_checks > 0);
+}
+
+#[test]
+fn bad_problems_get_a_status_not_a_crash() {
+    let w = world("plant_20x10.json");
+    let env = Environment::world(&w);
+    let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.1, 0.05);
+    let inside = Point3::from(w.boxes[0].center);
+    let free = Point3::from(w.exploration_points[0]);
+    let run = |start, goal| {
+        solve(
+            &Problem { start, goal, goal_tolerance_m: 0.1 },
+            &v,
+            &RrtStarConfig::default(),
+            &Termination::iterations(200),
+        )
+        .status
+    };
+    assert_eq!(run(inside, free), Status::InvalidStart);
+    assert_eq!(run(free, inside), Status::InvalidGoal);
+    assert_eq!(run(free, Point3::new(50.0, 0.0, 1.0)), Status::InvalidGoal, "outside the bounds");
+    assert_eq!(run(Point3::new(f64::NAN, 0.0, 0.0), free), Status::InvalidStart);
+    // Too few iterations to get anywhere.
+    let far = Point3::from(w.exploration_points[9]);
+    let s = solve(
+        &Problem { start: free, goal: far, goal_tolerance_m: 0.1 },
+        &v,
+        &RrtStarConfig::default(),
+        &Termination::iterations(1),
+    );
+    assert!(matches!(s.status, Status::Timeout | Status::Approximate), "{:?}", s.status);
+}
+
+#[test]
+fn a_capsule_is_checked_with_its_length() {
+    let w = world("arena_5x5.json");
+    let env = Environment::world(&w);
+    let sphere = Validity::new(&env, DroneShape::Sphere { radius_m: 0.2 }, 0.0, 0.05);
+    let capsule = Validity::new(&env, DroneShape::Capsule { radius_m: 0.2, half_length_m: 0.3 }, 0.0, 0.05);
+    // Just above the floor in the open: the sphere fits, the tall capsule does not.
+    let p = Point3::new(2.0, 4.0, 0.3);
+    assert!(sphere.is_valid(&p));
+    assert!(!capsule.is_valid(&p));
+    assert!(capsule.is_valid(&Point3::new(2.0, 4.0, 1.2)));
+    // Above box_sw (top at 0.5 m): the sphere clears it at 0.75 m, the capsule reaches down to it.
+    let above = Point3::new(1.0, 0.9, 0.75);
+    assert!(sphere.is_valid(&above));
+    assert!(!capsule.is_valid(&above));
+}
+
+#[test]
+fn quintic_segments_meet_their_boundary_conditions_exactly() {
+    let q = Quintic::new([1.0, 0.5, -0.2], [4.0, -0.3, 0.1], 2.5);
+    let [p0, v0, a0] = q.eval(0.0);
+    let [p1, v1, a1] = q.eval(2.5);
+    for (got, want) in [(p0, 1.0), (v0, 0.5), (a0, -0.2), (p1, 4.0), (v1, -0.3), (a1, 0.1)] {
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+}
+
+#[test]
+fn trajectories_pass_their_waypoints_within_the_limits_with_continuous_yaw() {
+    let path = [
+        Point3::new(1.0, 1.0, 1.5),
+        Point3::new(4.0, 1.5, 1.5),
+        Point3::new(4.5, 6.0, 2.0),
+        Point3::new(1.0, 6.5, 1.0),
+    ];
+    let limits = Limits { speed_m_s: 0.3, accel_m_s2: 0.4, yaw_rate_rad_s: 0.5 };
+    let traj = Trajectory::through(&path, &limits, Heading::AlongPath, 3.0);
+    assert_eq!(traj.segments.len(), 3);
+    let mut t_at = 0.0;
+    for (i, s) in traj.segments.iter().enumerate() {
+        let at = traj.sample(t_at + 1e-9).unwrap();
+        assert!((at.position - path[i]).norm() < 1e-6, "waypoint {i}");
+        t_at += s.duration_s;
+    }
+    let end = traj.sample(traj.duration_s()).unwrap();
+    assert!((end.position - path[3]).norm() < 1e-9 && end.velocity.norm() < 1e-9);
+    let start = traj.sample(0.0).unwrap();
+    assert!((start.yaw_rad - 3.0).abs() < 1e-9, "starts at the current heading");
+    let mut previous = start.yaw_rad;
+    let n = 2_000;
+    for k in 0..=n {
+        let s = traj.sample(traj.duration_s() * f64::from(k) / f64::from(n)).unwrap();
+        assert!(s.velocity.norm() <= 0.3 * 1.01, "speed {}", s.velocity.norm());
+        assert!(s.acceleration.norm() <= 0.4 * 1.01, "acceleration {}", s.acceleration.norm());
+        assert!(s.yaw_rate_rad_s.abs() <= 0.5 * 1.01);
+        assert!((s.yaw_rad - previous).abs() < 0.05, "yaw jumps at sample {k}");
+        previous = s.yaw_rad;
+    }
+    // The heading ends along the last segment's direction.
+    let last = path[3] - path[2];
+    assert!((unwrap_near(last.y.atan2(last.x), end.yaw_rad) - end.yaw_rad).abs() < 1e-9);
+}
+
+#[test]
+fn a_locked_heading_faces_its_point_all_along() {
+    let marker = Point3::new(3.0, 3.0, 1.0);
+    let path = [Point3::new(1.0, 1.0, 1.0), Point3::new(5.0, 1.0, 1.0), Point3::new(5.0, 5.0, 1.5)];
+    let traj = Trajectory::through(&path, &Limits::default(), Heading::LockedOn(marker), 0.5);
+    let mut previous: Option<(f64, f64)> = None;
+    for k in 0..=400 {
+        let t = traj.duration_s() * f64::from(k) / 400.0;
+        let s = traj.sample(t).unwrap();
+        let to = marker - s.position;
+        assert!((unwrap_near(to.y.atan2(to.x), s.yaw_rad) - s.yaw_rad).abs() < 1e-9);
+        if let Some((t0, y0)) = previous {
+            // The reported yaw rate is the derivative of the yaw.
+            let numeric = (s.yaw_rad - y0) / (t - t0);
+            assert!((numeric - s.yaw_rate_rad_s).abs() < 0.02, "{numeric} vs {}", s.yaw_rate_rad_s);
+        }
+        previous = Some((t, s.yaw_rad));
+    }
+}

@@ -1,0 +1,256 @@
+//! Trajectories through a path: a quintic polynomial per axis between consecutive waypoints with
+//! position, velocity and acceleration imposed at both ends (eq. 1 of the paper), and the heading
+//! either along the direction of travel (a quintic too, unwrapped) or locked on a point (a marker
+//! under inspection). Segment durations follow from the speed, acceleration and yaw-rate limits:
+//! the shortest time at which the sampled segment respects them all.
+
+use std::f64::consts::PI;
+
+use nalgebra::{Point3, Vector3};
+
+/// Limits a trajectory respects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Speed, m/s (the paper's real flight cruises at 0.3).
+    pub speed_m_s: f64,
+    /// Acceleration, m/s^2.
+    pub accel_m_s2: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rad_s: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self { speed_m_s: 0.5, accel_m_s2: 0.5, yaw_rate_rad_s: 0.6 }
+    }
+}
+
+/// Where the heading points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Heading {
+    /// Along the path: each waypoint faces the mean of its two segments' directions.
+    AlongPath,
+    /// Towards a point (the camera locked on a marker).
+    LockedOn(Point3<f64>),
+    /// Fixed.
+    Fixed(f64),
+}
+
+/// `p(t) = sum c_k t^k`, k = 0..=5, on `[0, duration]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quintic {
+    /// Coefficients, lowest power first.
+    pub c: [f64; 6],
+}
+
+impl Quintic {
+    /// The quintic with position, velocity, acceleration `(p, v, a)` at 0 and at `t`.
+    pub fn new(start: [f64; 3], end: [f64; 3], t: f64) -> Self {
+        let [p0, v0, a0] = start;
+        let [p1, v1, a1] = end;
+        let (t2, t3, t4, t5) = (t * t, t * t * t, t.powi(4), t.powi(5));
+        let c3 = (20.0 * (p1 - p0) - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t2) / (2.0 * t3);
+        let c4 = (30.0 * (p0 - p1) + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t2) / (2.0 * t4);
+        let c5 = (12.0 * (p1 - p0) - (6.0 * v1 + 6.0 * v0) * t - (a0 - a1) * t2) / (2.0 * t5);
+        Self { c: [p0, v0, a0 / 2.0, c3, c4, c5] }
+    }
+
+    /// Position, velocity and acceleration at `t`.
+    pub fn eval(&self, t: f64) -> [f64; 3] {
+        let c = &self.c;
+        let p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))));
+        let v = c[1] + t * (2.0 * c[2] + t * (3.0 * c[3] + t * (4.0 * c[4] + t * 5.0 * c[5])));
+        let a = 2.0 * c[2] + t * (6.0 * c[3] + t * (12.0 * c[4] + t * 20.0 * c[5]));
+        [p, v, a]
+    }
+}
+
+/// One segment: x, y, z and yaw quintics over `duration_s`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    /// Per axis.
+    pub axes: [Quintic; 3],
+    /// Yaw (unwrapped), rad.
+    pub yaw: Quintic,
+    /// Length in time, s.
+    pub duration_s: f64,
+}
+
+/// A sampled setpoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Position, m.
+    pub position: Point3<f64>,
+    /// Velocity, m/s.
+    pub velocity: Vector3<f64>,
+    /// Acceleration, m/s^2.
+    pub acceleration: Vector3<f64>,
+    /// Yaw, rad (unwrapped: continuous over the whole trajectory).
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rad_s: f64,
+}
+
+/// A whole trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Consecutive segments.
+    pub segments: Vec<Segment>,
+    heading: Heading,
+}
+
+/// The angle equal to `a` modulo 2 pi nearest to `reference`.
+pub fn unwrap_near(a: f64, reference: f64) -> f64 {
+    a + ((reference - a) / (2.0 * PI)).round() * 2.0 * PI
+}
+
+fn heading_of(v: &Vector3<f64>) -> Option<f64> {
+    (v.x.hypot(v.y) > 1e-6).then(|| v.y.atan2(v.x))
+}
+
+/// Velocity at an interior waypoint: along the mean direction of its two segments, slower the sharper
+/// the turn (zero for a reversal), never faster than the shorter segment allows to brake in.
+fn waypoint_velocity(
+    prev: &Point3<f64>,
+    at: &Point3<f64>,
+    next: &Point3<f64>,
+    limits: &Limits,
+) -> Vector3<f64> {
+    let (a, b) = (at - prev, next - at);
+    let (la, lb) = (a.norm(), b.norm());
+    if la < 1e-9 || lb < 1e-9 {
+        return Vector3::zeros();
+    }
+    let (ua, ub) = (a / la, b / lb);
+    let cos = ua.dot(&ub);
+    let dir = (ua + ub).try_normalize(1e-9).unwrap_or_else(Vector3::zeros);
+    let brake = (limits.accel_m_s2 * la.min(lb)).sqrt();
+    dir * limits.speed_m_s.min(brake) * f64::midpoint(1.0, cos).powi(2)
+}
+
+impl Trajectory {
+    /// A trajectory through `path` from rest to rest within `limits`, heading `heading`, starting at
+    /// `start_yaw_rad`.
+    pub fn through(path: &[Point3<f64>], limits: &Limits, heading: Heading, start_yaw_rad: f64) -> Self {
+        let n = path.len();
+        if n < 2 {
+            return Self { segments: Vec::new(), heading };
+        }
+        let velocities: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                if i == 0 || i == n - 1 {
+                    Vector3::zeros()
+                } else {
+                    waypoint_velocity(&path[i - 1], &path[i], &path[i + 1], limits)
+                }
+            })
+            .collect();
+        // Waypoint headings, unwrapped one after the other.
+        let mut yaws = vec![start_yaw_rad; n];
+        for i in 1..n {
+            let target = match heading {
+                Heading::AlongPath => {
+                    let out = if i + 1 < n { path[i + 1] - path[i] } else { path[i] - path[i - 1] };
+                    let inc = path[i] - path[i - 1];
+                    heading_of(&(inc.normalize() + out.try_normalize(1e-9).unwrap_or(inc.normalize())))
+                        .unwrap_or(yaws[i - 1])
+                }
+                Heading::LockedOn(target) => heading_of(&(target - path[i])).unwrap_or(yaws[i - 1]),
+                Heading::Fixed(y) => y,
+            };
+            yaws[i] = unwrap_near(target, yaws[i - 1]);
+        }
+        if let Heading::AlongPath = heading {
+            // Turn towards the first segment while leaving the start.
+            yaws[0] = start_yaw_rad;
+        }
+        let segments = (0..n - 1)
+            .map(|i| {
+                Self::segment(
+                    &path[i],
+                    &path[i + 1],
+                    &velocities[i],
+                    &velocities[i + 1],
+                    yaws[i],
+                    yaws[i + 1],
+                    limits,
+                )
+            })
+            .collect();
+        Self { segments, heading }
+    }
+
+    fn segment(
+        a: &Point3<f64>,
+        b: &Point3<f64>,
+        va: &Vector3<f64>,
+        vb: &Vector3<f64>,
+        ya: f64,
+        yb: f64,
+        limits: &Limits,
+    ) -> Segment {
+        let d = (b - a).norm();
+        // A rest-to-rest quintic peaks at 15/8 of the mean speed and 10/sqrt(3) d / T^2 acceleration:
+        // start there, then lengthen until the sampled segment respects every limit.
+        let mut t = (1.875 * d / limits.speed_m_s)
+            .max((5.774 * d / limits.accel_m_s2).sqrt())
+            .max(1.875 * (yb - ya).abs() / limits.yaw_rate_rad_s)
+            .max(0.05);
+        let build = |t: f64| Segment {
+            axes: std::array::from_fn(|k| Quintic::new([a[k], va[k], 0.0], [b[k], vb[k], 0.0], t)),
+            yaw: Quintic::new([ya, 0.0, 0.0], [yb, 0.0, 0.0], t),
+            duration_s: t,
+        };
+        for _ in 0..60 {
+            let s = build(t);
+            let within = (0..=40).all(|k| {
+                let u = t * f64::from(k) / 40.0;
+                let v = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[1]));
+                let acc = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[2]));
+                v.norm() <= limits.speed_m_s * 1.001
+                    && acc.norm() <= limits.accel_m_s2 * 1.001
+                    && s.yaw.eval(u)[1].abs() <= limits.yaw_rate_rad_s * 1.001
+            });
+            if within {
+                return s;
+            }
+            t *= 1.1;
+        }
+        build(t)
+    }
+
+    /// Total duration, s.
+    pub fn duration_s(&self) -> f64 {
+        self.segments.iter().map(|s| s.duration_s).sum()
+    }
+
+    /// The setpoint at `t` (clamped to the trajectory).
+    pub fn sample(&self, t: f64) -> Option<Sample> {
+        let mut rest = t.max(0.0);
+        let last = self.segments.len().checked_sub(1)?;
+        for (i, s) in self.segments.iter().enumerate() {
+            if rest <= s.duration_s || i == last {
+                let u = rest.min(s.duration_s);
+                let e: [[f64; 3]; 3] = std::array::from_fn(|k| s.axes[k].eval(u));
+                let position = Point3::new(e[0][0], e[1][0], e[2][0]);
+                let velocity = Vector3::new(e[0][1], e[1][1], e[2][1]);
+                let acceleration = Vector3::new(e[0][2], e[1][2], e[2][2]);
+                let [yaw, yaw_rate, _] = s.yaw.eval(u);
+                let (yaw_rad, yaw_rate_rad_s) = match self.heading {
+                    Heading::LockedOn(target) => {
+                        // Exactly at the target through the segment, not only at its ends.
+                        let to = target - position;
+                        let r2 = to.x * to.x + to.y * to.y;
+                        let locked = heading_of(&to).map_or(yaw, |h| unwrap_near(h, yaw));
+                        let rate = if r2 > 1e-9 { (to.y * velocity.x - to.x * velocity.y) / r2 } else { 0.0 };
+                        (locked, rate)
+                    }
+                    _ => (yaw, yaw_rate),
+                };
+                return Some(Sample { position, velocity, acceleration, yaw_rad, yaw_rate_rad_s });
+            }
+            rest -= s.duration_s;
+        }
+        None
+    }
+}
