@@ -6,6 +6,7 @@ pub mod config;
 pub mod config_sensing;
 pub mod map_tool;
 pub mod nodes;
+pub mod plan_tool;
 pub mod proc_stats;
 
 use tokio::sync::watch;
@@ -25,6 +26,9 @@ pub enum DroneError {
     /// The fc node failed.
     #[error("fc node: {0}")]
     Fc(#[from] nodes::fc::FcNodeError),
+    /// A node cannot run with what it was given.
+    #[error("{0}")]
+    Setup(String),
 }
 
 /// Runs the selected nodes for drone `id` on `bus` until `shutdown` turns true. The drone is visible
@@ -65,6 +69,22 @@ pub async fn run(
                     node
                 };
                 host.add(Box::new(node));
+            }
+            "planner" => {
+                let Some(bounds) = geofence else {
+                    return Err(DroneError::Setup(
+                        "the planner node needs the mission area: pass --world".into(),
+                    ));
+                };
+                tasks.spawn(nodes::planner::run(
+                    id.clone(),
+                    bounds,
+                    config.mapping.map.clone(),
+                    uav_autonomy::plan::env::UnknownPolicy::Free,
+                    bus.clone(),
+                    clock.clone(),
+                    shutdown.clone(),
+                ));
             }
             "mapping" => {
                 tasks.spawn(nodes::mapping::run(

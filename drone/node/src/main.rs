@@ -22,7 +22,7 @@ struct Cli {
 enum Command {
     /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
     Run {
-        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health.
+        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, planner.
         #[arg(long, value_delimiter = ',')]
         nodes: Vec<String>,
         /// Follow simulation time published on sim/clock instead of the wall clock.
@@ -36,6 +36,8 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         world: Option<std::path::PathBuf>,
     },
+    /// Plan one path offline (RRT* under a time budget) in a world file or a .bt map.
+    Plan(uav_drone::plan_tool::PlanArgs),
     /// The occupancy map offline: build an OctoMap .bt from PCD scans, or describe one.
     #[command(subcommand)]
     Map(MapCommand),
@@ -90,6 +92,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let map = uav_drone::map_tool::build(params, &scans, &out)?;
             println!("{}wrote {}", uav_drone::map_tool::info(&map), out.display());
+            return Ok(());
+        }
+        Command::Plan(args) => {
+            print!("{}", uav_drone::plan_tool::run(&args)?);
             return Ok(());
         }
         Command::Map(MapCommand::Info { map }) => {

@@ -2,4 +2,5 @@
 #![allow(clippy::unwrap_used)]
 
 mod mapping;
+mod planner;
 mod safety;

@@ -3,3 +3,4 @@
 pub mod fc;
 pub mod health;
 pub mod mapping;
+pub mod planner;

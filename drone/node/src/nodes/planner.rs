@@ -1,0 +1,221 @@
+//! The planner: RRT* and the simplifier under a wall-clock budget, then a quintic trajectory, as a
+//! service on `uav/<id>/plan/onboard` (the ground answers the same request on `plan/ground`). The
+//! environment is the drone's map, mirrored from its deltas like any other follower, or, offline,
+//! the exact world geometry.
+
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+
+use nalgebra::{Point3, Vector3};
+use tokio::sync::watch;
+use uav_autonomy::map::OccupancyMap;
+use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
+use uav_autonomy::plan::rrt_star::{self, RrtStarConfig};
+use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
+use uav_autonomy::plan::{Problem, Solution, Status, Termination, path_length, simplify};
+use uav_autonomy::world::Bounds;
+use uav_protocol::clock::Stopwatch;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{Header, PlanReply, PlanRequest, PlanStatus, Point, TrajectorySegment};
+use uav_protocol::{Bus, BusError, Clock};
+
+/// The share of a budget RRT* gets; the simplifier has the rest.
+const SEARCH_SHARE: f64 = 0.8;
+
+/// One planning run's inputs beyond the problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanSettings {
+    /// Drone sphere radius, m.
+    pub radius_m: f64,
+    /// Safety margin on top, m.
+    pub margin_m: f64,
+    /// Wall-clock budget, ms.
+    pub budget_ms: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Run the simplifier.
+    pub simplify: bool,
+    /// Motion check resolution, m.
+    pub resolution_m: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOutcome {
+    /// RRT*'s solution (its path raw).
+    pub solution: Solution,
+    /// The path after simplification (the raw one when not simplified).
+    pub path: Vec<Point3<f64>>,
+    /// Wall time spent, ms.
+    pub time_ms: f64,
+}
+
+/// Plans `problem` in `env` within the budget.
+pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> PlanOutcome {
+    let watch = Stopwatch::start();
+    let validity = Validity::new(
+        env,
+        DroneShape::Sphere { radius_m: settings.radius_m },
+        settings.margin_m,
+        settings.resolution_m,
+    );
+    let budget_ms = settings.budget_ms.max(0.0);
+    let search_ms = if settings.simplify { budget_ms * SEARCH_SHARE } else { budget_ms };
+    let search_stop = || watch.elapsed_ms() >= search_ms;
+    let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&search_stop) };
+    let config = RrtStarConfig { seed: settings.seed, ..RrtStarConfig::default() };
+    let solution = rrt_star::solve(problem, &validity, &config, &stop);
+    let path = if settings.simplify && solution.path.len() > 2 {
+        let total_stop = || watch.elapsed_ms() >= budget_ms;
+        let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&total_stop) };
+        simplify::simplify(&solution.path, &validity, &stop, settings.seed)
+    } else {
+        solution.path.clone()
+    };
+    PlanOutcome { solution, path, time_ms: watch.elapsed_ms() }
+}
+
+fn wire_status(s: Status) -> PlanStatus {
+    match s {
+        Status::Exact => PlanStatus::Exact,
+        Status::Approximate => PlanStatus::Approximate,
+        Status::Timeout => PlanStatus::Timeout,
+        Status::InvalidStart => PlanStatus::InvalidStart,
+        Status::InvalidGoal => PlanStatus::InvalidGoal,
+        Status::NoSolution => PlanStatus::NoSolution,
+    }
+}
+
+fn point(p: &Point3<f64>) -> Point {
+    Point { x: p.x, y: p.y, z: p.z }
+}
+
+/// The reply to a request: the path, and its trajectory at the requested cruise speed with the
+/// heading along the path.
+pub fn reply(
+    request: &PlanRequest,
+    outcome: &PlanOutcome,
+    map_version: u64,
+    host: &str,
+    stamp_ns: u64,
+) -> PlanReply {
+    let limits = Limits { speed_m_s: request.cruise_speed_m_s.clamp(0.05, 5.0), ..Limits::default() };
+    let start_yaw = request.start_velocity.y.atan2(request.start_velocity.x);
+    let trajectory = if outcome.path.len() >= 2 {
+        Trajectory::through(&outcome.path, &limits, Heading::AlongPath, start_yaw)
+            .segments
+            .iter()
+            .map(|s| TrajectorySegment {
+                duration_s: s.duration_s,
+                x: s.axes[0].c,
+                y: s.axes[1].c,
+                z: s.axes[2].c,
+                yaw: s.yaw.c,
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    PlanReply {
+        header: Header::new(stamp_ns, "world"),
+        request_id: request.request_id,
+        status: wire_status(outcome.solution.status),
+        path: outcome.path.iter().map(point).collect(),
+        trajectory,
+        cost_m: if outcome.path.is_empty() { f64::INFINITY } else { path_length(&outcome.path) },
+        map_version,
+        planner_host: host.to_string(),
+        compute_time_ms: outcome.time_ms,
+        iterations: outcome.solution.iterations,
+    }
+}
+
+/// The problem of a request, or why it is refused (non-finite numbers).
+pub fn problem_of(request: &PlanRequest) -> Result<Problem, String> {
+    let p = |q: &Point| Point3::new(q.x, q.y, q.z);
+    let (start, goal) = (p(&request.start), p(&request.goal));
+    if !start.iter().chain(goal.iter()).all(|c| c.is_finite()) {
+        return Err("start or goal is not finite".into());
+    }
+    if !(request.radius_m.is_finite() && request.radius_m >= 0.0 && request.radius_m < 5.0) {
+        return Err(format!("radius {} m is not in [0, 5)", request.radius_m));
+    }
+    Ok(Problem { start, goal, goal_tolerance_m: request.goal_tolerance_m.clamp(0.01, 5.0) })
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Runs the onboard planner service for drone `id` until `shutdown`: it mirrors the drone's map
+/// from `uav/<id>/map` (a snapshot first) and answers `plan/onboard` against it, unknown space as
+/// `unknown`, inside `bounds`.
+pub async fn run(
+    id: Id,
+    bounds: Bounds,
+    map_params: uav_autonomy::map::MapParams,
+    unknown: UnknownPolicy,
+    bus: Bus,
+    clock: Clock,
+    mut shutdown: watch::Receiver<bool>,
+) -> Result<(), BusError> {
+    let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
+    let service = bus.queryable(&keys::plan_onboard(&id)).await?;
+    let mirror = Arc::new(Mutex::new(OccupancyMap::new(map_params).expect("validated with the config")));
+    let mut synced = false;
+    loop {
+        tokio::select! {
+            biased;
+            _ = shutdown.changed() => if *shutdown.borrow() { break },
+            delta = deltas.recv() => {
+                let Ok(delta) = delta else { break };
+                let applied = super::mapping::delta_from_msg(&delta.msg)
+                    .and_then(|d| lock(&mirror).apply_delta(&d).map_err(|e| e.to_string()));
+                if let Err(e) = applied {
+                    // A missed delta: catch up from a snapshot.
+                    tracing::info!("planner: {e}; fetching a map snapshot");
+                    synced = false;
+                }
+                if !synced {
+                    let snap = bus.query::<uav_protocol::msg::MapSnapshot, uav_protocol::msg::MapSnapshot>(
+                        &keys::map_snapshot(&id), &uav_protocol::msg::MapSnapshot::default(), Duration::from_secs(2)).await;
+                    if let Ok(s) = snap && let Ok(d) = super::mapping::snapshot_from_msg(&s) {
+                        synced = lock(&mirror).apply_delta(&d).is_ok();
+                    }
+                }
+            }
+            request = service.recv() => {
+                let Ok((req, request)) = request else { break };
+                let answer = match problem_of(&req) {
+                    Ok(problem) => {
+                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms), seed: req.seed, simplify: true, resolution_m: 0.05 };
+                        let map = lock(&mirror).clone();
+                        let version = map.version();
+                        let outcome = tokio::task::spawn_blocking(move || {
+                            let env = Environment::map(map, bounds, unknown);
+                            plan(&env, &problem, &settings)
+                        }).await;
+                        match outcome {
+                            Ok(o) => Ok(reply(&req, &o, version, "onboard", clock.now_ns())),
+                            Err(e) => Err(format!("planning failed: {e}")),
+                        }
+                    }
+                    Err(reason) => Err(reason),
+                };
+                let sent = match answer {
+                    Ok(r) => request.reply(&r).await,
+                    Err(reason) => request.reply_err(&reason).await,
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("planner: reply failed: {e}");
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A direction from a heading (for requests that carry the start heading as a velocity).
+pub fn heading_vector(yaw_rad: f64) -> Vector3<f64> {
+    Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0)
+}
