@@ -7,6 +7,7 @@
 //! stop on iteration counts and be deterministic.
 
 pub mod env;
+pub mod grid;
 mod nn;
 pub mod rrt_star;
 pub mod simplify;
@@ -107,6 +108,17 @@ pub struct Solution {
     pub state_checks: u64,
     /// Motion checks made.
     pub motion_checks: u64,
+}
+
+/// The fixed problem set of a world that tests and benchmarks share: each exploration point to the
+/// one half the list further on (pairs closer than 1 m left out), goal tolerance 5 cm.
+pub fn standard_problems(world: &crate::world::World) -> Vec<Problem> {
+    let pts: Vec<Point3<f64>> = world.exploration_points.iter().map(|p| Point3::from(*p)).collect();
+    let n = pts.len();
+    (0..n)
+        .map(|i| Problem { start: pts[i], goal: pts[(i + n / 2) % n], goal_tolerance_m: 0.05 })
+        .filter(|p| (p.goal - p.start).norm() > 1.0)
+        .collect()
 }
 
 /// Length of a polyline, m.

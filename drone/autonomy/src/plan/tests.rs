@@ -1,15 +1,14 @@
 //! Planners on every shipped world over fixed problems, checked independently; the simplifier; the
 //! quintic trajectories' boundary conditions and limits.
 
-use std::collections::{BinaryHeap, HashMap};
-
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 
 use super::env::{DroneShape, Environment, Validity};
+use super::grid::shortest_grid_path_m;
 use super::rrt_star::{RrtStarConfig, solve};
 use super::simplify::simplify;
 use super::trajectory::{Heading, Limits, Quintic, Trajectory, unwrap_near};
-use super::{Problem, Status, Termination, path_length};
+use super::{Problem, Status, Termination, path_length, standard_problems};
 use crate::world::World;
 
 fn world(name: &str) -> World {
@@ -34,62 +33,13 @@ fn path_is_free(w: &World, path: &[Point3<f64>]) -> bool {
     })
 }
 
-/// Shortest 26-connected path on a 0.1 m grid of valid cells: a reference optimum (a grid path is
-/// at most about 8% longer than the true shortest path, never shorter than it by more than a cell).
-fn grid_optimum(v: &Validity<'_>, w: &World, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
-    let res = 0.1;
-    let lo = Vector3::from(w.bounds.min);
-    let key = |p: &Point3<f64>| ((p.coords - lo) / res).map(|c| c.round() as i32);
-    let centre = |k: &Vector3<i32>| Point3::from(lo + k.map(f64::from) * res);
-    let (start, goal) = (key(a), key(b));
-    let mut free: HashMap<Vector3<i32>, bool> = HashMap::new();
-    let mut is_free = |k: &Vector3<i32>| *free.entry(*k).or_insert_with(|| v.is_valid(&centre(k)));
-    let mut dist: HashMap<Vector3<i32>, f64> = HashMap::new();
-    let mut heap = BinaryHeap::new();
-    let h = |k: &Vector3<i32>| (centre(k) - centre(&goal)).norm();
-    dist.insert(start, 0.0);
-    heap.push((std::cmp::Reverse((h(&start) * 1e6) as i64), start.x, start.y, start.z));
-    while let Some((_, x, y, z)) = heap.pop() {
-        let k = Vector3::new(x, y, z);
-        let g = dist[&k];
-        if k == goal {
-            return g + (a - centre(&start)).norm() + (b - centre(&goal)).norm();
-        }
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let n = k + Vector3::new(dx, dy, dz);
-                    if n == k || !is_free(&n) {
-                        continue;
-                    }
-                    let ng = g + res * f64::from(dx * dx + dy * dy + dz * dz).sqrt();
-                    if dist.get(&n).is_none_or(|&d| ng < d - 1e-12) {
-                        dist.insert(n, ng);
-                        heap.push((std::cmp::Reverse(((ng + h(&n)) * 1e6) as i64), n.x, n.y, n.z));
-                    }
-                }
-            }
-        }
-    }
-    f64::INFINITY
-}
-
-fn problems(w: &World) -> Vec<Problem> {
-    let pts: Vec<Point3<f64>> = w.exploration_points.iter().map(|p| Point3::from(*p)).collect();
-    let n = pts.len();
-    (0..n)
-        .map(|i| Problem { start: pts[i], goal: pts[(i + n / 2) % n], goal_tolerance_m: 0.05 })
-        .filter(|p| (p.goal - p.start).norm() > 1.0)
-        .collect()
-}
-
 #[test]
 fn rrt_star_solves_every_world_with_free_and_near_optimal_paths() {
     for name in ["arena_5x5.json", "plant_20x10.json"] {
         let w = world(name);
         let env = Environment::world(&w);
         let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
-        for (i, problem) in problems(&w).iter().enumerate() {
+        for (i, problem) in standard_problems(&w).iter().enumerate() {
             let config = RrtStarConfig { seed: i as u64 + 1, ..RrtStarConfig::default() };
             let raw = solve(problem, &v, &config, &Termination::iterations(4_000));
             assert_eq!(raw.status, Status::Exact, "{name} problem {i}: {:?}", raw.status);
@@ -99,7 +49,7 @@ fn rrt_star_solves_every_world_with_free_and_near_optimal_paths() {
             let short = simplify(&raw.path, &v, &Termination::iterations(500), 1);
             assert!(path_is_free(&w, &short), "{name} problem {i}: simplified path collides");
             assert!(path_length(&short) <= raw.cost_m + 1e-9);
-            let optimum = grid_optimum(&v, &w, &problem.start, &problem.goal);
+            let optimum = shortest_grid_path_m(&v, &problem.start, &problem.goal, 0.1);
             let ratio = path_length(&short) / optimum;
             assert!(ratio < 1.08, "{name} problem {i}: simplified path {ratio:.3} of the grid optimum");
             assert!(
@@ -116,7 +66,7 @@ fn the_same_seed_plans_the_same_path() {
     let w = world("plant_20x10.json");
     let env = Environment::world(&w);
     let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
-    let p = &problems(&w)[0];
+    let p = &standard_problems(&w)[0];
     let a = solve(p, &v, &RrtStarConfig::default(), &Termination::iterations(1_500));
     let b = solve(p, &v, &RrtStarConfig::default(), &Termination::iterations(1_500));
     assert_eq!(a.path, b.path);
