@@ -398,6 +398,24 @@ impl RawSubscriber {
         }
     }
 
+    /// The next sample if one is already waiting (never waits; deletes are skipped).
+    pub fn try_recv(&self) -> Result<Option<Envelope>, BusError> {
+        loop {
+            let sample = match &self.inner {
+                RawSubscriberInner::Ring(s) => s.try_recv(),
+                RawSubscriberInner::Fifo(s) => s.try_recv(),
+            }
+            .map_err(|_| BusError::Closed(self.key.clone()))?;
+            match sample {
+                None => return Ok(None),
+                Some(sample) if sample.kind() == SampleKind::Put => {
+                    return Ok(Some(Envelope::from_sample(&sample)));
+                }
+                Some(_) => {}
+            }
+        }
+    }
+
     /// The key expression subscribed to.
     pub fn key(&self) -> &str {
         &self.key
@@ -425,6 +443,13 @@ impl<T: Message> Subscriber<T> {
         let envelope = self.raw.recv().await?;
         let msg = envelope.decode()?;
         Ok(Received { key: envelope.key, msg })
+    }
+
+    /// The next message if one is already waiting (never waits).
+    pub fn try_recv(&self) -> Result<Option<Received<T>>, BusError> {
+        let Some(envelope) = self.raw.try_recv()? else { return Ok(None) };
+        let msg = envelope.decode()?;
+        Ok(Some(Received { key: envelope.key, msg }))
     }
 }
 

@@ -2,5 +2,6 @@
 #![allow(clippy::unwrap_used)]
 
 mod mapping;
+mod navigate;
 mod planner;
 mod safety;

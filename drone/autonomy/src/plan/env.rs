@@ -87,8 +87,8 @@ pub enum Environment {
     Map {
         /// Flight volume.
         bounds: Bounds,
-        /// The map.
-        map: Box<OccupancyMap>,
+        /// The map (shared: a follower applies deltas copy-on-write while a plan still reads it).
+        map: std::sync::Arc<OccupancyMap>,
         /// Unknown space.
         unknown: UnknownPolicy,
     },
@@ -124,8 +124,8 @@ impl Environment {
     }
 
     /// An occupancy map with `unknown` space treated as given, inside `bounds`.
-    pub fn map(map: OccupancyMap, bounds: Bounds, unknown: UnknownPolicy) -> Self {
-        Self::Map { bounds, map: Box::new(map), unknown }
+    pub fn map(map: impl Into<std::sync::Arc<OccupancyMap>>, bounds: Bounds, unknown: UnknownPolicy) -> Self {
+        Self::Map { bounds, map: map.into(), unknown }
     }
 
     /// The flight volume.

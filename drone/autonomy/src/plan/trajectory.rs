@@ -219,6 +219,16 @@ impl Trajectory {
         build(t)
     }
 
+    /// A trajectory from its segments (as a plan reply carries them).
+    pub fn from_segments(segments: Vec<Segment>, heading: Heading) -> Self {
+        Self { segments, heading }
+    }
+
+    /// The segments.
+    pub fn heading(&self) -> Heading {
+        self.heading
+    }
+
     /// Total duration, s.
     pub fn duration_s(&self) -> f64 {
         self.segments.iter().map(|s| s.duration_s).sum()

@@ -3,4 +3,5 @@
 pub mod fc;
 pub mod health;
 pub mod mapping;
+pub mod navigator;
 pub mod planner;

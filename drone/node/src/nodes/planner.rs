@@ -161,7 +161,9 @@ pub async fn run(
 ) -> Result<(), BusError> {
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
     let service = bus.queryable(&keys::plan_onboard(&id)).await?;
-    let mirror = Arc::new(Mutex::new(OccupancyMap::new(map_params).expect("validated with the config")));
+    // The mirror is shared with running plans; a delta copies it only while one still reads it.
+    let mirror =
+        Arc::new(Mutex::new(Arc::new(OccupancyMap::new(map_params).expect("validated with the config"))));
     let mut synced = false;
     loop {
         tokio::select! {
@@ -170,7 +172,7 @@ pub async fn run(
             delta = deltas.recv() => {
                 let Ok(delta) = delta else { break };
                 let applied = super::mapping::delta_from_msg(&delta.msg)
-                    .and_then(|d| lock(&mirror).apply_delta(&d).map_err(|e| e.to_string()));
+                    .and_then(|d| Arc::make_mut(&mut lock(&mirror)).apply_delta(&d).map_err(|e| e.to_string()));
                 if let Err(e) = applied {
                     // A missed delta: catch up from a snapshot.
                     tracing::info!("planner: {e}; fetching a map snapshot");
@@ -180,7 +182,7 @@ pub async fn run(
                     let snap = bus.query::<uav_protocol::msg::MapSnapshot, uav_protocol::msg::MapSnapshot>(
                         &keys::map_snapshot(&id), &uav_protocol::msg::MapSnapshot::default(), Duration::from_secs(2)).await;
                     if let Ok(s) = snap && let Ok(d) = super::mapping::snapshot_from_msg(&s) {
-                        synced = lock(&mirror).apply_delta(&d).is_ok();
+                        synced = Arc::make_mut(&mut lock(&mirror)).apply_delta(&d).is_ok();
                     }
                 }
             }

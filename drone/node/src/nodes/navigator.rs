@@ -1,0 +1,326 @@
+//! The navigator: the executive's "fly to" behaviour. It asks the planner for a path (the onboard
+//! service, or whichever the request is sent to), flies the trajectory by streaming its setpoints
+//! to the fc node, and re-validates the part still ahead against its own mirror of the map at every
+//! delta. When the map shows the way blocked it requests a replan from where it is with the shorter
+//! budget; if none arrives in time it stops and holds, and reports it.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use nalgebra::Point3;
+use uav_autonomy::map::{MapParams, OccupancyMap};
+use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
+use uav_autonomy::plan::trajectory::{Heading, Quintic, Segment, Trajectory};
+use uav_autonomy::world::Bounds;
+use uav_protocol::bus::{Publisher, Subscriber};
+use uav_protocol::clock::{NS_PER_S, secs_to_ns};
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point, PoseStamped, Setpoint};
+use uav_protocol::{Bus, BusError, Clock};
+
+use super::mapping::{delta_from_msg, snapshot_from_msg};
+
+/// How the navigator flies.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavConfig {
+    /// Drone sphere radius plus margin the planner uses, m.
+    pub radius_m: f64,
+    /// Cruise speed, m/s.
+    pub cruise_m_s: f64,
+    /// First plan's budget, ms.
+    pub budget_ms: u32,
+    /// Replan budget, ms (shorter: the drone is waiting).
+    pub replan_budget_ms: u32,
+    /// Setpoint rate, Hz.
+    pub rate_hz: f64,
+    /// Arrived within this of the goal, m.
+    pub arrive_m: f64,
+    /// The trajectory ahead is checked this far at most, s.
+    pub lookahead_s: f64,
+}
+
+impl Default for NavConfig {
+    fn default() -> Self {
+        Self {
+            radius_m: 0.35,
+            cruise_m_s: 0.5,
+            budget_ms: 300,
+            replan_budget_ms: 150,
+            rate_hz: 30.0,
+            arrive_m: 0.25,
+            lookahead_s: 6.0,
+        }
+    }
+}
+
+/// Why a flight did not arrive.
+#[derive(Debug, thiserror::Error)]
+pub enum NavError {
+    /// The planner found no way (its status).
+    #[error("no path to the goal: planner said {0:?}")]
+    NoPath(PlanStatus),
+    /// The planner did not answer in time.
+    #[error("planner did not answer: {0}")]
+    Planner(String),
+    /// Zenoh failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// No pose to start from.
+    #[error("no pose received")]
+    NoPose,
+    /// The flight took far longer than planned.
+    #[error("not at the goal {0:.1} s after the trajectory ended")]
+    Late(f64),
+}
+
+/// Flights made, for reports.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NavReport {
+    /// Plans requested (the first included).
+    pub plans: u32,
+    /// Replans because the map blocked the way.
+    pub replans: u32,
+    /// Times it held because no replan came.
+    pub holds: u32,
+}
+
+/// The navigator of one drone.
+pub struct Navigator {
+    id: Id,
+    bus: Bus,
+    clock: Clock,
+    config: NavConfig,
+    bounds: Bounds,
+    setpoints: Publisher<Setpoint>,
+    pose: Subscriber<PoseStamped>,
+    deltas: Subscriber<msg::MapDelta>,
+    mirror: Arc<OccupancyMap>,
+    synced: bool,
+    last: Option<(Point3<f64>, f64)>,
+    next_id: u64,
+    /// What it has done so far.
+    pub report: NavReport,
+}
+
+fn point(p: &Point3<f64>) -> Point {
+    Point { x: p.x, y: p.y, z: p.z }
+}
+
+fn trajectory_of(reply: &PlanReply, heading: Heading) -> Trajectory {
+    let segments = reply
+        .trajectory
+        .iter()
+        .map(|s| Segment {
+            axes: [Quintic { c: s.x }, Quintic { c: s.y }, Quintic { c: s.z }],
+            yaw: Quintic { c: s.yaw },
+            duration_s: s.duration_s,
+        })
+        .collect();
+    Trajectory::from_segments(segments, heading)
+}
+
+impl Navigator {
+    /// A navigator for drone `id` within `bounds`, following the map with `map_params`.
+    pub async fn new(
+        id: Id,
+        bus: Bus,
+        clock: Clock,
+        config: NavConfig,
+        bounds: Bounds,
+        map_params: MapParams,
+    ) -> Result<Self, BusError> {
+        Ok(Self {
+            setpoints: bus.publisher(&keys::setpoint(&id)).await?,
+            pose: bus.subscriber(&keys::pose(&id)).await?,
+            deltas: bus.subscriber(&keys::map_delta(&id)).await?,
+            mirror: Arc::new(OccupancyMap::new(map_params).expect("validated with the config")),
+            synced: false,
+            last: None,
+            next_id: 1,
+            report: NavReport::default(),
+            id,
+            bus,
+            clock,
+            config,
+            bounds,
+        })
+    }
+
+    /// Takes in the pose and map deltas waiting; true if the map changed.
+    async fn drain(&mut self) -> bool {
+        while let Ok(Some(p)) = self.pose.try_recv() {
+            let q = p.msg.pose.orientation.to_unit().map_or(0.0, |q| q.euler_angles().2);
+            self.last =
+                Some((Point3::new(p.msg.pose.position.x, p.msg.pose.position.y, p.msg.pose.position.z), q));
+        }
+        let mut changed = false;
+        while let Ok(Some(d)) = self.deltas.try_recv() {
+            let ok =
+                delta_from_msg(&d.msg).is_ok_and(|d| Arc::make_mut(&mut self.mirror).apply_delta(&d).is_ok());
+            self.synced &= ok;
+            changed = true;
+        }
+        if !self.synced {
+            let snap = self
+                .bus
+                .query::<msg::MapSnapshot, msg::MapSnapshot>(
+                    &keys::map_snapshot(&self.id),
+                    &msg::MapSnapshot::default(),
+                    Duration::from_secs(1),
+                )
+                .await;
+            if let Ok(s) = snap
+                && let Ok(d) = snapshot_from_msg(&s)
+            {
+                self.synced = Arc::make_mut(&mut self.mirror).apply_delta(&d).is_ok();
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// The latest pose (position, yaw), waiting for one (bounded) if none came yet.
+    async fn pose_now(&mut self) -> Result<(Point3<f64>, f64), NavError> {
+        for _ in 0..100 {
+            self.drain().await;
+            if let Some(p) = self.last {
+                return Ok(p);
+            }
+            self.clock.sleep(NS_PER_S / 20).await;
+        }
+        Err(NavError::NoPose)
+    }
+
+    async fn request_plan(
+        &mut self,
+        start: &Point3<f64>,
+        yaw: f64,
+        goal: &Point3<f64>,
+        budget_ms: u32,
+    ) -> Result<PlanReply, NavError> {
+        self.report.plans += 1;
+        let request = PlanRequest {
+            header: Header::new(self.clock.now_ns(), "world"),
+            request_id: self.next_id,
+            requester: self.id.to_string(),
+            start: point(start),
+            start_velocity: msg::Vector3 { x: yaw.cos(), y: yaw.sin(), z: 0.0 },
+            goal: point(goal),
+            goal_tolerance_m: 0.05,
+            map_version: self.mirror.version(),
+            budget_ms,
+            radius_m: self.config.radius_m,
+            cruise_speed_m_s: self.config.cruise_m_s,
+            seed: self.next_id,
+            ..PlanRequest::default()
+        };
+        self.next_id += 1;
+        // Wall-clock patience: the budget plus the round trip, generously.
+        let timeout = Duration::from_millis(u64::from(budget_ms) * 3 + 2_000);
+        let reply: PlanReply = self
+            .bus
+            .query(&keys::plan_onboard(&self.id), &request, timeout)
+            .await
+            .map_err(|e| NavError::Planner(e.to_string()))?;
+        if reply.status != PlanStatus::Exact {
+            return Err(NavError::NoPath(reply.status));
+        }
+        Ok(reply)
+    }
+
+    /// True if the trajectory from `t` on (up to the lookahead) is free in the mirror.
+    fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
+        let env = Environment::map(self.mirror.clone(), self.bounds, UnknownPolicy::Free);
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
+        let end = trajectory.duration_s().min(t + self.config.lookahead_s);
+        let mut u = t;
+        let mut previous: Option<Point3<f64>> = None;
+        while u <= end {
+            let Some(s) = trajectory.sample(u) else { return true };
+            if let Some(p) = previous
+                && !validity.motion_valid(&p, &s.position)
+            {
+                return false;
+            }
+            previous = Some(s.position);
+            u += 0.2;
+        }
+        true
+    }
+
+    async fn send(&mut self, sp: Setpoint) -> Result<(), NavError> {
+        self.setpoints.put(&sp).await?;
+        Ok(())
+    }
+
+    /// Holds where it is (position setpoint, no velocity).
+    async fn hold(&mut self, at: &Point3<f64>, yaw: f64) -> Result<(), NavError> {
+        let sp = uav_fc::flight::hold_setpoint(at.coords, yaw, self.clock.now_ns());
+        self.send(sp).await
+    }
+
+    /// Flies to `goal` with the heading along the path; replans when the map blocks the way.
+    pub async fn fly_to(&mut self, goal: &Point3<f64>) -> Result<(), NavError> {
+        let (mut from, mut yaw) = self.pose_now().await?;
+        let period = secs_to_ns(1.0 / self.config.rate_hz);
+        let mut budget = self.config.budget_ms;
+        loop {
+            let reply = match self.request_plan(&from, yaw, goal, budget).await {
+                Ok(r) => r,
+                Err(e) => {
+                    self.report.holds += 1;
+                    self.hold(&from, yaw).await?;
+                    return Err(e);
+                }
+            };
+            let trajectory = trajectory_of(&reply, Heading::AlongPath);
+            let t0 = self.clock.now_ns();
+            let mut blocked = false;
+            let mut next = t0;
+            loop {
+                let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
+                if self.drain().await && !self.ahead_is_free(&trajectory, t) {
+                    blocked = true;
+                    break;
+                }
+                let Some(s) = trajectory.sample(t) else { break };
+                let sp = Setpoint {
+                    header: Header::new(self.clock.now_ns(), "world"),
+                    position: point(&s.position),
+                    velocity: s.velocity.into(),
+                    acceleration: s.acceleration.into(),
+                    yaw_rad: s.yaw_rad,
+                    yaw_rate_rad_s: s.yaw_rate_rad_s,
+                };
+                self.send(sp).await?;
+                (from, yaw) = (s.position, s.yaw_rad);
+                if t >= trajectory.duration_s() {
+                    let (at, _) = self.pose_now().await?;
+                    if (at - goal).norm() <= self.config.arrive_m {
+                        return Ok(());
+                    }
+                    if t > trajectory.duration_s() + 20.0 {
+                        return Err(NavError::Late(t - trajectory.duration_s()));
+                    }
+                }
+                next += period;
+                self.clock.sleep_until(next).await;
+            }
+            if blocked {
+                // Stop where the setpoint is and replan from there, quickly.
+                self.report.replans += 1;
+                self.hold(&from, yaw).await?;
+                budget = self.config.replan_budget_ms;
+            }
+        }
+    }
+
+    /// A velocity-free hold at the last setpoint (or the pose).
+    pub async fn stop(&mut self) -> Result<(), NavError> {
+        let (at, yaw) = match self.last {
+            Some(p) => p,
+            None => self.pose_now().await?,
+        };
+        self.hold(&at, yaw).await
+    }
+}

@@ -1,0 +1,151 @@
+//! An autonomous flight in the simulator with every real part: uav-sim (PX4-like MAVLink over UDP,
+//! depth camera on Zenoh), the fc, mapping and planner nodes and the navigator, each on real Zenoh
+//! sessions. The drone flies across the arena over the central stack it has not mapped yet: the
+//! first plan (unknown space free) is the straight line, the depth camera maps the stack, the
+//! navigator sees the way blocked and replans; then a box appears on the new route (the obstacle
+//! fault) and it replans again. It arrives without touching anything.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use nalgebra::Point3;
+use tokio::sync::watch;
+use uav_autonomy::world::World;
+use uav_drone::config::{DroneConfig, RawDroneConfig};
+use uav_drone::nodes::navigator::{NavConfig, Navigator};
+use uav_drone::nodes::{fc, mapping, planner};
+use uav_protocol::clock::NS_PER_S;
+use uav_protocol::config::load_validated;
+use uav_protocol::msg::{FcCommand, FcCommandAck, FcCommandKind, FcState, Header};
+use uav_protocol::{Id, keys};
+use uav_sim::Simulation;
+use uav_sim::config::RawSimConfig;
+
+fn arena() -> World {
+    let dir = uav_protocol::config::source_config_dir().unwrap();
+    World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
+    let run = async {
+        let mut sim_config = load_validated::<RawSimConfig>(None).unwrap();
+        sim_config.mavlink.onboard_local_port = 0;
+        sim_config.mavlink.onboard_remote_port = 0;
+        sim_config.mavlink.gcs_link = false;
+        sim_config.speed = 2.0;
+        let cams = sim_config.cameras.as_mut().unwrap();
+        cams.rgb.rate_hz = 0.2;
+        cams.depth.rate_hz = 5.0;
+        let world = arena();
+        let mut sim = Simulation::new(world.clone(), &sim_config).unwrap();
+        // A crate that appears between the stack and the goal while the drone is still on its way.
+        sim.set_faults(vec![uav_sim::faults::Fault {
+            at_ns: 12 * NS_PER_S,
+            vehicle: None,
+            kind: uav_sim::faults::FaultKind::Obstacle(uav_autonomy::world::WorldBox {
+                name: "crate".into(),
+                kind: "cardboard".into(),
+                center: [3.05, 3.05, 1.5],
+                size: [0.3, 0.3, 0.3],
+                yaw_deg: 0.0,
+            }),
+        }]);
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let (sim_bus, drone_bus, _) = uav_protocol::testing::loopback_pair().await.unwrap();
+        // The drone stops first (the fc node lands on the way out, which needs the simulator).
+        let (stop, stop_rx) = watch::channel(false);
+        let (stop_sim, stop_sim_rx) = watch::channel(false);
+        let sim_task = {
+            let (bus, config) = (sim_bus.clone(), sim_config.clone());
+            tokio::spawn(async move { uav_sim::run(sim, &config, &bus, stop_sim_rx).await })
+        };
+        let clock = drone_bus.sim_clock().await.unwrap();
+        let id = Id::new("1").unwrap();
+        let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+        config.fc.url = format!("udpout://127.0.0.1:{port}");
+        config.mapping.depth.stride = 2;
+        let fc_task = tokio::spawn(fc::run(
+            id.clone(),
+            config.fc.clone(),
+            Some(world.bounds),
+            drone_bus.clone(),
+            clock.clone(),
+            stop_rx.clone(),
+        ));
+        let stats = Arc::new(mapping::MappingStats::default());
+        let map_task = tokio::spawn(mapping::run(
+            id.clone(),
+            config.mapping.clone(),
+            config.cameras.body_from_depth,
+            drone_bus.clone(),
+            clock.clone(),
+            stop_rx.clone(),
+            stats.clone(),
+        ));
+        let plan_task = tokio::spawn(planner::run(
+            id.clone(),
+            world.bounds,
+            config.mapping.map.clone(),
+            uav_autonomy::plan::env::UnknownPolicy::Free,
+            drone_bus.clone(),
+            clock.clone(),
+            stop_rx.clone(),
+        ));
+        let collisions = sim_bus.subscriber(&keys::truth_collision(&id)).await.unwrap();
+        let states = drone_bus.subscriber(&keys::fc_state(&id)).await.unwrap();
+        // Linked to PX4, then take off.
+        loop {
+            let s: FcState = states.recv().await.unwrap().msg;
+            if s.connected {
+                break;
+            }
+        }
+        let cmd = FcCommand { header: Header::default(), command: FcCommandKind::Takeoff, altitude_m: 1.5 };
+        let mut ack: Option<FcCommandAck> = None;
+        for _ in 0..20 {
+            if let Ok(a) = drone_bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_secs(60)).await {
+                ack = Some(a);
+                break;
+            }
+            clock.sleep(NS_PER_S / 5).await;
+        }
+        assert!(ack.expect("fc/cmd answered").accepted);
+        let nav_config = NavConfig { radius_m: 0.35, cruise_m_s: 0.5, ..NavConfig::default() };
+        let mut nav = Navigator::new(
+            id.clone(),
+            drone_bus.clone(),
+            clock.clone(),
+            nav_config,
+            world.bounds,
+            config.mapping.map.clone(),
+        )
+        .await
+        .unwrap();
+        let goal = Point3::new(3.5, 3.5, 1.5);
+        eprintln!("flight starts at {:.1} s", clock.now_ns() as f64 / 1e9);
+        nav.fly_to(&goal).await.expect("arrived");
+        eprintln!(
+            "arrived at {:.1} s: {:?}; mapping {} frames ({} dropped)",
+            clock.now_ns() as f64 / 1e9,
+            nav.report,
+            stats.integrated_frames.load(std::sync::atomic::Ordering::Relaxed),
+            stats.dropped_frames.load(std::sync::atomic::Ordering::Relaxed)
+        );
+        assert!(
+            nav.report.replans >= 1,
+            "the stack, unknown at first, blocks the straight line: {:?}",
+            nav.report
+        );
+        if let Some(c) = collisions.try_recv().unwrap() {
+            panic!("touched something: {:?}", c.msg);
+        }
+        stop.send_replace(true);
+        fc_task.await.unwrap().unwrap();
+        map_task.await.unwrap().unwrap();
+        plan_task.await.unwrap().unwrap();
+        stop_sim.send_replace(true);
+        sim_task.await.unwrap().unwrap();
+    };
+    tokio::time::timeout(Duration::from_secs(240), run).await.unwrap();
+}
