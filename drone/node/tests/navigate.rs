@@ -104,7 +104,7 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         let cmd = FcCommand { header: Header::default(), command: FcCommandKind::Takeoff, altitude_m: 1.5 };
         let mut ack: Option<FcCommandAck> = None;
         for _ in 0..20 {
-            if let Ok(a) = drone_bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_secs(60)).await {
+            if let Ok(a) = drone_bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_mins(1)).await {
                 ack = Some(a);
                 break;
             }
@@ -147,5 +147,5 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         stop_sim.send_replace(true);
         sim_task.await.unwrap().unwrap();
     };
-    tokio::time::timeout(Duration::from_secs(240), run).await.unwrap();
+    tokio::time::timeout(Duration::from_mins(4), run).await.unwrap();
 }
