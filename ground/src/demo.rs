@@ -1,13 +1,13 @@
 //! `uav-ground demo`: simulator, drone and ground station as separate processes on loopback, in Zenoh
 //! peer mode with no router.
 //!
-//! So far the demo proves the path sim -> drone -> ground with a real flight: it starts `uav-sim` and
-//! `uav-drone` next to this binary (MAVLink between them on a free loopback UDP port), waits until the
-//! drone is alive, reports health and has its PX4 link, then commands a takeoff to 1.5 m, a hover and a
-//! landing through the drone's `fc/cmd` service while it follows the simulator's ground truth. It
-//! prints the status table, writes `status.json` (with the flight's figures) into the output folder and
-//! stops the drone, then the simulator, with SIGTERM. The autonomous mission replaces the scripted
-//! flight when the executive lands.
+//! It starts `uav-sim` and `uav-drone` (fc, health, mapping, planner and mission nodes) next to this
+//! binary (MAVLink between them on a free loopback UDP port), waits until the drone is alive, reports
+//! health and has its PX4 link, then sends `start` to the drone's mission: it takes off, explores the
+//! world's points in a map it builds from its depth camera (planning around what it sees) and lands,
+//! while the ground follows `mission/status` and the simulator's ground truth. It prints the status
+//! table, writes `status.json` (with the flight's figures) into the output folder and stops the drone,
+//! then the simulator, with SIGTERM. Detection and inspection of spots come with the executive.
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -18,7 +18,9 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use tokio::process::{Child, Command};
 use uav_protocol::keys;
-use uav_protocol::msg::{Collision, FcCommand, FcCommandAck, FcCommandKind, Header, PoseStamped};
+use uav_protocol::msg::{
+    Collision, CommandKind, Header, MissionCommand, MissionCommandAck, MissionPhase, PoseStamped,
+};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
@@ -57,14 +59,17 @@ pub struct FlightSummary {
     pub final_position_m: [f64; 3],
     /// Collisions reported by the simulator.
     pub collisions: u64,
+    /// Exploration points reached, of the mission's total.
+    pub exploration_points_reached: u32,
+    /// Exploration points in the mission.
+    pub exploration_points_total: u32,
+    /// Plans the drone requested.
+    pub plans: u32,
+    /// The mission's last error, empty if none.
+    pub last_error: String,
     /// Simulated time from the takeoff command to the landed ack, s.
     pub flight_time_s: f64,
 }
-
-/// Takeoff height of the scripted flight, m.
-const TAKEOFF_M: f64 = 1.5;
-/// Hover time of the scripted flight, simulated s.
-const HOVER_S: f64 = 3.0;
 
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("cannot locate uav-ground")?;
@@ -115,8 +120,10 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--mavlink-port".into(),
         mavlink_port.to_string(),
         "--no-gcs-link".into(),
-        // Nothing in the scripted flight looks at images yet; rendering them would only slow it.
-        "--no-cameras".into(),
+        // The depth camera feeds the map the drone plans in; nothing looks at colour images yet
+        // (detection is to come), so they are rendered rarely.
+        "--rgb-rate".into(),
+        "0.5".into(),
     ];
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;
@@ -129,6 +136,8 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         format!("udpin://127.0.0.1:{mavlink_port}"),
         "--world".into(),
         opts.world.display().to_string(),
+        "--nodes".into(),
+        "fc,health,mapping,planner,mission".into(),
     ];
     drone_args.extend(connect.iter().cloned());
     let mut drone = spawn(&sibling("uav-drone")?, &drone_args, &opts.out.join("uav-drone.log"))?;
@@ -189,7 +198,10 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     print!("{}", status::render_table(&outcome.drones));
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
     println!(
-        "demo: flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+        "demo: explored {} of {} points with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+        outcome.flight.exploration_points_reached,
+        outcome.flight.exploration_points_total,
+        outcome.flight.plans,
         outcome.flight.max_altitude_m,
         outcome.flight.final_position_m[0],
         outcome.flight.final_position_m[1],
@@ -211,18 +223,24 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     Ok(outcome)
 }
 
-/// Sends one flight command to drone 1 and fails unless it is done.
-async fn command(bus: &Bus, clock: &Clock, kind: FcCommandKind, altitude_m: f64) -> anyhow::Result<()> {
+/// Starts the mission on drone 1 and follows its status until it completes (or fails).
+async fn mission(bus: &Bus, clock: &Clock, summary: &std::sync::Mutex<FlightSummary>) -> anyhow::Result<()> {
     let id = Id::new("1")?;
-    let cmd = FcCommand { header: Header::new(clock.now_ns(), ""), command: kind, altitude_m };
-    // The drone acks when the vehicle is done (landed, at altitude); minutes of real time at most. A
-    // service declared a moment ago may not have reached this session yet: a few bounded retries.
+    let status = bus.subscriber(&keys::mission_status(&id)).await?;
+    let start = MissionCommand {
+        header: Header::new(clock.now_ns(), ""),
+        command: CommandKind::Start,
+        mission: String::new(),
+        issuer: "ground".into(),
+        sequence: 1,
+    };
+    // A service declared a moment ago may not have reached this session yet: bounded retries.
     let mut attempt = 0;
-    let ack: FcCommandAck = loop {
-        match bus.query(&keys::fc_cmd(&id), &cmd, Duration::from_mins(2)).await {
+    let ack: MissionCommandAck = loop {
+        match bus.query(&keys::cmd(&id), &start, Duration::from_secs(10)).await {
             Ok(ack) => break ack,
-            Err(e) if attempt < 5 => {
-                tracing::info!("demo: drone 1 did not answer {kind:?} yet ({e}); retrying");
+            Err(e) if attempt < 10 => {
+                tracing::info!("demo: drone 1 did not answer start yet ({e}); retrying");
                 attempt += 1;
                 tokio::time::sleep(Duration::from_millis(500)).await;
             }
@@ -230,12 +248,26 @@ async fn command(bus: &Bus, clock: &Clock, kind: FcCommandKind, altitude_m: f64)
         }
     };
     if !ack.accepted {
-        bail!("drone 1 refused {kind:?}: {}", ack.reason);
+        bail!("drone 1 refused the mission: {}", ack.reason);
     }
-    Ok(())
+    println!("demo: mission started: {}", ack.reason);
+    loop {
+        let s = status.recv().await?.msg;
+        if let Ok(mut f) = summary.lock() {
+            f.exploration_points_reached = s.exploration_points_reached;
+            f.exploration_points_total = s.exploration_points_total;
+            f.plans = s.plans_onboard;
+            f.last_error.clone_from(&s.last_error);
+        }
+        match s.phase {
+            MissionPhase::Completed => return Ok(()),
+            MissionPhase::Failed => bail!("the mission failed: {}", s.last_error),
+            _ => {}
+        }
+    }
 }
 
-/// The scripted flight: take off, hover, land; watched on the simulator's ground truth.
+/// The flight: the mission, watched on the simulator's ground truth.
 async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
     let vehicle = Id::new("1")?;
     let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
@@ -259,12 +291,7 @@ async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
         })
     };
     let t0 = clock.now_ns();
-    let flown = async {
-        command(bus, clock, FcCommandKind::Takeoff, TAKEOFF_M).await?;
-        clock.sleep(uav_protocol::clock::secs_to_ns(HOVER_S)).await;
-        command(bus, clock, FcCommandKind::Land, 0.0).await
-    }
-    .await;
+    let flown = mission(bus, clock, &summary).await;
     // Let the last truth samples arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();

@@ -47,6 +47,9 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     assert!((flight["max_altitude_m"].as_f64().unwrap() - 1.5).abs() < 0.15, "{flight}");
     assert!(flight["final_position_m"][2].as_f64().unwrap().abs() < 1e-6, "landed: {flight}");
     assert_eq!(flight["collisions"], 0);
+    // The mission explored every point of the arena.
+    assert_eq!(flight["exploration_points_total"], 4, "{flight}");
+    assert_eq!(flight["exploration_points_reached"], 4, "{flight}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -4,7 +4,7 @@ use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
 /// Node names `uav-drone run` can host.
-pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping", "planner"];
+pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping", "planner", "mission"];
 
 /// Raw `drone.toml`.
 #[derive(Debug, Clone, Deserialize)]

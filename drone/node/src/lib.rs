@@ -32,19 +32,20 @@ pub enum DroneError {
 }
 
 /// Runs the selected nodes for drone `id` on `bus` until `shutdown` turns true. The drone is visible
-/// as `uav/<id>/alive` for as long as this runs. `geofence` (the mission's world bounds) limits the
-/// setpoints the fc node forwards.
+/// as `uav/<id>/alive` for as long as this runs. `world` is the mission area: its bounds limit the
+/// setpoints the fc node forwards and the planner's volume; the mission explores its points.
 pub async fn run(
     id: Id,
     config: &DroneConfig,
     nodes: &[String],
-    geofence: Option<Bounds>,
+    world: Option<uav_autonomy::world::World>,
     bus: Bus,
     clock: Clock,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(), DroneError> {
     let token = bus.liveliness_token(&keys::drone_alive(&id)).await?;
     let mut host = ZenohHost::new(bus.clone(), clock.clone());
+    let geofence: Option<Bounds> = world.as_ref().map(|w| w.bounds);
     let mut fc_task = None;
     let mut tasks = tokio::task::JoinSet::new();
     let mapping_stats = std::sync::Arc::new(nodes::mapping::MappingStats::default());
@@ -81,6 +82,22 @@ pub async fn run(
                     bounds,
                     config.mapping.map.clone(),
                     uav_autonomy::plan::env::UnknownPolicy::Free,
+                    bus.clone(),
+                    clock.clone(),
+                    shutdown.clone(),
+                ));
+            }
+            "mission" => {
+                let Some(w) = world.clone() else {
+                    return Err(DroneError::Setup(
+                        "the mission node needs the mission area: pass --world".into(),
+                    ));
+                };
+                tasks.spawn(nodes::mission::run(
+                    id.clone(),
+                    w,
+                    config.mapping.map.clone(),
+                    nodes::navigator::NavConfig::default(),
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),

@@ -22,7 +22,7 @@ struct Cli {
 enum Command {
     /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
     Run {
-        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, planner.
+        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, planner, mission.
         #[arg(long, value_delimiter = ',')]
         nodes: Vec<String>,
         /// Follow simulation time published on sim/clock instead of the wall clock.
@@ -32,7 +32,8 @@ enum Command {
         /// serial:///dev/ttyACM0:921600.
         #[arg(long, value_name = "URL")]
         fc_url: Option<String>,
-        /// World file of the mission area: its bounds are the geofence for setpoints.
+        /// World file of the mission area: its bounds are the geofence for setpoints, the planner's
+        /// flight volume and the mission's exploration points.
         #[arg(long, value_name = "FILE")]
         world: Option<std::path::PathBuf>,
     },
@@ -108,24 +109,17 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         uav_fc::link::to_mavlink_address(&url)?;
         config.fc.url = url;
     }
-    let geofence = match world {
-        Some(path) => Some(uav_autonomy::world::World::load(&path)?.bounds),
+    let world = match world {
+        Some(path) => Some(uav_autonomy::world::World::load(&path)?),
         None => None,
     };
     let nodes =
         if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
     let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
-    let result = uav_drone::run(
-        cli.common.id.clone(),
-        &config,
-        &nodes,
-        geofence,
-        bus.clone(),
-        clock,
-        shutdown_signal(),
-    )
-    .await;
+    let result =
+        uav_drone::run(cli.common.id.clone(), &config, &nodes, world, bus.clone(), clock, shutdown_signal())
+            .await;
     bus.close().await?;
     Ok(result?)
 }

@@ -39,6 +39,9 @@ struct Cli {
     /// Do not render or publish camera images (overrides cameras.enabled).
     #[arg(long)]
     no_cameras: bool,
+    /// RGB frames per simulated second (overrides cameras.rgb.rate_hz; 0.1..=120).
+    #[arg(long, value_name = "HZ")]
+    rgb_rate: Option<f64>,
     /// Do not run the GCS link (to 14550) (overrides mavlink.gcs_link).
     #[arg(long)]
     no_gcs_link: bool,
@@ -73,6 +76,12 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         config.mavlink.onboard_remote_port = port;
         // A fixed local port would clash with a PX4 SITL or another simulator on the same machine.
         config.mavlink.onboard_local_port = 0;
+    }
+    if let (Some(hz), Some(cams)) = (cli.rgb_rate, config.cameras.as_mut()) {
+        if !(0.1..=120.0).contains(&hz) {
+            anyhow::bail!("--rgb-rate {hz}: must be within 0.1..=120 frames per simulated second");
+        }
+        cams.rgb.rate_hz = hz;
     }
     if cli.no_cameras {
         config.cameras = None;

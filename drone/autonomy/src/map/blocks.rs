@@ -49,6 +49,8 @@ pub struct Block {
     pub log_odds: [f32; BLOCK_VOXELS],
     pub scan: u32,
     pub marks: u32,
+    /// Occupied voxels in the block: queries for occupied space skip blocks without any.
+    pub occupied: u16,
 }
 
 /// A block's id: the packed key of its first voxel (the low three bits of every axis cleared).
@@ -118,7 +120,7 @@ impl Blocks {
         if slot == next {
             let first = unpack(id);
             self.coords.push([first[0] >> BLOCK_BITS, first[1] >> BLOCK_BITS, first[2] >> BLOCK_BITS]);
-            self.slots.push(Block { log_odds: [UNKNOWN; BLOCK_VOXELS], scan: 0, marks: 0 });
+            self.slots.push(Block { log_odds: [UNKNOWN; BLOCK_VOXELS], scan: 0, marks: 0, occupied: 0 });
         }
         slot
     }

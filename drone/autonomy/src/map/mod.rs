@@ -336,6 +336,8 @@ impl OccupancyMap {
                 let (was, is) = (rule.classify(before), rule.classify(after));
                 if was != is {
                     changes.push((join(&coord, i), is));
+                    block.occupied = block.occupied + u16::from(is == Occupancy::Occupied)
+                        - u16::from(was == Occupancy::Occupied);
                 }
             }
         }
@@ -381,7 +383,9 @@ impl OccupancyMap {
                 for x in (0..side).step_by(edge as usize) {
                     let key = [min[0] + x, min[1] + y, min[2] + z];
                     let slot = self.blocks.find_or_insert(&split(&key).0);
-                    self.blocks.block_mut(slot).log_odds = [value; BLOCK_VOXELS];
+                    let block = self.blocks.block_mut(slot);
+                    block.log_odds = [value; BLOCK_VOXELS];
+                    block.occupied = if state == Occupancy::Occupied { BLOCK_VOXELS as u16 } else { 0 };
                 }
             }
         }
@@ -405,7 +409,12 @@ impl OccupancyMap {
     fn set_state(&mut self, key: &VoxelKey, state: Occupancy) {
         let (b, i) = split(key);
         let slot = self.blocks.find_or_insert(&b);
-        self.blocks.block_mut(slot).log_odds[i] = self.value_of(state);
+        let value = self.value_of(state);
+        let rule = self.rule;
+        let block = self.blocks.block_mut(slot);
+        let was = rule.classify(block.log_odds[i]) == Occupancy::Occupied;
+        block.log_odds[i] = value;
+        block.occupied = block.occupied + u16::from(state == Occupancy::Occupied) - u16::from(was);
         if state != Occupancy::Unknown {
             self.extend_known(key);
         }

@@ -4,7 +4,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::blocks::{BlockCoord, UNKNOWN, split};
+use super::blocks::{BLOCK_BITS, BLOCK_EDGE, UNKNOWN, split};
 use super::{Occupancy, OccupancyMap, VoxelKey};
 
 /// A horizontal slice of the map, row-major from its minimum corner, as `nav_msgs/OccupancyGrid`
@@ -52,26 +52,32 @@ impl OccupancyMap {
         Some((a, b))
     }
 
-    /// Calls `visit` with each voxel of the key box `[a, b]` in that state; the block of the last
-    /// voxel is cached, as neighbours along x mostly share it.
+    /// Calls `visit` with each voxel of the key box `[a, b]` in that state, block by block: a block
+    /// never created is all unknown, and one without occupied voxels is skipped when looking for them.
     fn for_each_in(&self, (a, b): (VoxelKey, VoxelKey), state: Occupancy, mut visit: impl FnMut(VoxelKey)) {
-        let mut cached: Option<(BlockCoord, Option<u32>)> = None;
-        for z in a[2]..=b[2] {
-            for y in a[1]..=b[1] {
-                for x in a[0]..=b[0] {
-                    let key = [x, y, z];
-                    let (coord, i) = split(&key);
-                    let slot = match cached {
-                        Some((c, slot)) if c == coord => slot,
-                        _ => {
-                            let slot = self.blocks.find(&coord);
-                            cached = Some((coord, slot));
-                            slot
+        let shift = |k: i32| k >> BLOCK_BITS;
+        for bz in shift(a[2])..=shift(b[2]) {
+            for by in shift(a[1])..=shift(b[1]) {
+                for bx in shift(a[0])..=shift(b[0]) {
+                    let slot = self.blocks.find(&[bx, by, bz]);
+                    let block = slot.map(|s| self.blocks.block(s));
+                    match (block, state) {
+                        (None, Occupancy::Free | Occupancy::Occupied) => continue,
+                        (Some(blk), Occupancy::Occupied) if blk.occupied == 0 => continue,
+                        _ => {}
+                    }
+                    let lo = [bx << BLOCK_BITS, by << BLOCK_BITS, bz << BLOCK_BITS];
+                    let range = |i: usize| a[i].max(lo[i])..=b[i].min(lo[i] + BLOCK_EDGE - 1);
+                    for z in range(2) {
+                        for y in range(1) {
+                            for x in range(0) {
+                                let key = [x, y, z];
+                                let lo = block.map_or(UNKNOWN, |blk| blk.log_odds[split(&key).1]);
+                                if self.rule.classify(lo) == state {
+                                    visit(key);
+                                }
+                            }
                         }
-                    };
-                    let lo = slot.map_or(UNKNOWN, |s| self.blocks.block(s).log_odds[i]);
-                    if self.rule.classify(lo) == state {
-                        visit(key);
                     }
                 }
             }

@@ -3,5 +3,6 @@
 pub mod fc;
 pub mod health;
 pub mod mapping;
+pub mod mission;
 pub mod navigator;
 pub mod planner;

@@ -265,7 +265,15 @@ impl Navigator {
         let period = secs_to_ns(1.0 / self.config.rate_hz);
         let mut budget = self.config.budget_ms;
         loop {
-            let reply = match self.request_plan(&from, yaw, goal, budget).await {
+            // A planner that found no way in its budget gets one more try with twice the time.
+            let first = self.request_plan(&from, yaw, goal, budget).await;
+            let attempt = match first {
+                Err(NavError::NoPath(_)) => {
+                    self.request_plan(&from, yaw, goal, budget.saturating_mul(2)).await
+                }
+                other => other,
+            };
+            let reply = match attempt {
                 Ok(r) => r,
                 Err(e) => {
                     self.report.holds += 1;
