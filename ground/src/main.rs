@@ -29,19 +29,19 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Start the simulator and a drone on loopback, check the whole path end to end, stop them.
+    /// Start the simulator and a drone on loopback, fly the exploration mission, stop them.
     Demo {
         /// World file in the shared schema.
         #[arg(long, value_name = "FILE", default_value = "config/worlds/plant_20x10.json")]
         world: PathBuf,
-        /// Simulation speed-up.
-        #[arg(long, value_name = "X", default_value_t = 1.0)]
+        /// Simulation speed-up (the plant's mission is about 330 simulated seconds).
+        #[arg(long, value_name = "X", default_value_t = 5.0)]
         speed: f64,
         /// Output folder for logs and results.
         #[arg(long, value_name = "DIR", default_value = "out/demo")]
         out: PathBuf,
         /// Give up after this many real seconds.
-        #[arg(long, value_name = "S", default_value_t = 60.0)]
+        #[arg(long, value_name = "S", default_value_t = 900.0)]
         timeout_s: f64,
     },
 }

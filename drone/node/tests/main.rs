@@ -2,6 +2,5 @@
 #![allow(clippy::unwrap_used)]
 
 mod mapping;
-mod navigate;
 mod planner;
 mod safety;

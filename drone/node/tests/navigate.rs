@@ -1,9 +1,12 @@
-//! An autonomous flight in the simulator with every real part: uav-sim (PX4-like MAVLink over UDP,
+//! An autonomous flight in the simulator with every real part (its own test binary, so no other
+//! simulation shares the machine with it): uav-sim (PX4-like MAVLink over UDP,
 //! depth camera on Zenoh), the fc, mapping and planner nodes and the navigator, each on real Zenoh
 //! sessions. The drone flies across the arena over the central stack it has not mapped yet: the
 //! first plan (unknown space free) is the straight line, the depth camera maps the stack, the
 //! navigator sees the way blocked and replans; then a box appears on the new route (the obstacle
 //! fault) and it replans again. It arrives without touching anything.
+
+#![allow(clippy::unwrap_used)]
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -124,7 +127,14 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         .unwrap();
         let goal = Point3::new(3.5, 3.5, 1.5);
         eprintln!("flight starts at {:.1} s", clock.now_ns() as f64 / 1e9);
-        nav.fly_to(&goal).await.expect("arrived");
+        if let Err(e) = nav.fly_to(&goal).await {
+            // What the fc node said last, to tell a planning failure from a safety override.
+            let mut last = None;
+            while let Ok(Some(s)) = states.try_recv() {
+                last = Some(s.msg);
+            }
+            panic!("did not arrive: {e}; {:?}; last fc state {last:?}", nav.report);
+        }
         eprintln!(
             "arrived at {:.1} s: {:?}; mapping {} frames ({} dropped)",
             clock.now_ns() as f64 / 1e9,

@@ -20,6 +20,11 @@ use uav_protocol::{Bus, BusError, Clock};
 
 use super::mapping::{delta_from_msg, snapshot_from_msg};
 
+/// After a trajectory's end, this long short of the goal means flying on from the pose, s.
+const LATE_S: f64 = 5.0;
+/// Times it flies on that way before giving up.
+const MAX_LATE_REPLANS: u32 = 3;
+
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NavConfig {
@@ -264,6 +269,7 @@ impl Navigator {
         let (mut from, mut yaw) = self.pose_now().await?;
         let period = secs_to_ns(1.0 / self.config.rate_hz);
         let mut budget = self.config.budget_ms;
+        let mut late = 0;
         loop {
             // A planner that found no way in its budget gets one more try with twice the time.
             let first = self.request_plan(&from, yaw, goal, budget).await;
@@ -303,12 +309,19 @@ impl Navigator {
                 self.send(sp).await?;
                 (from, yaw) = (s.position, s.yaw_rad);
                 if t >= trajectory.duration_s() {
-                    let (at, _) = self.pose_now().await?;
+                    let (at, at_yaw) = self.pose_now().await?;
                     if (at - goal).norm() <= self.config.arrive_m {
                         return Ok(());
                     }
-                    if t > trajectory.duration_s() + 20.0 {
-                        return Err(NavError::Late(t - trajectory.duration_s()));
+                    // Still short of the goal well after the trajectory ended (pushed off it, or the
+                    // autopilot lagging): fly on from where the drone really is, a few times.
+                    if t > trajectory.duration_s() + LATE_S {
+                        late += 1;
+                        if late > MAX_LATE_REPLANS {
+                            return Err(NavError::Late(t - trajectory.duration_s()));
+                        }
+                        (from, yaw) = (at, at_yaw);
+                        break;
                     }
                 }
                 next += period;
