@@ -343,3 +343,21 @@ proptest::proptest! {
         let _ = pcd::read(&mut file.as_slice());
     }
 }
+
+#[test]
+fn every_block_counts_its_occupied_voxels() {
+    let mut m = map(0.1, 3.0);
+    let mut mirror = map(0.1, 3.0);
+    for (origin, points) in random_scans(13, 15) {
+        mirror.apply_delta(&m.insert_scan(&origin, &points)).unwrap();
+    }
+    let mut bytes = Vec::new();
+    bt::write(&m, &mut bytes).unwrap();
+    let read = bt::read(&mut bytes.as_slice(), m.params()).unwrap();
+    for map in [&m, &mirror, &read] {
+        for (_, block) in map.blocks.iter() {
+            let n = block.log_odds.iter().filter(|&&lo| map.rule.classify(lo) == Occupancy::Occupied).count();
+            assert_eq!(usize::from(block.occupied), n);
+        }
+    }
+}
