@@ -18,9 +18,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use tokio::process::{Child, Command};
 use uav_protocol::keys;
-use uav_protocol::msg::{
-    Collision, CommandKind, Header, MissionCommand, MissionCommandAck, MissionPhase, PoseStamped,
-};
+use uav_protocol::msg::{Collision, CommandKind, MissionPhase, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
@@ -224,32 +222,11 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
 }
 
 /// Starts the mission on drone 1 and follows its status until it completes (or fails).
-async fn mission(bus: &Bus, clock: &Clock, summary: &std::sync::Mutex<FlightSummary>) -> anyhow::Result<()> {
+async fn mission(bus: &Bus, summary: &std::sync::Mutex<FlightSummary>) -> anyhow::Result<()> {
     let id = Id::new("1")?;
     let status = bus.subscriber(&keys::mission_status(&id)).await?;
-    let start = MissionCommand {
-        header: Header::new(clock.now_ns(), ""),
-        command: CommandKind::Start,
-        mission: String::new(),
-        issuer: "ground".into(),
-        sequence: 1,
-    };
-    // A service declared a moment ago may not have reached this session yet: bounded retries.
-    let mut attempt = 0;
-    let ack: MissionCommandAck = loop {
-        match bus.query(&keys::cmd(&id), &start, Duration::from_secs(10)).await {
-            Ok(ack) => break ack,
-            Err(e) if attempt < 10 => {
-                tracing::info!("demo: drone 1 did not answer start yet ({e}); retrying");
-                attempt += 1;
-                tokio::time::sleep(Duration::from_millis(500)).await;
-            }
-            Err(e) => return Err(e.into()),
-        }
-    };
-    if !ack.accepted {
-        bail!("drone 1 refused the mission: {}", ack.reason);
-    }
+    let ack =
+        crate::control::send(bus, &id, CommandKind::Start, String::new(), 1, Duration::from_secs(30)).await?;
     println!("demo: mission started: {}", ack.reason);
     loop {
         let s = status.recv().await?.msg;
@@ -291,7 +268,7 @@ async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
         })
     };
     let t0 = clock.now_ns();
-    let flown = mission(bus, clock, &summary).await;
+    let flown = mission(bus, &summary).await;
     // Let the last truth samples arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();

@@ -3,5 +3,6 @@
 //! one-command demo that starts simulator, drone and ground together.
 
 pub mod config;
+pub mod control;
 pub mod demo;
 pub mod status;

@@ -6,10 +6,11 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use uav_ground::config::RawGroundConfig;
-use uav_ground::{demo, status};
+use uav_ground::{control, demo, status};
 use uav_protocol::Bus;
 use uav_protocol::cli::{CommonArgs, exit_code, init_logging};
 use uav_protocol::config::load_validated;
+use uav_protocol::msg::CommandKind;
 
 /// Ground station of the inspection drones: status, mission control, recording, viewing, demo.
 #[derive(Debug, Parser)]
@@ -29,6 +30,24 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Start a mission: the drone takes off and runs it (today: explores its world's points).
+    Start {
+        /// Mission file (not supported by the drone yet: it explores its world's points).
+        #[arg(long, value_name = "FILE")]
+        mission: Option<PathBuf>,
+        #[command(flatten)]
+        target: Target,
+    },
+    /// End the mission and land.
+    Stop(Target),
+    /// Hold, then land.
+    Abort(Target),
+    /// Hold in place.
+    Hold(Target),
+    /// Resume after a hold.
+    Resume(Target),
+    /// Land now.
+    Land(Target),
     /// Start the simulator and a drone on loopback, fly the exploration mission, stop them.
     Demo {
         /// World file in the shared schema.
@@ -46,11 +65,45 @@ enum Command {
     },
 }
 
+/// Which drone, and how long to wait for its answer.
+#[derive(Debug, Clone, clap::Args)]
+struct Target {
+    /// Drone id (default: the only drone alive).
+    #[arg(long, value_name = "ID")]
+    drone: Option<String>,
+    /// Wait this long for the acknowledgement, s.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    timeout_s: f64,
+}
+
 #[tokio::main]
 async fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
     exit_code("uav-ground", run(cli).await)
+}
+
+/// Sends one mission command and prints the drone's answer.
+async fn command(
+    common: &CommonArgs,
+    kind: CommandKind,
+    mission: String,
+    target: &Target,
+) -> anyhow::Result<()> {
+    if !(target.timeout_s.is_finite() && target.timeout_s > 0.0) {
+        anyhow::bail!("--timeout-s {}: must be a positive number of seconds", target.timeout_s);
+    }
+    let bus = Bus::open(common.zenoh_config()?).await?;
+    let result = async {
+        let id = control::pick_drone(&bus, target.drone.as_deref()).await?;
+        let ack =
+            control::send(&bus, &id, kind, mission, 1, Duration::from_secs_f64(target.timeout_s)).await?;
+        println!("drone {id}: {kind:?} accepted: {} (phase {:?})", ack.reason, ack.phase);
+        Ok::<(), control::ControlError>(())
+    }
+    .await;
+    bus.close().await?;
+    Ok(result?)
 }
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
@@ -66,6 +119,20 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             }
             bus.close().await?;
         }
+        Command::Start { mission, target } => {
+            let text = match &mission {
+                Some(path) => {
+                    std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+                }
+                None => String::new(),
+            };
+            command(&cli.common, CommandKind::Start, text, &target).await?;
+        }
+        Command::Stop(t) => command(&cli.common, CommandKind::Stop, String::new(), &t).await?,
+        Command::Abort(t) => command(&cli.common, CommandKind::Abort, String::new(), &t).await?,
+        Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
+        Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
+        Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
         Command::Demo { world, speed, out, timeout_s } => {
             demo::run(&demo::DemoOptions { world, speed, out, timeout_s }).await?;
         }

@@ -71,6 +71,26 @@ fn binaries_explain_bad_input() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("gps or vio"));
     let out = Command::new(bin("uav-ground")).args(["--id", "a/b", "status"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "clap usage errors exit 2");
+    // Mission control with no drone around: a clear answer, not a hang. (Peer mode on a test-only
+    // config: nothing else on this machine can answer.)
+    let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/test.json5");
+    let out = Command::new(bin("uav-ground")).args(["--zenoh-config", zenoh, "stop"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("no drone is alive"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(bin("uav-ground"))
+        .args(["--zenoh-config", zenoh, "start", "--drone", "9", "--timeout-s", "1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("drone 9 did not answer Start within 1 s"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for b in ["uav-sim", "uav-drone", "uav-ground"] {
         let out = Command::new(bin(b)).arg("--help").output().unwrap();
         let help = String::from_utf8_lossy(&out.stdout);
