@@ -29,21 +29,43 @@ fn arena() -> World {
     World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
 }
 
+/// The arena simulated at 2x with its depth camera at 5 Hz, running on its own Zenoh session.
+struct SimRig {
+    sim_bus: uav_protocol::Bus,
+    drone_bus: uav_protocol::Bus,
+    port: u16,
+    world: World,
+    stop_sim: watch::Sender<bool>,
+    sim_task: tokio::task::JoinHandle<Result<u64, uav_sim::SimError>>,
+}
+
+async fn sim_rig(faults: Vec<uav_sim::faults::Fault>) -> SimRig {
+    let mut sim_config = load_validated::<RawSimConfig>(None).unwrap();
+    sim_config.mavlink.onboard_local_port = 0;
+    sim_config.mavlink.onboard_remote_port = 0;
+    sim_config.mavlink.gcs_link = false;
+    sim_config.speed = 2.0;
+    let cams = sim_config.cameras.as_mut().unwrap();
+    cams.rgb.rate_hz = 0.2;
+    cams.depth.rate_hz = 5.0;
+    let world = arena();
+    let mut sim = Simulation::new(world.clone(), &sim_config).unwrap();
+    sim.set_faults(faults);
+    let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+    let (sim_bus, drone_bus, _) = uav_protocol::testing::loopback_pair().await.unwrap();
+    let (stop_sim, stop_sim_rx) = watch::channel(false);
+    let sim_task = {
+        let bus = sim_bus.clone();
+        tokio::spawn(async move { uav_sim::run(sim, &sim_config, &bus, stop_sim_rx).await })
+    };
+    SimRig { sim_bus, drone_bus, port, world, stop_sim, sim_task }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
     let run = async {
-        let mut sim_config = load_validated::<RawSimConfig>(None).unwrap();
-        sim_config.mavlink.onboard_local_port = 0;
-        sim_config.mavlink.onboard_remote_port = 0;
-        sim_config.mavlink.gcs_link = false;
-        sim_config.speed = 2.0;
-        let cams = sim_config.cameras.as_mut().unwrap();
-        cams.rgb.rate_hz = 0.2;
-        cams.depth.rate_hz = 5.0;
-        let world = arena();
-        let mut sim = Simulation::new(world.clone(), &sim_config).unwrap();
         // A crate that appears between the stack and the goal while the drone is still on its way.
-        sim.set_faults(vec![uav_sim::faults::Fault {
+        let crate_fault = uav_sim::faults::Fault {
             at_ns: 12 * NS_PER_S,
             vehicle: None,
             kind: uav_sim::faults::FaultKind::Obstacle(uav_autonomy::world::WorldBox {
@@ -53,16 +75,10 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
                 size: [0.3, 0.3, 0.3],
                 yaw_deg: 0.0,
             }),
-        }]);
-        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
-        let (sim_bus, drone_bus, _) = uav_protocol::testing::loopback_pair().await.unwrap();
+        };
+        let SimRig { sim_bus, drone_bus, port, world, stop_sim, sim_task } = sim_rig(vec![crate_fault]).await;
         // The drone stops first (the fc node lands on the way out, which needs the simulator).
         let (stop, stop_rx) = watch::channel(false);
-        let (stop_sim, stop_sim_rx) = watch::channel(false);
-        let sim_task = {
-            let (bus, config) = (sim_bus.clone(), sim_config.clone());
-            tokio::spawn(async move { uav_sim::run(sim, &config, &bus, stop_sim_rx).await })
-        };
         let clock = drone_bus.sim_clock().await.unwrap();
         let id = Id::new("1").unwrap();
         let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
@@ -154,6 +170,104 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         fc_task.await.unwrap().unwrap();
         map_task.await.unwrap().unwrap();
         plan_task.await.unwrap().unwrap();
+        stop_sim.send_replace(true);
+        sim_task.await.unwrap().unwrap();
+    };
+    tokio::time::timeout(Duration::from_mins(4), run).await.unwrap();
+}
+
+/// Waits (simulated time, bounded) for a mission status matching `pred`.
+async fn status_until(
+    sub: &uav_protocol::bus::Subscriber<uav_protocol::msg::MissionStatus>,
+    what: &str,
+    pred: impl Fn(&uav_protocol::msg::MissionStatus) -> bool,
+) -> uav_protocol::msg::MissionStatus {
+    for _ in 0..2_000 {
+        let s = sub.recv().await.unwrap().msg;
+        if pred(&s) {
+            return s;
+        }
+    }
+    panic!("mission never reached: {what}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_mission_explores_the_arena_holds_and_resumes_on_command() {
+    use uav_protocol::msg::{CommandKind, MissionCommand, MissionCommandAck, MissionPhase};
+    let run = async {
+        let SimRig { sim_bus, drone_bus, port, world, stop_sim, sim_task } = sim_rig(Vec::new()).await;
+        let clock = drone_bus.sim_clock().await.unwrap();
+        let id = Id::new("1").unwrap();
+        let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+        config.fc.url = format!("udpout://127.0.0.1:{port}");
+        config.mapping.depth.stride = 2;
+        let (stop, stop_rx) = watch::channel(false);
+        let nodes: Vec<String> = ["fc", "mapping", "planner", "mission"].map(String::from).to_vec();
+        let drone = {
+            let (bus, clock, world) = (drone_bus.clone(), clock.clone(), world.clone());
+            tokio::spawn(async move {
+                uav_drone::run(Id::new("1").unwrap(), &config, &nodes, Some(world), bus, clock, stop_rx).await
+            })
+        };
+        let ground = sim_bus.clone();
+        let status = ground.subscriber(&keys::mission_status(&id)).await.unwrap();
+        let truth = ground.subscriber(&keys::truth_pose(&id)).await.unwrap();
+        let collisions = ground.subscriber(&keys::truth_collision(&id)).await.unwrap();
+        let send = |command| {
+            let (ground, id) = (ground.clone(), id.clone());
+            async move {
+                let cmd = MissionCommand {
+                    header: Header::default(),
+                    command,
+                    mission: String::new(),
+                    issuer: "test".into(),
+                    sequence: 1,
+                };
+                for _ in 0..50 {
+                    if let Ok(ack) = ground
+                        .query::<MissionCommand, MissionCommandAck>(
+                            &keys::cmd(&id),
+                            &cmd,
+                            Duration::from_secs(10),
+                        )
+                        .await
+                    {
+                        return ack;
+                    }
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                panic!("uav/1/cmd never answered");
+            }
+        };
+        assert!(!send(CommandKind::Resume).await.accepted, "nothing to resume before a start");
+        let start = send(CommandKind::Start).await;
+        assert!(start.accepted, "{}", start.reason);
+        assert!(!send(CommandKind::Start).await.accepted, "one mission at a time");
+        status_until(&status, "the first point reached", |s| s.exploration_points_reached >= 1).await;
+        let hold = send(CommandKind::Hold).await;
+        assert!(hold.accepted && hold.phase == MissionPhase::Holding, "{hold:?}");
+        // Held: the vehicle stays put over three simulated seconds.
+        clock.sleep(NS_PER_S).await;
+        let at = |p: &uav_protocol::msg::PoseStamped| {
+            nalgebra::Vector3::new(p.pose.position.x, p.pose.position.y, p.pose.position.z)
+        };
+        let first = at(&truth.recv().await.unwrap().msg);
+        clock.sleep(3 * NS_PER_S).await;
+        let later = at(&truth.recv().await.unwrap().msg);
+        assert!((later - first).norm() < 0.15, "moved {:.2} m while holding", (later - first).norm());
+        let resume = send(CommandKind::Resume).await;
+        assert!(resume.accepted, "{}", resume.reason);
+        let done = status_until(&status, "completion", |s| {
+            matches!(s.phase, MissionPhase::Completed | MissionPhase::Failed)
+        })
+        .await;
+        assert_eq!(done.phase, MissionPhase::Completed, "{}", done.last_error);
+        assert_eq!((done.exploration_points_reached, done.exploration_points_total), (4, 4));
+        if let Some(c) = collisions.try_recv().unwrap() {
+            panic!("touched something: {:?}", c.msg);
+        }
+        stop.send_replace(true);
+        drone.await.unwrap().unwrap();
         stop_sim.send_replace(true);
         sim_task.await.unwrap().unwrap();
     };

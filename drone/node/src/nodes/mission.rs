@@ -2,8 +2,11 @@
 //! exploration points (the nearest remaining one next) through the navigator, and lands; `stop` and
 //! `land` end it and land; `mission/status` reports the phase and progress at 2 Hz.
 //!
+//! `hold` stops the flight where it is and `resume` goes on (replanning from there); `abort` holds,
+//! ends the mission and lands.
+//!
 //! Not yet here (issue 8): the executive's task tree and attentional regulation, inspection of
-//! detected spots, `hold`/`resume`/`abort` (refused with that reason), missions from a file.
+//! detected spots, missions from a file.
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
@@ -46,16 +49,20 @@ async fn fc(bus: &Bus, id: &Id, command: FcCommandKind, altitude_m: f64) -> Resu
     if ack.accepted { Ok(()) } else { Err(ack.reason) }
 }
 
-/// The exploration flight: takeoff, every point nearest-first, landing.
-async fn explore(
+/// What a flight needs of the node.
+#[derive(Clone)]
+struct Ctx {
     id: Id,
     bus: Bus,
     clock: Clock,
     world: World,
     map: MapParams,
     nav: NavConfig,
-    progress: Arc<Mutex<Progress>>,
-) {
+}
+
+/// The exploration flight: takeoff, every point nearest-first, landing.
+async fn explore(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receiver<bool>) {
+    let Ctx { id, bus, clock, world, map, nav } = ctx;
     let set = |phase| lock(&progress).phase = phase;
     let fail = |e: String| {
         let mut p = lock(&progress);
@@ -70,6 +77,7 @@ async fn explore(
         Ok(n) => n,
         Err(e) => return fail(e.to_string()),
     };
+    navigator.set_pause(pause);
     set(MissionPhase::Exploring);
     let mut remaining: Vec<Point3<f64>> = world.exploration_points.iter().map(|p| Point3::from(*p)).collect();
     let mut here: Option<Point3<f64>> = None;
@@ -113,6 +121,7 @@ pub async fn run(
     let mut status = bus.publisher(&keys::mission_status(&id)).await?;
     let progress = Arc::new(Mutex::new(Progress::default()));
     let mut flight: Option<tokio::task::JoinHandle<()>> = None;
+    let (pause, pause_rx) = watch::channel(false);
     let period = secs_to_ns(0.5);
     let mut next = clock.now_ns();
     let total = world.exploration_points.len() as u32;
@@ -129,7 +138,9 @@ pub async fn run(
                     CommandKind::Start if !cmd.mission.is_empty() => (false, "missions from a file are not supported yet: send an empty mission to explore the world's points".into()),
                     CommandKind::Start => {
                         *lock(&progress) = Progress { started_ns: clock.now_ns(), ..Progress::default() };
-                        flight = Some(tokio::spawn(explore(id.clone(), bus.clone(), clock.clone(), world.clone(), map.clone(), nav.clone(), progress.clone())));
+                        pause.send_replace(false);
+                        let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), map: map.clone(), nav: nav.clone() };
+                        flight = Some(tokio::spawn(explore(ctx, progress.clone(), pause_rx.clone())));
                         (true, "exploring the world's points".into())
                     }
                     CommandKind::Stop | CommandKind::Land => {
@@ -145,9 +156,34 @@ pub async fn run(
                             Err(e) => (false, format!("landing refused: {e}")),
                         }
                     }
-                    CommandKind::Hold | CommandKind::Resume | CommandKind::Abort => {
-                        (false, format!("{:?} is not supported yet (the executive is not here): use stop", cmd.command))
+                    CommandKind::Hold if busy && phase == MissionPhase::Exploring => {
+                        pause.send_replace(true);
+                        lock(&progress).phase = MissionPhase::Holding;
+                        (true, "holding".into())
                     }
+                    CommandKind::Hold if phase == MissionPhase::Holding => (true, "already holding".into()),
+                    CommandKind::Hold => (false, format!("nothing to hold: the mission is {phase:?}")),
+                    CommandKind::Resume if phase == MissionPhase::Holding => {
+                        lock(&progress).phase = MissionPhase::Exploring;
+                        pause.send_replace(false);
+                        (true, "exploring again".into())
+                    }
+                    CommandKind::Resume => (false, format!("nothing to resume: the mission is {phase:?}")),
+                    CommandKind::Abort if busy => {
+                        pause.send_replace(true);
+                        if let Some(f) = flight.take() {
+                            f.abort();
+                        }
+                        lock(&progress).phase = MissionPhase::Landing;
+                        match fc(&bus, &id, FcCommandKind::Land, 0.0).await {
+                            Ok(()) => {
+                                lock(&progress).phase = MissionPhase::Aborted;
+                                (true, "aborted: held, then landed".into())
+                            }
+                            Err(e) => (false, format!("abort: landing refused: {e}")),
+                        }
+                    }
+                    CommandKind::Abort => (false, format!("nothing to abort: the mission is {phase:?}")),
                 };
                 let ack = MissionCommandAck { header: Header::new(clock.now_ns(), ""), sequence: cmd.sequence, command: cmd.command, accepted, reason, phase: lock(&progress).phase };
                 if let Err(e) = request.reply(&ack).await {

@@ -103,6 +103,9 @@ pub struct Navigator {
     synced: bool,
     last: Option<(Point3<f64>, f64)>,
     next_id: u64,
+    /// While true, the flight holds where it is (the mission's `hold`); it replans from there when
+    /// released.
+    pause: Option<tokio::sync::watch::Receiver<bool>>,
     /// What it has done so far.
     pub report: NavReport,
 }
@@ -142,6 +145,7 @@ impl Navigator {
             synced: false,
             last: None,
             next_id: 1,
+            pause: None,
             report: NavReport::default(),
             id,
             bus,
@@ -149,6 +153,26 @@ impl Navigator {
             config,
             bounds,
         })
+    }
+
+    /// Holds while `pause` is true.
+    pub fn set_pause(&mut self, pause: tokio::sync::watch::Receiver<bool>) {
+        self.pause = Some(pause);
+    }
+
+    /// If paused: holds at `at` until released (true), else false at once.
+    async fn held(&mut self, at: &Point3<f64>, yaw: f64) -> Result<bool, NavError> {
+        let Some(mut pause) = self.pause.clone() else { return Ok(false) };
+        if !*pause.borrow_and_update() {
+            return Ok(false);
+        }
+        self.hold(at, yaw).await?;
+        while *pause.borrow_and_update() {
+            if pause.changed().await.is_err() {
+                break;
+            }
+        }
+        Ok(true)
     }
 
     /// Takes in the pose and map deltas waiting; true if the map changed.
@@ -292,6 +316,10 @@ impl Navigator {
             let mut blocked = false;
             let mut next = t0;
             loop {
+                // Held (the mission's `hold`): once released, replan from where it held.
+                if self.held(&from, yaw).await? {
+                    break;
+                }
                 let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
                 if self.drain().await && !self.ahead_is_free(&trajectory, t) {
                     blocked = true;
