@@ -56,13 +56,16 @@ pub struct Block {
 /// A block's id: the packed key of its first voxel (the low three bits of every axis cleared).
 pub type BlockId = u64;
 
+/// The low `BLOCK_BITS` of one axis.
+const LOW: u64 = (1 << BLOCK_BITS) - 1;
 /// The low `BLOCK_BITS` of every axis of a packed key.
-const LOW_BITS: u64 = 7 | (7 << 21) | (7 << 42);
+const LOW_BITS: u64 = LOW | (LOW << 21) | (LOW << 42);
 
 /// The block of a packed key and the voxel's index inside it.
 #[inline]
 pub fn split_packed(p: PackedKey) -> (BlockId, usize) {
-    let index = (p & 7) | (((p >> 21) & 7) << 3) | (((p >> 42) & 7) << 6);
+    let b = BLOCK_BITS as u32;
+    let index = (p & LOW) | (((p >> 21) & LOW) << b) | (((p >> 42) & LOW) << (2 * b));
     (p & !LOW_BITS, index as usize)
 }
 
