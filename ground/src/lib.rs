@@ -6,3 +6,4 @@ pub mod config;
 pub mod control;
 pub mod demo;
 pub mod status;
+pub mod watch;

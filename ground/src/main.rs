@@ -30,6 +30,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A live view of every drone's mission; ends when the missions end, or on Ctrl-C.
+    Watch,
     /// Start a mission: the drone takes off and runs it (today: explores its world's points).
     Start {
         /// Mission file (not supported by the drone yet: it explores its world's points).
@@ -118,6 +120,15 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", status::render_table(&drones));
             }
             bus.close().await?;
+        }
+        Command::Watch => {
+            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let result = uav_ground::watch::run(&bus, async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await;
+            bus.close().await?;
+            result?;
         }
         Command::Start { mission, target } => {
             let text = match &mission {
