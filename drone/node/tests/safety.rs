@@ -208,3 +208,35 @@ async fn setpoints_outside_the_geofence_are_refused_and_shutdown_lands() {
     })
     .await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_interrupted_command_still_answers() {
+    bounded(async {
+        let rig = rig(Vec::new()).await;
+        rig.state(10.0, |s| s.connected).await.expect("fc node up and linked to PX4");
+        let cmd = FcCommand { header: Header::default(), command: FcCommandKind::Takeoff, altitude_m: 1.5 };
+        let (ground, id) = (rig.ground.clone(), rig.id.clone());
+        let takeoff = tokio::spawn(async move {
+            for _ in 0..20 {
+                if let Ok(ack) = ground
+                    .query::<FcCommand, FcCommandAck>(&keys::fc_cmd(&id), &cmd, Duration::from_secs(30))
+                    .await
+                {
+                    return ack;
+                }
+            }
+            panic!("fc/cmd never answered");
+        });
+        // Climbing: a landing replaces the takeoff, and the takeoff's requester hears why.
+        rig.state(20.0, |s| s.armed).await.expect("armed for the takeoff");
+        let land = rig.command(FcCommandKind::Land, 0.0).await;
+        let interrupted = takeoff.await.unwrap();
+        assert!(
+            !interrupted.accepted && interrupted.reason.contains("interrupted: replaced by Land"),
+            "{interrupted:?}"
+        );
+        assert!(land.accepted, "{}", land.reason);
+        rig.finish().await;
+    })
+    .await;
+}

@@ -59,6 +59,15 @@ impl Status {
     }
 }
 
+/// A planner in OMPL's sense: solves a problem with a validity checker until a termination
+/// condition holds.
+pub trait Planner {
+    /// The planner's name in reports.
+    fn name(&self) -> &'static str;
+    /// Plans `problem` until `stop`.
+    fn solve(&self, problem: &Problem, validity: &env::Validity<'_>, stop: &Termination<'_>) -> Solution;
+}
+
 /// When to stop: any of the conditions set (OMPL's composable termination conditions).
 pub struct Termination<'a> {
     /// Stop after this many iterations.

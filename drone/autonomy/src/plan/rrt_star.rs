@@ -123,6 +123,16 @@ impl Informed {
     }
 }
 
+impl super::Planner for RrtStarConfig {
+    fn name(&self) -> &'static str {
+        "rrt_star"
+    }
+
+    fn solve(&self, problem: &Problem, validity: &Validity<'_>, stop: &Termination<'_>) -> Solution {
+        solve(problem, validity, self, stop)
+    }
+}
+
 /// Solves `problem` with RRT* until `stop`.
 pub fn solve(
     problem: &Problem,

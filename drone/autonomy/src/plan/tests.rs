@@ -8,7 +8,7 @@ use super::grid::shortest_grid_path_m;
 use super::rrt_star::{RrtStarConfig, solve};
 use super::simplify::simplify;
 use super::trajectory::{Heading, Limits, Quintic, Trajectory, unwrap_near};
-use super::{Problem, Status, Termination, path_length, standard_problems};
+use super::{Planner, Problem, Status, Termination, path_length, standard_problems};
 use crate::world::World;
 
 fn world(name: &str) -> World {
@@ -33,30 +33,41 @@ fn path_is_free(w: &World, path: &[Point3<f64>]) -> bool {
     })
 }
 
+/// Every planner of the library, for the table-driven test.
+fn planners(seed: u64) -> Vec<Box<dyn Planner>> {
+    vec![Box::new(RrtStarConfig { seed, ..RrtStarConfig::default() })]
+}
+
 #[test]
-fn rrt_star_solves_every_world_with_free_and_near_optimal_paths() {
+fn every_planner_solves_every_world_with_free_and_near_optimal_paths() {
     for name in ["arena_5x5.json", "plant_20x10.json"] {
         let w = world(name);
         let env = Environment::world(&w);
         let v = Validity::new(&env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
         for (i, problem) in standard_problems(&w).iter().enumerate() {
-            let config = RrtStarConfig { seed: i as u64 + 1, ..RrtStarConfig::default() };
-            let raw = solve(problem, &v, &config, &Termination::iterations(4_000));
-            assert_eq!(raw.status, Status::Exact, "{name} problem {i}: {:?}", raw.status);
-            assert!(path_is_free(&w, &raw.path), "{name} problem {i}: raw path collides");
-            assert!((raw.path[0] - problem.start).norm() < 1e-9);
-            assert!((raw.path.last().unwrap() - problem.goal).norm() <= problem.goal_tolerance_m);
-            let short = simplify(&raw.path, &v, &Termination::iterations(500), 1);
-            assert!(path_is_free(&w, &short), "{name} problem {i}: simplified path collides");
-            assert!(path_length(&short) <= raw.cost_m + 1e-9);
-            let optimum = shortest_grid_path_m(&v, &problem.start, &problem.goal, 0.1);
-            let ratio = path_length(&short) / optimum;
-            assert!(ratio < 1.08, "{name} problem {i}: simplified path {ratio:.3} of the grid optimum");
-            assert!(
-                raw.cost_m / optimum < 1.35,
-                "{name} problem {i}: raw path {:.3} of the grid optimum",
-                raw.cost_m / optimum
-            );
+            for planner in planners(i as u64 + 1) {
+                let raw = planner.solve(problem, &v, &Termination::iterations(4_000));
+                assert_eq!(raw.status, Status::Exact, "{name} problem {i}: {:?}", raw.status);
+                assert!(path_is_free(&w, &raw.path), "{name} problem {i}: raw path collides");
+                assert!((raw.path[0] - problem.start).norm() < 1e-9);
+                assert!((raw.path.last().unwrap() - problem.goal).norm() <= problem.goal_tolerance_m);
+                let short = simplify(&raw.path, &v, &Termination::iterations(500), 1);
+                assert!(path_is_free(&w, &short), "{name} problem {i}: simplified path collides");
+                assert!(path_length(&short) <= raw.cost_m + 1e-9);
+                let optimum = shortest_grid_path_m(&v, &problem.start, &problem.goal, 0.1);
+                let ratio = path_length(&short) / optimum;
+                assert!(ratio < 1.08, "{name} problem {i}: simplified path {ratio:.3} of the grid optimum");
+                assert!(
+                    raw.cost_m / optimum < 1.35,
+                    "{name} problem {i}: raw path {:.3} of the grid optimum",
+                    raw.cost_m / optimum
+                );
+                eprintln!(
+                    "{name} problem {i} {}: raw {:.3}, simplified {ratio:.3} of the grid optimum",
+                    planner.name(),
+                    raw.cost_m / optimum
+                );
+            }
         }
     }
 }

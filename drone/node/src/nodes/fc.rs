@@ -81,7 +81,7 @@ pub async fn run(
 
     // One flight operation at a time: a new command aborts the running one; a safety action aborts
     // it too and cannot be pre-empted by commands until it is done.
-    let mut operation: Option<(tokio::task::JoinHandle<()>, bool)> = None;
+    let mut operation: Option<Operation> = None;
     let mut last_pose_stamp: StampNs = 0;
     let mut override_reason: Option<Override> = None;
     let mut refusal = String::new();
@@ -138,7 +138,7 @@ pub async fn run(
             request = commands.recv() => {
                 match request {
                     Ok((cmd, request)) => {
-                        if let Some((task, true)) = &operation
+                        if let Some(Operation { task, safety: true, .. }) = &operation
                             && !task.is_finished()
                         {
                             let ack = ack(&cmd, Err("a safety action is in progress".into()));
@@ -151,18 +151,24 @@ pub async fn run(
                         // A new command from the executive or the operator lifts a safety override
                         // and replaces whatever operation was running.
                         override_reason = None;
-                        if let Some((task, _)) = operation.take() {
-                            task.abort();
+                        if let Some(op) = operation.take() {
+                            op.interrupt(format!("replaced by {:?}", cmd.command));
                         }
                         let fc = fc.clone();
                         let clock = clock.clone();
-                        operation = Some((tokio::spawn(async move {
-                            let ack = execute(&fc, &cmd).await;
+                        let (interrupt, interrupted) = tokio::sync::oneshot::channel::<String>();
+                        let task = tokio::spawn(async move {
+                            // An interrupted operation still answers, with why it did not finish.
+                            let ack = tokio::select! {
+                                ack = execute(&fc, &cmd) => ack,
+                                why = interrupted => ack(&cmd, Err(format!("interrupted: {}", why.unwrap_or_default()))),
+                            };
                             let ack = FcCommandAck { header: Header::new(clock.now_ns(), ""), ..ack };
                             if let Err(e) = request.reply(&ack).await {
                                 tracing::warn!("fc: cannot answer {:?}: {e}", cmd.command);
                             }
-                        }), false));
+                        });
+                        operation = Some(Operation { task, safety: false, interrupt: Some(interrupt) });
                     }
                     Err(e) => tracing::warn!("fc: bad command: {e}"),
                 }
@@ -199,19 +205,17 @@ pub async fn run(
                 override_reason = Some(Override::StalePose);
                 refusal = "pose stale: safety action taken".into();
                 next_state = now;
-                if let Some((task, _)) = operation.take() {
-                    task.abort();
+                if let Some(op) = operation.take() {
+                    op.interrupt("the pose went stale: safety action taken".into());
                 }
                 let fc = fc.clone();
                 let action = config.stale_action;
-                operation = Some((
-                    tokio::spawn(async move {
-                        if let Err(e) = safety(&fc, action).await {
-                            tracing::error!("fc: safety action failed: {e}");
-                        }
-                    }),
-                    true,
-                ));
+                let task = tokio::spawn(async move {
+                    if let Err(e) = safety(&fc, action).await {
+                        tracing::error!("fc: safety action failed: {e}");
+                    }
+                });
+                operation = Some(Operation { task, safety: true, interrupt: None });
             }
         }
         if now >= next_state {
@@ -219,8 +223,8 @@ pub async fn run(
             state_pub.put(&fc_state(now, &fc.telemetry(), &refusal)).await?;
         }
     }
-    if let Some((task, _)) = operation.take() {
-        task.abort();
+    if let Some(op) = operation.take() {
+        op.interrupt("the drone is shutting down".into());
     }
     let t = fc.telemetry();
     if flying(&t) {
@@ -294,6 +298,26 @@ async fn execute(fc: &Fc, cmd: &FcCommand) -> FcCommandAck {
         }
     };
     ack(cmd, result.map_err(|e| e.to_string()))
+}
+
+/// The flight operation running: a command's (which answers even when interrupted) or a safety
+/// action (which commands cannot pre-empt).
+struct Operation {
+    task: tokio::task::JoinHandle<()>,
+    safety: bool,
+    interrupt: Option<tokio::sync::oneshot::Sender<String>>,
+}
+
+impl Operation {
+    /// Stops it; a command's operation answers its requester with `why`.
+    fn interrupt(self, why: String) {
+        match self.interrupt {
+            Some(tx) if !self.task.is_finished() => {
+                let _ = tx.send(why);
+            }
+            _ => self.task.abort(),
+        }
+    }
 }
 
 fn ack(cmd: &FcCommand, result: Result<(), String>) -> FcCommandAck {

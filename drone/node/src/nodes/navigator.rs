@@ -40,7 +40,7 @@ pub struct NavConfig {
     pub rate_hz: f64,
     /// Arrived within this of the goal, m.
     pub arrive_m: f64,
-    /// The trajectory ahead is checked this far at most, s.
+    /// The trajectory ahead is re-checked this far at each map delta, s (infinite: all that remains).
     pub lookahead_s: f64,
 }
 
@@ -257,7 +257,8 @@ impl Navigator {
         Ok(reply)
     }
 
-    /// True if the trajectory from `t` on (up to the lookahead) is free in the mirror.
+    /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
+    /// in the mirror.
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
         let env = Environment::map(self.mirror.clone(), self.bounds, UnknownPolicy::Free);
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
