@@ -80,8 +80,19 @@ async fn explore(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receive
     navigator.set_pause(pause);
     set(MissionPhase::Exploring);
     let mut remaining: Vec<Point3<f64>> = world.exploration_points.iter().map(|p| Point3::from(*p)).collect();
+    // A point the planner could not reach is tried once more after the others (the map will have
+    // grown by then), then skipped with the reason.
+    let mut deferred: Vec<Point3<f64>> = Vec::new();
+    let mut second_round = false;
     let mut here: Option<Point3<f64>> = None;
-    while !remaining.is_empty() {
+    loop {
+        if remaining.is_empty() {
+            if second_round || deferred.is_empty() {
+                break;
+            }
+            remaining = std::mem::take(&mut deferred);
+            second_round = true;
+        }
         // The nearest remaining point next (the first one from the start).
         let next = here.map_or(0, |h| {
             (0..remaining.len())
@@ -90,8 +101,12 @@ async fn explore(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receive
         });
         let goal = remaining.remove(next);
         if let Err(e) = navigator.fly_to(&goal).await {
-            lock(&progress).last_error =
-                format!("exploration point ({:.1}, {:.1}, {:.1}) skipped: {e}", goal.x, goal.y, goal.z);
+            if second_round {
+                lock(&progress).last_error =
+                    format!("exploration point ({:.1}, {:.1}, {:.1}) skipped: {e}", goal.x, goal.y, goal.z);
+            } else {
+                deferred.push(goal);
+            }
             continue;
         }
         let mut p = lock(&progress);
