@@ -77,7 +77,7 @@ impl Default for MapParams {
     fn default() -> Self {
         Self {
             resolution_m: 0.1,
-            max_range_m: 8.0,
+            max_range_m: 5.0,
             prob_hit: 0.7,
             prob_miss: 0.4,
             clamp_min: 0.12,
