@@ -98,6 +98,11 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
     let scene = Scene::new(&plant(), Dictionary::predefined(Predefined::Dict4x4_50));
     let cam = Pinhole::from_hfov(424, 240, 87.0);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
+    // A depth frame seen from `body` at `t`.
+    let mut frame = |body: &Isometry3<f64>, t: u64| {
+        let header = Header::new(t, "uav7/depth_optical");
+        render_depth(&scene, &cam, &(body * body_from_depth), &DepthModel::default(), &mut rng, &header)
+    };
     let mut local = mapping::Integrator::new(&mapping_config, body_from_depth);
     let mut local_poses = PoseBuffer::new(16, 0);
     let intrinsics = mapping::intrinsics(&cam.info(Header::default()));
@@ -112,14 +117,7 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
         };
         pose_pub.put(&pose).await.unwrap();
         info_pub.put(&cam.info(Header::new(t, "uav7/depth_optical"))).await.unwrap();
-        let image = render_depth(
-            &scene,
-            &cam,
-            &(body * body_from_depth),
-            &DepthModel::default(),
-            &mut rng,
-            &Header::new(t, "uav7/depth_optical"),
-        );
+        let image = frame(body, t);
         local_poses.push(t as i64, *body);
         local.integrate(&image, &intrinsics, &local_poses).unwrap();
         // The node needs the pose and the intrinsics before the frame: sent first, on other keys, so
@@ -186,14 +184,7 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(50)).await;
-    let image = render_depth(
-        &scene,
-        &cam,
-        &(body * body_from_depth),
-        &DepthModel::default(),
-        &mut rng,
-        &Header::new(t, "d"),
-    );
+    let image = frame(&body, t);
     for _ in 0..10 {
         depth_pub.put(&image).await.unwrap();
     }

@@ -212,6 +212,65 @@ pub fn snapshot_from_msg(m: &msg::MapSnapshot) -> Result<MapDelta, String> {
     })
 }
 
+/// Snapshot requests while out of step are at most this often apart, ns of the follower's clock.
+const SNAPSHOT_RETRY_NS: u64 = 500_000_000;
+
+/// A follower's copy of the drone's map (the planner's, the navigator's, the ground's): deltas
+/// applied in order, a snapshot fetched when one was missed or at the start. Shared copy-on-write
+/// (`Arc`), so a plan can keep reading a version while the next delta is applied.
+pub struct MapMirror {
+    map: Arc<OccupancyMap>,
+    synced: bool,
+    next_snapshot_ns: u64,
+}
+
+impl MapMirror {
+    /// An empty mirror, out of step until its first snapshot.
+    pub fn new(params: uav_autonomy::map::MapParams) -> Self {
+        Self {
+            map: Arc::new(OccupancyMap::new(params).expect("validated with the config")),
+            synced: false,
+            next_snapshot_ns: 0,
+        }
+    }
+
+    /// The map as it stands.
+    pub fn map(&self) -> &Arc<OccupancyMap> {
+        &self.map
+    }
+
+    /// Applies a delta from the wire; one that does not follow puts the mirror out of step.
+    pub fn apply(&mut self, m: &msg::MapDelta) {
+        let applied = delta_from_msg(m)
+            .and_then(|d| Arc::make_mut(&mut self.map).apply_delta(&d).map_err(|e| e.to_string()));
+        if let Err(e) = applied {
+            if self.synced {
+                tracing::info!("map mirror: {e}; catching up from a snapshot");
+            }
+            self.synced = false;
+        }
+    }
+
+    /// Out of step: fetches a snapshot from drone `id` (at most every half second); true if the
+    /// map changed.
+    pub async fn catch_up(&mut self, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
+        if self.synced || now_ns < self.next_snapshot_ns {
+            return false;
+        }
+        self.next_snapshot_ns = now_ns.saturating_add(SNAPSHOT_RETRY_NS);
+        let snap = bus
+            .query::<msg::MapSnapshot, msg::MapSnapshot>(
+                &keys::map_snapshot(id),
+                &msg::MapSnapshot::default(),
+                std::time::Duration::from_secs(1),
+            )
+            .await;
+        let Ok(d) = snap.map_err(|e| e.to_string()).and_then(|s| snapshot_from_msg(&s)) else { return false };
+        self.synced = Arc::make_mut(&mut self.map).apply_delta(&d).is_ok();
+        self.synced
+    }
+}
+
 /// The occupied voxel centres as an unordered `x y z` float32 cloud in the world frame.
 pub fn occupied_cloud(map: &OccupancyMap, stamp_ns: StampNs) -> PointCloud2 {
     let mut data = Vec::new();

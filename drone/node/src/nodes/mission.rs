@@ -49,6 +49,23 @@ async fn fc(bus: &Bus, id: &Id, command: FcCommandKind, altitude_m: f64) -> Resu
     if ack.accepted { Ok(()) } else { Err(ack.reason) }
 }
 
+/// Ends the running flight, if any, and lands; the phase is `done` once down.
+async fn end_and_land(
+    flight: &mut Option<tokio::task::JoinHandle<()>>,
+    progress: &Mutex<Progress>,
+    bus: &Bus,
+    id: &Id,
+    done: MissionPhase,
+) -> Result<(), String> {
+    if let Some(f) = flight.take() {
+        f.abort();
+    }
+    lock(progress).phase = MissionPhase::Landing;
+    fc(bus, id, FcCommandKind::Land, 0.0).await?;
+    lock(progress).phase = done;
+    Ok(())
+}
+
 /// What a flight needs of the node.
 #[derive(Clone)]
 struct Ctx {
@@ -158,19 +175,10 @@ pub async fn run(
                         flight = Some(tokio::spawn(explore(ctx, progress.clone(), pause_rx.clone())));
                         (true, "exploring the world's points".into())
                     }
-                    CommandKind::Stop | CommandKind::Land => {
-                        if let Some(f) = flight.take() {
-                            f.abort();
-                        }
-                        lock(&progress).phase = MissionPhase::Landing;
-                        match fc(&bus, &id, FcCommandKind::Land, 0.0).await {
-                            Ok(()) => {
-                                lock(&progress).phase = MissionPhase::Landed;
-                                (true, "landed".into())
-                            }
-                            Err(e) => (false, format!("landing refused: {e}")),
-                        }
-                    }
+                    CommandKind::Stop | CommandKind::Land => match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Landed).await {
+                        Ok(()) => (true, "landed".into()),
+                        Err(e) => (false, format!("landing refused: {e}")),
+                    },
                     CommandKind::Hold if busy && phase == MissionPhase::Exploring => {
                         pause.send_replace(true);
                         lock(&progress).phase = MissionPhase::Holding;
@@ -186,15 +194,8 @@ pub async fn run(
                     CommandKind::Resume => (false, format!("nothing to resume: the mission is {phase:?}")),
                     CommandKind::Abort if busy => {
                         pause.send_replace(true);
-                        if let Some(f) = flight.take() {
-                            f.abort();
-                        }
-                        lock(&progress).phase = MissionPhase::Landing;
-                        match fc(&bus, &id, FcCommandKind::Land, 0.0).await {
-                            Ok(()) => {
-                                lock(&progress).phase = MissionPhase::Aborted;
-                                (true, "aborted: held, then landed".into())
-                            }
+                        match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Aborted).await {
+                            Ok(()) => (true, "aborted: held, then landed".into()),
                             Err(e) => (false, format!("abort: landing refused: {e}")),
                         }
                     }

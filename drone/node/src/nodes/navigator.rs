@@ -4,11 +4,10 @@
 //! delta. When the map shows the way blocked it requests a replan from where it is with the shorter
 //! budget; if none arrives in time it stops and holds, and reports it.
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use nalgebra::Point3;
-use uav_autonomy::map::{MapParams, OccupancyMap};
+use uav_autonomy::map::MapParams;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::trajectory::{Heading, Quintic, Segment, Trajectory};
 use uav_autonomy::world::Bounds;
@@ -18,7 +17,7 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point, PoseStamped, Setpoint};
 use uav_protocol::{Bus, BusError, Clock};
 
-use super::mapping::{delta_from_msg, snapshot_from_msg};
+use super::mapping::MapMirror;
 
 /// After a trajectory's end, this long short of the goal means flying on from the pose, s.
 const LATE_S: f64 = 5.0;
@@ -99,8 +98,7 @@ pub struct Navigator {
     setpoints: Publisher<Setpoint>,
     pose: Subscriber<PoseStamped>,
     deltas: Subscriber<msg::MapDelta>,
-    mirror: Arc<OccupancyMap>,
-    synced: bool,
+    mirror: MapMirror,
     last: Option<(Point3<f64>, f64)>,
     next_id: u64,
     /// While true, the flight holds where it is (the mission's `hold`); it replans from there when
@@ -141,8 +139,7 @@ impl Navigator {
             setpoints: bus.publisher(&keys::setpoint(&id)).await?,
             pose: bus.subscriber(&keys::pose(&id)).await?,
             deltas: bus.subscriber(&keys::map_delta(&id)).await?,
-            mirror: Arc::new(OccupancyMap::new(map_params).expect("validated with the config")),
-            synced: false,
+            mirror: MapMirror::new(map_params),
             last: None,
             next_id: 1,
             pause: None,
@@ -184,28 +181,10 @@ impl Navigator {
         }
         let mut changed = false;
         while let Ok(Some(d)) = self.deltas.try_recv() {
-            let ok =
-                delta_from_msg(&d.msg).is_ok_and(|d| Arc::make_mut(&mut self.mirror).apply_delta(&d).is_ok());
-            self.synced &= ok;
+            self.mirror.apply(&d.msg);
             changed = true;
         }
-        if !self.synced {
-            let snap = self
-                .bus
-                .query::<msg::MapSnapshot, msg::MapSnapshot>(
-                    &keys::map_snapshot(&self.id),
-                    &msg::MapSnapshot::default(),
-                    Duration::from_secs(1),
-                )
-                .await;
-            if let Ok(s) = snap
-                && let Ok(d) = snapshot_from_msg(&s)
-            {
-                self.synced = Arc::make_mut(&mut self.mirror).apply_delta(&d).is_ok();
-                changed = true;
-            }
-        }
-        changed
+        changed | self.mirror.catch_up(&self.bus, &self.id, self.clock.now_ns()).await
     }
 
     /// The latest pose (position, yaw), waiting for one (bounded) if none came yet.
@@ -236,7 +215,7 @@ impl Navigator {
             start_velocity: msg::Vector3 { x: yaw.cos(), y: yaw.sin(), z: 0.0 },
             goal: point(goal),
             goal_tolerance_m: 0.05,
-            map_version: self.mirror.version(),
+            map_version: self.mirror.map().version(),
             budget_ms,
             radius_m: self.config.radius_m,
             cruise_speed_m_s: self.config.cruise_m_s,
@@ -260,7 +239,7 @@ impl Navigator {
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
     /// in the mirror.
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
-        let env = Environment::map(self.mirror.clone(), self.bounds, UnknownPolicy::Free);
+        let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
         let end = trajectory.duration_s().min(t + self.config.lookahead_s);
         let mut u = t;

@@ -3,12 +3,8 @@
 //! environment is the drone's map, mirrored from its deltas like any other follower, or, offline,
 //! the exact world geometry.
 
-use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
-
 use nalgebra::{Point3, Vector3};
 use tokio::sync::watch;
-use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::rrt_star::{self, RrtStarConfig};
 use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
@@ -143,10 +139,6 @@ pub fn problem_of(request: &PlanRequest) -> Result<Problem, String> {
     Ok(Problem { start, goal, goal_tolerance_m: request.goal_tolerance_m.clamp(0.01, 5.0) })
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
 /// Runs the onboard planner service for drone `id` until `shutdown`: it mirrors the drone's map
 /// from `uav/<id>/map` (a snapshot first) and answers `plan/onboard` against it, unknown space as
 /// `unknown`, inside `bounds`.
@@ -161,37 +153,22 @@ pub async fn run(
 ) -> Result<(), BusError> {
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
     let service = bus.queryable(&keys::plan_onboard(&id)).await?;
-    // The mirror is shared with running plans; a delta copies it only while one still reads it.
-    let mirror =
-        Arc::new(Mutex::new(Arc::new(OccupancyMap::new(map_params).expect("validated with the config"))));
-    let mut synced = false;
+    let mut mirror = super::mapping::MapMirror::new(map_params);
     loop {
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             delta = deltas.recv() => {
                 let Ok(delta) = delta else { break };
-                let applied = super::mapping::delta_from_msg(&delta.msg)
-                    .and_then(|d| Arc::make_mut(&mut lock(&mirror)).apply_delta(&d).map_err(|e| e.to_string()));
-                if let Err(e) = applied {
-                    // A missed delta: catch up from a snapshot.
-                    tracing::info!("planner: {e}; fetching a map snapshot");
-                    synced = false;
-                }
-                if !synced {
-                    let snap = bus.query::<uav_protocol::msg::MapSnapshot, uav_protocol::msg::MapSnapshot>(
-                        &keys::map_snapshot(&id), &uav_protocol::msg::MapSnapshot::default(), Duration::from_secs(2)).await;
-                    if let Ok(s) = snap && let Ok(d) = super::mapping::snapshot_from_msg(&s) {
-                        synced = Arc::make_mut(&mut lock(&mirror)).apply_delta(&d).is_ok();
-                    }
-                }
+                mirror.apply(&delta.msg);
+                mirror.catch_up(&bus, &id, clock.now_ns()).await;
             }
             request = service.recv() => {
                 let Ok((req, request)) = request else { break };
                 let answer = match problem_of(&req) {
                     Ok(problem) => {
                         let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms), seed: req.seed, simplify: true, resolution_m: 0.05 };
-                        let map = lock(&mirror).clone();
+                        let map = mirror.map().clone();
                         let version = map.version();
                         let outcome = tokio::task::spawn_blocking(move || {
                             let env = Environment::map(map, bounds, unknown);
