@@ -123,16 +123,16 @@ enum Family {
 impl Family {
     fn text(self) -> &'static str {
         match self {
-            Self::Aruco4 => include_str!("../data/aruco/DICT_4X4_1000.txt"),
-            Self::Aruco5 => include_str!("../data/aruco/DICT_5X5_1000.txt"),
-            Self::Aruco6 => include_str!("../data/aruco/DICT_6X6_1000.txt"),
-            Self::Aruco7 => include_str!("../data/aruco/DICT_7X7_1000.txt"),
-            Self::Original => include_str!("../data/aruco/DICT_ARUCO_ORIGINAL.txt"),
-            Self::April16h5 => include_str!("../data/aruco/DICT_APRILTAG_16h5.txt"),
-            Self::April25h9 => include_str!("../data/aruco/DICT_APRILTAG_25h9.txt"),
-            Self::April36h10 => include_str!("../data/aruco/DICT_APRILTAG_36h10.txt"),
-            Self::April36h11 => include_str!("../data/aruco/DICT_APRILTAG_36h11.txt"),
-            Self::Mip36h12 => include_str!("../data/aruco/DICT_ARUCO_MIP_36h12.txt"),
+            Self::Aruco4 => include_str!("../../data/aruco/DICT_4X4_1000.txt"),
+            Self::Aruco5 => include_str!("../../data/aruco/DICT_5X5_1000.txt"),
+            Self::Aruco6 => include_str!("../../data/aruco/DICT_6X6_1000.txt"),
+            Self::Aruco7 => include_str!("../../data/aruco/DICT_7X7_1000.txt"),
+            Self::Original => include_str!("../../data/aruco/DICT_ARUCO_ORIGINAL.txt"),
+            Self::April16h5 => include_str!("../../data/aruco/DICT_APRILTAG_16h5.txt"),
+            Self::April25h9 => include_str!("../../data/aruco/DICT_APRILTAG_25h9.txt"),
+            Self::April36h10 => include_str!("../../data/aruco/DICT_APRILTAG_36h10.txt"),
+            Self::April36h11 => include_str!("../../data/aruco/DICT_APRILTAG_36h11.txt"),
+            Self::Mip36h12 => include_str!("../../data/aruco/DICT_ARUCO_MIP_36h12.txt"),
         }
     }
 }

@@ -1,0 +1,168 @@
+//! Border following (Suzuki and Abe, 1985, as OpenCV's `findContours`) on a binary image held in a
+//! padded label buffer. Every border is traced so the labels stay consistent, but only outer
+//! borders (the outline of each dark region, at any nesting depth) are returned: a marker's black
+//! frame is such a region.
+
+/// Neighbour directions, counter-clockwise on screen from east: E, NE, N, NW, W, SW, S, SE.
+const DIRECTIONS: [(i32, i32); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
+
+/// A reusable border tracer for images of one size.
+#[derive(Debug, Clone)]
+pub struct Tracer {
+    width: usize,
+    height: usize,
+    /// `(width + 2) * (height + 2)` labels with a zero frame: 0 background, 1 unvisited foreground,
+    /// ±n visited by border n.
+    labels: Vec<i32>,
+    offsets: [isize; 8],
+}
+
+impl Tracer {
+    /// A tracer for `width` x `height` images.
+    pub fn new(width: usize, height: usize) -> Self {
+        let stride = (width + 2) as isize;
+        let offsets = DIRECTIONS.map(|(dx, dy)| dx as isize + dy as isize * stride);
+        Self { width, height, labels: vec![0; (width + 2) * (height + 2)], offsets }
+    }
+
+    /// The label buffer, to be filled with 0/1 inside the frame (see `Integral::threshold_into`).
+    pub fn labels_mut(&mut self) -> &mut [i32] {
+        &mut self.labels
+    }
+
+    /// Traces every border and appends to `out` the outer borders whose length (in border pixels)
+    /// lies in `min_len..=max_len`, as image coordinates. Consumes the binary image.
+    pub fn outer_borders(&mut self, min_len: usize, max_len: usize, out: &mut Vec<Vec<[i32; 2]>>) {
+        let stride = self.width + 2;
+        let mut next_label = 1i32;
+        let mut points = Vec::new();
+        for y in 1..=self.height {
+            let row = y * stride;
+            for x in 1..=self.width {
+                let p = row + x;
+                let f = self.labels[p];
+                if f == 0 {
+                    continue;
+                }
+                let start = if f == 1 && self.labels[p - 1] == 0 {
+                    Some((4, true)) // outer border, entered from the west
+                } else if f >= 1 && self.labels[p + 1] == 0 {
+                    Some((0, false)) // hole border, entered from the east
+                } else {
+                    None
+                };
+                let Some((from, outer)) = start else { continue };
+                next_label = next_label.saturating_add(1);
+                points.clear();
+                self.follow(p, from, next_label, outer.then_some((&mut points, max_len)));
+                if outer && (min_len..=max_len).contains(&points.len()) {
+                    out.push(
+                        points.iter().map(|&q| [(q % stride) as i32 - 1, (q / stride) as i32 - 1]).collect(),
+                    );
+                }
+            }
+        }
+    }
+
+    /// Follows the border through `start` (steps 3.1-3.5 of the paper), labelling it `label`,
+    /// recording up to `max_len + 1` of its pixels when asked.
+    fn follow(
+        &mut self,
+        start: usize,
+        from: usize,
+        label: i32,
+        mut record: Option<(&mut Vec<usize>, usize)>,
+    ) {
+        let at = |p: usize, d: usize, offsets: &[isize; 8]| p.wrapping_add_signed(offsets[d]);
+        // 3.1: clockwise from the entry side, the first non-zero neighbour.
+        let Some(first) =
+            (0..8).map(|k| (from + 8 - k) % 8).find(|&d| self.labels[at(start, d, &self.offsets)] != 0)
+        else {
+            self.labels[start] = -label; // an isolated pixel
+            if let Some((points, _)) = record {
+                points.push(start);
+            }
+            return;
+        };
+        let second = at(start, first, &self.offsets);
+        let (mut here, mut back) = (start, first);
+        loop {
+            // 3.3: counter-clockwise from just after the previous pixel, the next non-zero one.
+            let mut d = back;
+            let mut east_is_background = false;
+            loop {
+                d = (d + 1) % 8;
+                if self.labels[at(here, d, &self.offsets)] != 0 {
+                    break;
+                }
+                east_is_background |= d == 0;
+            }
+            // 3.4
+            if east_is_background {
+                self.labels[here] = -label;
+            } else if self.labels[here] == 1 {
+                self.labels[here] = label;
+            }
+            if let Some((points, max_len)) = record.as_mut()
+                && points.len() <= *max_len
+            {
+                points.push(here);
+            }
+            let next = at(here, d, &self.offsets);
+            // 3.5: back at the start, about to repeat the first step.
+            if next == start && here == second {
+                return;
+            }
+            back = (d + 4) % 8;
+            here = next;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn borders(rows: &[&str]) -> Vec<Vec<[i32; 2]>> {
+        let (w, h) = (rows[0].len(), rows.len());
+        let mut t = Tracer::new(w, h);
+        for (y, row) in rows.iter().enumerate() {
+            for (x, c) in row.bytes().enumerate() {
+                t.labels_mut()[(y + 1) * (w + 2) + x + 1] = i32::from(c == b'#');
+            }
+        }
+        let mut out = Vec::new();
+        t.outer_borders(1, 1000, &mut out);
+        out
+    }
+
+    #[test]
+    fn a_square_ring_has_one_outer_border_traced_in_order() {
+        let out = borders(&["......", ".####.", ".#..#.", ".#..#.", ".####.", "......"]);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!(out[0].len(), 12);
+        assert_eq!(out[0][0], [1, 1]);
+        // Every step moves to an 8-neighbour, and the border closes.
+        for (a, b) in out[0].iter().zip(out[0].iter().cycle().skip(1)) {
+            assert!((a[0] - b[0]).abs() <= 1 && (a[1] - b[1]).abs() <= 1, "{a:?} -> {b:?}");
+        }
+    }
+
+    #[test]
+    fn nested_regions_each_have_an_outer_border() {
+        let out = borders(&["#########", "#.......#", "#.##.##.#", "#.##.##.#", "#.......#", "#########"]);
+        assert_eq!(out.len(), 3, "{out:?}");
+        let starts: Vec<[i32; 2]> = out.iter().map(|b| b[0]).collect();
+        assert_eq!(starts, [[0, 0], [2, 2], [5, 2]]);
+    }
+
+    #[test]
+    fn lines_pixels_and_full_images_are_handled() {
+        assert_eq!(borders(&["#"]), vec![vec![[0, 0]]]);
+        let line = borders(&["####"]);
+        assert_eq!(line.len(), 1);
+        assert_eq!(line[0].len(), 6, "a one-pixel line is walked out and back");
+        assert_eq!(borders(&["...", "..."]).len(), 0);
+        assert_eq!(borders(&["###", "###"])[0].len(), 6);
+    }
+}

@@ -1,0 +1,89 @@
+//! Adaptive thresholding (OpenCV's `ADAPTIVE_THRESH_MEAN_C`, `THRESH_BINARY_INV`): a pixel is
+//! foreground when it is darker than the mean of its window by more than a constant. One integral
+//! image serves every window size.
+
+use super::image::GrayImage;
+
+/// Summed-area table: `sum[(y * (w + 1)) + x]` is the sum of the pixels above and left of (x, y).
+#[derive(Debug, Clone, Default)]
+pub struct Integral {
+    width: usize,
+    height: usize,
+    sum: Vec<u32>,
+}
+
+impl Integral {
+    /// Builds the table (exact: 8-bit pixels of an image up to 16 M pixels fit in u32).
+    pub fn new(image: &GrayImage) -> Self {
+        let (w, h) = (image.width, image.height);
+        let mut sum = vec![0u32; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = 0u32;
+            let (above, here) = sum.split_at_mut((y + 1) * (w + 1));
+            let above = &above[y * (w + 1)..];
+            for x in 0..w {
+                row = row.wrapping_add(u32::from(image.data[y * w + x]));
+                here[x + 1] = above[x + 1].wrapping_add(row);
+            }
+        }
+        Self { width: w, height: h, sum }
+    }
+
+    /// Writes the inverted binary image for a `window` x `window` mean (odd, at least 3) minus
+    /// `offset` into `out`, 1 where dark, at `out[(y + 1) * (w + 2) + x + 1]`, leaving the one-pixel
+    /// frame untouched. Windows are clipped at the image borders.
+    pub fn threshold_into(&self, image: &GrayImage, window: usize, offset: u8, out: &mut [i32]) {
+        let (w, h) = (self.width, self.height);
+        let stride = w + 2;
+        let r = window / 2;
+        let bounds: Vec<(usize, usize)> = (0..w).map(|x| (x.saturating_sub(r), (x + r + 1).min(w))).collect();
+        let offset = u32::from(offset);
+        for y in 0..h {
+            let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+            let top = &self.sum[y0 * (w + 1)..(y0 + 1) * (w + 1)];
+            let bottom = &self.sum[y1 * (w + 1)..(y1 + 1) * (w + 1)];
+            let rows = (y1 - y0) as u32;
+            let pixels = &image.data[y * w..(y + 1) * w];
+            let line = &mut out[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
+            for (x, (o, &p)) in line.iter_mut().zip(pixels).enumerate() {
+                let (x0, x1) = bounds[x];
+                let area = rows * (x1 - x0) as u32;
+                let total = bottom[x1].wrapping_sub(bottom[x0]).wrapping_sub(top[x1]).wrapping_add(top[x0]);
+                // p <= mean - offset, in integers: (p + offset) * area <= total.
+                *o = i32::from((u32::from(p) + offset) * area <= total);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dark_pixels_in_bright_surroundings_are_foreground() {
+        let mut image = GrayImage::filled(9, 7, 200);
+        image.data[3 * 9 + 4] = 20;
+        image.data[0] = 195; // darker than its window's mean (197.5) by less than the offset
+        let integral = Integral::new(&image);
+        let mut out = vec![-5; 11 * 9];
+        integral.threshold_into(&image, 3, 7, &mut out);
+        let fg: Vec<(usize, usize)> = (0..7)
+            .flat_map(|y| (0..9).map(move |x| (x, y)))
+            .filter(|&(x, y)| out[(y + 1) * 11 + x + 1] == 1)
+            .collect();
+        assert_eq!(fg, [(4, 3)]);
+        assert_eq!(out[0], -5, "the frame is left alone");
+        assert_eq!(integral.sum.last().copied(), Some(image.data.iter().map(|&p| u32::from(p)).sum()));
+    }
+
+    #[test]
+    fn constant_images_have_no_foreground() {
+        for level in [0, 128, 255] {
+            let image = GrayImage::filled(5, 4, level);
+            let mut out = vec![0; 7 * 6];
+            Integral::new(&image).threshold_into(&image, 13, 7, &mut out);
+            assert!(out.iter().all(|&v| v == 0));
+        }
+    }
+}
