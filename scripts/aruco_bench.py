@@ -80,12 +80,16 @@ def score(truth, results):
             detections.remove(match)
             found[cat] = found.get(cat, 0) + 1
             corner_err.extend(np.linalg.norm(np.array(match["corners"]) - tc, axis=1).tolist())
-            if "tvec" in match:
+            if "tvec" in match and np.all(np.isfinite(match["tvec"] + match["rvec"])):
                 distance = np.linalg.norm(m["tvec"])
                 trans_err.append(100 * np.linalg.norm(np.array(match["tvec"]) - m["tvec"]) / distance)
                 rot_err.append(rotation_error_deg(match["rvec"], m["rvec"]))
         false_pos += len(detections)
     times = [r["time_ms"] for r in results]
+    cat_of = {t["file"]: t["category"] for t in truth}
+    time_per_cat = {}
+    for r in results:
+        time_per_cat.setdefault(cat_of[r["file"]], []).append(r["time_ms"])
     q = lambda v, p: float(np.percentile(v, p)) if v else float("nan")
     return {
         "recall": sum(found.values()) / max(1, sum(total.values())),
@@ -100,6 +104,7 @@ def score(truth, results):
         "time_mean": float(np.mean(times)),
         "time_median": q(times, 50),
         "markers": sum(total.values()),
+        "time_per_category": {c: float(np.mean(v)) for c, v in time_per_cat.items()},
     }
 
 
@@ -125,6 +130,9 @@ def main():
             f"{s['corner_median']:.3f} / {s['corner_p95']:.3f} | {s['trans_median']:.2f} / {s['trans_p95']:.2f} | "
             f"{s['rot_median']:.2f} / {s['rot_p95']:.2f} | {s['time_mean']:.2f} / {s['time_median']:.2f} |"
         )
+    print("\nmean ms per frame by category:")
+    for name, s in scores.items():
+        print(f"  {name}: " + ", ".join(f"{c} {v:.2f}" for c, v in s["time_per_category"].items()))
     (directory / "scores.json").write_text(json.dumps(scores, indent=1))
 
 

@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod config_sensing;
+pub mod detect_tool;
 pub mod image_io;
 pub mod map_tool;
 pub mod nodes;

@@ -39,6 +39,8 @@ enum Command {
     },
     /// Plan one path offline (RRT* under a time budget) in a world file or a .bt map.
     Plan(uav_drone::plan_tool::PlanArgs),
+    /// Detect markers in image files: one JSON line per image (ids, corners, poses with --camera).
+    Detect(uav_drone::detect_tool::DetectArgs),
     /// The occupancy map offline: build an OctoMap .bt from PCD scans, or describe one.
     #[command(subcommand)]
     Map(MapCommand),
@@ -93,6 +95,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let map = uav_drone::map_tool::build(params, &scans, &out)?;
             println!("{}wrote {}", uav_drone::map_tool::info(&map), out.display());
+            return Ok(());
+        }
+        Command::Detect(args) => {
+            uav_drone::detect_tool::run(&args, std::io::stdout().lock())?;
             return Ok(());
         }
         Command::Plan(args) => {

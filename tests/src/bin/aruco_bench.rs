@@ -6,9 +6,9 @@
 //! [--dir out/aruco-bench]` (or `scripts/aruco-bench.sh`, which runs both).
 //!
 //! Set: 640x480 grey frames from a 69° camera (the D435's colour stream), DICT_4X4_50 markers of
-//! 0.15-0.2 m on cluttered backgrounds, in categories: `easy` (0.5-2.5 m, tilt below 30°, clean),
-//! `far` (4-6 m: 10-25 px), `tilt` (60-75°), `blur` (sigma 1-2 px), `noise` (sigma 8-15),
-//! `dark` (15-30% light), `occluded` (a bar over part of the marker), plus decoys in most frames
+//! 0.1-0.2 m on cluttered backgrounds, in categories: `easy` (0.5-2.5 m, tilt below 30°, clean),
+//! `far` (4-6 m: 8-23 px), `tilt` (60-80°), `blur` (sigma 1.5-3 px), `noise` (sigma 10-25),
+//! `dark` (8-20% light), `occluded` (a square over part of the marker), plus decoys in most frames
 //! (black-framed squares whose cells are no marker, markers of DICT_6X6_250) and frames with only
 //! decoys.
 
@@ -32,10 +32,15 @@ struct Args {
     images: usize,
     seed: u64,
     dir: PathBuf,
+    /// Timed passes over the set (more for profiling); the figures are the last pass's.
+    repeat: usize,
+    /// Threshold windows (min, max, step), OpenCV's by default.
+    windows: Option<[usize; 3]>,
 }
 
 fn args() -> anyhow::Result<Args> {
-    let mut a = Args { images: 320, seed: 1, dir: PathBuf::from("out/aruco-bench") };
+    let mut a =
+        Args { images: 320, seed: 1, dir: PathBuf::from("out/aruco-bench"), repeat: 1, windows: None };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().with_context(|| format!("{flag} needs a value"));
@@ -43,8 +48,16 @@ fn args() -> anyhow::Result<Args> {
             "--images" => a.images = value()?.parse().context("--images")?,
             "--seed" => a.seed = value()?.parse().context("--seed")?,
             "--dir" => a.dir = value()?.into(),
+            "--repeat" => a.repeat = value()?.parse().context("--repeat")?,
+            "--windows" => {
+                let v: Vec<usize> =
+                    value()?.split(',').map(str::parse).collect::<Result<_, _>>().context("--windows")?;
+                a.windows = Some(v.try_into().map_err(|_| anyhow::anyhow!("--windows takes MIN,MAX,STEP"))?);
+            }
             "-h" | "--help" => {
-                println!("aruco-bench [--images N] [--seed S] [--dir DIR]");
+                println!(
+                    "aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K] [--windows MIN,MAX,STEP]"
+                );
                 std::process::exit(0);
             }
             other => anyhow::bail!("unknown argument {other}"),
@@ -127,10 +140,10 @@ fn frame(category: &str, rng: &mut ChaCha8Rng, cam: &CameraModel) -> (GrayImage,
     let mut attempts = 0;
     while truth.len() < wanted && attempts < 200 {
         attempts += 1;
-        let side_m = if category == "far" { rng.random_range(0.15..0.2) } else { 0.2 };
+        let side_m = if category == "far" { rng.random_range(0.1..0.2) } else { 0.2 };
         let (distance, tilt) = match category {
             "far" => (rng.random_range(4.0..6.0), rng.random_range(0.0..30.0)),
-            "tilt" => (rng.random_range(0.8..2.5), rng.random_range(60.0..75.0)),
+            "tilt" => (rng.random_range(0.8..3.0), rng.random_range(60.0..80.0)),
             _ => (rng.random_range(0.5..2.5), rng.random_range(0.0..30.0)),
         };
         let pick = rng.random_range(0..ids.len());
@@ -183,11 +196,18 @@ fn frame(category: &str, rng: &mut ChaCha8Rng, cam: &CameraModel) -> (GrayImage,
         }
     }
     if category == "occluded" {
-        // A bar over one side of each marker: its border is broken there.
+        // A square over part of each marker: over the middle of a side (its border broken) or
+        // over data cells near the centre.
         for t in &truth {
             let (a, b) = (t.corners[0], t.corners[1]);
-            let c = [f64::midpoint(a[0], b[0]), f64::midpoint(a[1], b[1])];
-            let r = 0.25 * ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+            let centre = [
+                t.corners.iter().map(|c| c[0]).sum::<f64>() / 4.0,
+                t.corners.iter().map(|c| c[1]).sum::<f64>() / 4.0,
+            ];
+            let edge = [f64::midpoint(a[0], b[0]), f64::midpoint(a[1], b[1])];
+            let w = rng.random_range(0.0..0.6);
+            let c = [edge[0] * (1.0 - w) + centre[0] * w, edge[1] * (1.0 - w) + centre[1] * w];
+            let r = rng.random_range(0.1..0.25) * ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
             let level = rng.random_range(60..160u8);
             for y in (c[1] - r).max(0.0) as usize..((c[1] + r) as usize).min(479) {
                 for x in (c[0] - r).max(0.0) as usize..((c[0] + r) as usize).min(639) {
@@ -197,14 +217,15 @@ fn frame(category: &str, rng: &mut ChaCha8Rng, cam: &CameraModel) -> (GrayImage,
         }
     }
     match category {
-        "blur" => blur(&mut image, rng.random_range(1.0..2.0)),
+        "blur" => blur(&mut image, rng.random_range(1.5..3.0)),
         "noise" => {
-            let sigma = rng.random_range(8.0..15.0);
+            let sigma = rng.random_range(10.0..25.0);
             add_noise(&mut image, sigma, rng);
         }
         "dark" => {
-            scale(&mut image, rng.random_range(0.15..0.3));
-            add_noise(&mut image, 2.0, rng);
+            scale(&mut image, rng.random_range(0.08..0.2));
+            let sigma = rng.random_range(2.0..4.0);
+            add_noise(&mut image, sigma, rng);
         }
         _ => {
             blur(&mut image, 0.5);
@@ -276,6 +297,11 @@ fn main() -> anyhow::Result<()> {
     }
     let mut ours = String::new();
     let mut times = Vec::new();
+    for _ in 1..args.repeat {
+        for image in &images {
+            detector.detect(image);
+        }
+    }
     for ((name, truth), image) in files.iter().zip(&images) {
         let watch = Stopwatch::start();
         let found = detector.detect(image);

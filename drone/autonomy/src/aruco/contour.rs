@@ -6,6 +6,22 @@
 /// Neighbour directions, counter-clockwise on screen from east: E, NE, N, NW, W, SW, S, SE.
 const DIRECTIONS: [(i32, i32); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
 
+/// The first index whose label is non-zero (`nonzero`) or zero, a block of 16 at a time: most
+/// of a binary image is long runs.
+fn find(labels: &[i32], nonzero: bool) -> Option<usize> {
+    const BLOCK: usize = 16;
+    let hit = |v: i32| (v != 0) == nonzero;
+    let mut blocks = labels.chunks_exact(BLOCK);
+    for (b, block) in blocks.by_ref().enumerate() {
+        // No early exit inside the block, so it compiles to vector compares.
+        if block.iter().fold(false, |any, &v| any | hit(v)) {
+            return block.iter().position(|&v| hit(v)).map(|i| b * BLOCK + i);
+        }
+    }
+    let tail = blocks.remainder();
+    tail.iter().position(|&v| hit(v)).map(|i| labels.len() - tail.len() + i)
+}
+
 /// A reusable border tracer for images of one size.
 #[derive(Debug, Clone)]
 pub struct Tracer {
@@ -38,27 +54,37 @@ impl Tracer {
         let mut points = Vec::new();
         for y in 1..=self.height {
             let row = y * stride;
-            for x in 1..=self.width {
-                let p = row + x;
-                let f = self.labels[p];
-                if f == 0 {
-                    continue;
+            // Only the first and last pixel of a run of non-zero labels can start a border, and
+            // tracing never zeroes a label, so the runs found here stay runs.
+            let mut x = 1;
+            while x <= self.width {
+                let Some(skip) = find(&self.labels[row + x..=row + self.width], true) else { break };
+                let first = row + x + skip;
+                let len = find(&self.labels[first..=row + self.width], false)
+                    .unwrap_or(row + self.width + 1 - first);
+                let last = first + len - 1;
+                x = last - row + 2;
+                // Outer border at the run's start (entered from the west); else a hole border at
+                // its end (entered from the east), as the paper's raster scan would find them.
+                if self.labels[first] == 1 {
+                    next_label = next_label.saturating_add(1);
+                    points.clear();
+                    self.follow(first, 4, next_label, Some((&mut points, max_len)));
+                    if (min_len..=max_len).contains(&points.len()) {
+                        out.push(
+                            points
+                                .iter()
+                                .map(|&q| [(q % stride) as i32 - 1, (q / stride) as i32 - 1])
+                                .collect(),
+                        );
+                    }
+                    if first == last {
+                        continue;
+                    }
                 }
-                let start = if f == 1 && self.labels[p - 1] == 0 {
-                    Some((4, true)) // outer border, entered from the west
-                } else if f >= 1 && self.labels[p + 1] == 0 {
-                    Some((0, false)) // hole border, entered from the east
-                } else {
-                    None
-                };
-                let Some((from, outer)) = start else { continue };
-                next_label = next_label.saturating_add(1);
-                points.clear();
-                self.follow(p, from, next_label, outer.then_some((&mut points, max_len)));
-                if outer && (min_len..=max_len).contains(&points.len()) {
-                    out.push(
-                        points.iter().map(|&q| [(q % stride) as i32 - 1, (q / stride) as i32 - 1]).collect(),
-                    );
+                if self.labels[last] >= 1 {
+                    next_label = next_label.saturating_add(1);
+                    self.follow(last, 0, next_label, None);
                 }
             }
         }
@@ -76,7 +102,7 @@ impl Tracer {
         let at = |p: usize, d: usize, offsets: &[isize; 8]| p.wrapping_add_signed(offsets[d]);
         // 3.1: clockwise from the entry side, the first non-zero neighbour.
         let Some(first) =
-            (0..8).map(|k| (from + 8 - k) % 8).find(|&d| self.labels[at(start, d, &self.offsets)] != 0)
+            (0..8).map(|k| (from + 8 - k) & 7).find(|&d| self.labels[at(start, d, &self.offsets)] != 0)
         else {
             self.labels[start] = -label; // an isolated pixel
             if let Some((points, _)) = record {
@@ -91,7 +117,7 @@ impl Tracer {
             let mut d = back;
             let mut east_is_background = false;
             loop {
-                d = (d + 1) % 8;
+                d = (d + 1) & 7;
                 if self.labels[at(here, d, &self.offsets)] != 0 {
                     break;
                 }
@@ -113,7 +139,7 @@ impl Tracer {
             if next == start && here == second {
                 return;
             }
-            back = (d + 4) % 8;
+            back = (d + 4) & 7;
             here = next;
         }
     }
@@ -154,6 +180,19 @@ mod tests {
         assert_eq!(out.len(), 3, "{out:?}");
         let starts: Vec<[i32; 2]> = out.iter().map(|b| b[0]).collect();
         assert_eq!(starts, [[0, 0], [2, 2], [5, 2]]);
+    }
+
+    #[test]
+    fn run_search_finds_the_first_match_in_blocks_and_tails() {
+        let mut v = vec![0; 40];
+        assert_eq!(find(&v, true), None);
+        assert_eq!(find(&v, false), Some(0));
+        v[37] = 5;
+        assert_eq!(find(&v, true), Some(37));
+        v[17] = -2;
+        assert_eq!(find(&v, true), Some(17));
+        assert_eq!(find(&v[17..], false), Some(1));
+        assert_eq!(find(&[], true), None);
     }
 
     #[test]

@@ -71,10 +71,28 @@ fn otsu(histogram: &[u32; 256]) -> f32 {
     best_level as f32 + 0.5
 }
 
+fn std_dev(values: &[f32]) -> f32 {
+    let n = values.len().max(1) as f32;
+    let mean = values.iter().sum::<f32>() / n;
+    (values.iter().map(|s| (s - mean).powi(2)).sum::<f32>() / n).sqrt()
+}
+
 /// Samples the `side` x `side` cells of `quad`; `None` if the quad is degenerate or uniform.
 pub fn sample_cells(image: &GrayImage, quad: &Quad, side: usize, min_std_dev: f32) -> Option<Cells> {
     let corners = quad.map(|p| [f64::from(p[0]), f64::from(p[1])]);
     let map = SquareToQuad::new(&corners)?;
+    // Most candidates are plain rectangles of the scene: one sample per cell centre finds them
+    // uniform before the full reading.
+    let centres: Vec<f32> = (0..side * side)
+        .map(|i| {
+            let [x, y] =
+                map.map(((i % side) as f64 + 0.5) / side as f64, ((i / side) as f64 + 0.5) / side as f64);
+            image.sample(x as f32, y as f32)
+        })
+        .collect();
+    if std_dev(&centres) < min_std_dev {
+        return None;
+    }
     let mut samples = Vec::with_capacity(side * side * SAMPLES_PER_CELL * SAMPLES_PER_CELL);
     let step = SAMPLE_SPAN / SAMPLES_PER_CELL as f64;
     let first = 0.5 - SAMPLE_SPAN / 2.0 + step / 2.0;
@@ -90,10 +108,7 @@ pub fn sample_cells(image: &GrayImage, quad: &Quad, side: usize, min_std_dev: f3
             }
         }
     }
-    let n = samples.len() as f32;
-    let mean = samples.iter().sum::<f32>() / n;
-    let var = samples.iter().map(|s| (s - mean).powi(2)).sum::<f32>() / n;
-    if var.sqrt() < min_std_dev {
+    if std_dev(&samples) < min_std_dev {
         return None;
     }
     let mut histogram = [0u32; 256];

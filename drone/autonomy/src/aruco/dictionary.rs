@@ -62,8 +62,9 @@ pub const ALL: [(Predefined, &str); 22] = [
 impl std::str::FromStr for Predefined {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
+        // OpenCV's name, or without its `DICT_` prefix (`4x4_50`, `apriltag_36h11`).
         ALL.iter()
-            .find(|(_, name)| name.eq_ignore_ascii_case(s))
+            .find(|(_, name)| name.eq_ignore_ascii_case(s) || name[5..].eq_ignore_ascii_case(s))
             .map(|(d, _)| *d)
             .ok_or_else(|| format!("unknown dictionary `{s}`; known: {}", ALL.map(|(_, n)| n).join(", ")))
     }
@@ -281,6 +282,7 @@ mod tests {
             assert_eq!(dict.name, name);
             assert!(!dict.is_empty());
             assert_eq!(name.parse::<Predefined>(), Ok(d));
+            assert_eq!(name[5..].to_lowercase().parse::<Predefined>(), Ok(d));
         }
         assert_eq!(Dictionary::predefined(Predefined::ArucoOriginal).len(), 1024);
         assert_eq!(Dictionary::predefined(Predefined::AprilTag36h11).len(), 587);

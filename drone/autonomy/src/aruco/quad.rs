@@ -29,8 +29,9 @@ pub(super) fn line_distance2(p: [i32; 2], a: [i32; 2], b: [i32; 2]) -> i64 {
 }
 
 /// Vertex indices of the Douglas-Peucker approximation of the closed curve `points` with
-/// tolerance `eps` px, in curve order.
-pub fn approx_closed(points: &[[i32; 2]], eps: f32) -> Vec<usize> {
+/// tolerance `eps` px, in curve order; empty once the splits pass `max_vertices` (a ragged curve
+/// that will not become a quadrilateral: most borders in a noisy image).
+pub fn approx_closed(points: &[[i32; 2]], eps: f32, max_vertices: usize) -> Vec<usize> {
     let n = points.len();
     if n < 3 {
         return (0..n).collect();
@@ -45,6 +46,7 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32) -> Vec<usize> {
     let b = far_from(a);
     let eps2 = (f64::from(eps) * f64::from(eps)) as i64;
     let mut vertices = vec![a];
+    let mut splits = 2;
     for (from, to) in [(a, b), (b, a)] {
         let span = (to + n - from) % n;
         let mut keep = vec![false; span + 1];
@@ -58,6 +60,10 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32) -> Vec<usize> {
                 && dist2 > eps2
             {
                 keep[k] = true;
+                splits += 1;
+                if splits > max_vertices {
+                    return Vec::new();
+                }
                 stack.push((i, k));
                 stack.push((k, j));
             }
@@ -85,7 +91,8 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32) -> Vec<usize> {
 impl QuadFilter {
     /// The candidate quadrilateral `border` makes in a `width` x `height` image, if any.
     pub fn candidate(&self, border: &[[i32; 2]], width: usize, height: usize) -> Option<Quad> {
-        let vertices = approx_closed(border, border.len() as f32 * self.approx_rate);
+        // Up to twice the corners before the final pass drops those on a side.
+        let vertices = approx_closed(border, border.len() as f32 * self.approx_rate, 8);
         let [a, b, c, d] = vertices[..] else { return None };
         let mut quad = [a, b, c, d].map(|i| [border[i][0] as f32, border[i][1] as f32]);
         let cross = |o: [f32; 2], p: [f32; 2], q: [f32; 2]| {
@@ -181,7 +188,7 @@ mod tests {
         let shifted: Vec<[i32; 2]> = triangle.iter().map(|p| [p[0] + 10, p[1] + 10]).collect();
         assert!(FILTER.candidate(&shifted, 100, 100).is_none());
         assert!(FILTER.candidate(&[[5, 5], [6, 5]], 100, 100).is_none());
-        assert!(approx_closed(&[], 1.0).is_empty());
+        assert!(approx_closed(&[], 1.0, 8).is_empty());
     }
 
     #[test]

@@ -57,11 +57,18 @@ fn fit_edge(image: &GrayImage, a: [f32; 2], b: [f32; 2], reach: f32) -> Option<L
         if g <= 0.0 || best == 1 || best == profile.len() - 2 {
             continue; // no step, or it lies beyond the search window
         }
-        // Parabola through the peak and its neighbours.
-        let (gm, gp) = (grad(best - 1), grad(best + 1));
-        let denom = gm - 2.0 * g + gp;
-        let shift = if denom < 0.0 { (0.5 * (gm - gp) / denom).clamp(-0.5, 0.5) } else { 0.0 };
-        let o = (best as f32 - 1.0 - steps as f32 + shift) * PROFILE_STEP_PX;
+        // The edge is where the profile crosses halfway between its dark (inside) and bright
+        // (outside) levels, next to the steepest point: exact for a sharp edge sampled bilinearly
+        // (where the gradient's peak is a flat plateau a pixel wide) and for a symmetric blur.
+        let dark = profile[..=best].iter().copied().fold(f32::INFINITY, f32::min);
+        let bright = profile[best..].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mid = f32::midpoint(dark, bright);
+        let crossing = (0..profile.len() - 1)
+            .filter(|&i| profile[i] <= mid && profile[i + 1] > mid)
+            .min_by_key(|&i| i.abs_diff(best));
+        let Some(i) = crossing else { continue };
+        let frac = (mid - profile[i]) / (profile[i + 1] - profile[i]);
+        let o = (i as f32 + frac - 1.0 - steps as f32) * PROFILE_STEP_PX;
         points.push(([base[0] + normal[0] * o, base[1] + normal[1] * o], g));
     }
     if points.len() < 3 {

@@ -45,12 +45,29 @@ impl Integral {
             let rows = (y1 - y0) as u32;
             let pixels = &image.data[y * w..(y + 1) * w];
             let line = &mut out[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
-            for (x, (o, &p)) in line.iter_mut().zip(pixels).enumerate() {
-                let (x0, x1) = bounds[x];
+            let mut dark = |x: usize, x0: usize, x1: usize| {
                 let area = rows * (x1 - x0) as u32;
                 let total = bottom[x1].wrapping_sub(bottom[x0]).wrapping_sub(top[x1]).wrapping_add(top[x0]);
                 // p <= mean - offset, in integers: (p + offset) * area <= total.
-                *o = i32::from((u32::from(p) + offset) * area <= total);
+                line[x] = i32::from((u32::from(pixels[x]) + offset) * area <= total);
+            };
+            let inner_from = r.min(w);
+            let inner_to = w.saturating_sub(r).max(inner_from);
+            for x in (0..inner_from).chain(inner_to..w) {
+                let (x0, x1) = bounds[x];
+                dark(x, x0, x1);
+            }
+            // Away from the sides every window is whole: one area, shifted slices, vectorizable.
+            if inner_to > inner_from {
+                let n = inner_to - inner_from;
+                let area = rows * (2 * r + 1) as u32;
+                let (b1, b0) = (&bottom[inner_from + r + 1..][..n], &bottom[inner_from - r..][..n]);
+                let (t1, t0) = (&top[inner_from + r + 1..][..n], &top[inner_from - r..][..n]);
+                let px = &pixels[inner_from..inner_to];
+                for (i, o) in line[inner_from..inner_to].iter_mut().enumerate() {
+                    let total = b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]);
+                    *o = i32::from((u32::from(px[i]) + offset) * area <= total);
+                }
             }
         }
     }
