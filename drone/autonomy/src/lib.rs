@@ -5,6 +5,7 @@
 
 pub mod aruco;
 pub mod camera_mount;
+pub mod inspection;
 pub mod map;
 pub mod plan;
 pub mod pose_buffer;

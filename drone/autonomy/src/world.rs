@@ -4,7 +4,7 @@
 //! inside the bounds, every marker centred on a face of its box with the face's outward normal, every
 //! exploration point inside the bounds and outside every box.
 
-use nalgebra::{Point3, Rotation3, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 /// How far a marker centre may be from its face plane, metres.
@@ -262,6 +262,16 @@ fn marker_on_face(b: &WorldBox, m: &WorldMarker) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// The marker frame (x right as seen from the front, y up, z out of the face) for a face normal.
+pub fn marker_frame(center: Vector3<f64>, normal: Vector3<f64>) -> Isometry3<f64> {
+    let z = normal.normalize();
+    let up = if z.z.abs() > 0.9 { Vector3::y() } else { Vector3::z() };
+    let x = up.cross(&z).normalize();
+    let y = z.cross(&x);
+    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(Translation3::from(center), UnitQuaternion::from_rotation_matrix(&r))
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@
 //! Frames: camera optical (x right, y down, z forward); the camera sits on the body through
 //! `body_from_camera`. Marker frame as OpenCV's ArUco: x right, y up, z out of the face.
 
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use uav_autonomy::aruco::Dictionary;
@@ -145,15 +145,7 @@ fn push_cuboid(
     }
 }
 
-/// The marker frame (x right as seen from the front, y up, z out of the face) for a face normal.
-pub fn marker_frame(center: Vector3<f64>, normal: Vector3<f64>) -> Isometry3<f64> {
-    let z = normal.normalize();
-    let up = if z.z.abs() > 0.9 { Vector3::y() } else { Vector3::z() };
-    let x = up.cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
-    Isometry3::from_parts(Translation3::from(center), UnitQuaternion::from_rotation_matrix(&r))
-}
+pub use uav_autonomy::world::marker_frame;
 
 impl Scene {
     /// The scene of `world` with markers from `dictionary`.
@@ -471,6 +463,7 @@ pub fn render_depth(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
     use rand::SeedableRng;
     use uav_autonomy::aruco::Predefined;
 

@@ -1,0 +1,301 @@
+//! Eqs. 3-4: the approach viewpoint `standoff` in front of the marker along its normal, heading
+//! at it, and four viewpoints on a square of side `square_side` around the approach point in the
+//! plane parallel to the marker (top-left, top-right, bottom-right, bottom-left as the drone sees
+//! them), heading locked on the marker. Where a viewpoint is in collision, out of the flight
+//! volume, or cannot see the marker past an obstacle, the standoff and then the square shrink
+//! until every viewpoint works; failing that, the target is flagged with the reason.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::plan::env::Validity;
+
+/// The names of the square's corners, in flying order.
+pub const SQUARE_NAMES: [&str; 4] = ["TL", "TR", "BR", "BL"];
+
+/// Viewpoint settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewpointParams {
+    /// Distance in front of the marker, m (the paper: 2).
+    pub standoff_m: f64,
+    /// Side of the inspection square, m (the paper: 1).
+    pub square_side_m: f64,
+    /// Smallest standoff an adjustment may use, m.
+    pub min_standoff_m: f64,
+    /// Smallest square an adjustment may use, m.
+    pub min_square_side_m: f64,
+    /// Candidate sizes tried between the configured and the smallest, each.
+    pub steps: usize,
+    /// Sight lines stop this short of the marker's face (the face itself is occupied), m.
+    pub sight_stop_m: f64,
+}
+
+impl Default for ViewpointParams {
+    fn default() -> Self {
+        Self {
+            standoff_m: 2.0,
+            square_side_m: 1.0,
+            min_standoff_m: 0.8,
+            min_square_side_m: 0.3,
+            steps: 7,
+            sight_stop_m: 0.2,
+        }
+    }
+}
+
+/// Where a viewpoint stands relative to its ideal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    /// As eqs. 3-4 put it.
+    Ideal,
+    /// Moved closer (smaller standoff or square) to be safe and see the marker.
+    Adjusted,
+    /// No safe place that sees the marker.
+    Infeasible,
+}
+
+/// One viewpoint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Viewpoint {
+    /// `approach`, `TL`, `TR`, `BR` or `BL`.
+    pub name: &'static str,
+    /// World position, m.
+    pub position: Point3<f64>,
+    /// Heading at the marker, rad (ENU, from +x counter-clockwise).
+    pub yaw_rad: f64,
+}
+
+/// The five viewpoints of a marker and how they were placed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetViewpoints {
+    /// The approach viewpoint.
+    pub approach: Viewpoint,
+    /// TL, TR, BR, BL.
+    pub square: [Viewpoint; 4],
+    /// Standoff used, m.
+    pub standoff_m: f64,
+    /// Square side used, m.
+    pub square_side_m: f64,
+    /// Ideal, adjusted or infeasible.
+    pub placement: Placement,
+    /// Why it was adjusted or is infeasible (empty when ideal).
+    pub reason: String,
+}
+
+/// The heading from `from` towards `to`.
+fn yaw_towards(from: &Point3<f64>, to: &Point3<f64>) -> f64 {
+    (to.y - from.y).atan2(to.x - from.x)
+}
+
+/// The square's axes for a marker: horizontal to the drone's right as it faces the marker, and up.
+/// For a marker on a vertical face these are the marker's own x and y; for one facing up or down
+/// (no horizontal normal) the marker's axes are used as they are.
+fn square_axes(world_from_marker: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let n = world_from_marker.rotation * Vector3::z();
+    let right = Vector3::z().cross(&n);
+    if right.norm() < 0.3 {
+        return (world_from_marker.rotation * Vector3::x(), world_from_marker.rotation * Vector3::y());
+    }
+    let right = right.normalize();
+    (right, n.cross(&right).normalize())
+}
+
+/// The ideal viewpoints for `standoff_m` and `side_m`.
+pub fn ideal(
+    world_from_marker: &Isometry3<f64>,
+    standoff_m: f64,
+    side_m: f64,
+) -> (Viewpoint, [Viewpoint; 4]) {
+    let marker = Point3::from(world_from_marker.translation.vector);
+    let n = world_from_marker.rotation * Vector3::z();
+    let centre = marker + n * standoff_m;
+    let (right, up) = square_axes(world_from_marker);
+    let h = side_m / 2.0;
+    let offsets = [-right + up, right + up, right - up, -right - up];
+    let approach = Viewpoint { name: "approach", position: centre, yaw_rad: yaw_towards(&centre, &marker) };
+    let square = std::array::from_fn(|i| {
+        let position = centre + offsets[i] * h;
+        Viewpoint { name: SQUARE_NAMES[i], position, yaw_rad: yaw_towards(&position, &marker) }
+    });
+    (approach, square)
+}
+
+/// Why `vp` does not work, if it does not.
+fn problem(
+    vp: &Viewpoint,
+    marker: &Point3<f64>,
+    normal: &Vector3<f64>,
+    validity: &Validity<'_>,
+    params: &ViewpointParams,
+) -> Option<String> {
+    let p = &vp.position;
+    if !validity.env().bounds().contains(p) {
+        return Some(format!(
+            "{} viewpoint at ({:.2}, {:.2}, {:.2}) is outside the flight volume",
+            vp.name, p.x, p.y, p.z
+        ));
+    }
+    if !validity.is_valid(p) {
+        return Some(format!(
+            "{} viewpoint at ({:.2}, {:.2}, {:.2}) is in collision",
+            vp.name, p.x, p.y, p.z
+        ));
+    }
+    // The sight line, to just in front of the face: clear if no obstacle comes closer than a few
+    // centimetres to it (sphere tracing on the obstacle distance).
+    let end = marker + normal * params.sight_stop_m;
+    let length = (end - p).norm();
+    let dir = (end - p) / length.max(1e-9);
+    let mut t = 0.0;
+    while t < length {
+        let q = p + dir * t;
+        let d = validity.env().obstacle_distance(&q, 1.0);
+        if d < 0.03 {
+            return Some(format!(
+                "the marker is hidden from the {} viewpoint by an obstacle {:.2} m along the sight line",
+                vp.name, t
+            ));
+        }
+        t += d.max(0.02);
+    }
+    None
+}
+
+/// Places the viewpoints of `world_from_marker` for `params`, checked against `validity`.
+pub fn place(
+    world_from_marker: &Isometry3<f64>,
+    params: &ViewpointParams,
+    validity: &Validity<'_>,
+) -> TargetViewpoints {
+    let marker = Point3::from(world_from_marker.translation.vector);
+    let normal = world_from_marker.rotation * Vector3::z();
+    let steps = params.steps.max(1);
+    // From the configured size down to the smallest allowed, evenly.
+    let between =
+        |from: f64, smallest: f64, k: usize| from + (smallest.min(from) - from) * k as f64 / steps as f64;
+    let standoffs: Vec<f64> =
+        (0..=steps).map(|k| between(params.standoff_m, params.min_standoff_m, k)).collect();
+    let sides: Vec<f64> =
+        (0..=steps).map(|k| between(params.square_side_m, params.min_square_side_m, k)).collect();
+    let mut first_problem = None;
+    // Prefer the configured standoff, shrinking the square first (it keeps the approach where the
+    // paper puts it), then come closer.
+    for &standoff in &standoffs {
+        for &side in &sides {
+            let (approach, square) = ideal(world_from_marker, standoff, side);
+            let trouble = std::iter::once(&approach)
+                .chain(&square)
+                .find_map(|vp| problem(vp, &marker, &normal, validity, params));
+            match trouble {
+                None => {
+                    let ideal_sizes = standoff == params.standoff_m && side == params.square_side_m;
+                    return TargetViewpoints {
+                        approach,
+                        square,
+                        standoff_m: standoff,
+                        square_side_m: side,
+                        placement: if ideal_sizes { Placement::Ideal } else { Placement::Adjusted },
+                        reason: match first_problem {
+                            Some(why) if !ideal_sizes => {
+                                format!("standoff {standoff:.2} m, square {side:.2} m: {why}")
+                            }
+                            _ => String::new(),
+                        },
+                    };
+                }
+                Some(why) => {
+                    first_problem.get_or_insert(why);
+                }
+            }
+        }
+    }
+    let (approach, square) = ideal(world_from_marker, params.standoff_m, params.square_side_m);
+    TargetViewpoints {
+        approach,
+        square,
+        standoff_m: params.standoff_m,
+        square_side_m: params.square_side_m,
+        placement: Placement::Infeasible,
+        reason: first_problem.unwrap_or_default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+    use crate::plan::env::{DroneShape, Environment};
+    use crate::world::{World, marker_frame};
+
+    fn world(extra_boxes: &str) -> World {
+        let text = format!(
+            r#"{{"name": "t", "bounds": {{"min": [0, 0, 0], "max": [10, 10, 4]}},
+            "boxes": [{{"name": "wall", "center": [5, 9, 2], "size": [10, 0.4, 4]}}{extra_boxes}],
+            "markers": [], "exploration_points": [], "drone": {{"radius_m": 0.3}}}}"#
+        );
+        World::from_json(&text, "t.json").unwrap()
+    }
+
+    fn close(a: &Point3<f64>, b: [f64; 3]) -> bool {
+        (a - Point3::from(b)).norm() < 1e-9
+    }
+
+    #[test]
+    fn ideal_viewpoints_for_each_face_direction() {
+        // (marker centre, normal, approach, TL as the drone facing the marker sees it)
+        let cases = [
+            ([4.0, 6.0, 1.5], [0.0, -1.0, 0.0], [4.0, 4.0, 1.5], [3.5, 4.0, 2.0]),
+            ([4.0, 6.0, 1.5], [0.0, 1.0, 0.0], [4.0, 8.0, 1.5], [4.5, 8.0, 2.0]),
+            ([4.0, 6.0, 1.5], [1.0, 0.0, 0.0], [6.0, 6.0, 1.5], [6.0, 5.5, 2.0]),
+            ([4.0, 6.0, 1.5], [-1.0, 0.0, 0.0], [2.0, 6.0, 1.5], [2.0, 6.5, 2.0]),
+        ];
+        for (centre, normal, approach, tl) in cases {
+            let m = marker_frame(Vector3::from(centre), Vector3::from(normal));
+            let (a, sq) = ideal(&m, 2.0, 1.0);
+            assert!(close(&a.position, approach), "{normal:?}: approach {}", a.position);
+            assert!(close(&sq[0].position, tl), "{normal:?}: TL {}", sq[0].position);
+            // The heading looks back along the normal.
+            let facing = Vector3::new(a.yaw_rad.cos(), a.yaw_rad.sin(), 0.0);
+            assert!((facing + Vector3::from(normal)).norm() < 1e-9, "{normal:?}: yaw {}", a.yaw_rad);
+            // TR is to the right of TL as the drone sees it.
+            let right = facing.cross(&Vector3::z());
+            assert!(
+                ((sq[1].position - sq[0].position).normalize() - right).norm() < 1e-9,
+                "{normal:?}: TL -> TR"
+            );
+            assert!(
+                close(&sq[2].position, [2.0 * approach[0] - tl[0], 2.0 * approach[1] - tl[1], 1.0]),
+                "{normal:?}: BR"
+            );
+            for vp in &sq {
+                let to_marker = Point3::from(centre) - vp.position;
+                assert!((vp.yaw_rad - to_marker.y.atan2(to_marker.x)).abs() < 1e-9, "locked on the marker");
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_viewpoints_are_moved_closer_or_flagged() {
+        let shape = DroneShape::Sphere { radius_m: 0.3 };
+        // Marker on the wall facing -y: free in front.
+        let m = marker_frame(Vector3::new(5.0, 8.8, 1.5), Vector3::new(0.0, -1.0, 0.0));
+        let open = Environment::world(&world(""));
+        let v = place(&m, &ViewpointParams::default(), &Validity::new(&open, shape, 0.1, 0.1));
+        assert_eq!(v.placement, Placement::Ideal, "{}", v.reason);
+        assert!(close(&v.approach.position, [5.0, 6.8, 1.5]));
+        // A pillar where the approach point would be: the viewpoints move.
+        let pillar = Environment::world(&world(
+            r#", {"name": "pillar", "center": [5, 6.6, 2], "size": [0.4, 0.4, 4]}"#,
+        ));
+        let v = place(&m, &ViewpointParams::default(), &Validity::new(&pillar, shape, 0.1, 0.1));
+        assert_eq!(v.placement, Placement::Adjusted, "{v:?}");
+        assert!(v.standoff_m < 2.0 && v.reason.contains("collision"), "{}", v.reason);
+        // A screen between the marker and everywhere in front of it: flagged.
+        let screen = Environment::world(&world(
+            r#", {"name": "screen", "center": [5, 8.3, 2], "size": [10, 0.1, 4]}"#,
+        ));
+        let v = place(&m, &ViewpointParams::default(), &Validity::new(&screen, shape, 0.1, 0.1));
+        assert_eq!(v.placement, Placement::Infeasible);
+        assert!(v.reason.contains("hidden") || v.reason.contains("collision"), "{}", v.reason);
+    }
+}
