@@ -4,7 +4,7 @@ use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
 /// Node names `uav-drone run` can host.
-pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping", "planner", "mission"];
+pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping", "detection", "planner", "mission"];
 
 /// Raw `drone.toml`.
 #[derive(Debug, Clone, Deserialize)]
@@ -20,6 +20,8 @@ pub struct RawDroneConfig {
     pub cameras: crate::config_sensing::RawCameras,
     /// `[mapping]`.
     pub mapping: crate::config_sensing::RawMapping,
+    /// `[detection]`.
+    pub detection: crate::config_detection::RawDetection,
 }
 
 /// Raw `[fc]`.
@@ -145,6 +147,7 @@ impl Default for RawDroneConfig {
             fc: RawFc::default(),
             cameras: crate::config_sensing::RawCameras::default(),
             mapping: crate::config_sensing::RawMapping::default(),
+            detection: crate::config_detection::RawDetection::default(),
         }
     }
 }
@@ -168,6 +171,8 @@ pub struct DroneConfig {
     pub cameras: crate::config_sensing::Cameras,
     /// The mapping node.
     pub mapping: crate::config_sensing::MappingConfig,
+    /// The detection node.
+    pub detection: crate::config_detection::DetectionConfig,
 }
 
 /// Checks a node list against [`KNOWN_NODES`].
@@ -196,6 +201,7 @@ impl Validate for RawDroneConfig {
             fc: self.fc.validate(file)?,
             cameras: self.cameras.validate(file)?,
             mapping: self.mapping.validate(file)?,
+            detection: self.detection.validate(file)?,
         })
     }
 }

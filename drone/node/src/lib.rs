@@ -3,6 +3,7 @@
 //! default; `--nodes` selects a subset so they can be split across processes or machines.
 
 pub mod config;
+pub mod config_detection;
 pub mod config_sensing;
 pub mod detect_tool;
 pub mod image_io;
@@ -103,6 +104,24 @@ pub async fn run(
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),
+                ));
+            }
+            "detection" => {
+                let Some(w) = world.clone() else {
+                    return Err(DroneError::Setup(
+                        "the detection node needs the mission area (its bounds limit the viewpoints): pass --world".into(),
+                    ));
+                };
+                tasks.spawn(nodes::detection::run(
+                    id.clone(),
+                    config.detection.clone(),
+                    config.cameras.body_from_rgb,
+                    w,
+                    config.mapping.map.clone(),
+                    bus.clone(),
+                    clock.clone(),
+                    shutdown.clone(),
+                    std::sync::Arc::new(nodes::detection::DetectionStats::default()),
                 ));
             }
             "mapping" => {

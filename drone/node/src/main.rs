@@ -22,7 +22,7 @@ struct Cli {
 enum Command {
     /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
     Run {
-        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, planner, mission.
+        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, detection, planner, mission.
         #[arg(long, value_delimiter = ',')]
         nodes: Vec<String>,
         /// Follow simulation time published on sim/clock instead of the wall clock.

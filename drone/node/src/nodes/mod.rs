@@ -1,5 +1,6 @@
 //! The onboard nodes.
 
+pub mod detection;
 pub mod fc;
 pub mod health;
 pub mod mapping;

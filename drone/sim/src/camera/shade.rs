@@ -254,19 +254,37 @@ impl Run<'_> {
         }
     }
 
+    /// Markers are drawn anti-aliased, as a real sensor integrates light over each pixel: a
+    /// 3x3 grid of samples per pixel (the depth of the pixel's centre for all of them; it changes
+    /// by far less than a pixel's worth across one). Without it their edges snap to pixel
+    /// boundaries, half a pixel of corner error that tilts the pose of a small marker by degrees.
     fn with_markers(&self, scene: &Scene, inv_z: &[f32], noise: &[f32], out: &mut [u8]) {
+        const SUB: [f32; 3] = [-1.0 / 3.0, 0.0, 1.0 / 3.0];
         let look = self.look;
-        let (s_row, t_row) = (look.s.row(self.v), look.t.row(self.v));
+        let rows: [(f32, f32); 3] = SUB.map(|dv| (look.s.row(self.v + dv), look.t.row(self.v + dv)));
         for (k, ((px, &q), &n)) in out.chunks_exact_mut(3).zip(inv_z).zip(noise).enumerate() {
             let (z, u) = (1.0 / q, (self.start + k) as f32);
-            let (s, t) = (look.s.at(s_row, u, z), look.t.at(t_row, u, z));
-            let rgb = match marker_shade(&look.markers, s, t, scene) {
-                Some(white) => [if white { 235.0 } else { 20.0 } * look.shade; 3],
-                None => look.lit,
-            };
-            let g = grain(s, t, look.salt);
-            for (o, c) in px.iter_mut().zip(rgb) {
-                *o = (c * g + n) as u8;
+            let (mut level, mut on_marker) = ([0.0f32; 3], false);
+            for &(s_row, t_row) in &rows {
+                for du in SUB {
+                    let (s, t) = (look.s.at(s_row, u + du, z), look.t.at(t_row, u + du, z));
+                    let rgb = match marker_shade(&look.markers, s, t, scene) {
+                        Some(white) => {
+                            on_marker = true;
+                            [if white { 235.0 } else { 20.0 } * look.shade; 3]
+                        }
+                        None => look.lit,
+                    };
+                    let g = grain(s, t, look.salt);
+                    for (l, c) in level.iter_mut().zip(rgb) {
+                        *l += c * g / 9.0;
+                    }
+                }
+            }
+            if on_marker {
+                for (o, l) in px.iter_mut().zip(level) {
+                    *o = (l + n) as u8;
+                }
             }
         }
     }

@@ -1,0 +1,163 @@
+//! The detection node: images the simulator renders of the plant's first marker become detections
+//! with world poses (eq. 2), a fused target, and viewpoints (eqs. 3-4) within the acceptance
+//! tolerances of the ideal ones computed from the true marker pose; the same over real Zenoh
+//! sessions.
+
+use std::time::Duration;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tokio::sync::watch;
+use uav_autonomy::aruco::{Dictionary, Predefined};
+use uav_autonomy::inspection::viewpoints;
+use uav_autonomy::world::{World, marker_frame};
+use uav_drone::config::{DroneConfig, RawDroneConfig};
+use uav_drone::nodes::detection::{self, Perception};
+use uav_protocol::clock::NS_PER_S;
+use uav_protocol::config::load_validated;
+use uav_protocol::msg::{Header, Pose, PoseStamped};
+use uav_protocol::{Clock, Id, keys};
+use uav_sim::camera::{ColourModel, Pinhole, Scene, render};
+
+fn plant() -> World {
+    let dir = uav_protocol::config::source_config_dir().unwrap();
+    World::load(&dir.join("worlds/plant_20x10.json")).unwrap()
+}
+
+/// Body poses 2-3 m in front of marker 1 (on tank_A at (4, 6, 1.5), facing -y), looking at it.
+fn views() -> Vec<Isometry3<f64>> {
+    [(-0.4, 3.6), (0.0, 3.9), (0.5, 4.1), (0.2, 3.3)]
+        .iter()
+        .map(|&(dx, y)| {
+            let yaw = (6.0f64 - y).atan2(-dx);
+            Isometry3::from_parts(
+                Translation3::new(4.0 + dx, y, 1.5),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            )
+        })
+        .collect()
+}
+
+fn marker_truth(world: &World) -> Isometry3<f64> {
+    let m = &world.markers[0];
+    marker_frame(Vector3::from(m.center), Vector3::from(m.normal))
+}
+
+#[test]
+fn images_become_a_target_with_viewpoints_within_tolerance() {
+    let world = plant();
+    let config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+    let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+    let cam = Pinhole::from_hfov(640, 480, 69.0);
+    let model = detection::camera_model(&cam.info(Header::default()));
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut perception = Perception::new(config.detection.clone(), config.cameras.body_from_rgb);
+    let truth = marker_truth(&world);
+    let noisy = ColourModel { noise: 3.0, blur_px: 0 };
+    let mut last = None;
+    for (i, body) in views().iter().enumerate() {
+        let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
+        let frame = render(&scene, &cam, &(body * config.cameras.body_from_rgb), &noisy, &mut rng, &header);
+        let (array, fused) = perception.process(&frame.image, &model, Some(body)).unwrap();
+        assert_eq!(array.detections.len(), 1, "view {i}");
+        let d = &array.detections[0];
+        assert_eq!(d.marker_id, 1);
+        let w = d.world_from_marker.to_isometry().unwrap();
+        let dp = (w.translation.vector - truth.translation.vector).norm();
+        let dr = w.rotation.angle_to(&truth.rotation).to_degrees();
+        assert!(dp < 0.05 && dr < 3.0, "view {i}: world pose off by {dp:.3} m, {dr:.2} deg");
+        // The corners the detector found are the renderer's truth.
+        let t = &frame.markers[0].corners_px;
+        let corner_err = (0..8).map(|k| (d.corners_px[k] - t[k]).abs()).fold(0.0, f64::max);
+        assert!(corner_err < 0.5, "view {i}: corners off by {corner_err:.2} px");
+        last = fused.into_iter().next();
+    }
+    let (id, fused) = last.unwrap();
+    assert_eq!(id, 1);
+    assert!(perception.fusion.is_target(&fused), "{} agreeing sightings", fused.inliers);
+    let (want, want_square) = viewpoints::ideal(&truth, 2.0, 1.0);
+    let (got, got_square) = viewpoints::ideal(&fused.world_from_marker, 2.0, 1.0);
+    for (g, w) in std::iter::once((&got, &want)).chain(got_square.iter().zip(&want_square)) {
+        let dp = (g.position - w.position).norm();
+        let dyaw = (g.yaw_rad - w.yaw_rad).abs().to_degrees();
+        assert!(dp < 0.2 && dyaw < 10.0, "{}: {dp:.3} m, {dyaw:.2} deg from the ideal", g.name);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_node_publishes_detections_and_a_target_over_zenoh() {
+    let world = plant();
+    let config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+    let (drone_bus, ground, _) = uav_protocol::testing::loopback_pair().await.unwrap();
+    let id = Id::new("4").unwrap();
+    let (clock, feed) = Clock::follower();
+    let (stop, stop_rx) = watch::channel(false);
+    let node = tokio::spawn(detection::run(
+        id.clone(),
+        config.detection.clone(),
+        config.cameras.body_from_rgb,
+        world.clone(),
+        config.mapping.map.clone(),
+        drone_bus.clone(),
+        clock.clone(),
+        stop_rx,
+        std::sync::Arc::new(detection::DetectionStats::default()),
+    ));
+    let detections = ground.subscriber(&keys::detections(&id)).await.unwrap();
+    let targets = ground.subscriber(&keys::targets(&id)).await.unwrap();
+    let mut pose_pub = ground.publisher(&keys::pose(&id)).await.unwrap();
+    let mut info_pub = ground.publisher(&keys::rgb_info(&id)).await.unwrap();
+    let mut image_pub = ground.publisher(&keys::rgb(&id)).await.unwrap();
+    let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+    let cam = Pinhole::from_hfov(640, 480, 69.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut seen = 0;
+    let mut target = None;
+    // Declarations propagate asynchronously: keep feeding views (bounded) until the target comes.
+    'feed: for round in 0..60u64 {
+        for (k, body) in views().iter().enumerate() {
+            let t = (round * 10 + k as u64 + 1) * NS_PER_S;
+            feed.set(t);
+            pose_pub
+                .put(&PoseStamped {
+                    header: Header::new(t, "world"),
+                    pose: Pose::new(body.translation.vector, body.rotation),
+                })
+                .await
+                .unwrap();
+            info_pub.put(&cam.info(Header::new(t, "uav4/rgb_optical"))).await.unwrap();
+            let header = Header::new(t, "uav4/rgb_optical");
+            let frame = render(
+                &scene,
+                &cam,
+                &(body * config.cameras.body_from_rgb),
+                &ColourModel::default(),
+                &mut rng,
+                &header,
+            );
+            image_pub.put(&frame.image).await.unwrap();
+            tokio::time::sleep(Duration::from_millis(30)).await;
+            while let Some(d) = detections.try_recv().unwrap() {
+                assert!(d.msg.detections.iter().all(|m| m.marker_id == 1));
+                seen += 1;
+            }
+            if let Some(t) = targets.try_recv().unwrap() {
+                target = Some(t.msg);
+                break 'feed;
+            }
+        }
+    }
+    let target = target.expect("no target within the bounded feed");
+    assert!(seen >= 1, "no detections arrived");
+    assert_eq!(target.marker_id, 1);
+    assert!(target.feasible, "{}", target.reason);
+    assert_eq!(target.square.map(|v| v.name), ["TL", "TR", "BR", "BL"].map(String::from));
+    let truth = marker_truth(&world);
+    let (want, _) = viewpoints::ideal(&truth, 2.0, 1.0);
+    let a = &target.approach.position;
+    let dp = (nalgebra::Point3::new(a.x, a.y, a.z) - want.position).norm();
+    assert!(dp < 0.2, "approach {dp:.3} m from the ideal");
+    stop.send(true).unwrap();
+    node.await.unwrap().unwrap();
+}
