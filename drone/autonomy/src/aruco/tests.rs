@@ -272,3 +272,24 @@ fn any_image_is_handled_without_panic() {
         assert!(found.len() <= 1 && found.iter().all(|f| f.id == 3), "{found:?}");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// The fuzz target's property (`protocol/fuzz/fuzz_targets/detect_markers.rs`) on every run:
+    /// any pixels give markers with finite corners, never a panic.
+    #[test]
+    fn arbitrary_pixels_never_panic(w in 1usize..80, h in 1usize..80, seed in 0u64..1000, blocky in proptest::bool::ANY) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let data: Vec<u8> = if blocky {
+            // Large flat patches make many quadrilateral candidates.
+            (0..w * h).map(|i| if (i % w / 7 + i / w / 7) % 2 == 0 { 20 } else { rng.random_range(0..=255) }).collect()
+        } else {
+            (0..w * h).map(|_| rng.random()).collect()
+        };
+        let image = GrayImage { width: w, height: h, data };
+        let mut detector = Detector::new(Dictionary::predefined(Predefined::Dict4x4_50), DetectorParams::default());
+        for m in detector.detect(&image) {
+            proptest::prop_assert!(m.corners.iter().flatten().all(|v| v.is_finite()));
+        }
+    }
+}
