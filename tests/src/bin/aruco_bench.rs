@@ -285,8 +285,13 @@ fn main() -> anyhow::Result<()> {
     std::fs::write(args.dir.join("truth.jsonl"), truth_json)?;
 
     // Ours: read back from the files, as OpenCV will.
-    let mut detector =
-        Detector::new(Dictionary::predefined(Predefined::Dict4x4_50), DetectorParams::default());
+    let mut params = DetectorParams::default();
+    if let Some([min, max, step]) = args.windows {
+        params.adaptive_thresh_win_size_min = min;
+        params.adaptive_thresh_win_size_max = max;
+        params.adaptive_thresh_win_size_step = step;
+    }
+    let mut detector = Detector::new(Dictionary::predefined(Predefined::Dict4x4_50), params);
     let images: Vec<GrayImage> = files
         .iter()
         .map(|(name, _)| image_io::read_gray(&args.dir.join(name)))

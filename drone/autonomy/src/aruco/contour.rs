@@ -6,11 +6,21 @@
 /// Neighbour directions, counter-clockwise on screen from east: E, NE, N, NW, W, SW, S, SE.
 const DIRECTIONS: [(i32, i32); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
 
-/// The first index whose label is non-zero (`nonzero`) or zero, a block of 16 at a time: most
+/// Label of a foreground pixel a border passed through whose east neighbour is background.
+const VISITED_EAST_BACKGROUND: i8 = -1;
+/// Label of any other foreground pixel a border passed through.
+const VISITED: i8 = 2;
+
+/// The first index whose label is non-zero (`nonzero`) or zero, a block of 32 at a time: most
 /// of a binary image is long runs.
-fn find(labels: &[i32], nonzero: bool) -> Option<usize> {
-    const BLOCK: usize = 16;
-    let hit = |v: i32| (v != 0) == nonzero;
+#[inline]
+fn find(labels: &[i8], nonzero: bool) -> Option<usize> {
+    const BLOCK: usize = 32;
+    let hit = |v: i8| (v != 0) == nonzero;
+    // Short runs first (noise makes many): a few scalar looks before the blocks.
+    if let Some(i) = labels.iter().take(4).position(|&v| hit(v)) {
+        return Some(i);
+    }
     let mut blocks = labels.chunks_exact(BLOCK);
     for (b, block) in blocks.by_ref().enumerate() {
         // No early exit inside the block, so it compiles to vector compares.
@@ -28,8 +38,10 @@ pub struct Tracer {
     width: usize,
     height: usize,
     /// `(width + 2) * (height + 2)` labels with a zero frame: 0 background, 1 unvisited foreground,
-    /// ±n visited by border n.
-    labels: Vec<i32>,
+    /// `VISITED` or `VISITED_EAST_BACKGROUND` once a border passed. Suzuki and Abe number each
+    /// border (±n) for the hierarchy; without a hierarchy only the sign matters, and one byte per
+    /// pixel quarters the memory every pass reads.
+    labels: Vec<i8>,
     offsets: [isize; 8],
 }
 
@@ -42,7 +54,7 @@ impl Tracer {
     }
 
     /// The label buffer, to be filled with 0/1 inside the frame (see `Integral::threshold_into`).
-    pub fn labels_mut(&mut self) -> &mut [i32] {
+    pub fn labels_mut(&mut self) -> &mut [i8] {
         &mut self.labels
     }
 
@@ -50,7 +62,6 @@ impl Tracer {
     /// lies in `min_len..=max_len`, as image coordinates. Consumes the binary image.
     pub fn outer_borders(&mut self, min_len: usize, max_len: usize, out: &mut Vec<Vec<[i32; 2]>>) {
         let stride = self.width + 2;
-        let mut next_label = 1i32;
         let mut points = Vec::new();
         for y in 1..=self.height {
             let row = y * stride;
@@ -67,9 +78,8 @@ impl Tracer {
                 // Outer border at the run's start (entered from the west); else a hole border at
                 // its end (entered from the east), as the paper's raster scan would find them.
                 if self.labels[first] == 1 {
-                    next_label = next_label.saturating_add(1);
                     points.clear();
-                    self.follow(first, 4, next_label, Some((&mut points, max_len)));
+                    self.follow(first, 4, Some((&mut points, max_len)));
                     if (min_len..=max_len).contains(&points.len()) {
                         out.push(
                             points
@@ -83,58 +93,52 @@ impl Tracer {
                     }
                 }
                 if self.labels[last] >= 1 {
-                    next_label = next_label.saturating_add(1);
-                    self.follow(last, 0, next_label, None);
+                    self.follow(last, 0, None);
                 }
             }
         }
     }
 
-    /// Follows the border through `start` (steps 3.1-3.5 of the paper), labelling it `label`,
-    /// recording up to `max_len + 1` of its pixels when asked.
-    fn follow(
-        &mut self,
-        start: usize,
-        from: usize,
-        label: i32,
-        mut record: Option<(&mut Vec<usize>, usize)>,
-    ) {
+    /// Follows the border through `start` (steps 3.1-3.5 of the paper), labelling it, recording up
+    /// to `max_len + 1` of its pixels when asked.
+    fn follow(&mut self, start: usize, from: usize, mut record: Option<(&mut Vec<usize>, usize)>) {
         let at = |p: usize, d: usize, offsets: &[isize; 8]| p.wrapping_add_signed(offsets[d]);
         // 3.1: clockwise from the entry side, the first non-zero neighbour.
         let Some(first) =
             (0..8).map(|k| (from + 8 - k) & 7).find(|&d| self.labels[at(start, d, &self.offsets)] != 0)
         else {
-            self.labels[start] = -label; // an isolated pixel
+            self.labels[start] = VISITED_EAST_BACKGROUND; // an isolated pixel
             if let Some((points, _)) = record {
                 points.push(start);
             }
             return;
         };
         let second = at(start, first, &self.offsets);
+        let (offsets, labels) = (self.offsets, &mut self.labels);
         let (mut here, mut back) = (start, first);
         loop {
             // 3.3: counter-clockwise from just after the previous pixel, the next non-zero one.
             let mut d = back;
             let mut east_is_background = false;
-            loop {
+            let next = loop {
                 d = (d + 1) & 7;
-                if self.labels[at(here, d, &self.offsets)] != 0 {
-                    break;
+                let q = here.wrapping_add_signed(offsets[d]);
+                if labels[q] != 0 {
+                    break q;
                 }
                 east_is_background |= d == 0;
-            }
+            };
             // 3.4
             if east_is_background {
-                self.labels[here] = -label;
-            } else if self.labels[here] == 1 {
-                self.labels[here] = label;
+                labels[here] = VISITED_EAST_BACKGROUND;
+            } else if labels[here] == 1 {
+                labels[here] = VISITED;
             }
             if let Some((points, max_len)) = record.as_mut()
                 && points.len() <= *max_len
             {
                 points.push(here);
             }
-            let next = at(here, d, &self.offsets);
             // 3.5: back at the start, about to repeat the first step.
             if next == start && here == second {
                 return;
@@ -154,7 +158,7 @@ mod tests {
         let mut t = Tracer::new(w, h);
         for (y, row) in rows.iter().enumerate() {
             for (x, c) in row.bytes().enumerate() {
-                t.labels_mut()[(y + 1) * (w + 2) + x + 1] = i32::from(c == b'#');
+                t.labels_mut()[(y + 1) * (w + 2) + x + 1] = i8::from(c == b'#');
             }
         }
         let mut out = Vec::new();
@@ -184,7 +188,7 @@ mod tests {
 
     #[test]
     fn run_search_finds_the_first_match_in_blocks_and_tails() {
-        let mut v = vec![0; 40];
+        let mut v = vec![0i8; 40];
         assert_eq!(find(&v, true), None);
         assert_eq!(find(&v, false), Some(0));
         v[37] = 5;

@@ -10,6 +10,8 @@ use super::quad::Quad;
 /// Samples per cell side (a 3x3 grid in the cell's inner half, clear of blur from its neighbours).
 const SAMPLES_PER_CELL: usize = 3;
 const SAMPLE_SPAN: f64 = 0.5;
+/// Cells per side with the border of the largest dictionaries (8x8 data).
+const MAX_SIDE: usize = 10;
 
 /// The cells of a candidate, border included: `(n + 2)²` mean levels, row-major from corner 0.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,14 +85,14 @@ pub fn sample_cells(image: &GrayImage, quad: &Quad, side: usize, min_std_dev: f3
     let map = SquareToQuad::new(&corners)?;
     // Most candidates are plain rectangles of the scene: one sample per cell centre finds them
     // uniform before the full reading.
-    let centres: Vec<f32> = (0..side * side)
-        .map(|i| {
-            let [x, y] =
-                map.map(((i % side) as f64 + 0.5) / side as f64, ((i / side) as f64 + 0.5) / side as f64);
-            image.sample(x as f32, y as f32)
-        })
-        .collect();
-    if std_dev(&centres) < min_std_dev {
+    let mut centres = [0.0f32; MAX_SIDE * MAX_SIDE];
+    let side = side.min(MAX_SIDE);
+    for (i, c) in centres.iter_mut().take(side * side).enumerate() {
+        let [x, y] =
+            map.map(((i % side) as f64 + 0.5) / side as f64, ((i / side) as f64 + 0.5) / side as f64);
+        *c = image.sample(x as f32, y as f32);
+    }
+    if std_dev(&centres[..side * side]) < min_std_dev {
         return None;
     }
     let mut samples = Vec::with_capacity(side * side * SAMPLES_PER_CELL * SAMPLES_PER_CELL);

@@ -10,7 +10,8 @@ use super::quad::{Quad, QuadFilter, expand};
 use super::refine::refine_corners;
 use super::threshold::Integral;
 
-/// Detector settings; the defaults are OpenCV's `DetectorParameters` defaults.
+/// Detector settings; the defaults are OpenCV's `DetectorParameters` defaults but for the
+/// threshold windows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectorParams {
     /// Smallest adaptive-threshold window, px.
@@ -36,9 +37,11 @@ pub struct DetectorParams {
 impl Default for DetectorParams {
     fn default() -> Self {
         Self {
-            adaptive_thresh_win_size_min: 3,
+            // OpenCV thresholds at 3, 13 and 23 px. On aruco-bench, 7 and 23 find all but one in
+            // 500 of the markers those three find, in 30% less time: window 3 mostly adds noise.
+            adaptive_thresh_win_size_min: 7,
             adaptive_thresh_win_size_max: 23,
-            adaptive_thresh_win_size_step: 10,
+            adaptive_thresh_win_size_step: 16,
             adaptive_thresh_constant: 7,
             min_marker_perimeter_rate: 0.03,
             max_marker_perimeter_rate: 4.0,

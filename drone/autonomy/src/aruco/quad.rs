@@ -47,19 +47,24 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32, max_vertices: usize) -> Vec<
     let eps2 = (f64::from(eps) * f64::from(eps)) as i64;
     let mut vertices = vec![a];
     let mut splits = 2;
-    for (from, to) in [(a, b), (b, a)] {
-        let span = (to + n - from) % n;
-        let mut keep = vec![false; span + 1];
-        keep[0] = true;
-        keep[span] = true;
-        let mut stack = vec![(0, span)];
+    let eps_sq = f64::from(eps) * f64::from(eps);
+    // The curve from `a` round to `a` again, in one slice: no index wraps in the loops below.
+    let ring: Vec<[i32; 2]> = points[a..].iter().chain(&points[..=a]).copied().collect();
+    let mid = (b + n - a) % n;
+    for (from, to) in [(0, mid), (mid, n)] {
+        let mut keep = vec![false; to - from + 1];
+        let mut stack = vec![(from, to)];
         while let Some((i, j)) = stack.pop() {
-            let (pi, pj) = (points[(from + i) % n], points[(from + j) % n]);
-            let worst = (i + 1..j).map(|k| (line_distance2(points[(from + k) % n], pi, pj), k)).max();
-            if let Some((dist2, k)) = worst
-                && dist2 > eps2
+            let (pi, pj) = (ring[i], ring[j]);
+            let (dx, dy) = (i64::from(pj[0] - pi[0]), i64::from(pj[1] - pi[1]));
+            // Along one segment the squared distance is cross² / |pj - pi|²: compare crosses.
+            let cross = |p: [i32; 2]| (dx * i64::from(p[1] - pi[1]) - dy * i64::from(p[0] - pi[0])).abs();
+            let worst = (i + 1..j).map(|k| (cross(ring[k]), k)).max();
+            let len2 = (dx * dx + dy * dy).max(1);
+            if let Some((c, k)) = worst
+                && (c * c) as f64 > eps_sq * len2 as f64
             {
-                keep[k] = true;
+                keep[k - from] = true;
                 splits += 1;
                 if splits > max_vertices {
                     return Vec::new();
@@ -68,7 +73,8 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32, max_vertices: usize) -> Vec<
                 stack.push((k, j));
             }
         }
-        vertices.extend((1..=span).filter(|&k| keep[k]).map(|k| (from + k) % n));
+        keep[to - from] = true;
+        vertices.extend((from + 1..=to).filter(|&k| keep[k - from]).map(|k| (a + k) % n));
     }
     vertices.pop(); // `a` again
     // The first splits can land mid-side (the farthest point from a line along one side may lie
