@@ -15,5 +15,5 @@ fi
 # OctoMap itself, for the occupancy map's .bt files and labels (installs liboctomap-dev if missing).
 OCTOMAP_REF=$(scripts/octomap-ref.sh)
 export OCTOMAP_REF
-UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" UAV_DRONE="$CARGO_TARGET_DIR/debug/uav-drone" \
+UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" UAV_DRONE="$CARGO_TARGET_DIR/debug/uav-drone" UAV_GROUND="$CARGO_TARGET_DIR/debug/uav-ground" \
   "$venv/bin/python" -m pytest -q tests/conformance "$@"

@@ -5,5 +5,6 @@
 pub mod config;
 pub mod control;
 pub mod demo;
+pub mod record;
 pub mod status;
 pub mod watch;

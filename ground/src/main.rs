@@ -50,6 +50,21 @@ enum Command {
     Resume(Target),
     /// Land now.
     Land(Target),
+    /// Record every sample on the keys into an MCAP file (ROS 2 schemas, CDR, zstd chunks, indexed)
+    /// until Ctrl-C, SIGTERM or --duration-s; Foxglove and the mcap tools open it.
+    Record {
+        /// Output file.
+        out: PathBuf,
+        /// Key expressions, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "uav/**,sim/**")]
+        keys: Vec<String>,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration_s: Option<f64>,
+        /// Close and flush the current chunk this often, s: a killed recorder loses at most this much.
+        #[arg(long, value_name = "S", default_value_t = 1.0)]
+        flush_s: f64,
+    },
     /// Start the simulator and a drone on loopback, fly the exploration mission, stop them.
     Demo {
         /// World file in the shared schema.
@@ -120,6 +135,31 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", status::render_table(&drones));
             }
             bus.close().await?;
+        }
+        Command::Record { out, keys, duration_s, flush_s } => {
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            if duration_s.is_some_and(|d| !positive(d)) || !positive(flush_s) {
+                anyhow::bail!("--duration-s and --flush-s must be positive numbers of seconds");
+            }
+            let file = std::fs::File::create(&out)
+                .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
+            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let stats = uav_ground::record::record(
+                &bus,
+                &uav_protocol::Clock::real(),
+                &keys,
+                std::io::BufWriter::new(file),
+                duration_s.map(Duration::from_secs_f64),
+                Duration::from_secs_f64(flush_s),
+                async {
+                    let mut signal = uav_protocol::cli::shutdown_signal();
+                    let _ = signal.wait_for(|stop| *stop).await;
+                },
+            )
+            .await;
+            bus.close().await?;
+            let stats = stats?;
+            println!("{}: {} messages on {} channels", out.display(), stats.messages, stats.channels.len());
         }
         Command::Watch => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;

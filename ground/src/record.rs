@@ -1,0 +1,201 @@
+//! `uav-ground record`: every sample on the chosen keys into an MCAP file that Foxglove, the `mcap`
+//! tools and ROS 2 tooling open. Each key is a channel (topic = the key), each message type a
+//! `ros2msg` schema (the full definition with its dependencies, `uav_protocol::schema`), payloads
+//! the CDR bytes as they travelled (they already carry ROS 2's encapsulation header). Chunks are
+//! zstd-compressed and indexed, with a summary at the end.
+//!
+//! Crash safety: the current chunk is closed and flushed to the file every `flush_every`, so a
+//! killed recorder loses at most that much; the file then lacks only its summary, and streaming
+//! readers take it as it is.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Seek, Write};
+use std::time::Duration;
+
+use uav_protocol::bus::Envelope;
+use uav_protocol::keys::Qos;
+use uav_protocol::schema::full_schema;
+use uav_protocol::{Bus, Clock};
+
+/// Chunk size before compression, bytes (as the mcap CLI and rosbag2 default to).
+const CHUNK_BYTES: u64 = 1 << 20;
+
+/// Why a recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The MCAP writer.
+    #[error("mcap: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// The bus.
+    #[error(transparent)]
+    Bus(#[from] uav_protocol::BusError),
+}
+
+/// What a recording holds.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RecordStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Samples whose type has no schema, written with an empty one (counted, not lost).
+    pub unknown_types: u64,
+    /// Channels, by key.
+    pub channels: BTreeMap<String, u64>,
+}
+
+/// An MCAP writer keyed by Zenoh key.
+pub struct Recorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    channels: HashMap<String, u16>,
+    sequence: u32,
+    stats: RecordStats,
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording into `out` (ROS 2 profile, zstd chunks).
+    pub fn new(out: W) -> Result<Self, RecordError> {
+        let options = mcap::WriteOptions::new()
+            .profile("ros2")
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_BYTES));
+        Ok(Self {
+            writer: options.create(out)?,
+            channels: HashMap::new(),
+            sequence: 0,
+            stats: RecordStats::default(),
+        })
+    }
+
+    /// Writes one sample received at `log_time_ns`.
+    pub fn write(&mut self, sample: &Envelope, log_time_ns: u64) -> Result<(), RecordError> {
+        let channel = if let Some(&id) = self.channels.get(&sample.key) {
+            id
+        } else {
+            let schema = match full_schema(&sample.type_name) {
+                Ok(text) => self.writer.add_schema(&sample.type_name, "ros2msg", text.as_bytes())?,
+                Err(e) => {
+                    tracing::warn!("record: {}: {e}; written without a schema", sample.key);
+                    self.stats.unknown_types += 1;
+                    0
+                }
+            };
+            let id = self.writer.add_channel(schema, &sample.key, "cdr", &BTreeMap::new())?;
+            self.channels.insert(sample.key.clone(), id);
+            id
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.writer.write_to_known_channel(&header, &sample.payload)?;
+        self.stats.messages += 1;
+        *self.stats.channels.entry(sample.key.clone()).or_default() += 1;
+        Ok(())
+    }
+
+    /// Closes the current chunk and flushes it to the file.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        Ok(self.writer.flush()?)
+    }
+
+    /// Writes the summary and the footer.
+    pub fn finish(mut self) -> Result<RecordStats, RecordError> {
+        self.writer.finish()?;
+        Ok(self.stats)
+    }
+}
+
+/// Records every sample on `keys` from `bus` into `out` until `stop` resolves or `duration`
+/// passes, flushing every `flush_every`.
+pub async fn record<W: Write + Seek>(
+    bus: &Bus,
+    clock: &Clock,
+    keys: &[String],
+    out: W,
+    duration: Option<Duration>,
+    flush_every: Duration,
+    stop: impl Future<Output = ()>,
+) -> Result<RecordStats, RecordError> {
+    let mut recorder = Recorder::new(out)?;
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Envelope>(4096);
+    let mut tasks = tokio::task::JoinSet::new();
+    for key in keys {
+        // Reliable (FIFO) on every key, so a burst is queued rather than thinned.
+        let sub = bus.raw_subscriber(key, Qos::Reliable).await?;
+        let tx = tx.clone();
+        tasks.spawn(async move {
+            while let Ok(sample) = sub.recv().await {
+                if tx.send(sample).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    drop(tx);
+    tokio::pin!(stop);
+    let deadline = async {
+        match duration {
+            Some(d) => tokio::time::sleep(d).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(deadline);
+    let mut flush = tokio::time::interval(flush_every);
+    loop {
+        tokio::select! {
+            () = &mut stop => break,
+            () = &mut deadline => break,
+            _ = flush.tick() => recorder.flush()?,
+            sample = rx.recv() => {
+                let Some(sample) = sample else { break };
+                recorder.write(&sample, clock.now_ns())?;
+            }
+        }
+    }
+    tasks.abort_all();
+    // What already arrived is written too.
+    while let Ok(sample) = rx.try_recv() {
+        recorder.write(&sample, clock.now_ns())?;
+    }
+    recorder.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Cursor;
+
+    use uav_protocol::msg::{Header, Pose, PoseStamped};
+
+    use super::*;
+
+    #[test]
+    fn samples_become_channels_with_ros2_schemas_and_read_back() {
+        let mut buf = Cursor::new(Vec::new());
+        let mut r = Recorder::new(&mut buf).unwrap();
+        for i in 0..5u64 {
+            let pose = PoseStamped { header: Header::new(i, "world"), pose: Pose::default() };
+            r.write(&Envelope::encode("uav/1/pose", &pose).unwrap(), 100 + i).unwrap();
+        }
+        let stats = r.finish().unwrap();
+        assert_eq!(stats.messages, 5);
+        let bytes = buf.into_inner();
+        let messages: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).collect();
+        assert_eq!(messages.len(), 5);
+        let m = &messages[4];
+        assert_eq!(m.channel.topic, "uav/1/pose");
+        assert_eq!(m.channel.message_encoding, "cdr");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(
+            (schema.name.as_str(), schema.encoding.as_str()),
+            ("geometry_msgs/msg/PoseStamped", "ros2msg")
+        );
+        assert!(String::from_utf8_lossy(&schema.data).contains("MSG: std_msgs/Header"));
+        assert_eq!(m.log_time, 104);
+        let decoded: PoseStamped = uav_protocol::codec::decode(&m.data).unwrap();
+        assert_eq!(decoded.header.stamp.as_ns(), 4);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.stats.unwrap().message_count, 5);
+    }
+}
