@@ -65,6 +65,13 @@ enum Command {
         #[arg(long, value_name = "S", default_value_t = 1.0)]
         flush_s: f64,
     },
+    /// Repair a recording a killed recorder left: every readable message into a complete file.
+    Recover {
+        /// The damaged recording.
+        input: PathBuf,
+        /// The repaired file.
+        out: PathBuf,
+    },
     /// Start the simulator and a drone on loopback, fly the exploration mission, stop them.
     Demo {
         /// World file in the shared schema.
@@ -160,6 +167,22 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             bus.close().await?;
             let stats = stats?;
             println!("{}: {} messages on {} channels", out.display(), stats.messages, stats.channels.len());
+        }
+        Command::Recover { input, out } => {
+            let file = std::fs::File::open(&input)
+                .map_err(|e| anyhow::anyhow!("{}: cannot open: {e}", input.display()))?;
+            let dest = std::fs::File::create(&out)
+                .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
+            let got =
+                uav_ground::record::recover(std::io::BufReader::new(file), std::io::BufWriter::new(dest))?;
+            match got.cut {
+                Some(why) => println!(
+                    "{}: {} messages recovered; the rest was unreadable: {why}",
+                    out.display(),
+                    got.messages
+                ),
+                None => println!("{}: {} messages, the recording was complete", out.display(), got.messages),
+            }
         }
         Command::Watch => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;

@@ -107,6 +107,40 @@ impl<W: Write + Seek> Recorder<W> {
     }
 }
 
+/// What `recover` saved.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recovered {
+    /// Messages copied.
+    pub messages: u64,
+    /// Why reading stopped before the end of a complete file (the damage), if it did.
+    pub cut: Option<String>,
+}
+
+/// Copies every readable message of a damaged or unfinished recording (a killed recorder's file:
+/// chunks but no summary, maybe half a chunk at the end) into a complete file with its summary.
+pub fn recover<R: std::io::Read, W: Write + Seek>(input: R, out: W) -> Result<Recovered, RecordError> {
+    let options = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(CHUNK_BYTES));
+    let mut writer = options.create(out)?;
+    let (mut messages, mut cut) = (0, None);
+    for message in mcap::io::MessageReader::new(input) {
+        match message {
+            Ok(m) => {
+                writer.write(&m)?;
+                messages += 1;
+            }
+            Err(e) => {
+                cut = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    writer.finish()?;
+    Ok(Recovered { messages, cut })
+}
+
 /// Records every sample on `keys` from `bus` into `out` until `stop` resolves or `duration`
 /// passes, flushing every `flush_every`.
 pub async fn record<W: Write + Seek>(
@@ -197,5 +231,36 @@ mod tests {
         assert_eq!(decoded.header.stamp.as_ns(), 4);
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         assert_eq!(summary.stats.unwrap().message_count, 5);
+    }
+
+    #[test]
+    fn a_killed_recording_is_recovered_up_to_its_last_chunk() {
+        let dir = std::env::temp_dir().join(format!("uav-recover-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("killed.mcap");
+        let mut r = Recorder::new(std::fs::File::create(&path).unwrap()).unwrap();
+        let pose = |i: u64| PoseStamped { header: Header::new(i, "world"), pose: Pose::default() };
+        for i in 0..50 {
+            r.write(&Envelope::encode("uav/1/pose", &pose(i)).unwrap(), i).unwrap();
+        }
+        r.flush().unwrap();
+        // The file as a SIGKILL would leave it: 50 messages flushed, half a record after them.
+        let mut killed = std::fs::read(&path).unwrap();
+        killed.extend_from_slice(&[0x06, 0xff, 0x00]);
+        drop(r);
+        let mut out = Cursor::new(Vec::new());
+        let got = recover(killed.as_slice(), &mut out).unwrap();
+        assert_eq!(got.messages, 50);
+        assert!(got.cut.is_some(), "the torn tail is reported");
+        let bytes = out.into_inner();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.stats.unwrap().message_count, 50);
+        let last = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).last().unwrap();
+        let decoded: PoseStamped = uav_protocol::codec::decode(&last.data).unwrap();
+        assert_eq!(decoded.header.stamp.as_ns(), 49);
+        // A complete file recovers whole, with nothing cut.
+        let mut again = Cursor::new(Vec::new());
+        assert_eq!(recover(bytes.as_slice(), &mut again).unwrap(), Recovered { messages: 50, cut: None });
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

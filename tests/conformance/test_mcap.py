@@ -2,7 +2,7 @@
 truth, camera images and infos) opens with the Python `mcap` reader, has its summary, zstd chunks and
 indexes, and every message of every channel decodes with `mcap-ros2-support` from the ros2msg
 schema in the file. A recorder killed with SIGKILL leaves a file the streaming reader takes up to the
-last flushed chunk."""
+last flushed chunk, and `uav-ground recover` turns it into a complete file."""
 
 import os
 import signal
@@ -91,3 +91,10 @@ def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     except (McapError, EOFError):
         pass  # the unfinished tail
     assert decoded > 50, f"only {decoded} messages before the cut"
+    # `uav-ground recover` makes it a complete file, summary and all, with those messages.
+    fixed = tmp_path / "fixed.mcap"
+    subprocess.run([GROUND, "recover", str(out), str(fixed)], check=True, capture_output=True, timeout=60)
+    with open(fixed, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_summary().statistics.message_count >= decoded
+        assert sum(1 for _ in reader.iter_decoded_messages()) >= decoded
