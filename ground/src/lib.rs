@@ -6,5 +6,6 @@ pub mod config;
 pub mod control;
 pub mod demo;
 pub mod record;
+pub mod replay;
 pub mod status;
 pub mod watch;

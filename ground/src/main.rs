@@ -65,6 +65,17 @@ enum Command {
         #[arg(long, value_name = "S", default_value_t = 1.0)]
         flush_s: f64,
     },
+    /// Republish a recording on its keys with the original timing (scaled by --speed).
+    Replay {
+        /// The recording.
+        input: PathBuf,
+        /// Speed-up.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Key expressions to replay, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "**")]
+        keys: Vec<String>,
+    },
     /// Repair a recording a killed recorder left: every readable message into a complete file.
     Recover {
         /// The damaged recording.
@@ -167,6 +178,33 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             bus.close().await?;
             let stats = stats?;
             println!("{}: {} messages on {} channels", out.display(), stats.messages, stats.channels.len());
+        }
+        Command::Replay { input, speed, keys } => {
+            if !(speed.is_finite() && speed > 0.0) {
+                anyhow::bail!("--speed {speed}: must be a positive number");
+            }
+            let file = std::fs::File::open(&input)
+                .map_err(|e| anyhow::anyhow!("{}: cannot open: {e}", input.display()))?;
+            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let done = uav_ground::replay::replay(&bus, std::io::BufReader::new(file), &keys, speed, async {
+                let mut signal = uav_protocol::cli::shutdown_signal();
+                let _ = signal.wait_for(|stop| *stop).await;
+            })
+            .await;
+            bus.close().await?;
+            let done = done?;
+            println!(
+                "{}: {} messages replayed, {} left out by --keys",
+                input.display(),
+                done.messages,
+                done.skipped
+            );
+            if let Some(why) = done.cut {
+                anyhow::bail!(
+                    "{}: stopped early, the rest is unreadable ({why}); `uav-ground recover` repairs it",
+                    input.display()
+                );
+            }
         }
         Command::Recover { input, out } => {
             let file = std::fs::File::open(&input)

@@ -20,6 +20,14 @@ use uav_protocol::{Bus, Clock};
 /// Chunk size before compression, bytes (as the mcap CLI and rosbag2 default to).
 const CHUNK_BYTES: u64 = 1 << 20;
 
+/// How every file we write is laid out: the ROS 2 profile, zstd chunks.
+fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(CHUNK_BYTES))
+}
+
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -53,12 +61,8 @@ pub struct Recorder<W: Write + Seek> {
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording into `out` (ROS 2 profile, zstd chunks).
     pub fn new(out: W) -> Result<Self, RecordError> {
-        let options = mcap::WriteOptions::new()
-            .profile("ros2")
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(CHUNK_BYTES));
         Ok(Self {
-            writer: options.create(out)?,
+            writer: write_options().create(out)?,
             channels: HashMap::new(),
             sequence: 0,
             stats: RecordStats::default(),
@@ -119,11 +123,7 @@ pub struct Recovered {
 /// Copies every readable message of a damaged or unfinished recording (a killed recorder's file:
 /// chunks but no summary, maybe half a chunk at the end) into a complete file with its summary.
 pub fn recover<R: std::io::Read, W: Write + Seek>(input: R, out: W) -> Result<Recovered, RecordError> {
-    let options = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(CHUNK_BYTES));
-    let mut writer = options.create(out)?;
+    let mut writer = write_options().create(out)?;
     let (mut messages, mut cut) = (0, None);
     for message in mcap::io::MessageReader::new(input) {
         match message {
