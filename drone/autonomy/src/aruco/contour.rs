@@ -6,30 +6,38 @@
 /// Neighbour directions, counter-clockwise on screen from east: E, NE, N, NW, W, SW, S, SE.
 const DIRECTIONS: [(i32, i32); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
 
-/// Label of a foreground pixel a border passed through whose east neighbour is background.
-const VISITED_EAST_BACKGROUND: i8 = -1;
-/// Label of any other foreground pixel a border passed through.
-const VISITED: i8 = 2;
+/// Label of a foreground pixel a border passed through whose east neighbour is background
+/// (Suzuki and Abe's negative labels).
+const VISITED_EAST_BACKGROUND: u8 = 3;
+/// Label of any other foreground pixel a border passed through (their positive labels).
+const VISITED: u8 = 2;
 
-/// The first index whose label is non-zero (`nonzero`) or zero, a block of 32 at a time: most
-/// of a binary image is long runs.
+/// Bytes per word in the run search.
+const WORD: usize = 8;
+const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+const HIGH: u64 = 0x8080_8080_8080_8080;
+
+/// The high bit of every non-zero byte of `w`.
 #[inline]
-fn find(labels: &[i8], nonzero: bool) -> Option<usize> {
-    const BLOCK: usize = 32;
-    let hit = |v: i8| (v != 0) == nonzero;
-    // Short runs first (noise makes many): a few scalar looks before the blocks.
-    if let Some(i) = labels.iter().take(4).position(|&v| hit(v)) {
-        return Some(i);
-    }
-    let mut blocks = labels.chunks_exact(BLOCK);
-    for (b, block) in blocks.by_ref().enumerate() {
-        // No early exit inside the block, so it compiles to vector compares.
-        if block.iter().fold(false, |any, &v| any | hit(v)) {
-            return block.iter().position(|&v| hit(v)).map(|i| b * BLOCK + i);
+fn nonzero_bytes(w: u64) -> u64 {
+    (((w & LOW7) + LOW7) | w) & HIGH
+}
+
+/// The first index whose label is non-zero (`nonzero`) or zero, eight labels per step as one
+/// 64-bit word: most runs are either long (a word or more skipped per step) or, in noisy images,
+/// short (found in the first word).
+#[inline]
+fn find(labels: &[u8], nonzero: bool) -> Option<usize> {
+    let mut words = labels.chunks_exact(WORD);
+    for (k, word) in words.by_ref().enumerate() {
+        let w = u64::from_le_bytes(word.try_into().unwrap_or([0; WORD]));
+        let hits = if nonzero { nonzero_bytes(w) } else { !nonzero_bytes(w) & HIGH };
+        if hits != 0 {
+            return Some(k * WORD + hits.trailing_zeros() as usize / 8);
         }
     }
-    let tail = blocks.remainder();
-    tail.iter().position(|&v| hit(v)).map(|i| labels.len() - tail.len() + i)
+    let tail = words.remainder();
+    tail.iter().position(|&v| (v != 0) == nonzero).map(|i| labels.len() - tail.len() + i)
 }
 
 /// A reusable border tracer for images of one size.
@@ -41,7 +49,7 @@ pub struct Tracer {
     /// `VISITED` or `VISITED_EAST_BACKGROUND` once a border passed. Suzuki and Abe number each
     /// border (±n) for the hierarchy; without a hierarchy only the sign matters, and one byte per
     /// pixel quarters the memory every pass reads.
-    labels: Vec<i8>,
+    labels: Vec<u8>,
     offsets: [isize; 8],
 }
 
@@ -54,7 +62,7 @@ impl Tracer {
     }
 
     /// The label buffer, to be filled with 0/1 inside the frame (see `Integral::threshold_into`).
-    pub fn labels_mut(&mut self) -> &mut [i8] {
+    pub fn labels_mut(&mut self) -> &mut [u8] {
         &mut self.labels
     }
 
@@ -92,7 +100,7 @@ impl Tracer {
                         continue;
                     }
                 }
-                if self.labels[last] >= 1 {
+                if matches!(self.labels[last], 1 | VISITED) {
                     self.follow(last, 0, None);
                 }
             }
@@ -158,7 +166,7 @@ mod tests {
         let mut t = Tracer::new(w, h);
         for (y, row) in rows.iter().enumerate() {
             for (x, c) in row.bytes().enumerate() {
-                t.labels_mut()[(y + 1) * (w + 2) + x + 1] = i8::from(c == b'#');
+                t.labels_mut()[(y + 1) * (w + 2) + x + 1] = u8::from(c == b'#');
             }
         }
         let mut out = Vec::new();
@@ -188,12 +196,12 @@ mod tests {
 
     #[test]
     fn run_search_finds_the_first_match_in_blocks_and_tails() {
-        let mut v = vec![0i8; 40];
+        let mut v = vec![0u8; 40];
         assert_eq!(find(&v, true), None);
         assert_eq!(find(&v, false), Some(0));
         v[37] = 5;
         assert_eq!(find(&v, true), Some(37));
-        v[17] = -2;
+        v[17] = 3;
         assert_eq!(find(&v, true), Some(17));
         assert_eq!(find(&v[17..], false), Some(1));
         assert_eq!(find(&[], true), None);

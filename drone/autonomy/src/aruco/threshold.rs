@@ -38,7 +38,7 @@ impl Integral {
     /// Writes the inverted binary image for a `window` x `window` mean (odd, at least 3) minus
     /// `offset` into `out`, 1 where dark, at `out[(y + 1) * (w + 2) + x + 1]`, leaving the one-pixel
     /// frame untouched. Windows are clipped at the image borders.
-    pub fn threshold_into(&self, image: &GrayImage, window: usize, offset: u8, out: &mut [i8]) {
+    pub fn threshold_into(&self, image: &GrayImage, window: usize, offset: u8, out: &mut [u8]) {
         let (w, h) = (self.width, self.height);
         let stride = w + 2;
         let r = window / 2;
@@ -55,7 +55,7 @@ impl Integral {
                 let area = rows * (x1 - x0) as u32;
                 let total = bottom[x1].wrapping_sub(bottom[x0]).wrapping_sub(top[x1]).wrapping_add(top[x0]);
                 // p <= mean - offset, in integers: (p + offset) * area <= total.
-                line[x] = i8::from((u32::from(pixels[x]) + offset) * area <= total);
+                line[x] = u8::from((u32::from(pixels[x]) + offset) * area <= total);
             };
             let inner_from = r.min(w);
             let inner_to = w.saturating_sub(r).max(inner_from);
@@ -72,7 +72,7 @@ impl Integral {
                 let px = &pixels[inner_from..inner_to];
                 for (i, o) in line[inner_from..inner_to].iter_mut().enumerate() {
                     let total = b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]);
-                    *o = i8::from((u32::from(px[i]) + offset) * area <= total);
+                    *o = u8::from((u32::from(px[i]) + offset) * area <= total);
                 }
             }
         }
@@ -89,14 +89,14 @@ mod tests {
         image.data[3 * 9 + 4] = 20;
         image.data[0] = 195; // darker than its window's mean (197.5) by less than the offset
         let integral = Integral::new(&image);
-        let mut out = vec![-5i8; 11 * 9];
+        let mut out = vec![9u8; 11 * 9];
         integral.threshold_into(&image, 3, 7, &mut out);
         let fg: Vec<(usize, usize)> = (0..7)
             .flat_map(|y| (0..9).map(move |x| (x, y)))
             .filter(|&(x, y)| out[(y + 1) * 11 + x + 1] == 1)
             .collect();
         assert_eq!(fg, [(4, 3)]);
-        assert_eq!(out[0], -5, "the frame is left alone");
+        assert_eq!(out[0], 9, "the frame is left alone");
         assert_eq!(integral.sum.last().copied(), Some(image.data.iter().map(|&p| u32::from(p)).sum()));
     }
 
@@ -104,7 +104,7 @@ mod tests {
     fn constant_images_have_no_foreground() {
         for level in [0, 128, 255] {
             let image = GrayImage::filled(5, 4, level);
-            let mut out = vec![0i8; 7 * 6];
+            let mut out = vec![0u8; 7 * 6];
             Integral::new(&image).threshold_into(&image, 13, 7, &mut out);
             assert!(out.iter().all(|&v| v == 0));
         }
