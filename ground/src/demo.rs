@@ -100,6 +100,9 @@ async fn stop(child: &mut Child, grace: Duration) {
     }
 }
 
+/// Left out of the demo's recording (see `run`).
+pub const RECORD_EXCLUDE: &str = "uav/*/sensor/depth";
+
 /// Runs the demo; `Ok` only if the drone came up, reported health and followed simulation time.
 pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
@@ -108,6 +111,32 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         Bus::open(uav_protocol::config::zenoh_config(None, &[], std::slice::from_ref(&endpoint))?).await?;
     let _ground_token = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
     let clock = bus.sim_clock().await?;
+    // Everything the flight puts on the network goes into the recording, from before the
+    // processes start, but the raw depth images: at 15 Hz they would be most of a plant mission's
+    // gigabyte, and the map deltas hold what the drone made of them.
+    let recording_path = opts.out.join("mission.mcap");
+    let file = std::fs::File::create(&recording_path)
+        .with_context(|| format!("cannot create {}", recording_path.display()))?;
+    let (stop_recording, recording_stopped) = tokio::sync::watch::channel(false);
+    let recording = {
+        let (bus, clock) = (bus.clone(), clock.clone());
+        tokio::spawn(async move {
+            let mut stopped = recording_stopped;
+            crate::record::record(
+                &bus,
+                &clock,
+                &["uav/**".to_string(), "sim/**".to_string()],
+                &[RECORD_EXCLUDE.to_string()],
+                std::io::BufWriter::new(file),
+                None,
+                Duration::from_secs(1),
+                async move {
+                    let _ = stopped.wait_for(|s| *s).await;
+                },
+            )
+            .await
+        })
+    };
     let connect = ["--connect".to_string(), endpoint.clone()];
     let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![
@@ -192,7 +221,16 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     // The drone first: stopped in flight it lands, which needs the simulator running.
     stop(&mut drone, Duration::from_secs(5)).await;
     stop(&mut sim, Duration::from_secs(5)).await;
+    let _ = stop_recording.send(true);
+    let recorded = recording.await.map_err(|e| anyhow::anyhow!("the recorder failed: {e}"))?;
     let outcome = result?;
+    let recorded = recorded.with_context(|| format!("recording {}", recording_path.display()))?;
+    println!(
+        "demo: recorded {} messages on {} channels to {}",
+        recorded.messages,
+        recorded.channels.len(),
+        recording_path.display()
+    );
     print!("{}", status::render_table(&outcome.drones));
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
     println!(

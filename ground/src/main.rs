@@ -58,6 +58,9 @@ enum Command {
         /// Key expressions, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "uav/**,sim/**")]
         keys: Vec<String>,
+        /// Key expressions to leave out, comma-separated (e.g. `uav/*/sensor/depth`).
+        #[arg(long, value_delimiter = ',')]
+        exclude: Vec<String>,
         /// Stop after this many seconds.
         #[arg(long, value_name = "S")]
         duration_s: Option<f64>,
@@ -154,7 +157,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             }
             bus.close().await?;
         }
-        Command::Record { out, keys, duration_s, flush_s } => {
+        Command::Record { out, keys, exclude, duration_s, flush_s } => {
             let positive = |v: f64| v.is_finite() && v > 0.0;
             if duration_s.is_some_and(|d| !positive(d)) || !positive(flush_s) {
                 anyhow::bail!("--duration-s and --flush-s must be positive numbers of seconds");
@@ -166,6 +169,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 &bus,
                 &uav_protocol::Clock::real(),
                 &keys,
+                &exclude,
                 std::io::BufWriter::new(file),
                 duration_s.map(Duration::from_secs_f64),
                 Duration::from_secs_f64(flush_s),

@@ -141,12 +141,28 @@ pub fn recover<R: std::io::Read, W: Write + Seek>(input: R, out: W) -> Result<Re
     Ok(Recovered { messages, cut })
 }
 
-/// Records every sample on `keys` from `bus` into `out` until `stop` resolves or `duration`
-/// passes, flushing every `flush_every`.
+/// True if `key` matches the Zenoh key expression `pattern` (`*` one chunk, `**` any number).
+pub fn key_matches(pattern: &str, key: &str) -> bool {
+    fn go(p: &[&str], k: &[&str]) -> bool {
+        match (p.first(), k.first()) {
+            (None, None) => true,
+            (Some(&"**"), _) => go(&p[1..], k) || (!k.is_empty() && go(p, &k[1..])),
+            (Some(&c), Some(&kc)) => (c == "*" || c == kc) && go(&p[1..], &k[1..]),
+            _ => false,
+        }
+    }
+    let (p, k): (Vec<&str>, Vec<&str>) = (pattern.split('/').collect(), key.split('/').collect());
+    go(&p, &k)
+}
+
+/// Records every sample on `keys`, but those matching `exclude`, from `bus` into `out` until
+/// `stop` resolves or `duration` passes, flushing every `flush_every`.
+#[allow(clippy::too_many_arguments)]
 pub async fn record<W: Write + Seek>(
     bus: &Bus,
     clock: &Clock,
     keys: &[String],
+    exclude: &[String],
     out: W,
     duration: Option<Duration>,
     flush_every: Duration,
@@ -184,14 +200,18 @@ pub async fn record<W: Write + Seek>(
             _ = flush.tick() => recorder.flush()?,
             sample = rx.recv() => {
                 let Some(sample) = sample else { break };
-                recorder.write(&sample, clock.now_ns())?;
+                if !exclude.iter().any(|e| key_matches(e, &sample.key)) {
+                    recorder.write(&sample, clock.now_ns())?;
+                }
             }
         }
     }
     tasks.abort_all();
     // What already arrived is written too.
     while let Ok(sample) = rx.try_recv() {
-        recorder.write(&sample, clock.now_ns())?;
+        if !exclude.iter().any(|e| key_matches(e, &sample.key)) {
+            recorder.write(&sample, clock.now_ns())?;
+        }
     }
     recorder.finish()
 }
@@ -203,6 +223,17 @@ mod tests {
     use uav_protocol::msg::{Header, Pose, PoseStamped};
 
     use super::*;
+
+    #[test]
+    fn key_expressions_match_as_zenoh_does() {
+        assert!(key_matches("uav/**", "uav/1/pose"));
+        assert!(key_matches("uav/*/pose", "uav/12/pose"));
+        assert!(!key_matches("uav/*/pose", "uav/1/fc/state"));
+        assert!(key_matches("**", "sim/clock"));
+        assert!(key_matches("uav/**/state", "uav/1/fc/state"));
+        assert!(!key_matches("sim/**", "uav/1/pose"));
+        assert!(key_matches("sim/clock", "sim/clock"));
+    }
 
     #[test]
     fn samples_become_channels_with_ros2_schemas_and_read_back() {

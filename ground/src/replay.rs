@@ -10,21 +10,7 @@ use uav_protocol::Bus;
 use uav_protocol::bus::RawPublisher;
 use uav_protocol::keys::{self, Qos};
 
-use crate::record::RecordError;
-
-/// True if `key` matches the Zenoh key expression `pattern` (`*` one chunk, `**` any number).
-pub fn key_matches(pattern: &str, key: &str) -> bool {
-    fn go(p: &[&str], k: &[&str]) -> bool {
-        match (p.first(), k.first()) {
-            (None, None) => true,
-            (Some(&"**"), _) => go(&p[1..], k) || (!k.is_empty() && go(p, &k[1..])),
-            (Some(&c), Some(&kc)) => (c == "*" || c == kc) && go(&p[1..], &k[1..]),
-            _ => false,
-        }
-    }
-    let (p, k): (Vec<&str>, Vec<&str>) = (pattern.split('/').collect(), key.split('/').collect());
-    go(&p, &k)
-}
+use crate::record::{RecordError, key_matches};
 
 /// What a replay sent.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -138,16 +124,5 @@ mod tests {
         }
         stamps.retain(|&s| s < 1_000);
         assert_eq!(stamps, (0..10).collect::<Vec<_>>());
-    }
-
-    #[test]
-    fn key_expressions_match_as_zenoh_does() {
-        assert!(key_matches("uav/**", "uav/1/pose"));
-        assert!(key_matches("uav/*/pose", "uav/12/pose"));
-        assert!(!key_matches("uav/*/pose", "uav/1/fc/state"));
-        assert!(key_matches("**", "sim/clock"));
-        assert!(key_matches("uav/**/state", "uav/1/fc/state"));
-        assert!(!key_matches("sim/**", "uav/1/pose"));
-        assert!(key_matches("sim/clock", "sim/clock"));
     }
 }

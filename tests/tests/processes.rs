@@ -50,6 +50,15 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     // The mission explored every point of the arena.
     assert_eq!(flight["exploration_points_total"], 4, "{flight}");
     assert_eq!(flight["exploration_points_reached"], 4, "{flight}");
+    // The flight's recording is complete, with the drone's pose and mission status in it.
+    assert!(stdout.contains("mission.mcap"), "{stdout}");
+    let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary: the recorder finished");
+    let topics: Vec<&str> = summary.channels.values().map(|c| c.topic.as_str()).collect();
+    for wanted in ["uav/1/pose", "uav/1/mission/status", "sim/clock"] {
+        assert!(topics.contains(&wanted), "{wanted} not in {topics:?}");
+    }
+    assert!(!topics.contains(&"uav/1/sensor/depth"), "raw depth is left out");
     let _ = std::fs::remove_dir_all(&out);
 }
 
