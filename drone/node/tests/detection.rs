@@ -73,6 +73,16 @@ fn images_become_a_target_with_viewpoints_within_tolerance() {
         assert!(corner_err < 0.5, "view {i}: corners off by {corner_err:.2} px");
         last = fused.into_iter().next();
     }
+    // Without a body pose the camera-frame pose still goes out; the world pose is marked unknown.
+    let body = views()[1];
+    let header = Header::new(9 * NS_PER_S, "uav1/rgb_optical");
+    let frame = render(&scene, &cam, &(body * config.cameras.body_from_rgb), &noisy, &mut rng, &header);
+    let (array, placed) = Perception::new(config.detection.clone(), config.cameras.body_from_rgb)
+        .process(&frame.image, &model, None)
+        .unwrap();
+    assert_eq!(array.detections.len(), 1);
+    assert!(array.detections[0].world_from_marker.position.x.is_nan() && placed.is_empty());
+    assert!(array.detections[0].camera_from_marker.position.z > 1.5);
     let (id, fused) = last.unwrap();
     assert_eq!(id, 1);
     assert!(perception.fusion.is_target(&fused), "{} agreeing sightings", fused.inliers);

@@ -152,7 +152,8 @@ pub struct MarkerDetection {
     pub corners_px: [f64; 8],
     /// Marker pose in the camera's optical frame.
     pub camera_from_marker: Pose,
-    /// Marker pose in the world frame through the body pose at the image stamp.
+    /// Marker pose in the world frame through the body pose at the image stamp; NaN position when
+    /// that pose is unknown.
     pub world_from_marker: Pose,
     /// RMS reprojection error of the corners.
     pub reprojection_error_px: f64,

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use tokio::sync::watch;
 use uav_autonomy::aruco::{CameraModel, Detector, DetectorParams, Dictionary, GrayImage, estimate_pose};
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion};
@@ -116,7 +116,10 @@ impl Perception {
                 side_m: side,
                 corners_px: std::array::from_fn(|i| m.corners[i / 2][i % 2]),
                 camera_from_marker: as_msg(&pose.camera_from_marker),
-                world_from_marker: world.as_ref().map(as_msg).unwrap_or_default(),
+                // Unknown without a body pose at the stamp: NaN, as ROS marks unknown values.
+                world_from_marker: world
+                    .as_ref()
+                    .map_or_else(|| Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()), as_msg),
                 reprojection_error_px: pose.reprojection_error_px,
                 covariance: std::array::from_fn(|i| pose.covariance[(i / 6, i % 6)]),
             });
