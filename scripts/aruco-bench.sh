@@ -5,12 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
-venv="${UAV_CACHE:-$HOME/.cache/uav-inspection}/venv"
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv"
-fi
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/conformance/requirements.txt
+python=$(scripts/venv.sh)
 dir="${2:-out/aruco-bench}"
 cargo build --release --locked -p uav-e2e --bin aruco-bench
 "$CARGO_TARGET_DIR/release/aruco-bench" --images "${1:-320}" --dir "$dir"
-"$venv/bin/python" scripts/aruco_bench.py "$dir"
+"$python" scripts/aruco_bench.py "$dir"

@@ -169,6 +169,7 @@ pub async fn record<W: Write + Seek>(
     stop: impl Future<Output = ()>,
 ) -> Result<RecordStats, RecordError> {
     let mut recorder = Recorder::new(out)?;
+    let wanted = |key: &str| !exclude.iter().any(|e| key_matches(e, key));
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Envelope>(4096);
     let mut tasks = tokio::task::JoinSet::new();
     for key in keys {
@@ -200,7 +201,7 @@ pub async fn record<W: Write + Seek>(
             _ = flush.tick() => recorder.flush()?,
             sample = rx.recv() => {
                 let Some(sample) = sample else { break };
-                if !exclude.iter().any(|e| key_matches(e, &sample.key)) {
+                if wanted(&sample.key) {
                     recorder.write(&sample, clock.now_ns())?;
                 }
             }
@@ -209,7 +210,7 @@ pub async fn record<W: Write + Seek>(
     tasks.abort_all();
     // What already arrived is written too.
     while let Ok(sample) = rx.try_recv() {
-        if !exclude.iter().any(|e| key_matches(e, &sample.key)) {
+        if wanted(&sample.key) {
             recorder.write(&sample, clock.now_ns())?;
         }
     }

@@ -10,7 +10,7 @@ use uav_autonomy::camera_mount::forward_camera;
 use uav_autonomy::map::depth::{DepthFilter, DepthPixels, world_points};
 use uav_autonomy::map::pcd;
 use uav_autonomy::world::World;
-use uav_drone::nodes::mapping::intrinsics;
+use uav_drone::camera_info::camera_model;
 use uav_protocol::msg::Header;
 use uav_sim::camera::{DepthModel, Pinhole, Scene, render_depth};
 
@@ -52,7 +52,7 @@ pub fn scans(n: usize, seed: u64) -> Vec<Scan> {
     let world = plant();
     let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
     let cam = Pinhole::from_hfov(424, 240, 87.0);
-    let k = intrinsics(&cam.info(Header::default()));
+    let k = camera_model(&cam.info(Header::default()));
     let mount = forward_camera(Vector3::new(0.1, 0.0, 0.0), 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut points = Vec::new();

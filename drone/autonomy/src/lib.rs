@@ -4,6 +4,7 @@
 //! the same code runs onboard and on the ground (offloaded planning) and is tested without processes.
 
 pub mod aruco;
+pub mod camera;
 pub mod camera_mount;
 pub mod inspection;
 pub mod map;

@@ -2,6 +2,7 @@
 //! (flight controller, mapping, perception, planner, executive, health). All run in one process by
 //! default; `--nodes` selects a subset so they can be split across processes or machines.
 
+pub mod camera_info;
 pub mod config;
 pub mod config_detection;
 pub mod config_sensing;
@@ -52,6 +53,13 @@ pub async fn run(
     let mut fc_task = None;
     let mut tasks = tokio::task::JoinSet::new();
     let mapping_stats = std::sync::Arc::new(nodes::mapping::MappingStats::default());
+    // The planner (its flight volume), the mission (its points) and detection (viewpoints stay in
+    // the bounds) need the mission area.
+    let needs_world = |node: &str| {
+        world
+            .clone()
+            .ok_or_else(|| DroneError::Setup(format!("the {node} node needs the mission area: pass --world")))
+    };
     for name in nodes {
         match name.as_str() {
             "fc" => {
@@ -75,14 +83,9 @@ pub async fn run(
                 host.add(Box::new(node));
             }
             "planner" => {
-                let Some(bounds) = geofence else {
-                    return Err(DroneError::Setup(
-                        "the planner node needs the mission area: pass --world".into(),
-                    ));
-                };
                 tasks.spawn(nodes::planner::run(
                     id.clone(),
-                    bounds,
+                    needs_world("planner")?.bounds,
                     config.mapping.map.clone(),
                     uav_autonomy::plan::env::UnknownPolicy::Free,
                     bus.clone(),
@@ -91,14 +94,9 @@ pub async fn run(
                 ));
             }
             "mission" => {
-                let Some(w) = world.clone() else {
-                    return Err(DroneError::Setup(
-                        "the mission node needs the mission area: pass --world".into(),
-                    ));
-                };
                 tasks.spawn(nodes::mission::run(
                     id.clone(),
-                    w,
+                    needs_world("mission")?,
                     config.mapping.map.clone(),
                     nodes::navigator::NavConfig::default(),
                     bus.clone(),
@@ -107,16 +105,11 @@ pub async fn run(
                 ));
             }
             "detection" => {
-                let Some(w) = world.clone() else {
-                    return Err(DroneError::Setup(
-                        "the detection node needs the mission area (its bounds limit the viewpoints): pass --world".into(),
-                    ));
-                };
                 tasks.spawn(nodes::detection::run(
                     id.clone(),
                     config.detection.clone(),
                     config.cameras.body_from_rgb,
-                    w,
+                    needs_world("detection")?,
                     config.mapping.map.clone(),
                     bus.clone(),
                     clock.clone(),

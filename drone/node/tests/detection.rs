@@ -50,7 +50,7 @@ fn images_become_a_target_with_viewpoints_within_tolerance() {
     let config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
     let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
     let cam = Pinhole::from_hfov(640, 480, 69.0);
-    let model = detection::camera_model(&cam.info(Header::default()));
+    let model = uav_drone::camera_info::camera_model(&cam.info(Header::default()));
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut perception = Perception::new(config.detection.clone(), config.cameras.body_from_rgb);
     let truth = marker_truth(&world);

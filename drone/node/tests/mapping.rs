@@ -105,7 +105,7 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
     };
     let mut local = mapping::Integrator::new(&mapping_config, body_from_depth);
     let mut local_poses = PoseBuffer::new(16, 0);
-    let intrinsics = mapping::intrinsics(&cam.info(Header::default()));
+    let intrinsics = uav_drone::camera_info::camera_model(&cam.info(Header::default()));
     let mut mirror = OccupancyMap::new(mapping_config.map.clone()).unwrap();
     let frames = route(12);
     for (i, body) in frames.iter().enumerate() {

@@ -87,23 +87,9 @@ fn random_pose(rng: &mut ChaCha8Rng, distance_m: f64, tilt_deg: f64) -> Isometry
 
 /// A code that is no marker of `dict` within one bit in any rotation.
 fn decoy_bits(dict: &Dictionary, rng: &mut ChaCha8Rng) -> u64 {
-    let n = dict.marker_size;
-    let turn = |b: u64| {
-        (0..n * n).fold(0u64, |out, i| {
-            let (r, c) = (i / n, i % n);
-            out << 1 | (b >> (n * n - 1 - ((n - 1 - c) * n + r)) & 1)
-        })
-    };
     loop {
-        let b = rng.random_range(0..1u64 << (n * n));
-        let mut rotations = [b; 4];
-        for k in 1..4 {
-            rotations[k] = turn(rotations[k - 1]);
-        }
-        let clear = (0..dict.len() as u32)
-            .filter_map(|id| dict.code(id))
-            .all(|code| rotations.iter().all(|r| (r ^ code).count_ones() > 1));
-        if clear {
+        let b = rng.random_range(0..1u64 << (dict.marker_size * dict.marker_size));
+        if dict.distance(b) > 1 {
             return b;
         }
     }

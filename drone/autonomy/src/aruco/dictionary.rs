@@ -261,9 +261,43 @@ impl Dictionary {
     }
 }
 
+/// `code` (`n` x `n` bits in the dictionary's layout) turned clockwise by 0, 1, 2 and 3 quarter
+/// turns.
+pub fn rotations(code: u64, n: usize) -> [u64; 4] {
+    let turn = |b: u64| {
+        (0..n * n).fold(0u64, |out, i| {
+            // Clockwise: new (r, c) holds old (n - 1 - c, r).
+            let (r, c) = (i / n, i % n);
+            out << 1 | (b >> (n * n - 1 - ((n - 1 - c) * n + r)) & 1)
+        })
+    };
+    let once = turn(code);
+    let twice = turn(once);
+    [code, once, twice, turn(twice)]
+}
+
+impl Dictionary {
+    /// The fewest bits by which `code` differs from any marker of the dictionary, in any rotation.
+    pub fn distance(&self, code: u64) -> u32 {
+        let turned = rotations(code, self.marker_size);
+        self.markers.iter().flat_map(|m| turned.map(|t| (t ^ m).count_ones())).min().unwrap_or(u32::MAX)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quarter_turns_turn_the_grid_clockwise() {
+        // 2x2: [[a, b], [c, d]] turned clockwise is [[c, a], [d, b]].
+        assert_eq!(rotations(0b1000, 2), [0b1000, 0b0100, 0b0001, 0b0010]);
+        let d = Dictionary::predefined(Predefined::Dict4x4_50);
+        let code = d.code(7).unwrap();
+        assert_eq!(rotations(rotations(code, 4)[3], 4)[1], code, "four turns are none");
+        assert_eq!(d.distance(rotations(code, 4)[2]), 0);
+        assert_eq!(d.distance(code ^ 1), 1);
+    }
 
     #[test]
     fn every_dictionary_parses_with_opencv_sizes() {

@@ -5,9 +5,8 @@
 //! borders by Suzuki-Abe border following (`contour.rs`), convex quadrilaterals (`quad.rs`), cells
 //! sampled through the square-to-quad homography and matched in four rotations (`decode.rs`),
 //! corners refined by edge fitting (`refine.rs`); the pose by IPPE plus Levenberg-Marquardt with
-//! the full camera model (`pose.rs`, `camera.rs`). `synth.rs` renders markers with exact truth.
+//! the full camera model (`pose.rs`, `crate::camera`). `synth.rs` renders markers with exact truth.
 
-pub mod camera;
 mod contour;
 mod decode;
 pub mod detector;
@@ -23,10 +22,10 @@ mod threshold;
 #[cfg(test)]
 mod tests;
 
-pub use camera::CameraModel;
+pub use crate::camera::CameraModel;
 pub use decode::DecodeParams;
 pub use detector::{Detector, DetectorParams, Marker};
-pub use dictionary::{ALL, DataError, Dictionary, Predefined};
+pub use dictionary::{ALL, DataError, Dictionary, Predefined, rotations};
 pub use image::{GrayImage, ImageError};
 pub use pose::{MarkerPose, estimate as estimate_pose};
 pub use quad::QuadFilter;

@@ -11,8 +11,8 @@ use nalgebra::{
     Vector3,
 };
 
-use super::camera::CameraModel;
 use super::homography::SquareToQuad;
+use crate::camera::CameraModel;
 
 /// Corner noise assumed at least, px: the covariance does not collapse on a perfect fit.
 const CORNER_NOISE_FLOOR_PX: f64 = 0.1;

@@ -6,10 +6,10 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::camera::CameraModel;
 use super::dictionary::Dictionary;
 use super::image::GrayImage;
 use super::pose::model_corners;
+use crate::camera::CameraModel;
 
 /// A marker placed in front of the camera.
 #[derive(Debug, Clone)]

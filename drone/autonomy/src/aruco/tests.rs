@@ -179,12 +179,7 @@ fn clutter_decoys_and_noise_give_no_markers() {
         for d in 0..3 {
             let bits = loop {
                 let b: u64 = rng.random_range(0..1 << 16);
-                let mut ok = true;
-                for id in 0..50u32 {
-                    let code = dict.code(id).unwrap_or(0);
-                    ok &= rotations(b, 4).iter().all(|r| (r ^ code).count_ones() > 1);
-                }
-                if ok {
+                if dict.distance(b) > 1 {
                     break b;
                 }
             };
@@ -222,25 +217,6 @@ fn clutter_decoys_and_noise_give_no_markers() {
     let mut noise = GrayImage::filled(640, 480, 128);
     add_noise(&mut noise, 60.0, &mut rng);
     assert!(detector.detect(&noise).is_empty());
-}
-
-/// `bits` (n x n, row-major) in its four rotations.
-fn rotations(bits: u64, n: usize) -> [u64; 4] {
-    let turn = |b: u64| {
-        let mut out = 0u64;
-        for r in 0..n {
-            for c in 0..n {
-                // Clockwise: new (r, c) holds old (n - 1 - c, r).
-                let (sr, sc) = (n - 1 - c, r);
-                let bit = b >> (n * n - 1 - (sr * n + sc)) & 1;
-                out = out << 1 | bit;
-            }
-        }
-        out
-    };
-    let b1 = turn(bits);
-    let b2 = turn(b1);
-    [bits, b1, b2, turn(b2)]
 }
 
 #[test]

@@ -3,23 +3,7 @@
 
 use nalgebra::{Isometry3, Point3};
 
-/// Pinhole intrinsics of a depth camera (from `sensor_msgs/CameraInfo`'s K; depth streams are
-/// rectified, so no distortion).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DepthIntrinsics {
-    /// Image width, px.
-    pub width: u32,
-    /// Image height, px.
-    pub height: u32,
-    /// Focal length x, px.
-    pub fx: f64,
-    /// Focal length y, px.
-    pub fy: f64,
-    /// Principal point x, px.
-    pub cx: f64,
-    /// Principal point y, px.
-    pub cy: f64,
-}
+use crate::camera::CameraModel;
 
 /// Which pixels become points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,9 +89,10 @@ impl<'a> DepthPixels<'a> {
 }
 
 /// Back-projects the valid pixels into world points (appended to `out`, which is cleared first).
+/// Depth streams are rectified: `k`'s distortion is not applied.
 pub fn world_points(
     pixels: DepthPixels<'_>,
-    k: &DepthIntrinsics,
+    k: &CameraModel,
     world_from_camera: &Isometry3<f64>,
     filter: &DepthFilter,
     out: &mut Vec<Point3<f32>>,
@@ -147,7 +132,7 @@ mod tests {
 
     #[test]
     fn the_centre_pixel_lands_on_the_optical_axis_in_the_world() {
-        let k = DepthIntrinsics { width: 3, height: 3, fx: 2.0, fy: 2.0, cx: 1.0, cy: 1.0 };
+        let k = CameraModel::pinhole(3, 3, 2.0, 2.0, 1.0, 1.0);
         let mut data = vec![0u8; 18];
         data[8..10].copy_from_slice(&2000u16.to_le_bytes()); // pixel (1, 1): 2 m
         data[0..2].copy_from_slice(&100u16.to_le_bytes()); // pixel (0, 0): 0.1 m, too near

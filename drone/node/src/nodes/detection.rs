@@ -20,22 +20,17 @@ use uav_autonomy::inspection::fusion::{Fused, MarkerFusion};
 use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
 use uav_autonomy::inspection::world_from_marker;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
-use uav_autonomy::pose_buffer::PoseBuffer;
 use uav_autonomy::world::World;
 use uav_protocol::clock::secs_to_ns;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{
-    self, CameraInfo, Image, InspectionTarget, MarkerDetection, MarkerDetectionArray, Pose, ViewpointStatus,
+    self, Image, InspectionTarget, MarkerDetection, MarkerDetectionArray, Pose, ViewpointStatus,
 };
 use uav_protocol::{Bus, BusError, Clock};
 
 use super::mapping::MapMirror;
 use crate::config_detection::DetectionConfig;
 
-/// Poses kept for placing images: 4 s at 50 Hz.
-const POSE_BUFFER_LEN: usize = 200;
-/// An image stamped up to this much after the latest pose gets the latest pose, ns.
-const POSE_NEWER_TOLERANCE_NS: i64 = 50_000_000;
 /// Safety margin around the drone's radius for viewpoints, m.
 const VIEWPOINT_MARGIN_M: f64 = 0.1;
 
@@ -48,18 +43,6 @@ pub struct DetectionStats {
     pub skipped_frames: AtomicU64,
     /// Markers found.
     pub markers: AtomicU64,
-}
-
-/// The camera model a `CameraInfo` describes (plumb bob; other models are treated as undistorted
-/// with a warning by the caller).
-pub fn camera_model(info: &CameraInfo) -> CameraModel {
-    let mut cam = CameraModel::pinhole(info.width, info.height, info.k[0], info.k[4], info.k[2], info.k[5]);
-    if matches!(info.distortion_model.as_str(), "plumb_bob" | "") {
-        for (slot, v) in cam.distortion.iter_mut().zip(&info.d) {
-            *slot = *v;
-        }
-    }
-    cam
 }
 
 /// Detection without I/O: an image, the camera, the body pose at its stamp in; the markers out.
@@ -187,7 +170,7 @@ pub async fn run(
     let mut targets_pub = bus.publisher(&keys::targets(&id)).await?;
     let period_ns = secs_to_ns(1.0 / config.rate_hz);
     let perception = Arc::new(Mutex::new(Perception::new(config.clone(), body_from_rgb)));
-    let mut pose_buffer = PoseBuffer::new(POSE_BUFFER_LEN, POSE_NEWER_TOLERANCE_NS);
+    let mut pose_buffer = crate::camera_info::frame_poses();
     let mut mirror = MapMirror::new(map_params);
     let mut camera: Option<CameraModel> = None;
     let mut next_frame_ns = 0u64;
@@ -206,7 +189,7 @@ pub async fn run(
             }
             info = infos.recv() => {
                 let Ok(m) = info else { break };
-                camera = Some(camera_model(&m.msg));
+                camera = Some(crate::camera_info::camera_model(&m.msg));
             }
             delta = deltas.recv() => {
                 let Ok(d) = delta else { break };
@@ -216,7 +199,7 @@ pub async fn run(
             image = images.recv() => {
                 let Ok(m) = image else { break };
                 let stamp = m.msg.header.stamp.as_ns();
-                let Some(cam) = camera.clone() else { continue };
+                let Some(cam) = camera else { continue };
                 if stamp < next_frame_ns {
                     stats.skipped_frames.fetch_add(1, Ordering::Relaxed);
                     continue;

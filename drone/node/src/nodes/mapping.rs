@@ -15,20 +15,16 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use nalgebra::Isometry3;
 use tokio::sync::{Notify, watch};
-use uav_autonomy::map::depth::{DepthError, DepthIntrinsics, DepthPixels, world_points};
+use uav_autonomy::camera::CameraModel;
+use uav_autonomy::map::depth::{DepthError, DepthPixels, world_points};
 use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
 use uav_autonomy::pose_buffer::{PoseBuffer, PoseLookupError};
 use uav_protocol::clock::secs_to_ns;
 use uav_protocol::keys::{self, Id};
-use uav_protocol::msg::{self, CameraInfo, Header, Image, PointCloud2, PointField, VoxelState};
+use uav_protocol::msg::{self, Header, Image, PointCloud2, PointField, VoxelState};
 use uav_protocol::{Bus, BusError, Clock, StampNs};
 
 use crate::config_sensing::MappingConfig;
-
-/// Poses kept for placing frames: 4 s at PX4's 50 Hz odometry.
-const POSE_BUFFER_LEN: usize = 200;
-/// A frame stamped up to this much after the latest pose gets the latest pose, ns.
-const POSE_NEWER_TOLERANCE_NS: i64 = 50_000_000;
 
 /// Counters the health node reports.
 #[derive(Debug, Default)]
@@ -53,18 +49,6 @@ pub enum FrameError {
     /// The image itself.
     #[error(transparent)]
     Depth(#[from] DepthError),
-}
-
-/// Intrinsics from `sensor_msgs/CameraInfo`.
-pub fn intrinsics(info: &CameraInfo) -> DepthIntrinsics {
-    DepthIntrinsics {
-        width: info.width,
-        height: info.height,
-        fx: info.k[0],
-        fy: info.k[4],
-        cx: info.k[2],
-        cy: info.k[5],
-    }
 }
 
 /// The map-building core, without I/O: frames in, deltas out.
@@ -92,13 +76,13 @@ impl Integrator {
     pub fn integrate(
         &mut self,
         image: &Image,
-        k: &DepthIntrinsics,
+        k: &CameraModel,
         poses: &PoseBuffer,
     ) -> Result<MapDelta, FrameError> {
         let world_from_body = poses.at(image.header.stamp.as_ns() as i64)?;
         let world_from_camera = world_from_body * self.body_from_camera;
         let pixels = DepthPixels::from_encoding(&image.encoding, &image.data)?;
-        let k = DepthIntrinsics { width: image.width, height: image.height, ..*k };
+        let k = CameraModel { width: image.width, height: image.height, ..*k };
         world_points(pixels, &k, &world_from_camera, &self.filter, &mut self.points)?;
         let origin = world_from_camera.translation.vector.cast::<f32>().into();
         Ok(self.map.insert_scan(&origin, &self.points))
@@ -306,7 +290,7 @@ pub fn occupied_cloud(map: &OccupancyMap, stamp_ns: StampNs) -> PointCloud2 {
 /// What the subscriber tasks share with the integration loop.
 struct Shared {
     poses: Mutex<PoseBuffer>,
-    intrinsics: Mutex<Option<DepthIntrinsics>>,
+    intrinsics: Mutex<Option<CameraModel>>,
     frames: Mutex<VecDeque<Image>>,
     ready: Notify,
 }
@@ -332,7 +316,7 @@ pub async fn run(
     let mut delta_pub = bus.publisher(&keys::map_delta(&id)).await?;
     let mut cloud_pub = bus.publisher(&keys::map_cloud(&id)).await?;
     let shared = Arc::new(Shared {
-        poses: Mutex::new(PoseBuffer::new(POSE_BUFFER_LEN, POSE_NEWER_TOLERANCE_NS)),
+        poses: Mutex::new(crate::camera_info::frame_poses()),
         intrinsics: Mutex::new(None),
         frames: Mutex::new(VecDeque::new()),
         ready: Notify::new(),
@@ -349,7 +333,7 @@ pub async fn run(
     let s = shared.clone();
     tasks.spawn(async move {
         while let Ok(m) = info.recv().await {
-            *lock(&s.intrinsics) = Some(intrinsics(&m.msg));
+            *lock(&s.intrinsics) = Some(crate::camera_info::camera_model(&m.msg));
         }
     });
     let (s, st, queue_frames) = (shared.clone(), stats.clone(), config.queue_frames);

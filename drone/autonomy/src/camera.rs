@@ -1,10 +1,11 @@
 //! The pinhole camera with OpenCV's plumb-bob (Brown-Conrady) distortion, pixel centres at
-//! integers: what `sensor_msgs/CameraInfo` and the ROS/OpenCV calibration files describe.
+//! integers: what `sensor_msgs/CameraInfo` and the ROS/OpenCV calibration files describe. One model
+//! for every camera: the marker detector's colour camera and the map's depth camera.
 
 use nalgebra::Point3;
 
 /// Intrinsics and distortion.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraModel {
     /// Image width, px.
     pub width: u32,
