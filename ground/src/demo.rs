@@ -35,6 +35,8 @@ pub struct DemoOptions {
     pub out: PathBuf,
     /// Give up after this long (real seconds).
     pub timeout_s: f64,
+    /// Mission file for the executive (`None`: the drone's built-in explore-and-inspect mission).
+    pub mission: Option<PathBuf>,
 }
 
 /// What the demo saw.
@@ -63,6 +65,12 @@ pub struct FlightSummary {
     pub exploration_points_total: u32,
     /// Plans the drone requested.
     pub plans: u32,
+    /// Inspection targets the drone found, inspected and skipped.
+    pub spots_found: u32,
+    /// Of them, inspected.
+    pub spots_inspected: u32,
+    /// Of them, skipped (with the reason in the executive state).
+    pub spots_skipped: u32,
     /// The mission's last error, empty if none.
     pub last_error: String,
     /// Simulated time from the takeoff command to the landed ack, s.
@@ -147,10 +155,10 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--mavlink-port".into(),
         mavlink_port.to_string(),
         "--no-gcs-link".into(),
-        // The depth camera feeds the map the drone plans in; nothing looks at colour images yet
-        // (detection is to come), so they are rendered rarely.
+        // The depth camera feeds the map; colour images feed the marker detection, which looks at
+        // a few per second.
         "--rgb-rate".into(),
-        "0.5".into(),
+        "5".into(),
     ];
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;
@@ -164,7 +172,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--world".into(),
         opts.world.display().to_string(),
         "--nodes".into(),
-        "fc,health,mapping,planner,mission".into(),
+        "fc,health,mapping,planner,detection,mission".into(),
     ];
     drone_args.extend(connect.iter().cloned());
     let mut drone = spawn(&sibling("uav-drone")?, &drone_args, &opts.out.join("uav-drone.log"))?;
@@ -203,7 +211,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         Ok(()) => {
             println!("demo: drone 1 is up with its PX4 link; flying");
             let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
-            match tokio::time::timeout(remaining, fly(&bus, &clock)).await {
+            match tokio::time::timeout(remaining, fly(&bus, &clock, opts.mission.as_deref())).await {
                 Ok(Ok(flight)) => {
                     let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
                     Ok(DemoOutcome {
@@ -234,9 +242,12 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     print!("{}", status::render_table(&outcome.drones));
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
     println!(
-        "demo: explored {} of {} points with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+        "demo: explored {} of {} points, inspected {} of {} spots found ({} skipped) with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
         outcome.flight.exploration_points_reached,
         outcome.flight.exploration_points_total,
+        outcome.flight.spots_inspected,
+        outcome.flight.spots_found,
+        outcome.flight.spots_skipped,
         outcome.flight.plans,
         outcome.flight.max_altitude_m,
         outcome.flight.final_position_m[0],
@@ -260,11 +271,22 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
 }
 
 /// Starts the mission on drone 1 and follows its status until it completes (or fails).
-async fn mission(bus: &Bus, summary: &std::sync::Mutex<FlightSummary>) -> anyhow::Result<()> {
+async fn mission(
+    bus: &Bus,
+    summary: &std::sync::Mutex<FlightSummary>,
+    file: Option<&Path>,
+) -> anyhow::Result<()> {
     let id = Id::new("1")?;
     let status = bus.subscriber(&keys::mission_status(&id)).await?;
-    let ack =
-        crate::control::send(bus, &id, CommandKind::Start, String::new(), 1, Duration::from_secs(30)).await?;
+    let text = match file {
+        Some(f) => std::fs::read_to_string(f)
+            .with_context(|| format!("cannot read the mission file {}", f.display()))?,
+        None => String::new(),
+    };
+    let ack = crate::control::send(bus, &id, CommandKind::Start, text, 1, Duration::from_secs(30)).await?;
+    if !ack.accepted {
+        bail!("the drone refused the mission: {}", ack.reason);
+    }
     println!("demo: mission started: {}", ack.reason);
     loop {
         let s = status.recv().await?.msg;
@@ -272,6 +294,9 @@ async fn mission(bus: &Bus, summary: &std::sync::Mutex<FlightSummary>) -> anyhow
             f.exploration_points_reached = s.exploration_points_reached;
             f.exploration_points_total = s.exploration_points_total;
             f.plans = s.plans_onboard;
+            f.spots_found = s.spots_found;
+            f.spots_inspected = s.spots_inspected;
+            f.spots_skipped = s.spots_skipped;
             f.last_error.clone_from(&s.last_error);
         }
         match s.phase {
@@ -283,7 +308,7 @@ async fn mission(bus: &Bus, summary: &std::sync::Mutex<FlightSummary>) -> anyhow
 }
 
 /// The flight: the mission, watched on the simulator's ground truth.
-async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
+async fn fly(bus: &Bus, clock: &Clock, mission_file: Option<&Path>) -> anyhow::Result<FlightSummary> {
     let vehicle = Id::new("1")?;
     let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
     let collisions = bus.subscriber(&keys::truth_collision(&vehicle)).await?;
@@ -306,7 +331,7 @@ async fn fly(bus: &Bus, clock: &Clock) -> anyhow::Result<FlightSummary> {
         })
     };
     let t0 = clock.now_ns();
-    let flown = mission(bus, &summary).await;
+    let flown = mission(bus, &summary, mission_file).await;
     // Let the last truth samples arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();

@@ -100,6 +100,10 @@ enum Command {
         /// Give up after this many real seconds.
         #[arg(long, value_name = "S", default_value_t = 900.0)]
         timeout_s: f64,
+        /// Mission file for the executive (config/missions/*.toml; default: the drone's built-in
+        /// explore-and-inspect mission).
+        #[arg(long, value_name = "FILE")]
+        mission: Option<PathBuf>,
     },
 }
 
@@ -249,8 +253,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
-        Command::Demo { world, speed, out, timeout_s } => {
-            demo::run(&demo::DemoOptions { world, speed, out, timeout_s }).await?;
+        Command::Demo { world, speed, out, timeout_s, mission } => {
+            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission }).await?;
         }
     }
     Ok(())

@@ -94,11 +94,16 @@ pub async fn run(
                 ));
             }
             "mission" => {
+                let setup = nodes::mission::MissionSetup {
+                    world: needs_world("mission")?,
+                    map: config.mapping.map.clone(),
+                    nav: nodes::navigator::NavConfig::default(),
+                    detection: config.detection.clone(),
+                    body_from_rgb: config.cameras.body_from_rgb,
+                };
                 tasks.spawn(nodes::mission::run(
                     id.clone(),
-                    needs_world("mission")?,
-                    config.mapping.map.clone(),
-                    nodes::navigator::NavConfig::default(),
+                    setup,
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),

@@ -577,7 +577,7 @@ pub struct InspectionCapture {
     pub world_from_body: Pose,
     /// Marker corners in the image.
     pub marker_corners_px: [f64; 8],
-    /// Marker detected in this image.
+    /// All four marker corners (from the fused marker pose) fall inside the image.
     pub marker_in_view: bool,
 }
 

@@ -19,6 +19,8 @@ pub enum Behaviour {
     Takeoff,
     /// Fly an obstacle-free path to the item's point, heading along the path.
     FlyTo,
+    /// Turn a full circle in place, so the cameras see all around (markers beside the route).
+    LookAround,
     /// Fly to the target's approach viewpoint and face the marker (the paper's first trajectory).
     Approach,
     /// Fly the square of four viewpoints with the heading locked on the marker, capturing at each
@@ -36,6 +38,7 @@ impl Behaviour {
         match self {
             Self::Takeoff => "takeoff",
             Self::FlyTo => "fly_to",
+            Self::LookAround => "look_around",
             Self::Approach => "approach",
             Self::InspectSquare => "inspect_square",
             Self::Hover => "hover",
@@ -118,6 +121,9 @@ struct File {
     /// Failed attempts of a concrete node before it fails for good.
     #[serde(default = "default_retries")]
     max_retries: u32,
+    /// A failed node is tried again no sooner than this, s (the map grows meanwhile).
+    #[serde(default = "default_retry_delay")]
+    retry_delay_s: f64,
     task: BTreeMap<String, TaskSpec>,
     #[serde(default)]
     inspection: toml::Table,
@@ -131,6 +137,10 @@ fn default_margin() -> f64 {
 
 fn default_retries() -> u32 {
     2
+}
+
+fn default_retry_delay() -> f64 {
+    5.0
 }
 
 /// A bad task file: where and why.
@@ -158,6 +168,8 @@ pub struct TaskLibrary {
     pub switch_margin: f64,
     /// Failed attempts of a concrete node before it fails for good.
     pub max_retries: u32,
+    /// A failed node is tried again no sooner than this, s.
+    pub retry_delay_s: f64,
     /// The tasks by name.
     pub tasks: BTreeMap<String, TaskSpec>,
     /// The mission's `[inspection]` settings, for the host to read (standoff, square side...).
@@ -185,6 +197,7 @@ impl TaskLibrary {
             params: file.params,
             switch_margin: file.switch_margin,
             max_retries: file.max_retries,
+            retry_delay_s: file.retry_delay_s,
             tasks: file.task,
             inspection: file.inspection,
             flight: file.flight,
@@ -239,6 +252,9 @@ impl TaskLibrary {
         }
         if self.switch_margin.is_nan() || self.switch_margin < 0.0 {
             return Err(("switch_margin".into(), "switch_margin must be zero or more".into()));
+        }
+        if !(0.0..=3600.0).contains(&self.retry_delay_s) {
+            return Err(("retry_delay_s".into(), "retry_delay_s must be within 0..=3600".into()));
         }
         // No task may contain itself.
         let mut path = Vec::new();

@@ -7,6 +7,10 @@ use nalgebra::Point3;
 
 use super::library::{Behaviour, EmphasisSpec, Source, TaskLibrary};
 
+/// `P.all_done` holds while every allocated instance over the parameter P is accomplished or
+/// failed (for a landing that must wait for the inspections still to come).
+pub const ALL_DONE: &str = "all_done";
+
 /// Index of a node in the working memory.
 pub type NodeId = usize;
 
@@ -78,6 +82,8 @@ pub struct TaskNode {
     /// Why it waits, was postponed or failed.
     pub reason: String,
     attempts: u32,
+    /// Not tried again before this mission time, s.
+    retry_at_s: f64,
 }
 
 /// What the executive knows of the drone at a step.
@@ -87,6 +93,8 @@ pub struct Context {
     pub position: Point3<f64>,
     /// Battery charge, 0..=1.
     pub battery: f64,
+    /// Mission time, s (failed nodes wait `retry_delay_s` before their next attempt).
+    pub now_s: f64,
 }
 
 /// A behaviour to run for a node.
@@ -131,6 +139,8 @@ pub struct Executive {
     items: Vec<Item>,
     vars: BTreeSet<String>,
     running: Option<NodeId>,
+    /// Mission time of the last step, s.
+    now_s: f64,
 }
 
 impl Executive {
@@ -149,7 +159,8 @@ impl Executive {
                 .collect()
         });
         let root = library.root.clone();
-        let mut exec = Self { library, nodes: Vec::new(), items, vars: BTreeSet::new(), running: None };
+        let mut exec =
+            Self { library, nodes: Vec::new(), items, vars: BTreeSet::new(), running: None, now_s: 0.0 };
         exec.allocate(None, &root, None);
         exec
     }
@@ -193,7 +204,7 @@ impl Executive {
         let id = self.nodes.len();
         let spec = self.library.tasks[task].clone();
         let name = match item {
-            Some(i) if spec.param.is_some() => format!("{task}({})", self.items[i].label()),
+            Some(i) => format!("{task}({})", self.items[i].label()),
             _ => task.to_string(),
         };
         self.nodes.push(TaskNode {
@@ -208,6 +219,7 @@ impl Executive {
             emphasis: 0.0,
             reason: String::new(),
             attempts: 0,
+            retry_at_s: f64::NEG_INFINITY,
         });
         if let Some(p) = parent {
             self.nodes[p].children.push(id);
@@ -263,6 +275,7 @@ impl Executive {
         if let Some(item) = self.item_of(node)
             && let Some((name, property)) = condition.split_once('.')
             && name == item.param
+            && property != ALL_DONE
         {
             return format!("{}.{property}", item.label());
         }
@@ -284,8 +297,23 @@ impl Executive {
     }
 
     /// Marks what is accomplished until nothing changes: a node whose post-conditions hold, an
-    /// abstract node whose subtasks are all closed (its post-conditions are then set).
+    /// abstract node whose subtasks are all closed (its post-conditions are then set); then
+    /// `P.all_done` for every parameter P.
     fn settle(&mut self) {
+        self.settle_nodes();
+        let params: Vec<String> = self.library.params.keys().cloned().collect();
+        for param in params {
+            let var = format!("{param}.{ALL_DONE}");
+            if self.instances(&param).iter().all(|(n, _)| n.state.closed()) {
+                self.vars.insert(var);
+            } else {
+                self.vars.remove(&var);
+            }
+        }
+        self.settle_nodes();
+    }
+
+    fn settle_nodes(&mut self) {
         loop {
             let mut changed = false;
             for id in (0..self.nodes.len()).rev() {
@@ -376,6 +404,7 @@ impl Executive {
 
     /// Evaluates the working memory and decides what runs.
     pub fn step(&mut self, ctx: &Context) -> Decision {
+        self.now_s = ctx.now_s;
         self.settle();
         if self.nodes[0].state.closed() {
             self.running = None;
@@ -394,6 +423,14 @@ impl Executive {
                 None if self.nodes[id].behaviour.is_none() => {
                     self.nodes[id].state = NodeState::Enabled;
                     self.nodes[id].reason.clear();
+                }
+                None if ctx.now_s < self.nodes[id].retry_at_s => {
+                    self.nodes[id].state = NodeState::Postponed;
+                    self.nodes[id].emphasis = 0.0;
+                    let wait = self.nodes[id].retry_at_s - ctx.now_s;
+                    let last =
+                        self.nodes[id].reason.split(" (retry in").next().unwrap_or_default().to_string();
+                    self.nodes[id].reason = format!("{last} (retry in {wait:.0} s)");
                 }
                 None => {
                     let e = self.emphasis(id, ctx);
@@ -475,6 +512,7 @@ impl Executive {
                 } else {
                     self.nodes[node].state = NodeState::Postponed;
                     self.nodes[node].reason = format!("attempt {attempts} failed: {reason}");
+                    self.nodes[node].retry_at_s = self.now_s + self.library.retry_delay_s;
                 }
             }
         }

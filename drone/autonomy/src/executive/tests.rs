@@ -9,7 +9,7 @@ fn library() -> TaskLibrary {
 }
 
 fn ctx(x: f64, y: f64) -> Context {
-    Context { position: Point3::new(x, y, 1.5), battery: 1.0 }
+    Context { position: Point3::new(x, y, 1.5), battery: 1.0, now_s: 0.0 }
 }
 
 fn points() -> Vec<Point3<f64>> {
@@ -32,11 +32,24 @@ fn target(id: u32, x: f64, y: f64) -> Item {
 fn the_mission_file_parses_and_allocates_one_flyto_per_point() {
     let exec = Executive::new(library(), &points());
     let names: Vec<&str> = exec.nodes().iter().map(|n| n.name.as_str()).collect();
-    assert_eq!(
-        names,
-        ["mission", "takeoff", "explore", "flyto(WP[0])", "flyto(WP[1])", "flyto(WP[2])", "land"]
-    );
+    let expected = [
+        "mission",
+        "takeoff",
+        "explore",
+        "visit(WP[0])",
+        "flyto(WP[0])",
+        "look(WP[0])",
+        "visit(WP[1])",
+        "flyto(WP[1])",
+        "look(WP[1])",
+        "visit(WP[2])",
+        "flyto(WP[2])",
+        "look(WP[2])",
+        "land",
+    ];
+    assert_eq!(names, expected);
     assert_eq!(exec.nodes()[3].parent, Some(2));
+    assert_eq!(exec.nodes()[4].parent, Some(3));
 }
 
 #[test]
@@ -46,8 +59,8 @@ fn exploration_takes_off_then_visits_the_nearest_point_next_then_lands() {
     let a = start(&mut exec, &here);
     assert_eq!(a.behaviour, Behaviour::Takeoff);
     // Nothing else may run before the takeoff is done: the flights wait for DRONE.flying.
-    assert_eq!(exec.nodes()[3].state, NodeState::Waiting);
-    assert!(exec.nodes()[3].reason.contains("DRONE.flying"), "{}", exec.nodes()[3].reason);
+    assert_eq!(exec.nodes()[4].state, NodeState::Waiting);
+    assert!(exec.nodes()[4].reason.contains("DRONE.flying"), "{}", exec.nodes()[4].reason);
     exec.finish(a.node, Outcome::Done);
     let mut order = Vec::new();
     loop {
@@ -55,8 +68,13 @@ fn exploration_takes_off_then_visits_the_nearest_point_next_then_lands() {
             Decision::Start(a) if a.behaviour == Behaviour::FlyTo => {
                 let item = a.item.unwrap();
                 order.push(item.index);
-                here = Context { position: item.anchor, battery: 1.0 };
+                here = Context { position: item.anchor, battery: 1.0, now_s: 0.0 };
                 exec.finish(a.node, Outcome::Done);
+                // Then it looks around there, before going on.
+                let look = start(&mut exec, &here);
+                assert_eq!(look.behaviour, Behaviour::LookAround);
+                assert_eq!(look.item.unwrap().index, item.index);
+                exec.finish(look.node, Outcome::Done);
             }
             Decision::Start(a) => {
                 assert_eq!(a.behaviour, Behaviour::Land);
@@ -68,7 +86,7 @@ fn exploration_takes_off_then_visits_the_nearest_point_next_then_lands() {
         }
     }
     assert_eq!(exec.step(&here), Decision::Done);
-    assert!(exec.holds("EXPLORE.done") && exec.holds("WP[1].reached") && exec.holds("MISSION.done"));
+    assert!(exec.holds("EXPLORE.done") && exec.holds("WP[1].explored") && exec.holds("MISSION.done"));
 }
 
 #[test]
@@ -111,6 +129,8 @@ fn landing_waits_for_a_pending_inspection() {
     let fly = start(&mut exec, &here);
     exec.add_item(target(1, 30.0, 0.0));
     exec.finish(fly.node, Outcome::Done);
+    let look = start(&mut exec, &here);
+    exec.finish(look.node, Outcome::Done);
     // Exploration is done, but a target is pending: it is more emphasised than landing.
     let next = start(&mut exec, &here);
     assert_eq!(next.behaviour, Behaviour::Approach);
@@ -124,7 +144,18 @@ fn an_unreachable_target_is_skipped_with_the_reason_after_the_retries() {
     exec.finish(a.node, Outcome::Done);
     let inspect = exec.add_item(target(2, 1.0, 0.0)).unwrap();
     for attempt in 1..=3 {
-        let approach = start(&mut exec, &here);
+        // Retries wait retry_delay_s (5 s) after a failure: the drone hovers meanwhile.
+        let later = Context { now_s: 5.0 * f64::from(attempt - 1), ..here };
+        if attempt > 1 {
+            let sooner = Context { now_s: later.now_s - 1.0, ..here };
+            assert!(matches!(exec.step(&sooner), Decision::Idle(_)), "no retry before the delay");
+            assert!(
+                exec.nodes()[inspect + 1].reason.contains("retry in 1 s"),
+                "{}",
+                exec.nodes()[inspect + 1].reason
+            );
+        }
+        let approach = start(&mut exec, &later);
         assert_eq!(approach.behaviour, Behaviour::Approach, "attempt {attempt}");
         exec.finish(approach.node, Outcome::Failed("no path".into()));
     }

@@ -208,15 +208,76 @@ pub fn place(
             }
         }
     }
+    // No square fits whole: move each troubled viewpoint of the configured set on its own.
+    place_each(world_from_marker, params, validity, first_problem.unwrap_or_default())
+}
+
+/// Offsets within `SEARCH_RADIUS_M` on a `SEARCH_STEP_M` grid, nearest first.
+fn search_offsets() -> Vec<Vector3<f64>> {
+    let n = (SEARCH_RADIUS_M / SEARCH_STEP_M).round() as i32;
+    let mut offsets: Vec<Vector3<f64>> = (-n..=n)
+        .flat_map(|i| (-n..=n).flat_map(move |j| (-n..=n).map(move |k| (i, j, k))))
+        .map(|(i, j, k)| Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * SEARCH_STEP_M)
+        .filter(|o| o.norm() <= SEARCH_RADIUS_M + 1e-9)
+        .collect();
+    offsets.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
+    offsets
+}
+
+/// How far a single viewpoint may move from its ideal place, m.
+const SEARCH_RADIUS_M: f64 = 1.0;
+/// The grid it moves on, m.
+const SEARCH_STEP_M: f64 = 0.1;
+/// A moved viewpoint still sees the marker's face within this of its normal, rad (60 deg).
+const MAX_VIEW_ANGLE_RAD: f64 = 1.047;
+
+/// The configured set with every viewpoint that does not work moved to the nearest place (on a
+/// grid, within `SEARCH_RADIUS_M`) that is free, inside the bounds, sees the marker within
+/// `MAX_VIEW_ANGLE_RAD` of its normal and no closer than the smallest standoff; infeasible if one
+/// has no such place.
+fn place_each(
+    world_from_marker: &Isometry3<f64>,
+    params: &ViewpointParams,
+    validity: &Validity<'_>,
+    why: String,
+) -> TargetViewpoints {
+    let marker = Point3::from(world_from_marker.translation.vector);
+    let normal = world_from_marker.rotation * Vector3::z();
     let (approach, square) = ideal(world_from_marker, params.standoff_m, params.square_side_m);
-    TargetViewpoints {
+    let mut placed = TargetViewpoints {
         approach,
         square,
         standoff_m: params.standoff_m,
         square_side_m: params.square_side_m,
-        placement: Placement::Infeasible,
-        reason: first_problem.unwrap_or_default(),
+        placement: Placement::Adjusted,
+        reason: String::new(),
+    };
+    let offsets = search_offsets();
+    let mut moved = Vec::new();
+    for vp in std::iter::once(&mut placed.approach).chain(placed.square.iter_mut()) {
+        let Some(trouble) = problem(vp, &marker, &normal, validity, params) else { continue };
+        let usable = |p: &Point3<f64>| {
+            let to = p - marker;
+            let d = to.norm();
+            d >= params.min_standoff_m && to.angle(&normal) <= MAX_VIEW_ANGLE_RAD
+        };
+        let found = offsets.iter().map(|o| vp.position + o).find(|p| {
+            usable(p) && {
+                let candidate = Viewpoint { position: *p, yaw_rad: yaw_towards(p, &marker), ..*vp };
+                problem(&candidate, &marker, &normal, validity, params).is_none()
+            }
+        });
+        let Some(p) = found else {
+            placed.placement = Placement::Infeasible;
+            placed.reason =
+                format!("{trouble}, and no free place within {SEARCH_RADIUS_M} m sees the marker");
+            return placed;
+        };
+        moved.push(format!("{} moved {:.2} m ({trouble})", vp.name, (p - vp.position).norm()));
+        *vp = Viewpoint { position: p, yaw_rad: yaw_towards(&p, &marker), ..*vp };
     }
+    placed.reason = if moved.is_empty() { why } else { moved.join("; ") };
+    placed
 }
 
 #[cfg(test)]
@@ -297,5 +358,51 @@ mod tests {
         let v = place(&m, &ViewpointParams::default(), &Validity::new(&screen, shape, 0.1, 0.1));
         assert_eq!(v.placement, Placement::Infeasible);
         assert!(v.reason.contains("hidden") || v.reason.contains("collision"), "{}", v.reason);
+    }
+
+    #[test]
+    fn a_low_rack_moves_only_the_lower_corners_that_it_hides() {
+        let shape = DroneShape::Sphere { radius_m: 0.3 };
+        let m = marker_frame(Vector3::new(5.0, 8.8, 1.5), Vector3::new(0.0, -1.0, 0.0));
+        // A bar just behind the square's lower edge, too long to go round, and the drone may not
+        // come closer than 1.6 m: no smaller square or standoff keeps the lower corners clear.
+        let rack = world(r#", {"name": "rack", "center": [5, 7.2, 1.0], "size": [10, 0.3, 0.5]}"#);
+        let env = Environment::world(&rack);
+        let validity = Validity::new(&env, shape, 0.1, 0.1);
+        let params = ViewpointParams { min_standoff_m: 1.6, ..ViewpointParams::default() };
+        let (_, shrunk) = ideal(&m, 1.6, params.min_square_side_m);
+        assert!(
+            problem(
+                &shrunk[2],
+                &Point3::new(5.0, 8.8, 1.5),
+                &Vector3::new(0.0, -1.0, 0.0),
+                &validity,
+                &params
+            )
+            .is_some()
+        );
+        let v = place(&m, &params, &validity);
+        assert_eq!(v.placement, Placement::Adjusted, "{}", v.reason);
+        let (_, ideal_square) = ideal(&m, 2.0, 1.0);
+        for k in [0, 1] {
+            assert!(
+                close(&v.square[k].position, ideal_square[k].position.into()),
+                "{} stays",
+                SQUARE_NAMES[k]
+            );
+        }
+        for k in [2, 3] {
+            let d = (v.square[k].position - ideal_square[k].position).norm();
+            assert!(d > 0.05 && d <= SEARCH_RADIUS_M, "{} moved {d}", SQUARE_NAMES[k]);
+            assert!(v.reason.contains(SQUARE_NAMES[k]), "{}", v.reason);
+        }
+        for vp in std::iter::once(&v.approach).chain(&v.square) {
+            let normal = Vector3::new(0.0, -1.0, 0.0);
+            assert!(
+                problem(vp, &Point3::new(5.0, 8.8, 1.5), &normal, &validity, &params).is_none(),
+                "{}",
+                vp.name
+            );
+        }
     }
 }

@@ -11,6 +11,7 @@ use uav_autonomy::map::MapParams;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::trajectory::{Heading, Quintic, Segment, Trajectory};
 use uav_autonomy::world::Bounds;
+use uav_fc::frames::wrap_pi;
 use uav_protocol::bus::{Publisher, Subscriber};
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
 use uav_protocol::keys::{self, Id};
@@ -23,6 +24,12 @@ use super::mapping::MapMirror;
 const LATE_S: f64 = 5.0;
 /// Times it flies on that way before giving up.
 const MAX_LATE_REPLANS: u32 = 3;
+/// Turning in place, rad/s (PX4's default MPC_YAWRAUTO_MAX is 45 deg/s).
+const YAW_RATE_RAD_S: f64 = 0.6;
+/// A turn is done within this of the heading asked, rad (3 deg).
+const YAW_TOLERANCE_RAD: f64 = 0.052;
+/// How long beyond its own time a turn may take, s.
+const TURN_PATIENCE_S: f64 = 8.0;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -100,6 +107,8 @@ pub struct Navigator {
     deltas: Subscriber<msg::MapDelta>,
     mirror: MapMirror,
     last: Option<(Point3<f64>, f64)>,
+    /// The last setpoint sent (position, yaw): where a hover holds.
+    last_setpoint: Option<(Point3<f64>, f64)>,
     next_id: u64,
     /// While true, the flight holds where it is (the mission's `hold`); it replans from there when
     /// released.
@@ -141,6 +150,7 @@ impl Navigator {
             deltas: bus.subscriber(&keys::map_delta(&id)).await?,
             mirror: MapMirror::new(map_params),
             last: None,
+            last_setpoint: None,
             next_id: 1,
             pause: None,
             report: NavReport::default(),
@@ -258,6 +268,7 @@ impl Navigator {
     }
 
     async fn send(&mut self, sp: Setpoint) -> Result<(), NavError> {
+        self.last_setpoint = Some((Point3::new(sp.position.x, sp.position.y, sp.position.z), sp.yaw_rad));
         self.setpoints.put(&sp).await?;
         Ok(())
     }
@@ -270,6 +281,12 @@ impl Navigator {
 
     /// Flies to `goal` with the heading along the path; replans when the map blocks the way.
     pub async fn fly_to(&mut self, goal: &Point3<f64>) -> Result<(), NavError> {
+        self.fly_to_with(goal, Heading::AlongPath).await
+    }
+
+    /// Flies to `goal` with `heading` (along the path, or locked on a marker); replans when the map
+    /// blocks the way.
+    pub async fn fly_to_with(&mut self, goal: &Point3<f64>, heading: Heading) -> Result<(), NavError> {
         let (mut from, mut yaw) = self.pose_now().await?;
         let period = secs_to_ns(1.0 / self.config.rate_hz);
         let mut budget = self.config.budget_ms;
@@ -291,7 +308,7 @@ impl Navigator {
                     return Err(e);
                 }
             };
-            let trajectory = trajectory_of(&reply, Heading::AlongPath);
+            let trajectory = trajectory_of(&reply, heading);
             let t0 = self.clock.now_ns();
             let mut blocked = false;
             let mut next = t0;
@@ -342,6 +359,65 @@ impl Navigator {
                 budget = self.config.replan_budget_ms;
             }
         }
+    }
+
+    /// Turns in place to `yaw_rad` at `YAW_RATE_RAD_S`, then holds until the heading is within
+    /// `YAW_TOLERANCE_RAD` (bounded by `TURN_PATIENCE_S` beyond the turn's own time).
+    pub async fn turn_to(&mut self, yaw_rad: f64) -> Result<(), NavError> {
+        let (at, start) = self.pose_now().await?;
+        let delta = wrap_pi(yaw_rad - start);
+        let turn_s = delta.abs() / YAW_RATE_RAD_S;
+        let period = secs_to_ns(1.0 / self.config.rate_hz);
+        let t0 = self.clock.now_ns();
+        let mut next = t0;
+        loop {
+            let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
+            let yaw = start + delta * (t / turn_s.max(1e-6)).min(1.0);
+            self.hold(&at, yaw).await?;
+            self.drain().await;
+            let now_yaw = self.last.map_or(start, |l| l.1);
+            if t >= turn_s && wrap_pi(now_yaw - yaw_rad).abs() <= YAW_TOLERANCE_RAD {
+                return Ok(());
+            }
+            if t > turn_s + TURN_PATIENCE_S {
+                return Err(NavError::Late(t - turn_s));
+            }
+            next += period;
+            self.clock.sleep_until(next).await;
+        }
+    }
+
+    /// Turns a full circle in place (three thirds, each the short way round), ending where it began.
+    pub async fn look_around(&mut self) -> Result<(), NavError> {
+        let (_, start) = self.pose_now().await?;
+        for k in 1..=3 {
+            self.turn_to(start + f64::from(k) * std::f64::consts::TAU / 3.0).await?;
+        }
+        Ok(())
+    }
+
+    /// Holds where it is for `seconds` (setpoints keep streaming, as offboard needs).
+    pub async fn hover(&mut self, seconds: f64) -> Result<(), NavError> {
+        let (at, yaw) = self.pose_now().await?;
+        let (at, yaw) = self.last_setpoint.unwrap_or((at, yaw));
+        let period = secs_to_ns(1.0 / self.config.rate_hz);
+        let end = self.clock.now_ns() + secs_to_ns(seconds);
+        while self.clock.now_ns() < end {
+            self.hold(&at, yaw).await?;
+            self.drain().await;
+            self.clock.sleep(period).await;
+        }
+        Ok(())
+    }
+
+    /// The latest pose (position, yaw), if one came.
+    pub fn pose(&self) -> Option<(Point3<f64>, f64)> {
+        self.last
+    }
+
+    /// The map as the navigator follows it.
+    pub fn map(&self) -> &uav_autonomy::map::OccupancyMap {
+        self.mirror.map()
     }
 
     /// A velocity-free hold at the last setpoint (or the pose).

@@ -1,41 +1,48 @@
-//! The mission node, exploration part: `start` on `uav/<id>/cmd` takes off, visits the world's
-//! exploration points (the nearest remaining one next) through the navigator, and lands; `stop` and
-//! `land` end it and land; `mission/status` reports the phase and progress at 2 Hz.
-//!
-//! `hold` stops the flight where it is and `resume` goes on (replanning from there); `abort` holds,
-//! ends the mission and lands.
-//!
-//! Not yet here (issue 8): the executive's task tree and attentional regulation, inspection of
-//! detected spots, missions from a file.
+//! The mission node: `start` on `uav/<id>/cmd` runs a mission (a task file for the executive, or the
+//! built-in explore-and-inspect one): take-off, the exploration points, the inspection of every target
+//! the detection node raises (approach, then the square with the camera locked on the marker, a
+//! capture at each viewpoint), landing. `stop` and `land` end it and land; `hold` stops the flight
+//! where it is and `resume` goes on (replanning from there); `abort` holds, ends the mission and
+//! lands. `mission/status` and the executive's state (`uav/<id>/executive`) go out at 2 Hz.
+
+mod capture;
+mod flight;
+pub mod settings;
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use tokio::sync::watch;
 use uav_autonomy::map::MapParams;
 use uav_autonomy::world::World;
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{
-    CommandKind, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommandAck, MissionPhase,
-    MissionStatus,
+    self, CommandKind, ExecutiveState, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommandAck,
+    MissionPhase, MissionStatus,
 };
 use uav_protocol::{Bus, BusError, Clock};
 
-use super::navigator::{NavConfig, Navigator};
+use self::settings::Mission;
+use super::navigator::NavConfig;
+use crate::config_detection::DetectionConfig;
 
-/// Takeoff height before exploring, m.
-const TAKEOFF_M: f64 = 1.5;
-
+/// Progress of the running mission, shared by the flight and the command server.
 #[derive(Debug, Clone, Default)]
 struct Progress {
     phase: MissionPhase,
     reached: u32,
+    found: u32,
+    inspected: u32,
+    skipped: u32,
     distance_m: f64,
     started_ns: u64,
     last_error: String,
     plans: u32,
+    /// The executive's working memory and its running node (-1 if none).
+    nodes: Vec<msg::TaskNode>,
+    active: i32,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -75,82 +82,42 @@ struct Ctx {
     world: World,
     map: MapParams,
     nav: NavConfig,
+    mission: Arc<Mission>,
+    detection: DetectionConfig,
+    body_from_rgb: Isometry3<f64>,
 }
 
-/// The exploration flight: takeoff, every point nearest-first, landing.
-async fn explore(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receiver<bool>) {
-    let Ctx { id, bus, clock, world, map, nav } = ctx;
-    let set = |phase| lock(&progress).phase = phase;
-    let fail = |e: String| {
-        let mut p = lock(&progress);
-        p.last_error = e;
-        p.phase = MissionPhase::Failed;
-    };
-    set(MissionPhase::TakingOff);
-    if let Err(e) = fc(&bus, &id, FcCommandKind::Takeoff, TAKEOFF_M).await {
-        return fail(format!("takeoff: {e}"));
-    }
-    let mut navigator = match Navigator::new(id.clone(), bus.clone(), clock, nav, world.bounds, map).await {
-        Ok(n) => n,
-        Err(e) => return fail(e.to_string()),
-    };
-    navigator.set_pause(pause);
-    set(MissionPhase::Exploring);
-    let mut remaining: Vec<Point3<f64>> = world.exploration_points.iter().map(|p| Point3::from(*p)).collect();
-    // A point the planner could not reach is tried once more after the others (the map will have
-    // grown by then), then skipped with the reason.
-    let mut deferred: Vec<Point3<f64>> = Vec::new();
-    let mut second_round = false;
-    let mut here: Option<Point3<f64>> = None;
-    loop {
-        if remaining.is_empty() {
-            if second_round || deferred.is_empty() {
-                break;
-            }
-            remaining = std::mem::take(&mut deferred);
-            second_round = true;
-        }
-        // The nearest remaining point next (the first one from the start).
-        let next = here.map_or(0, |h| {
-            (0..remaining.len())
-                .min_by(|&a, &b| (remaining[a] - h).norm().total_cmp(&(remaining[b] - h).norm()))
-                .unwrap_or(0)
-        });
-        let goal = remaining.remove(next);
-        if let Err(e) = navigator.fly_to(&goal).await {
-            if second_round {
-                lock(&progress).last_error =
-                    format!("exploration point ({:.1}, {:.1}, {:.1}) skipped: {e}", goal.x, goal.y, goal.z);
-            } else {
-                deferred.push(goal);
-            }
-            continue;
-        }
-        let mut p = lock(&progress);
-        p.reached += 1;
-        p.distance_m += here.map_or(0.0, |h| (goal - h).norm());
-        p.plans = navigator.report.plans;
-        here = Some(goal);
-    }
-    set(MissionPhase::Landing);
-    match fc(&bus, &id, FcCommandKind::Land, 0.0).await {
-        Ok(()) => set(MissionPhase::Completed),
-        Err(e) => fail(format!("landing: {e}")),
-    }
+/// What the mission node is given.
+#[derive(Debug, Clone)]
+pub struct MissionSetup {
+    /// The mission area: bounds and exploration points.
+    pub world: World,
+    /// The map the navigator follows.
+    pub map: MapParams,
+    /// How it flies.
+    pub nav: NavConfig,
+    /// Marker sizes (for the capture's marker box).
+    pub detection: DetectionConfig,
+    /// The colour camera's mount.
+    pub body_from_rgb: Isometry3<f64>,
 }
 
 /// Runs the mission node for drone `id` in `world` until `shutdown`.
 pub async fn run(
     id: Id,
-    world: World,
-    map: MapParams,
-    nav: NavConfig,
+    setup: MissionSetup,
     bus: Bus,
     clock: Clock,
     mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
+    let MissionSetup { world, map, nav, detection, body_from_rgb } = setup;
     let commands = bus.queryable(&keys::cmd(&id)).await?;
     let mut status = bus.publisher(&keys::mission_status(&id)).await?;
+    let mut executive = bus.publisher(&keys::executive(&id)).await?;
+    let poses = bus.subscriber(&keys::pose(&id)).await?;
+    // Distance flown: the pose at each status tick, steps under 5 cm being noise.
+    let mut anchor: Option<Point3<f64>> = None;
+    let mut mission_name = String::new();
     let progress = Arc::new(Mutex::new(Progress::default()));
     let mut flight: Option<tokio::task::JoinHandle<()>> = None;
     let (pause, pause_rx) = watch::channel(false);
@@ -167,19 +134,23 @@ pub async fn run(
                 let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
                 let (accepted, reason) = match cmd.command {
                     CommandKind::Start if busy => (false, format!("a mission is already running ({phase:?})")),
-                    CommandKind::Start if !cmd.mission.is_empty() => (false, "missions from a file are not supported yet: send an empty mission to explore the world's points".into()),
-                    CommandKind::Start => {
-                        *lock(&progress) = Progress { started_ns: clock.now_ns(), ..Progress::default() };
-                        pause.send_replace(false);
-                        let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), map: map.clone(), nav: nav.clone() };
-                        flight = Some(tokio::spawn(explore(ctx, progress.clone(), pause_rx.clone())));
-                        (true, "exploring the world's points".into())
-                    }
+                    CommandKind::Start => match Mission::parse(if cmd.mission.is_empty() { settings::DEFAULT_MISSION } else { &cmd.mission }, "mission") {
+                        Err(e) => (false, format!("bad mission: {e}")),
+                        Ok(mission) => {
+                            *lock(&progress) = Progress { started_ns: clock.now_ns(), ..Progress::default() };
+                            pause.send_replace(false);
+                            anchor = None;
+                            mission_name = format!("{} in {}", mission.library.name, world.name);
+                            let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), map: map.clone(), nav: nav.clone(), mission: Arc::new(mission), detection: detection.clone(), body_from_rgb };
+                            flight = Some(tokio::spawn(flight::fly(ctx, progress.clone(), pause_rx.clone())));
+                            (true, format!("running {mission_name}"))
+                        }
+                    },
                     CommandKind::Stop | CommandKind::Land => match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Landed).await {
                         Ok(()) => (true, "landed".into()),
                         Err(e) => (false, format!("landing refused: {e}")),
                     },
-                    CommandKind::Hold if busy && phase == MissionPhase::Exploring => {
+                    CommandKind::Hold if busy && matches!(phase, MissionPhase::Exploring | MissionPhase::Inspecting) => {
                         pause.send_replace(true);
                         lock(&progress).phase = MissionPhase::Holding;
                         (true, "holding".into())
@@ -208,14 +179,33 @@ pub async fn run(
             }
             () = clock.sleep_until(next) => {
                 next = clock.now_ns() + period;
-                let p = lock(&progress).clone();
+                let mut p = lock(&progress).clone();
+                let mut newest = None;
+                while let Ok(Some(pose)) = poses.try_recv() {
+                    newest = Some(pose.msg.pose.position);
+                }
+                if let Some(q) = newest {
+                    let here = Point3::new(q.x, q.y, q.z);
+                    let step = anchor.map_or(0.0, |a| (here - a).norm());
+                    if anchor.is_none() || step > 0.05 {
+                        let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
+                        if busy && anchor.is_some() {
+                            lock(&progress).distance_m += step;
+                            p.distance_m += step;
+                        }
+                        anchor = Some(here);
+                    }
+                }
                 let elapsed_s = if p.started_ns == 0 { 0.0 } else { (clock.now_ns() - p.started_ns) as f64 / NS_PER_S as f64 };
                 let msg = MissionStatus {
                     header: Header::new(clock.now_ns(), ""),
                     phase: p.phase,
-                    mission_name: format!("explore {}", world.name),
+                    mission_name: mission_name.clone(),
                     exploration_points_reached: p.reached,
                     exploration_points_total: total,
+                    spots_found: p.found,
+                    spots_inspected: p.inspected,
+                    spots_skipped: p.skipped,
                     distance_m: p.distance_m,
                     elapsed_s,
                     last_error: p.last_error,
@@ -223,6 +213,8 @@ pub async fn run(
                     ..MissionStatus::default()
                 };
                 status.put(&msg).await?;
+                let state = ExecutiveState { header: Header::new(clock.now_ns(), ""), nodes: p.nodes, active_node: p.active };
+                executive.put(&state).await?;
             }
         }
     }

@@ -1,0 +1,392 @@
+//! The mission's flight: the executive decides what runs, the behaviours fly it. Targets from the
+//! detection node allocate `inspect(DMG[id])` as they come; while the drone flies to an exploration
+//! point, a new target can preempt the flight (the executive's attentional regulation says when).
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+
+use nalgebra::{Isometry3, Point3};
+use tokio::sync::watch;
+use uav_autonomy::executive::{
+    Assignment, Behaviour, Context, Decision, Executive, Item, NodeState, Outcome,
+};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
+use uav_autonomy::map::OccupancyMap;
+use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
+use uav_autonomy::plan::trajectory::Heading;
+use uav_protocol::bus::Subscriber;
+use uav_protocol::keys;
+use uav_protocol::msg::{
+    self, FcCommandKind, FcState, InspectionTarget, MissionPhase, PoseStamped, TaskState,
+};
+
+use super::capture::{Camera, POLL_NS, patience_ns};
+use super::{Ctx, Progress, fc, lock};
+use crate::nodes::navigator::{NavConfig, NavError, Navigator};
+
+/// Viewpoints keep this clear of the map's occupied voxels beyond the drone's radius, m.
+const VIEWPOINT_MARGIN_M: f64 = 0.1;
+/// The parameter inspection targets bind to in mission files.
+const TARGET_PARAM: &str = "DMG";
+
+/// A marker the detection node made a target of.
+#[derive(Debug, Clone)]
+struct Target {
+    world_from_marker: Isometry3<f64>,
+    side_m: f64,
+}
+
+/// What the flight knows besides the navigator (kept apart so a flight in progress can borrow the
+/// navigator while new targets come in).
+struct Mind {
+    ctx: Ctx,
+    exec: Executive,
+    targets_in: Subscriber<InspectionTarget>,
+    fc_state: Subscriber<FcState>,
+    pose: Subscriber<PoseStamped>,
+    targets: BTreeMap<u32, Target>,
+    position: Point3<f64>,
+    battery: f64,
+    started_ns: u64,
+    progress: Arc<Mutex<Progress>>,
+}
+
+/// How a behaviour ended.
+enum Ended {
+    Outcome(Outcome),
+    /// A more emphasised activity took over.
+    Preempted(Assignment),
+}
+
+impl From<Result<(), NavError>> for Ended {
+    fn from(r: Result<(), NavError>) -> Self {
+        Self::Outcome(r.map_or_else(|e| Outcome::Failed(e.to_string()), |()| Outcome::Done))
+    }
+}
+
+impl Mind {
+    /// Takes in pose, battery and new targets, and decides.
+    fn step(&mut self) -> Decision {
+        self.take_in();
+        let now_s = uav_protocol::clock::ns_to_secs(self.ctx.clock.now_ns().saturating_sub(self.started_ns));
+        let decision = self.exec.step(&Context { position: self.position, battery: self.battery, now_s });
+        self.publish();
+        decision
+    }
+
+    fn take_in(&mut self) {
+        while let Ok(Some(p)) = self.pose.try_recv() {
+            let q = p.msg.pose.position;
+            self.position = Point3::new(q.x, q.y, q.z);
+        }
+        while let Ok(Some(s)) = self.fc_state.try_recv() {
+            if s.msg.battery_remaining.is_finite() {
+                self.battery = f64::from(s.msg.battery_remaining);
+            }
+        }
+        while let Ok(Some(t)) = self.targets_in.try_recv() {
+            self.add_target(&t.msg);
+        }
+    }
+
+    /// A target from the detection node: `inspect(DMG[id])` is allocated the first time; later
+    /// sightings refine its pose (a spot is inspected once).
+    fn add_target(&mut self, t: &InspectionTarget) {
+        let Some(world_from_marker) = t.world_from_marker.to_isometry() else { return };
+        let id = t.marker_id;
+        let side_m = self.ctx.detection.side_of(id);
+        self.targets.insert(id, Target { world_from_marker, side_m });
+        // The anchor of its emphasis: the ideal approach viewpoint.
+        let (approach, _) = viewpoints::ideal(
+            &world_from_marker,
+            self.ctx.mission.viewpoints.standoff_m,
+            self.ctx.mission.viewpoints.square_side_m,
+        );
+        let priority = self.ctx.mission.priority.get(&id).copied().unwrap_or(0.0);
+        let item = Item { param: TARGET_PARAM.into(), index: id, anchor: approach.position, priority };
+        if self.exec.add_item(item).is_some() {
+            tracing::info!("mission: marker {id} is a target: inspect(DMG[{id}]) allocated");
+        }
+    }
+
+    /// The executive's state and the spot counts, for `mission/status` and `uav/<id>/executive`.
+    fn publish(&self) {
+        let nodes: Vec<msg::TaskNode> = self
+            .exec
+            .nodes()
+            .iter()
+            .map(|n| msg::TaskNode {
+                id: n.id as u32,
+                parent: n.parent.map_or(-1, |p| p as i32),
+                name: n.name.clone(),
+                concrete: n.behaviour.is_some(),
+                state: match n.state {
+                    NodeState::Waiting => TaskState::Waiting,
+                    NodeState::Enabled => TaskState::Enabled,
+                    NodeState::Running => TaskState::Running,
+                    NodeState::Postponed => TaskState::Postponed,
+                    NodeState::Accomplished => TaskState::Accomplished,
+                    NodeState::Failed => TaskState::Failed,
+                },
+                emphasis: n.emphasis,
+                behaviour: n.behaviour.map_or("", Behaviour::name).to_string(),
+                reason: n.reason.clone(),
+            })
+            .collect();
+        let spots = self.exec.instances(TARGET_PARAM);
+        let mut p = lock(&self.progress);
+        p.found = spots.len() as u32;
+        p.inspected = spots.iter().filter(|(n, _)| n.state == NodeState::Accomplished).count() as u32;
+        p.skipped = spots.iter().filter(|(n, _)| n.state == NodeState::Failed).count() as u32;
+        p.reached =
+            self.exec.instances("WP").iter().filter(|(n, _)| n.state == NodeState::Accomplished).count()
+                as u32;
+        p.active = self.exec.running().map_or(-1, |r| r as i32);
+        p.nodes = nodes;
+    }
+
+    /// The viewpoints of marker `id` in the map as it is now.
+    async fn place(&self, id: u32, map: &OccupancyMap) -> Result<(Target, TargetViewpoints), String> {
+        let target = self.targets.get(&id).cloned().ok_or_else(|| format!("marker {id} is not a target"))?;
+        let (map, bounds, params) = (map.clone(), self.ctx.world.bounds, self.ctx.mission.viewpoints);
+        let shape = DroneShape::Sphere { radius_m: self.ctx.nav.radius_m };
+        let pose = target.world_from_marker;
+        // Tens of sight lines through the map: off the async runtime.
+        let placed = tokio::task::spawn_blocking(move || {
+            let env = Environment::map(map, bounds, UnknownPolicy::Free);
+            viewpoints::place(&pose, &params, &Validity::new(&env, shape, VIEWPOINT_MARGIN_M, 0.1))
+        })
+        .await
+        .map_err(|e| format!("viewpoint placement failed: {e}"))?;
+        if placed.placement == Placement::Infeasible {
+            return Err(format!("no feasible viewpoints: {}", placed.reason));
+        }
+        if placed.placement == Placement::Adjusted {
+            tracing::info!("marker {id}: viewpoints adjusted: {}", placed.reason);
+        }
+        Ok((target, placed))
+    }
+}
+
+/// Hovers until the camera has a settled image, and publishes the capture (a missing image is
+/// reported in the mission's last error, not a failure of the inspection).
+async fn capture(
+    nav: &mut Navigator,
+    camera: &mut Camera,
+    mind: &Mind,
+    id: u32,
+    target: &Target,
+    viewpoint: &str,
+) -> Result<(), NavError> {
+    nav.hover(mind.ctx.mission.settle_s).await?;
+    let since = mind.ctx.clock.now_ns();
+    loop {
+        if let Some(c) = camera.take(since, id, viewpoint, &target.world_from_marker, target.side_m) {
+            if !c.marker_in_view {
+                tracing::warn!("marker {id}: not fully in view at {viewpoint}");
+            }
+            camera.publish(&c).await?;
+            return Ok(());
+        }
+        if mind.ctx.clock.now_ns() > since + patience_ns() {
+            lock(&mind.progress).last_error = format!("marker {id}: no image at {viewpoint}");
+            return Ok(());
+        }
+        nav.hover(POLL_NS as f64 * 1e-9).await?;
+    }
+}
+
+/// The approach viewpoint with the heading aligned on the marker (the first trajectory), then the
+/// capture there.
+async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) -> Result<(), String> {
+    let (target, vps) = mind.place(id, nav.map()).await?;
+    let a = vps.approach;
+    nav.fly_to(&a.position).await.map_err(|e| format!("approach: {e}"))?;
+    nav.turn_to(a.yaw_rad).await.map_err(|e| format!("facing the marker: {e}"))?;
+    capture(nav, camera, mind, id, &target, a.name).await.map_err(|e| e.to_string())
+}
+
+/// The square TL, TR, BR, BL with the heading locked on the marker (the second trajectory), a
+/// capture at each corner.
+async fn square(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) -> Result<(), String> {
+    let (target, vps) = mind.place(id, nav.map()).await?;
+    let marker = Point3::from(target.world_from_marker.translation.vector);
+    for v in &vps.square {
+        nav.fly_to_with(&v.position, Heading::LockedOn(marker))
+            .await
+            .map_err(|e| format!("{}: {e}", v.name))?;
+        capture(nav, camera, mind, id, &target, v.name).await.map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn outcome(r: Result<(), String>) -> Ended {
+    Ended::Outcome(r.map_or_else(Outcome::Failed, |()| Outcome::Done))
+}
+
+/// Runs `behaviour` while taking in new targets; `Err` with what the executive starts instead if
+/// it preempts the behaviour (the flight then stops where it is).
+async fn preemptible(
+    behaviour: impl Future<Output = Result<(), NavError>>,
+    mind: &mut Mind,
+) -> Result<Ended, Assignment> {
+    tokio::pin!(behaviour);
+    loop {
+        tokio::select! {
+            r = &mut behaviour => return Ok(r.into()),
+            t = mind.targets_in.recv() => {
+                let Ok(t) = t else { continue };
+                mind.add_target(&t.msg);
+                if let Decision::Start(b) = mind.step() {
+                    return Err(b);
+                }
+            }
+        }
+    }
+}
+
+/// Runs one behaviour. A flight to an exploration point gives way when the executive, told of a
+/// new target, starts something else.
+async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assignment) -> Ended {
+    let ctx = mind.ctx.clone();
+    let target_id = a.item.as_ref().map(|i| i.index);
+    match a.behaviour {
+        Behaviour::Takeoff => outcome(
+            fc(&ctx.bus, &ctx.id, FcCommandKind::Takeoff, ctx.mission.height_m)
+                .await
+                .map_err(|e| format!("takeoff: {e}")),
+        ),
+        Behaviour::Land => outcome(
+            fc(&ctx.bus, &ctx.id, FcCommandKind::Land, 0.0).await.map_err(|e| format!("landing: {e}")),
+        ),
+        Behaviour::Hover => nav.hover(2.0).await.into(),
+        Behaviour::FlyTo => {
+            let Some(goal) = a.item.as_ref().map(|i| i.anchor) else {
+                return outcome(Err("fly_to needs a point".into()));
+            };
+            preemptible(nav.fly_to(&goal), mind).await.unwrap_or_else(Ended::Preempted)
+        }
+        Behaviour::LookAround => preemptible(nav.look_around(), mind).await.unwrap_or_else(Ended::Preempted),
+        Behaviour::Approach | Behaviour::InspectSquare => {
+            let Some(id) = target_id else { return outcome(Err("inspection needs a target".into())) };
+            if a.behaviour == Behaviour::Approach {
+                lock(&mind.progress).phase = MissionPhase::Inspecting;
+                outcome(approach(nav, camera, mind, id).await)
+            } else {
+                outcome(square(nav, camera, mind, id).await)
+            }
+        }
+    }
+}
+
+/// The whole mission: the executive's decisions, each behaviour run to its end (or preempted),
+/// until the root task is accomplished; a low battery ends it with a landing.
+pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receiver<bool>) {
+    let fail = |e: String| {
+        let mut p = lock(&progress);
+        p.last_error = e;
+        p.phase = MissionPhase::Failed;
+    };
+    let setup = async {
+        let nav_config = NavConfig { cruise_m_s: ctx.mission.cruise_m_s, ..ctx.nav.clone() };
+        let mut nav = Navigator::new(
+            ctx.id.clone(),
+            ctx.bus.clone(),
+            ctx.clock.clone(),
+            nav_config,
+            ctx.world.bounds,
+            ctx.map.clone(),
+        )
+        .await?;
+        nav.set_pause(pause);
+        let camera = Camera::new(&ctx.bus, &ctx.id, ctx.body_from_rgb).await?;
+        let points: Vec<Point3<f64>> =
+            ctx.world.exploration_points.iter().map(|p| Point3::from(*p)).collect();
+        let mind = Mind {
+            exec: Executive::new(ctx.mission.library.clone(), &points),
+            targets_in: ctx.bus.subscriber(&keys::targets(&ctx.id)).await?,
+            fc_state: ctx.bus.subscriber(&keys::fc_state(&ctx.id)).await?,
+            pose: ctx.bus.subscriber(&keys::pose(&ctx.id)).await?,
+            targets: BTreeMap::new(),
+            position: Point3::origin(),
+            battery: 1.0,
+            started_ns: ctx.clock.now_ns(),
+            progress: progress.clone(),
+            ctx: ctx.clone(),
+        };
+        Ok::<_, uav_protocol::BusError>((nav, camera, mind))
+    };
+    let (mut nav, mut camera, mut mind) = match setup.await {
+        Ok(s) => s,
+        Err(e) => return fail(e.to_string()),
+    };
+    let mut next: Option<Assignment> = None;
+    let mut idle_s = 0.0;
+    loop {
+        let a = match next.take() {
+            Some(a) => a,
+            None => match mind.step() {
+                Decision::Done => break,
+                Decision::Start(a) => a,
+                Decision::Continue | Decision::Idle(_) if idle_s > ctx.mission.idle_limit_s => {
+                    return fail(format!("nothing could run for {idle_s:.0} s"));
+                }
+                Decision::Continue | Decision::Idle(_) => {
+                    idle_s += 0.5;
+                    if let Err(e) = nav.hover(0.5).await {
+                        return fail(e.to_string());
+                    }
+                    continue;
+                }
+            },
+        };
+        idle_s = 0.0;
+        if mind.battery < ctx.mission.land_battery && a.behaviour != Behaviour::Land {
+            lock(&progress).last_error =
+                format!("battery at {:.0}%: the mission ends with a landing", mind.battery * 100.0);
+            lock(&progress).phase = MissionPhase::Landing;
+            return match fc(&ctx.bus, &ctx.id, FcCommandKind::Land, 0.0).await {
+                Ok(()) => lock(&progress).phase = MissionPhase::Landed,
+                Err(e) => fail(format!("landing: {e}")),
+            };
+        }
+        {
+            let mut p = lock(&progress);
+            p.phase = match a.behaviour {
+                Behaviour::Takeoff => MissionPhase::TakingOff,
+                Behaviour::Land => MissionPhase::Landing,
+                Behaviour::Approach | Behaviour::InspectSquare => MissionPhase::Inspecting,
+                Behaviour::FlyTo | Behaviour::LookAround | Behaviour::Hover => MissionPhase::Exploring,
+            };
+        }
+        tracing::info!("mission: {} ({})", mind.exec.nodes()[a.node].name, a.behaviour.name());
+        match run(&mut nav, &mut camera, &mut mind, &a).await {
+            Ended::Outcome(o) => {
+                if let Outcome::Failed(reason) = &o {
+                    tracing::warn!("mission: {} failed: {reason}", mind.exec.nodes()[a.node].name);
+                    lock(&progress).last_error = format!("{}: {reason}", mind.exec.nodes()[a.node].name);
+                }
+                // Nothing can go on without the takeoff.
+                if a.behaviour == Behaviour::Takeoff && o != Outcome::Done {
+                    return fail(lock(&progress).last_error.clone());
+                }
+                mind.exec.finish(a.node, o);
+            }
+            Ended::Preempted(b) => {
+                // Stop where it is before the next behaviour plans from there.
+                if let Err(e) = nav.stop().await {
+                    tracing::warn!("mission: stop after preemption: {e}");
+                }
+                tracing::info!(
+                    "mission: {} postponed for {}",
+                    mind.exec.nodes()[a.node].name,
+                    mind.exec.nodes()[b.node].name
+                );
+                next = Some(b);
+            }
+        }
+        lock(&progress).plans = nav.report.plans;
+    }
+    mind.publish();
+    lock(&progress).phase = MissionPhase::Completed;
+}

@@ -1,0 +1,147 @@
+//! A mission as the drone runs it: the executive's task library plus the file's `[inspection]`
+//! and `[flight]` settings. `start` with an empty mission runs the built-in one
+//! (`config/missions/explore_inspect.toml`).
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use uav_autonomy::executive::TaskLibrary;
+use uav_autonomy::inspection::viewpoints::ViewpointParams;
+
+/// The mission `start` runs when it is sent no file.
+pub const DEFAULT_MISSION: &str = include_str!("../../../../../config/missions/explore_inspect.toml");
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct Inspection {
+    standoff_m: f64,
+    square_side_m: f64,
+    min_standoff_m: f64,
+    min_square_side_m: f64,
+    settle_s: f64,
+    priority: BTreeMap<String, f64>,
+}
+
+impl Default for Inspection {
+    fn default() -> Self {
+        Self {
+            standoff_m: 2.0,
+            square_side_m: 1.0,
+            min_standoff_m: 0.8,
+            min_square_side_m: 0.3,
+            settle_s: 1.0,
+            priority: BTreeMap::new(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct Flight {
+    height_m: f64,
+    cruise_m_s: f64,
+    land_battery: f64,
+    idle_limit_s: f64,
+}
+
+impl Default for Flight {
+    fn default() -> Self {
+        Self { height_m: 1.5, cruise_m_s: 0.5, land_battery: 0.15, idle_limit_s: 60.0 }
+    }
+}
+
+/// A checked mission.
+#[derive(Debug, Clone)]
+pub struct Mission {
+    /// The executive's long-term memory.
+    pub library: TaskLibrary,
+    /// Where the inspection viewpoints go (eqs. 3-4).
+    pub viewpoints: ViewpointParams,
+    /// Hold this long at a viewpoint before the capture, s.
+    pub settle_s: f64,
+    /// Priority of each marker id (the `priority` emphasis source); 0 if absent.
+    pub priority: BTreeMap<u32, f64>,
+    /// Take-off height, m.
+    pub height_m: f64,
+    /// Cruise speed, m/s.
+    pub cruise_m_s: f64,
+    /// Below this charge (0..1) the mission ends with a landing.
+    pub land_battery: f64,
+    /// With nothing to run for this long the mission fails, s.
+    pub idle_limit_s: f64,
+}
+
+fn range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64, String> {
+    if (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("{name} = {v} is outside {lo}..={hi}")) }
+}
+
+impl Mission {
+    /// Parses a mission file's text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
+        let library = TaskLibrary::parse(text, origin).map_err(|e| e.to_string())?;
+        let section = |name: &str| format!("{origin}: [{name}]");
+        let inspection: Inspection =
+            library.inspection.clone().try_into().map_err(|e| format!("{}: {e}", section("inspection")))?;
+        let flight: Flight =
+            library.flight.clone().try_into().map_err(|e| format!("{}: {e}", section("flight")))?;
+        let check = |name: &str, v, lo, hi| range(name, v, lo, hi).map_err(|e| format!("{origin}: {e}"));
+        let standoff_m = check("inspection.standoff_m", inspection.standoff_m, 0.3, 10.0)?;
+        let square_side_m = check("inspection.square_side_m", inspection.square_side_m, 0.1, 5.0)?;
+        let viewpoints = ViewpointParams {
+            standoff_m,
+            square_side_m,
+            min_standoff_m: check("inspection.min_standoff_m", inspection.min_standoff_m, 0.3, standoff_m)?,
+            min_square_side_m: check(
+                "inspection.min_square_side_m",
+                inspection.min_square_side_m,
+                0.0,
+                square_side_m,
+            )?,
+            ..ViewpointParams::default()
+        };
+        let mut priority = BTreeMap::new();
+        for (id, p) in inspection.priority {
+            let id: u32 = id
+                .parse()
+                .map_err(|_| format!("{origin}: [inspection.priority]: `{id}` is not a marker id"))?;
+            if !p.is_finite() {
+                return Err(format!("{origin}: [inspection.priority]: {id} = {p} is not finite"));
+            }
+            priority.insert(id, p);
+        }
+        Ok(Self {
+            library,
+            viewpoints,
+            settle_s: check("inspection.settle_s", inspection.settle_s, 0.0, 10.0)?,
+            priority,
+            height_m: check("flight.height_m", flight.height_m, 0.3, 20.0)?,
+            cruise_m_s: check("flight.cruise_m_s", flight.cruise_m_s, 0.05, 5.0)?,
+            land_battery: check("flight.land_battery", flight.land_battery, 0.0, 0.9)?,
+            idle_limit_s: check("flight.idle_limit_s", flight.idle_limit_s, 1.0, 3600.0)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_mission_is_the_papers() {
+        let m = Mission::parse(DEFAULT_MISSION, "built-in").unwrap();
+        assert_eq!((m.viewpoints.standoff_m, m.viewpoints.square_side_m), (2.0, 1.0));
+        assert_eq!((m.height_m, m.cruise_m_s), (1.5, 0.5));
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let base = DEFAULT_MISSION.replace("standoff_m = 2.0", "standoff_m = 40.0");
+        assert_ne!(base, DEFAULT_MISSION);
+        let e = Mission::parse(&base, "m.toml").unwrap_err();
+        assert!(e.contains("inspection.standoff_m = 40"), "{e}");
+        let typo = DEFAULT_MISSION.replace("cruise_m_s = 0.5", "cruise = 0.5");
+        assert_ne!(typo, DEFAULT_MISSION);
+        let e = Mission::parse(&typo, "m.toml").unwrap_err();
+        assert!(e.contains("[flight]") && e.contains("cruise"), "{e}");
+    }
+}
