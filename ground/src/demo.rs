@@ -22,6 +22,7 @@ use uav_protocol::msg::{Collision, CommandKind, MissionPhase, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
+use crate::result::{MissionResult, Observer};
 use crate::status::{self, DroneStatus};
 
 /// Demo settings.
@@ -37,6 +38,8 @@ pub struct DemoOptions {
     pub timeout_s: f64,
     /// Mission file for the executive (`None`: the drone's built-in explore-and-inspect mission).
     pub mission: Option<PathBuf>,
+    /// Seed of the simulator's random processes.
+    pub seed: u64,
 }
 
 /// What the demo saw.
@@ -48,6 +51,8 @@ pub struct DemoOutcome {
     pub sim_time_s: f64,
     /// The scripted flight.
     pub flight: FlightSummary,
+    /// `mission.json`.
+    pub result: MissionResult,
 }
 
 /// Figures of the scripted flight, from the simulator's ground truth.
@@ -111,8 +116,19 @@ async fn stop(child: &mut Child, grace: Duration) {
 /// Left out of the demo's recording (see `run`).
 pub const RECORD_EXCLUDE: &str = "uav/*/sensor/depth";
 
-/// Runs the demo; `Ok` only if the drone came up, reported health and followed simulation time.
+/// Runs the demo; `Ok` only if the drone came up, flew the mission and the mission succeeded
+/// (every exploration point reached, every marker inspected, no collision).
 pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
+    let world = uav_autonomy::world::World::load(&opts.world)?;
+    let mission_text = match &opts.mission {
+        Some(f) => std::fs::read_to_string(f)
+            .with_context(|| format!("cannot read the mission file {}", f.display()))?,
+        None => uav_autonomy::executive::DEFAULT_MISSION.to_string(),
+    };
+    let origin =
+        opts.mission.as_ref().map_or_else(|| "the built-in mission".to_string(), |f| f.display().to_string());
+    let mission =
+        uav_autonomy::executive::Mission::parse(&mission_text, &origin).map_err(|e| anyhow::anyhow!(e))?;
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
     let endpoint = free_tcp_endpoint()?;
     let bus =
@@ -155,6 +171,8 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--mavlink-port".into(),
         mavlink_port.to_string(),
         "--no-gcs-link".into(),
+        "--seed".into(),
+        opts.seed.to_string(),
         // The depth camera feeds the map; colour images feed the marker detection, which looks at
         // a few per second.
         "--rgb-rate".into(),
@@ -211,13 +229,14 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         Ok(()) => {
             println!("demo: drone 1 is up with its PX4 link; flying");
             let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
-            match tokio::time::timeout(remaining, fly(&bus, &clock, opts.mission.as_deref())).await {
-                Ok(Ok(flight)) => {
+            match tokio::time::timeout(remaining, fly(&bus, &clock, &mission_text)).await {
+                Ok(Ok((flight, seen))) => {
                     let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
                     Ok(DemoOutcome {
                         drones,
                         sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()),
                         flight,
+                        result: MissionResult::build(&world, &mission, opts.seed, &seen),
                     })
                 }
                 Ok(Err(e)) => Err(e),
@@ -266,7 +285,19 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     std::fs::write(&path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     println!("demo: wrote {}", path.display());
+    for m in &outcome.result.markers {
+        let reason = if m.reason.is_empty() { String::new() } else { format!(": {}", m.reason) };
+        println!("demo: marker {} {} ({} captures){reason}", m.id, m.status, m.viewpoints.len());
+    }
+    let path = opts.out.join("mission.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&outcome.result)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    println!("demo: wrote {}", path.display());
     bus.close().await?;
+    let failures = outcome.result.failures();
+    if !failures.is_empty() {
+        bail!("the mission did not succeed: {}", failures.join("; "));
+    }
     Ok(outcome)
 }
 
@@ -274,22 +305,23 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
 async fn mission(
     bus: &Bus,
     summary: &std::sync::Mutex<FlightSummary>,
-    file: Option<&Path>,
+    seen: &std::sync::Mutex<Observer>,
+    text: &str,
 ) -> anyhow::Result<()> {
     let id = Id::new("1")?;
     let status = bus.subscriber(&keys::mission_status(&id)).await?;
-    let text = match file {
-        Some(f) => std::fs::read_to_string(f)
-            .with_context(|| format!("cannot read the mission file {}", f.display()))?,
-        None => String::new(),
-    };
-    let ack = crate::control::send(bus, &id, CommandKind::Start, text, 1, Duration::from_secs(30)).await?;
+    let ack =
+        crate::control::send(bus, &id, CommandKind::Start, text.to_string(), 1, Duration::from_secs(30))
+            .await?;
     if !ack.accepted {
         bail!("the drone refused the mission: {}", ack.reason);
     }
     println!("demo: mission started: {}", ack.reason);
     loop {
         let s = status.recv().await?.msg;
+        if let Ok(mut o) = seen.lock() {
+            o.status(&s);
+        }
         if let Ok(mut f) = summary.lock() {
             f.exploration_points_reached = s.exploration_points_reached;
             f.exploration_points_total = s.exploration_points_total;
@@ -308,37 +340,65 @@ async fn mission(
 }
 
 /// The flight: the mission, watched on the simulator's ground truth.
-async fn fly(bus: &Bus, clock: &Clock, mission_file: Option<&Path>) -> anyhow::Result<FlightSummary> {
+async fn fly(bus: &Bus, clock: &Clock, mission_text: &str) -> anyhow::Result<(FlightSummary, Observer)> {
     let vehicle = Id::new("1")?;
     let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
     let collisions = bus.subscriber(&keys::truth_collision(&vehicle)).await?;
+    let captures = bus.subscriber(&keys::capture(&vehicle)).await?;
+    let targets = bus.subscriber(&keys::targets(&vehicle)).await?;
+    let executive = bus.subscriber(&keys::executive(&vehicle)).await?;
     let summary = std::sync::Arc::new(std::sync::Mutex::new(FlightSummary::default()));
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Observer::default()));
     let watcher = {
-        let summary = summary.clone();
+        let (summary, observer) = (summary.clone(), seen.clone());
+        let observe = move |f: &dyn Fn(&mut Observer)| {
+            if let Ok(mut o) = observer.lock() {
+                f(&mut o);
+            }
+        };
         tokio::spawn(async move {
             loop {
                 tokio::select! {
                     pose = truth.recv() => match pose {
-                        Ok(r) => record(&summary, &r.msg),
+                        Ok(r) => {
+                            record(&summary, &r.msg);
+                            observe(&|o| o.truth(&r.msg));
+                        }
                         Err(e) => tracing::warn!("demo: truth pose: {e}"),
                     },
                     c = collisions.recv() => match c {
-                        Ok(r) => note_collision(&summary, &r.msg),
+                        Ok(r) => {
+                            note_collision(&summary, &r.msg);
+                            observe(&|o| o.collisions(r.msg.count));
+                        }
                         Err(e) => tracing::warn!("demo: collision: {e}"),
+                    },
+                    c = captures.recv() => match c {
+                        Ok(r) => observe(&|o| o.capture(&r.msg)),
+                        Err(e) => tracing::warn!("demo: capture: {e}"),
+                    },
+                    t = targets.recv() => match t {
+                        Ok(r) => observe(&|o| o.target(&r.msg)),
+                        Err(e) => tracing::warn!("demo: target: {e}"),
+                    },
+                    x = executive.recv() => match x {
+                        Ok(r) => observe(&|o| o.executive(&r.msg)),
+                        Err(e) => tracing::warn!("demo: executive: {e}"),
                     },
                 }
             }
         })
     };
     let t0 = clock.now_ns();
-    let flown = mission(bus, &summary, mission_file).await;
+    let flown = mission(bus, &summary, &seen, mission_text).await;
     // Let the last truth samples arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();
     flown?;
     let mut s = summary.lock().map_err(|_| anyhow::anyhow!("flight summary poisoned"))?.clone();
     s.flight_time_s = uav_protocol::clock::ns_to_secs(clock.now_ns().saturating_sub(t0));
-    Ok(s)
+    let seen = std::mem::take(&mut *seen.lock().map_err(|_| anyhow::anyhow!("observer poisoned"))?);
+    Ok((s, seen))
 }
 
 fn record(summary: &std::sync::Mutex<FlightSummary>, pose: &PoseStamped) {

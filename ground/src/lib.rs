@@ -7,5 +7,6 @@ pub mod control;
 pub mod demo;
 pub mod record;
 pub mod replay;
+pub mod result;
 pub mod status;
 pub mod watch;

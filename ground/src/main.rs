@@ -104,6 +104,9 @@ enum Command {
         /// explore-and-inspect mission).
         #[arg(long, value_name = "FILE")]
         mission: Option<PathBuf>,
+        /// Seed of the simulator's random processes (estimate noise and drift).
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -253,8 +256,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
-        Command::Demo { world, speed, out, timeout_s, mission } => {
-            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission }).await?;
+        Command::Demo { world, speed, out, timeout_s, mission, seed } => {
+            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission, seed }).await?;
         }
     }
     Ok(())

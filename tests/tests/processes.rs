@@ -22,8 +22,20 @@ fn bin(name: &str) -> PathBuf {
 fn demo_runs_sim_drone_and_ground_as_processes() {
     let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
+    let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/missions/arena.toml");
     let output = Command::new(bin("uav-ground"))
-        .args(["demo", "--world", world, "--speed", "10", "--timeout-s", "60", "--out"])
+        .args([
+            "demo",
+            "--world",
+            world,
+            "--mission",
+            mission,
+            "--speed",
+            "10",
+            "--timeout-s",
+            "150",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -44,12 +56,18 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     assert!(drone["cpu_pct"].as_f64().unwrap() > 0.0, "the drone measures its CPU");
     assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);
     let flight = &status["flight"];
-    assert!((flight["max_altitude_m"].as_f64().unwrap() - 1.5).abs() < 0.15, "{flight}");
+    // It took off to 1.5 m; paths may climb over the boxes (below the 3 m ceiling).
+    let top = flight["max_altitude_m"].as_f64().unwrap();
+    assert!((1.35..3.0).contains(&top), "{flight}");
     assert!(flight["final_position_m"][2].as_f64().unwrap().abs() < 1e-6, "landed: {flight}");
     assert_eq!(flight["collisions"], 0);
     // The mission explored every point of the arena.
     assert_eq!(flight["exploration_points_total"], 4, "{flight}");
     assert_eq!(flight["exploration_points_reached"], 4, "{flight}");
+    // Both markers inspected where the true geometry puts their viewpoints, looking at them.
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("mission.json")).unwrap()).unwrap();
+    check_inspections(&result, world, mission);
     // The flight's recording is complete, with the drone's pose and mission status in it.
     assert!(stdout.contains("mission.mcap"), "{stdout}");
     let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
@@ -107,5 +125,81 @@ fn binaries_explain_bad_input() {
             out.status.success() && help.contains("--zenoh-config") && help.contains("--connect"),
             "{b}: {help}"
         );
+    }
+}
+
+/// Every marker of the world inspected: the approach and the four square viewpoints captured, each
+/// within 0.2 m and 10 degrees of where the same placement puts them from the true marker pose in
+/// the true geometry, with the true marker entirely in the true camera's image.
+fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
+    use nalgebra::{Point3, Vector3};
+    use uav_autonomy::camera::CameraModel;
+    use uav_autonomy::inspection::viewpoints::{Placement, place};
+    use uav_autonomy::plan::env::{DroneShape, Environment, Validity};
+    let world = uav_autonomy::world::World::load(std::path::Path::new(world)).unwrap();
+    let mission =
+        uav_autonomy::executive::Mission::parse(&std::fs::read_to_string(mission).unwrap(), "m").unwrap();
+    assert_eq!(result["world"], world.name.as_str());
+    assert_eq!(result["collisions"], 0, "{result}");
+    assert_eq!(result["standoff_m"], mission.viewpoints.standoff_m);
+    let env = Environment::world(&world);
+    let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.35 }, 0.1, 0.1);
+    // The simulator's colour camera (config/sim.toml: 640x480, 69 deg across) on its default mount.
+    let f = 320.0 / (69.0f64.to_radians() / 2.0).tan();
+    let camera = CameraModel::pinhole(640, 480, f, f, 319.5, 239.5);
+    let mount = uav_autonomy::camera_mount::forward_camera(Vector3::new(0.1, 0.0, 0.0), 0.0);
+    let markers = result["markers"].as_array().unwrap();
+    assert_eq!(markers.len(), world.markers.len(), "{result}");
+    for truth in &world.markers {
+        let m = markers.iter().find(|m| m["id"] == truth.id).unwrap();
+        assert_eq!(m["status"], "inspected", "{m}");
+        let frame =
+            uav_autonomy::world::marker_frame(Vector3::from(truth.center), Vector3::from(truth.normal));
+        let expected = place(&frame, &mission.viewpoints, &validity);
+        assert_ne!(expected.placement, Placement::Infeasible, "{}", expected.reason);
+        let names: Vec<&str> =
+            m["viewpoints"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
+        assert_eq!(names, ["approach", "TL", "TR", "BR", "BL"], "marker {}", truth.id);
+        for (v, want) in m["viewpoints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(std::iter::once(&expected.approach).chain(&expected.square))
+        {
+            let at = |key: &str| {
+                Point3::new(
+                    v[key][0].as_f64().unwrap(),
+                    v[key][1].as_f64().unwrap(),
+                    v[key][2].as_f64().unwrap(),
+                )
+            };
+            let position = at("position");
+            let yaw = v["yaw_rad"].as_f64().unwrap();
+            let off = (position - want.position).norm();
+            let turned = uav_fc::frames::wrap_pi(yaw - want.yaw_rad).abs().to_degrees();
+            assert!(
+                off <= 0.2 && turned <= 10.0,
+                "marker {} {}: {off:.2} m, {turned:.1} deg off {want:?}: {v}",
+                truth.id,
+                want.name
+            );
+            assert_eq!(v["captured"], true);
+            // The true marker in the true camera at the true pose.
+            let body = nalgebra::Isometry3::from_parts(
+                position.coords.into(),
+                nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            );
+            let camera_from_marker = (body * mount).inverse() * frame;
+            let half = truth.side_m / 2.0;
+            for c in [[-half, half], [half, half], [half, -half], [-half, -half]] {
+                let px = camera.project(&(camera_from_marker * Point3::new(c[0], c[1], 0.0)));
+                assert!(
+                    px.is_some_and(|[x, y]| (0.0..640.0).contains(&x) && (0.0..480.0).contains(&y)),
+                    "marker {} out of view at {}: {px:?}",
+                    truth.id,
+                    want.name
+                );
+            }
+        }
     }
 }

@@ -16,8 +16,10 @@
 
 pub mod library;
 pub mod memory;
+pub mod mission;
 #[cfg(test)]
 mod tests;
 
 pub use library::{Behaviour, TaskLibrary};
 pub use memory::{Assignment, Context, Decision, Executive, Item, NodeState, Outcome};
+pub use mission::{DEFAULT_MISSION, Mission};

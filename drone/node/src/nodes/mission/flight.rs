@@ -266,7 +266,22 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
             };
             preemptible(nav.fly_to(&goal), mind).await.unwrap_or_else(Ended::Preempted)
         }
-        Behaviour::LookAround => preemptible(nav.look_around(), mind).await.unwrap_or_else(Ended::Preempted),
+        Behaviour::LookAround => {
+            let Some(point) = a.item.as_ref().map(|i| i.anchor) else {
+                return outcome(Err("look_around needs a point".into()));
+            };
+            let heights = ctx.mission.look_heights_m.clone();
+            let look = async {
+                for dz in heights {
+                    if dz != 0.0 {
+                        nav.fly_to(&(point + nalgebra::Vector3::z() * dz)).await?;
+                    }
+                    nav.look_around().await?;
+                }
+                Ok(())
+            };
+            preemptible(look, mind).await.unwrap_or_else(Ended::Preempted)
+        }
         Behaviour::Approach | Behaviour::InspectSquare => {
             let Some(id) = target_id else { return outcome(Err("inspection needs a target".into())) };
             if a.behaviour == Behaviour::Approach {

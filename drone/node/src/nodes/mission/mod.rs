@@ -7,7 +7,6 @@
 
 mod capture;
 mod flight;
-pub mod settings;
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
@@ -24,9 +23,9 @@ use uav_protocol::msg::{
 };
 use uav_protocol::{Bus, BusError, Clock};
 
-use self::settings::Mission;
 use super::navigator::NavConfig;
 use crate::config_detection::DetectionConfig;
+use uav_autonomy::executive::{DEFAULT_MISSION, Mission};
 
 /// Progress of the running mission, shared by the flight and the command server.
 #[derive(Debug, Clone, Default)]
@@ -134,7 +133,7 @@ pub async fn run(
                 let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
                 let (accepted, reason) = match cmd.command {
                     CommandKind::Start if busy => (false, format!("a mission is already running ({phase:?})")),
-                    CommandKind::Start => match Mission::parse(if cmd.mission.is_empty() { settings::DEFAULT_MISSION } else { &cmd.mission }, "mission") {
+                    CommandKind::Start => match Mission::parse(if cmd.mission.is_empty() { DEFAULT_MISSION } else { &cmd.mission }, "mission") {
                         Err(e) => (false, format!("bad mission: {e}")),
                         Ok(mission) => {
                             *lock(&progress) = Progress { started_ns: clock.now_ns(), ..Progress::default() };

@@ -1,15 +1,15 @@
-//! A mission as the drone runs it: the executive's task library plus the file's `[inspection]`
-//! and `[flight]` settings. `start` with an empty mission runs the built-in one
+//! A mission file as the drone runs it and the ground reports it: the executive's task library plus
+//! the file's `[inspection]` and `[flight]` settings. A `start` with no file runs the built-in one
 //! (`config/missions/explore_inspect.toml`).
 
 use std::collections::BTreeMap;
 
+use super::TaskLibrary;
+use crate::inspection::viewpoints::ViewpointParams;
 use serde::Deserialize;
-use uav_autonomy::executive::TaskLibrary;
-use uav_autonomy::inspection::viewpoints::ViewpointParams;
 
 /// The mission `start` runs when it is sent no file.
-pub const DEFAULT_MISSION: &str = include_str!("../../../../../config/missions/explore_inspect.toml");
+pub const DEFAULT_MISSION: &str = include_str!("../../../../config/missions/explore_inspect.toml");
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -42,11 +42,18 @@ struct Flight {
     cruise_m_s: f64,
     land_battery: f64,
     idle_limit_s: f64,
+    look_heights_m: Vec<f64>,
 }
 
 impl Default for Flight {
     fn default() -> Self {
-        Self { height_m: 1.5, cruise_m_s: 0.5, land_battery: 0.15, idle_limit_s: 60.0 }
+        Self {
+            height_m: 1.5,
+            cruise_m_s: 0.5,
+            land_battery: 0.15,
+            idle_limit_s: 60.0,
+            look_heights_m: vec![0.0],
+        }
     }
 }
 
@@ -69,6 +76,8 @@ pub struct Mission {
     pub land_battery: f64,
     /// With nothing to run for this long the mission fails, s.
     pub idle_limit_s: f64,
+    /// The look-around turns a full circle at each of these heights relative to the point, m.
+    pub look_heights_m: Vec<f64>,
 }
 
 fn range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64, String> {
@@ -118,6 +127,14 @@ impl Mission {
             cruise_m_s: check("flight.cruise_m_s", flight.cruise_m_s, 0.05, 5.0)?,
             land_battery: check("flight.land_battery", flight.land_battery, 0.0, 0.9)?,
             idle_limit_s: check("flight.idle_limit_s", flight.idle_limit_s, 1.0, 3600.0)?,
+            look_heights_m: match flight.look_heights_m.len() {
+                1..=5 => flight
+                    .look_heights_m
+                    .iter()
+                    .map(|&h| check("flight.look_heights_m", h, -5.0, 5.0))
+                    .collect::<Result<_, _>>()?,
+                n => return Err(format!("{origin}: flight.look_heights_m has {n} heights: give 1 to 5")),
+            },
         })
     }
 }

@@ -1,0 +1,367 @@
+//! `mission.json`: the machine-readable result of a mission, for scripts and CI. What the drone
+//! believed (its targets, its captures' estimated poses, its executive's verdicts) next to the
+//! simulator's truth (the vehicle's true pose at each capture, collisions), in the world frame of
+//! the world file.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, Point3, UnitQuaternion};
+use serde::Serialize;
+use uav_autonomy::executive::Mission;
+use uav_autonomy::executive::library::Source;
+use uav_autonomy::world::{World, marker_frame};
+use uav_protocol::msg::{
+    ExecutiveState, InspectionCapture, InspectionTarget, MissionStatus, PoseStamped, TaskState,
+};
+
+/// Steps of the true path under this are noise, not flight, m.
+const PATH_STEP_M: f64 = 0.05;
+
+/// What the ground saw of one mission, as it happened.
+#[derive(Debug, Default)]
+pub struct Observer {
+    /// True poses (stamp ns, pose), in order.
+    truth: Vec<(u64, Isometry3<f64>)>,
+    path_m: f64,
+    path_anchor: Option<Point3<f64>>,
+    captures: Vec<InspectionCapture>,
+    targets: BTreeMap<u32, InspectionTarget>,
+    executive: Option<ExecutiveState>,
+    status: Option<MissionStatus>,
+    collisions: u64,
+}
+
+impl Observer {
+    /// A true pose from the simulator.
+    pub fn truth(&mut self, pose: &PoseStamped) {
+        let Some(p) = pose.pose.to_isometry() else { return };
+        let here = Point3::from(p.translation.vector);
+        match self.path_anchor {
+            Some(a) if (here - a).norm() < PATH_STEP_M => {}
+            Some(a) => {
+                self.path_m += (here - a).norm();
+                self.path_anchor = Some(here);
+            }
+            None => self.path_anchor = Some(here),
+        }
+        self.truth.push((pose.header.stamp.as_ns(), p));
+    }
+
+    /// A capture from the drone (its image is not kept).
+    pub fn capture(&mut self, capture: &InspectionCapture) {
+        let mut c = capture.clone();
+        c.image.data = Vec::new();
+        self.captures.push(c);
+    }
+
+    /// A target from the drone (the latest per marker is kept).
+    pub fn target(&mut self, target: &InspectionTarget) {
+        self.targets.insert(target.marker_id, target.clone());
+    }
+
+    /// The executive's state (the latest is kept).
+    pub fn executive(&mut self, state: &ExecutiveState) {
+        self.executive = Some(state.clone());
+    }
+
+    /// The mission status (the latest is kept).
+    pub fn status(&mut self, status: &MissionStatus) {
+        self.status = Some(status.clone());
+    }
+
+    /// The simulator's collision count.
+    pub fn collisions(&mut self, count: u64) {
+        self.collisions = self.collisions.max(count);
+    }
+
+    /// The true pose nearest `stamp_ns`.
+    fn truth_at(&self, stamp_ns: u64) -> Option<Isometry3<f64>> {
+        let i = self.truth.partition_point(|(t, _)| *t < stamp_ns);
+        [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| self.truth.get(k))
+            .min_by_key(|(t, _)| t.abs_diff(stamp_ns))
+            .map(|(_, p)| *p)
+    }
+}
+
+/// A pose as JSON: position and quaternion.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoseJson {
+    /// m.
+    pub position: [f64; 3],
+    /// x, y, z, w.
+    pub quaternion_xyzw: [f64; 4],
+}
+
+impl From<&Isometry3<f64>> for PoseJson {
+    fn from(p: &Isometry3<f64>) -> Self {
+        let q = p.rotation.quaternion();
+        Self {
+            position: [p.translation.x, p.translation.y, p.translation.z],
+            quaternion_xyzw: [q.i, q.j, q.k, q.w],
+        }
+    }
+}
+
+/// One viewpoint as flown.
+#[derive(Debug, Clone, Serialize)]
+pub struct ViewpointJson {
+    /// `approach`, `TL`, `TR`, `BR` or `BL`.
+    pub name: String,
+    /// The vehicle's true position at the capture (simulator truth), m.
+    pub position: Option<[f64; 3]>,
+    /// Its true yaw then, rad.
+    pub yaw_rad: Option<f64>,
+    /// Where the drone believed it was, m.
+    pub estimated_position: Option<[f64; 3]>,
+    /// A capture was published there.
+    pub captured: bool,
+    /// The marker (as the drone estimated it) was entirely in the image.
+    pub marker_in_view: bool,
+}
+
+/// One marker of the world, or one the drone reported that the world does not have.
+#[derive(Debug, Clone, Serialize)]
+pub struct MarkerJson {
+    /// Marker id.
+    pub id: u32,
+    /// `inspected`, `skipped` or `not_found`.
+    pub status: String,
+    /// Why it was skipped (or not finished).
+    pub reason: String,
+    /// The drone's fused estimate.
+    pub estimated_pose: Option<PoseJson>,
+    /// From the world file (`None` for a marker the world does not have: a false detection).
+    pub true_pose: Option<PoseJson>,
+    /// Approach and square, in the order flown.
+    pub viewpoints: Vec<ViewpointJson>,
+}
+
+/// Plans by where they were computed.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlannerJson {
+    /// On the drone.
+    pub onboard: u32,
+    /// On a ground station.
+    pub ground: u32,
+}
+
+/// `mission.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionResult {
+    /// The world's name.
+    pub world: String,
+    /// The simulator's seed.
+    pub seed: u64,
+    /// The mission's name.
+    pub mission: String,
+    /// Configured standoff, m.
+    pub standoff_m: f64,
+    /// Configured square side, m.
+    pub square_side_m: f64,
+    /// Simulated time from start to the end of the mission, s.
+    pub mission_time_s: f64,
+    /// Length of the true path, m.
+    pub distance_m: f64,
+    /// Exploration points reached.
+    pub exploration_points_reached: u32,
+    /// Exploration points in the world.
+    pub exploration_points_total: u32,
+    /// Collisions on the simulator's truth.
+    pub collisions: u64,
+    /// The mission's final phase and last error.
+    pub phase: String,
+    /// The last error the drone reported.
+    pub last_error: String,
+    /// Every marker.
+    pub markers: Vec<MarkerJson>,
+    /// Plans by host.
+    pub planner: PlannerJson,
+}
+
+/// The executive's verdict on marker `id`: its instance node's state and reason.
+fn verdict(state: Option<&ExecutiveState>, param: &str, id: u32) -> Option<(TaskState, String)> {
+    let suffix = format!("({param}[{id}])");
+    let nodes = &state?.nodes;
+    // The instance root: bound to the marker, its parent not.
+    nodes
+        .iter()
+        .find(|n| {
+            n.name.ends_with(&suffix)
+                && nodes
+                    .iter()
+                    .find(|p| i64::from(p.id) == i64::from(n.parent))
+                    .is_none_or(|p| !p.name.ends_with(&suffix))
+        })
+        .map(|n| (n.state, n.reason.clone()))
+}
+
+impl MissionResult {
+    /// The result of `mission` in `world` from what `seen` saw.
+    pub fn build(world: &World, mission: &Mission, seed: u64, seen: &Observer) -> Self {
+        let param = mission
+            .library
+            .params
+            .iter()
+            .find(|(_, s)| **s == Source::Targets)
+            .map_or_else(|| "DMG".to_string(), |(p, _)| p.clone());
+        let mut ids: Vec<u32> = world.markers.iter().map(|m| m.id).collect();
+        ids.extend(seen.targets.keys().filter(|id| !ids.contains(id)).copied().collect::<Vec<_>>());
+        let markers = ids
+            .into_iter()
+            .map(|id| {
+                let truth = world.markers.iter().find(|m| m.id == id).map(|m| {
+                    PoseJson::from(&marker_frame(
+                        nalgebra::Vector3::from(m.center),
+                        nalgebra::Vector3::from(m.normal),
+                    ))
+                });
+                let estimated = seen.targets.get(&id).and_then(|t| t.world_from_marker.to_isometry());
+                let (status, reason) = match verdict(seen.executive.as_ref(), &param, id) {
+                    Some((TaskState::Accomplished, _)) => ("inspected", String::new()),
+                    Some((TaskState::Failed, why)) => ("skipped", why),
+                    Some((_, why)) => ("skipped", format!("the mission ended first ({why})")),
+                    None if estimated.is_some() => ("skipped", "a target, but never allocated".into()),
+                    None => ("not_found", String::new()),
+                };
+                let viewpoints = seen
+                    .captures
+                    .iter()
+                    .filter(|c| c.marker_id == id)
+                    .map(|c| {
+                        let truth = seen.truth_at(c.header.stamp.as_ns());
+                        let estimate = c.world_from_body.position;
+                        ViewpointJson {
+                            name: c.viewpoint.clone(),
+                            position: truth.map(|p| [p.translation.x, p.translation.y, p.translation.z]),
+                            yaw_rad: truth.map(|p| yaw(&p.rotation)),
+                            estimated_position: Some([estimate.x, estimate.y, estimate.z]),
+                            captured: true,
+                            marker_in_view: c.marker_in_view,
+                        }
+                    })
+                    .collect();
+                MarkerJson {
+                    id,
+                    status: status.to_string(),
+                    reason,
+                    estimated_pose: estimated.as_ref().map(PoseJson::from),
+                    true_pose: truth,
+                    viewpoints,
+                }
+            })
+            .collect();
+        let status = seen.status.clone().unwrap_or_default();
+        Self {
+            world: world.name.clone(),
+            seed,
+            mission: mission.library.name.clone(),
+            standoff_m: mission.viewpoints.standoff_m,
+            square_side_m: mission.viewpoints.square_side_m,
+            mission_time_s: status.elapsed_s,
+            distance_m: seen.path_m,
+            exploration_points_reached: status.exploration_points_reached,
+            exploration_points_total: world.exploration_points.len() as u32,
+            collisions: seen.collisions,
+            phase: format!("{:?}", status.phase),
+            last_error: status.last_error,
+            markers,
+            planner: PlannerJson { onboard: status.plans_onboard, ground: status.plans_ground },
+        }
+    }
+}
+
+impl MissionResult {
+    /// Why the mission did not succeed: a point not reached, a marker not inspected (or one the
+    /// world does not have), a collision. Empty if it did.
+    pub fn failures(&self) -> Vec<String> {
+        let mut why = Vec::new();
+        if self.phase != "Completed" {
+            why.push(format!("the mission ended {} ({})", self.phase, self.last_error));
+        }
+        if self.exploration_points_reached < self.exploration_points_total {
+            why.push(format!(
+                "{} of {} exploration points reached",
+                self.exploration_points_reached, self.exploration_points_total
+            ));
+        }
+        for m in &self.markers {
+            let reason = if m.reason.is_empty() { String::new() } else { format!(": {}", m.reason) };
+            if m.true_pose.is_none() {
+                why.push(format!("marker {} was reported but the world has none", m.id));
+            } else if m.status != "inspected" {
+                why.push(format!("marker {} {}{reason}", m.id, m.status));
+            }
+        }
+        if self.collisions > 0 {
+            why.push(format!("{} collision(s)", self.collisions));
+        }
+        why
+    }
+}
+
+fn yaw(q: &UnitQuaternion<f64>) -> f64 {
+    q.euler_angles().2
+}
+
+#[cfg(test)]
+mod tests {
+    use uav_protocol::msg::{Header, Pose, TaskNode};
+
+    use super::*;
+
+    fn world() -> World {
+        World::from_json(include_str!("../../config/worlds/arena_5x5.json"), "arena").unwrap()
+    }
+
+    fn node(id: u32, parent: i32, name: &str, state: TaskState, reason: &str) -> TaskNode {
+        TaskNode { id, parent, name: name.into(), state, reason: reason.into(), ..TaskNode::default() }
+    }
+
+    #[test]
+    fn markers_get_the_executives_verdict_and_captures_the_true_pose() {
+        let mission = Mission::parse(uav_autonomy::executive::DEFAULT_MISSION, "built-in").unwrap();
+        let mut seen = Observer::default();
+        for k in 0..10u64 {
+            let pose = PoseStamped {
+                header: Header::new(k * 100_000_000, "world"),
+                pose: Pose::new(nalgebra::Vector3::new(k as f64, 0.0, 1.5), UnitQuaternion::identity()),
+            };
+            seen.truth(&pose);
+        }
+        seen.capture(&InspectionCapture {
+            header: Header::new(310_000_000, "world"),
+            marker_id: 2,
+            viewpoint: "approach".into(),
+            world_from_body: Pose::new(nalgebra::Vector3::new(3.1, 0.0, 1.5), UnitQuaternion::identity()),
+            marker_in_view: true,
+            ..InspectionCapture::default()
+        });
+        seen.target(&InspectionTarget {
+            marker_id: 2,
+            world_from_marker: Pose::new(nalgebra::Vector3::new(4.0, 2.5, 0.7), UnitQuaternion::identity()),
+            ..InspectionTarget::default()
+        });
+        seen.executive(&ExecutiveState {
+            nodes: vec![
+                node(0, -1, "mission", TaskState::Running, ""),
+                node(1, 0, "inspect(DMG[2])", TaskState::Accomplished, ""),
+                node(2, 1, "approach(DMG[2])", TaskState::Accomplished, ""),
+            ],
+            ..ExecutiveState::default()
+        });
+        let r = MissionResult::build(&world(), &mission, 7, &seen);
+        assert_eq!(r.seed, 7);
+        assert!((r.distance_m - 9.0).abs() < 1e-9, "{}", r.distance_m);
+        let m1 = r.markers.iter().find(|m| m.id == 1).unwrap();
+        assert_eq!(m1.status, "not_found");
+        let m2 = r.markers.iter().find(|m| m.id == 2).unwrap();
+        assert_eq!(m2.status, "inspected");
+        let v = &m2.viewpoints[0];
+        assert_eq!(v.position, Some([3.0, 0.0, 1.5]), "the true pose nearest the capture's stamp");
+        assert_eq!(v.estimated_position, Some([3.1, 0.0, 1.5]));
+        assert!(m2.true_pose.is_some() && m2.estimated_pose.is_some());
+    }
+}
