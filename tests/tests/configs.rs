@@ -21,6 +21,10 @@ fn check(path: &Path) -> Result<(), String> {
             load_validated::<uav_ground::config::RawGroundConfig>(Some(path)).map(drop).map_err(|x| e(&x))
         }
         ("worlds", _) if ext == "json" => World::load(path).map(drop).map_err(|x| e(&x)),
+        ("missions", _) if ext == "toml" => {
+            let text = std::fs::read_to_string(path).map_err(|x| e(&x))?;
+            uav_autonomy::executive::Mission::parse(&text, &path.display().to_string()).map(drop)
+        }
         ("zenoh", _) if ext == "json5" => zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x)),
         _ => Err(format!("no parser knows {}: add one here", path.display())),
     }
@@ -42,7 +46,7 @@ fn every_file_in_config_parses() {
             }
         }
     }
-    assert!(checked >= 7, "only {checked} files found");
+    assert!(checked >= 10, "only {checked} files found");
 }
 
 #[test]
