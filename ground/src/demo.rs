@@ -229,7 +229,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         Ok(()) => {
             println!("demo: drone 1 is up with its PX4 link; flying");
             let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
-            match tokio::time::timeout(remaining, fly(&bus, &clock, &mission_text)).await {
+            match tokio::time::timeout(remaining, fly(&bus, &clock, &mission_text, drone.id())).await {
                 Ok(Ok((flight, seen))) => {
                     let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
                     Ok(DemoOutcome {
@@ -340,13 +340,19 @@ async fn mission(
 }
 
 /// The flight: the mission, watched on the simulator's ground truth.
-async fn fly(bus: &Bus, clock: &Clock, mission_text: &str) -> anyhow::Result<(FlightSummary, Observer)> {
+async fn fly(
+    bus: &Bus,
+    clock: &Clock,
+    mission_text: &str,
+    drone_pid: Option<u32>,
+) -> anyhow::Result<(FlightSummary, Observer)> {
     let vehicle = Id::new("1")?;
     let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
     let collisions = bus.subscriber(&keys::truth_collision(&vehicle)).await?;
     let captures = bus.subscriber(&keys::capture(&vehicle)).await?;
     let targets = bus.subscriber(&keys::targets(&vehicle)).await?;
     let executive = bus.subscriber(&keys::executive(&vehicle)).await?;
+    let detections = bus.subscriber(&keys::detections(&vehicle)).await?;
     let summary = std::sync::Arc::new(std::sync::Mutex::new(FlightSummary::default()));
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Observer::default()));
     let watcher = {
@@ -385,12 +391,25 @@ async fn fly(bus: &Bus, clock: &Clock, mission_text: &str) -> anyhow::Result<(Fl
                         Ok(r) => observe(&|o| o.executive(&r.msg)),
                         Err(e) => tracing::warn!("demo: executive: {e}"),
                     },
+                    d = detections.recv() => match d {
+                        Ok(r) => observe(&|o| o.detections(&r.msg)),
+                        Err(e) => tracing::warn!("demo: detections: {e}"),
+                    },
                 }
             }
         })
     };
     let t0 = clock.now_ns();
+    if let Ok(mut o) = seen.lock() {
+        o.started(t0);
+    }
+    let cpu0 = drone_pid.and_then(uav_protocol::proc_stats::process_cpu_s);
     let flown = mission(bus, &summary, &seen, mission_text).await;
+    if let (Some(before), Some(after)) = (cpu0, drone_pid.and_then(uav_protocol::proc_stats::process_cpu_s))
+        && let Ok(mut o) = seen.lock()
+    {
+        o.onboard_cpu(after - before);
+    }
     // Let the last truth samples arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();

@@ -11,7 +11,8 @@ use uav_autonomy::executive::Mission;
 use uav_autonomy::executive::library::Source;
 use uav_autonomy::world::{World, marker_frame};
 use uav_protocol::msg::{
-    ExecutiveState, InspectionCapture, InspectionTarget, MissionStatus, PoseStamped, TaskState,
+    ExecutiveState, InspectionCapture, InspectionTarget, MarkerDetectionArray, MissionStatus, PoseStamped,
+    TaskState,
 };
 
 /// Steps of the true path under this are noise, not flight, m.
@@ -29,6 +30,12 @@ pub struct Observer {
     executive: Option<ExecutiveState>,
     status: Option<MissionStatus>,
     collisions: u64,
+    /// Simulated time of the start command, ns.
+    start_ns: u64,
+    /// Stamp of each marker's first detection, ns.
+    first_seen_ns: BTreeMap<u32, u64>,
+    /// CPU time of the onboard process over the mission, s.
+    onboard_cpu_s: Option<f64>,
 }
 
 impl Observer {
@@ -67,6 +74,28 @@ impl Observer {
     /// The mission status (the latest is kept).
     pub fn status(&mut self, status: &MissionStatus) {
         self.status = Some(status.clone());
+    }
+
+    /// The mission started at `now_ns` (simulated time).
+    pub fn started(&mut self, now_ns: u64) {
+        self.start_ns = now_ns;
+    }
+
+    /// The markers of one image from the drone.
+    pub fn detections(&mut self, array: &MarkerDetectionArray) {
+        for d in &array.detections {
+            self.first_seen_ns.entry(d.marker_id).or_insert(array.header.stamp.as_ns());
+        }
+    }
+
+    /// The onboard process used `cpu_s` of CPU during the mission.
+    pub fn onboard_cpu(&mut self, cpu_s: f64) {
+        self.onboard_cpu_s = Some(cpu_s);
+    }
+
+    /// Seconds of mission time at stamp `ns`.
+    fn mission_s(&self, ns: u64) -> f64 {
+        ns.saturating_sub(self.start_ns) as f64 * 1e-9
     }
 
     /// The simulator's collision count.
@@ -137,6 +166,10 @@ pub struct MarkerJson {
     pub true_pose: Option<PoseJson>,
     /// Approach and square, in the order flown.
     pub viewpoints: Vec<ViewpointJson>,
+    /// Mission time of its first detection, s.
+    pub first_seen_s: Option<f64>,
+    /// Mission time of its last capture, s.
+    pub inspected_s: Option<f64>,
 }
 
 /// Plans by where they were computed.
@@ -179,6 +212,10 @@ pub struct MissionResult {
     pub markers: Vec<MarkerJson>,
     /// Plans by host.
     pub planner: PlannerJson,
+    /// CPU time of the onboard process over the mission, s.
+    pub onboard_cpu_s: Option<f64>,
+    /// Of it, per simulated second.
+    pub onboard_cpu_s_per_sim_s: Option<f64>,
 }
 
 /// The executive's verdict on marker `id`: its instance node's state and reason.
@@ -243,8 +280,20 @@ impl MissionResult {
                         }
                     })
                     .collect();
+                let inspected_s = (status == "inspected")
+                    .then(|| {
+                        seen.captures
+                            .iter()
+                            .filter(|c| c.marker_id == id)
+                            .map(|c| c.header.stamp.as_ns())
+                            .max()
+                    })
+                    .flatten()
+                    .map(|ns| seen.mission_s(ns));
                 MarkerJson {
                     id,
+                    first_seen_s: seen.first_seen_ns.get(&id).map(|&ns| seen.mission_s(ns)),
+                    inspected_s,
                     status: status.to_string(),
                     reason,
                     estimated_pose: estimated.as_ref().map(PoseJson::from),
@@ -269,6 +318,11 @@ impl MissionResult {
             last_error: status.last_error,
             markers,
             planner: PlannerJson { onboard: status.plans_onboard, ground: status.plans_ground },
+            onboard_cpu_s: seen.onboard_cpu_s,
+            onboard_cpu_s_per_sim_s: seen
+                .onboard_cpu_s
+                .filter(|_| status.elapsed_s > 0.0)
+                .map(|c| c / status.elapsed_s),
         }
     }
 }

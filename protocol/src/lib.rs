@@ -18,6 +18,7 @@ pub mod keys;
 pub mod lockstep;
 pub mod msg;
 pub mod node;
+pub mod proc_stats;
 pub mod schema;
 pub mod testing;
 

@@ -11,7 +11,6 @@ pub mod image_io;
 pub mod map_tool;
 pub mod nodes;
 pub mod plan_tool;
-pub mod proc_stats;
 
 use tokio::sync::watch;
 use uav_autonomy::world::Bounds;

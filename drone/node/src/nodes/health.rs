@@ -7,7 +7,7 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{FcState, Header, Health, NodeLoop};
 use uav_protocol::{Envelope, Input, Node, Outbox};
 
-use crate::proc_stats::{self, CpuCounters};
+use uav_protocol::proc_stats::{self, CpuCounters};
 
 /// Publishes `uav/<id>/health`.
 pub struct HealthNode {

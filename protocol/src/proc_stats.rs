@@ -64,6 +64,12 @@ pub fn read_cpu() -> CpuCounters {
     CpuCounters { process_ticks, system_busy_ticks, system_total_ticks }
 }
 
+/// CPU time (user + system) process `pid` has used so far, s; `None` if it cannot be read.
+pub fn process_cpu_s(pid: u32) -> Option<f64> {
+    let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    Some(parse_process_ticks(&stat)? as f64 / TICKS_PER_S)
+}
+
 /// Reads memory figures now.
 pub fn read_memory() -> Memory {
     let status = fs::read_to_string("/proc/self/status").unwrap_or_default();
@@ -127,7 +133,7 @@ mod tests {
     fn readings_agree_with_proc_on_this_machine() {
         // A busy loop of ~0.3 s must show up as process CPU time.
         let before = read_cpu();
-        let start = uav_protocol::clock::Stopwatch::start();
+        let start = crate::clock::Stopwatch::start();
         let mut x = 0u64;
         while start.elapsed().as_secs_f64() < 0.3 {
             x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);

@@ -1,0 +1,118 @@
+//! `mission-bench`: the whole mission as real processes (simulator, drone, ground on loopback), once
+//! with the attention policy (`config/missions/explore_inspect.toml`) and once with the naive one
+//! (`explore_then_inspect.toml`: finish exploring, then go back to inspect), same world and seed.
+//! Prints mission time and distance (simulated, from the truth), the delay from each marker's first
+//! sighting to the end of its inspection, the onboard process's CPU time per simulated second, and
+//! how much faster than real time the run went.
+//!
+//! Usage: `cargo run --release -p uav-e2e --bin mission-bench -- [--world FILE] [--speed X]
+//! [--seed N] [--out DIR]` (or `scripts/mission-bench.sh`). The binaries it starts are the ones
+//! next to it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, bail};
+use uav_protocol::clock::Stopwatch;
+
+struct Args {
+    world: PathBuf,
+    speed: f64,
+    seed: u64,
+    out: PathBuf,
+}
+
+fn args() -> anyhow::Result<Args> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut a = Args {
+        world: root.join("config/worlds/plant_20x10.json"),
+        speed: 5.0,
+        seed: 1,
+        out: std::env::temp_dir().join("mission-bench"),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().with_context(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--world" => a.world = value()?.into(),
+            "--speed" => a.speed = value()?.parse().context("--speed")?,
+            "--seed" => a.seed = value()?.parse().context("--seed")?,
+            "--out" => a.out = value()?.into(),
+            other => bail!("unknown flag {other} (known: --world --speed --seed --out)"),
+        }
+    }
+    Ok(a)
+}
+
+fn ground() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let path = exe.with_file_name("uav-ground");
+    if !path.exists() {
+        bail!(
+            "{} not found: build uav-sim, uav-drone and uav-ground in the same profile first",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// One mission with `mission`; its `mission.json` and the wall-clock seconds it took.
+fn run(a: &Args, name: &str, mission: &Path) -> anyhow::Result<(serde_json::Value, f64)> {
+    let out = a.out.join(name);
+    let watch = Stopwatch::start();
+    let status = Command::new(ground()?)
+        .arg("demo")
+        .arg("--world")
+        .arg(&a.world)
+        .arg("--mission")
+        .arg(mission)
+        .args(["--speed", &a.speed.to_string(), "--seed", &a.seed.to_string(), "--out"])
+        .arg(&out)
+        .status()
+        .context("starting uav-ground")?;
+    let wall_s = watch.elapsed().as_secs_f64();
+    let text = std::fs::read_to_string(out.join("mission.json"))
+        .with_context(|| format!("{name}: no mission.json (the demo exited {status})"))?;
+    Ok((serde_json::from_str(&text)?, wall_s))
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = args()?;
+    let missions = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/missions");
+    let policies = [("attention", "explore_inspect.toml"), ("naive", "explore_then_inspect.toml")];
+    let mut rows = Vec::new();
+    for (name, file) in policies {
+        let (r, wall_s) = run(&a, name, &missions.join(file))?;
+        rows.push((name, r, wall_s));
+    }
+    println!("\nworld {}, seed {}, --speed {}", a.world.display(), a.seed, a.speed);
+    println!(
+        "| policy | mission time s | distance m | points | inspected | collisions | sighting -> inspected s (per marker) | onboard CPU s per sim s | sim s per wall s |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (name, r, wall_s) in &rows {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        let markers = r["markers"].as_array().cloned().unwrap_or_default();
+        let inspected = markers.iter().filter(|m| m["status"] == "inspected").count();
+        let delays: Vec<String> = markers
+            .iter()
+            .map(|m| match (m["first_seen_s"].as_f64(), m["inspected_s"].as_f64()) {
+                (Some(s), Some(i)) => format!("{}: {:.0}", m["id"], i - s),
+                _ => format!("{}: {}", m["id"], m["status"].as_str().unwrap_or("?")),
+            })
+            .collect();
+        println!(
+            "| {name} | {:.1} | {:.1} | {}/{} | {inspected}/{} | {} | {} | {:.3} | {:.1} |",
+            f("mission_time_s"),
+            f("distance_m"),
+            r["exploration_points_reached"],
+            r["exploration_points_total"],
+            markers.len(),
+            r["collisions"],
+            delays.join(", "),
+            f("onboard_cpu_s_per_sim_s"),
+            f("mission_time_s") / wall_s,
+        );
+    }
+    Ok(())
+}
