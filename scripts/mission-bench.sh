@@ -5,5 +5,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
-cargo build --release --locked -p uav-sim -p uav-drone -p uav-ground -p uav-e2e --bin mission-bench
+cargo build --release --locked -p uav-sim -p uav-drone -p uav-ground
+cargo build --release --locked -p uav-e2e --bin mission-bench
 exec "$CARGO_TARGET_DIR/release/mission-bench" "$@"

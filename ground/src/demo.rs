@@ -40,6 +40,9 @@ pub struct DemoOptions {
     pub mission: Option<PathBuf>,
     /// Seed of the simulator's random processes.
     pub seed: u64,
+    /// Write the `.rrd` only; without it a Rerun viewer is also started live when `rerun` is on
+    /// the PATH.
+    pub headless: bool,
 }
 
 /// What the demo saw.
@@ -80,6 +83,12 @@ pub struct FlightSummary {
     pub last_error: String,
     /// Simulated time from the takeoff command to the landed ack, s.
     pub flight_time_s: f64,
+}
+
+/// True if `program` is an executable file in a folder of the PATH.
+fn on_path(program: &str) -> bool {
+    std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join(program).is_file()))
 }
 
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
@@ -161,6 +170,32 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             .await
         })
     };
+    // The viewer: always the .rrd, and live in a Rerun viewer unless headless.
+    let rrd_path = opts.out.join("mission.rrd");
+    let mut sinks = vec![crate::view::Sink::Save(rrd_path.clone())];
+    if !opts.headless {
+        if on_path("rerun") {
+            sinks.push(crate::view::Sink::Spawn);
+        } else {
+            println!(
+                "demo: no `rerun` on the PATH: not showing the flight live (open {} later)",
+                rrd_path.display()
+            );
+        }
+    }
+    let viewers: Vec<_> = sinks
+        .into_iter()
+        .map(|sink| {
+            let (bus, world, mut stopped) = (bus.clone(), world.clone(), stop_recording.subscribe());
+            tokio::spawn(async move {
+                let opts = crate::view::ViewOptions { sink, world: Some(world), image_rate_hz: 0.5 };
+                crate::view::run(&bus, &opts, async move {
+                    let _ = stopped.wait_for(|s| *s).await;
+                })
+                .await
+            })
+        })
+        .collect();
     let connect = ["--connect".to_string(), endpoint.clone()];
     let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![
@@ -250,6 +285,13 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     stop(&mut sim, Duration::from_secs(5)).await;
     let _ = stop_recording.send(true);
     let recorded = recording.await.map_err(|e| anyhow::anyhow!("the recorder failed: {e}"))?;
+    for v in viewers {
+        match v.await {
+            Ok(Ok(n)) => tracing::info!("demo: {n} messages shown"),
+            Ok(Err(e)) => println!("demo: the viewer failed: {e:#}"),
+            Err(e) => println!("demo: the viewer failed: {e}"),
+        }
+    }
     let outcome = result?;
     let recorded = recorded.with_context(|| format!("recording {}", recording_path.display()))?;
     println!(
@@ -289,6 +331,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         let reason = if m.reason.is_empty() { String::new() } else { format!(": {}", m.reason) };
         println!("demo: marker {} {} ({} captures){reason}", m.id, m.status, m.viewpoints.len());
     }
+    println!("demo: wrote {} (open it with `rerun {}`)", rrd_path.display(), rrd_path.display());
     let path = opts.out.join("mission.json");
     std::fs::write(&path, serde_json::to_string_pretty(&outcome.result)?)
         .with_context(|| format!("cannot write {}", path.display()))?;

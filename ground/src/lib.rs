@@ -9,4 +9,5 @@ pub mod record;
 pub mod replay;
 pub mod result;
 pub mod status;
+pub mod view;
 pub mod watch;

@@ -32,9 +32,10 @@ enum Command {
     },
     /// A live view of every drone's mission; ends when the missions end, or on Ctrl-C.
     Watch,
-    /// Start a mission: the drone takes off and runs it (today: explores its world's points).
+    /// Start a mission: the drone takes off and runs it (explore, detect, inspect, land).
     Start {
-        /// Mission file (not supported by the drone yet: it explores its world's points).
+        /// Mission file for the executive (config/missions/*.toml; default: the drone's built-in
+        /// explore-and-inspect mission).
         #[arg(long, value_name = "FILE")]
         mission: Option<PathBuf>,
         #[command(flatten)]
@@ -79,6 +80,29 @@ enum Command {
         #[arg(long, value_delimiter = ',', default_value = "**")]
         keys: Vec<String>,
     },
+    /// Show every drone live in the Rerun viewer: world, map, pose and trail, plans, setpoints,
+    /// markers and viewpoints, camera with detections, captures, the executive's task tree, and
+    /// position/yaw coloured by the executive's command. Until Ctrl-C or --duration-s.
+    View {
+        /// Start a viewer (`rerun` on the PATH) and stream to it (the default).
+        #[arg(long, conflicts_with_all = ["connect", "save"])]
+        spawn: bool,
+        /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+        #[arg(long, value_name = "URL", conflicts_with = "save")]
+        connect: Option<String>,
+        /// Write an .rrd file instead (`rerun FILE` opens it).
+        #[arg(long, value_name = "OUT.rrd")]
+        save: Option<PathBuf>,
+        /// World file to draw (boxes, exploration points).
+        #[arg(long, value_name = "FILE")]
+        world: Option<PathBuf>,
+        /// Colour images shown per second and drone.
+        #[arg(long, value_name = "HZ", default_value_t = 1.0)]
+        image_rate_hz: f64,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration_s: Option<f64>,
+    },
     /// Repair a recording a killed recorder left: every readable message into a complete file.
     Recover {
         /// The damaged recording.
@@ -107,6 +131,9 @@ enum Command {
         /// Seed of the simulator's random processes (estimate noise and drift).
         #[arg(long, value_name = "N", default_value_t = 1)]
         seed: u64,
+        /// Only write the .rrd; do not start a Rerun viewer live.
+        #[arg(long)]
+        headless: bool,
     },
 }
 
@@ -233,6 +260,32 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 None => println!("{}: {} messages, the recording was complete", out.display(), got.messages),
             }
         }
+        Command::View { spawn: _, connect, save, world, image_rate_hz, duration_s } => {
+            let sink = match (connect, save) {
+                (Some(url), _) => uav_ground::view::Sink::Connect(url),
+                (None, Some(path)) => uav_ground::view::Sink::Save(path),
+                (None, None) => uav_ground::view::Sink::Spawn,
+            };
+            let world = world.map(|w| uav_autonomy::world::World::load(&w)).transpose()?;
+            let opts = uav_ground::view::ViewOptions { sink, world, image_rate_hz };
+            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let logged = uav_ground::view::run(&bus, &opts, async {
+                let mut signal = uav_protocol::cli::shutdown_signal();
+                match duration_s {
+                    Some(s) => {
+                        let _ =
+                            tokio::time::timeout(Duration::from_secs_f64(s), signal.wait_for(|stop| *stop))
+                                .await;
+                    }
+                    None => {
+                        let _ = signal.wait_for(|stop| *stop).await;
+                    }
+                }
+            })
+            .await;
+            bus.close().await?;
+            println!("view: {} messages shown", logged?);
+        }
         Command::Watch => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
             let result = uav_ground::watch::run(&bus, async {
@@ -256,8 +309,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
-        Command::Demo { world, speed, out, timeout_s, mission, seed } => {
-            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission, seed }).await?;
+        Command::Demo { world, speed, out, timeout_s, mission, seed, headless } => {
+            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission, seed, headless }).await?;
         }
     }
     Ok(())
