@@ -43,6 +43,8 @@ pub struct DemoOptions {
     /// Write the `.rrd` only; without it a Rerun viewer is also started live when `rerun` is on
     /// the PATH.
     pub headless: bool,
+    /// Fault file for the simulator (`config/faults/`).
+    pub faults: Option<PathBuf>,
 }
 
 /// What the demo saw.
@@ -213,6 +215,9 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--rgb-rate".into(),
         "5".into(),
     ];
+    if let Some(f) = &opts.faults {
+        sim_args.extend(["--faults".to_string(), f.display().to_string()]);
+    }
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;
     let mut drone_args = vec![
@@ -332,6 +337,17 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         println!("demo: marker {} {} ({} captures){reason}", m.id, m.status, m.viewpoints.len());
     }
     println!("demo: wrote {} (open it with `rerun {}`)", rrd_path.display(), rrd_path.display());
+    let report = std::fs::File::open(&recording_path).map_err(anyhow::Error::from).and_then(|f| {
+        crate::report::report(
+            std::io::BufReader::new(f),
+            &recording_path.display().to_string(),
+            &opts.out.join("report"),
+        )
+    });
+    match report {
+        Ok(r) => println!("demo: wrote {} ({} spots, {} images)", r.html.display(), r.spots, r.images),
+        Err(e) => println!("demo: no report: {e:#}"),
+    }
     let path = opts.out.join("mission.json");
     std::fs::write(&path, serde_json::to_string_pretty(&outcome.result)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -374,10 +390,12 @@ async fn mission(
             f.spots_skipped = s.spots_skipped;
             f.last_error.clone_from(&s.last_error);
         }
-        match s.phase {
-            MissionPhase::Completed => return Ok(()),
-            MissionPhase::Failed => bail!("the mission failed: {}", s.last_error),
-            _ => {}
+        // Every way a mission ends; mission.json says whether it succeeded.
+        if matches!(
+            s.phase,
+            MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed
+        ) {
+            return Ok(());
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod control;
 pub mod demo;
 pub mod record;
 pub mod replay;
+pub mod report;
 pub mod result;
 pub mod status;
 pub mod view;

@@ -103,6 +103,16 @@ enum Command {
         #[arg(long, value_name = "S")]
         duration_s: Option<f64>,
     },
+    /// The inspection report of a recorded flight: an HTML page with the mission summary, the map's
+    /// top view with the flown path, position and yaw by command, and every inspected spot with its
+    /// captured images.
+    Report {
+        /// The recording (`uav-ground record`, or the demo's mission.mcap).
+        input: PathBuf,
+        /// Output folder (index.html and the images).
+        #[arg(long, value_name = "DIR", default_value = "report")]
+        out: PathBuf,
+    },
     /// Repair a recording a killed recorder left: every readable message into a complete file.
     Recover {
         /// The damaged recording.
@@ -134,6 +144,9 @@ enum Command {
         /// Only write the .rrd; do not start a Rerun viewer live.
         #[arg(long)]
         headless: bool,
+        /// Fault file for the simulator (config/faults/*.toml).
+        #[arg(long, value_name = "FILE")]
+        faults: Option<PathBuf>,
     },
 }
 
@@ -286,6 +299,25 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             bus.close().await?;
             println!("view: {} messages shown", logged?);
         }
+        Command::Report { input, out } => {
+            let file = std::fs::File::open(&input)
+                .map_err(|e| anyhow::anyhow!("{}: cannot open: {e}", input.display()))?;
+            let done = uav_ground::report::report(
+                std::io::BufReader::new(file),
+                &input.display().to_string(),
+                &out,
+            )?;
+            println!(
+                "{}: {} drone(s), {} inspected spot(s), {} images",
+                done.html.display(),
+                done.drones,
+                done.spots,
+                done.images
+            );
+            if let Some(why) = done.cut {
+                println!("the recording was cut short ({why}); the report holds what it had");
+            }
+        }
         Command::Watch => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
             let result = uav_ground::watch::run(&bus, async {
@@ -309,8 +341,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
-        Command::Demo { world, speed, out, timeout_s, mission, seed, headless } => {
-            demo::run(&demo::DemoOptions { world, speed, out, timeout_s, mission, seed, headless }).await?;
+        Command::Demo { world, speed, out, timeout_s, mission, seed, headless, faults } => {
+            let opts = demo::DemoOptions { world, speed, out, timeout_s, mission, seed, headless, faults };
+            demo::run(&opts).await?;
         }
     }
     Ok(())

@@ -21,6 +21,9 @@ fn check(path: &Path) -> Result<(), String> {
             load_validated::<uav_ground::config::RawGroundConfig>(Some(path)).map(drop).map_err(|x| e(&x))
         }
         ("worlds", _) if ext == "json" => World::load(path).map(drop).map_err(|x| e(&x)),
+        ("faults", _) if ext == "toml" => {
+            load_validated::<uav_sim::faults::RawFaults>(Some(path)).map(drop).map_err(|x| e(&x))
+        }
         ("missions", _) if ext == "toml" => {
             let text = std::fs::read_to_string(path).map_err(|x| e(&x))?;
             uav_autonomy::executive::Mission::parse(&text, &path.display().to_string()).map(drop)
@@ -46,7 +49,7 @@ fn every_file_in_config_parses() {
             }
         }
     }
-    assert!(checked >= 10, "only {checked} files found");
+    assert!(checked >= 12, "only {checked} files found");
 }
 
 #[test]

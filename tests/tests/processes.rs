@@ -20,6 +20,7 @@ fn bin(name: &str) -> PathBuf {
 
 #[test]
 fn demo_runs_sim_drone_and_ground_as_processes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/missions/arena.toml");
@@ -68,6 +69,15 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     let result: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("mission.json")).unwrap()).unwrap();
     check_inspections(&result, world, mission);
+    // The report: the page and the five images of each marker.
+    let page = std::fs::read_to_string(out.join("report/index.html")).unwrap();
+    for id in [1, 2] {
+        for view in ["approach", "TL", "TR", "BR", "BL"] {
+            let name = format!("drone1_marker{id}_{view}.png");
+            assert!(page.contains(&name) && out.join("report").join(&name).is_file(), "{name}");
+        }
+    }
+    assert!(out.join("mission.rrd").metadata().unwrap().len() > 0);
     // The flight's recording is complete, with the drone's pose and mission status in it.
     assert!(stdout.contains("mission.mcap"), "{stdout}");
     let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
@@ -202,4 +212,57 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
             }
         }
     }
+}
+
+/// The demo tests fly one at a time: three simulations on two cores would each fall behind.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs the arena demo with `extra` arguments; its success, its output and its mission.json.
+fn arena_demo(name: &str, extra: &[&str]) -> (bool, String, serde_json::Value) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let out = std::env::temp_dir().join(format!("uav-e2e-{name}-{}", std::process::id()));
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let output = Command::new(bin("uav-ground"))
+        .args(["demo", "--headless", "--speed", "10", "--timeout-s", "150"])
+        .args(["--world", &format!("{root}/config/worlds/arena_5x5.json")])
+        .args(["--mission", &format!("{root}/config/missions/arena.toml")])
+        .args(extra.iter().map(|a| a.replace("{root}", root)))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout =
+        format!("{}\n{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    let text = std::fs::read_to_string(out.join("mission.json"));
+    let result: serde_json::Value = match text {
+        Ok(t) => serde_json::from_str(&t).unwrap(),
+        Err(e) => panic!("no mission.json ({e}):\n{stdout}"),
+    };
+    let _ = std::fs::remove_dir_all(&out);
+    (output.status.success(), stdout, result)
+}
+
+#[test]
+fn an_estimate_freeze_hands_the_drone_to_the_safety_action_and_ends_the_mission() {
+    let (ok, stdout, result) =
+        arena_demo("freeze", &["--faults", "{root}/config/faults/arena_estimate_freeze.toml"]);
+    assert!(!ok, "an aborted mission is not a success:\n{stdout}");
+    assert_eq!(result["phase"], "Aborted", "{result}");
+    let why = result["last_error"].as_str().unwrap();
+    assert!(why.contains("pose stale") && why.contains("took over"), "{why}");
+    assert_eq!(result["collisions"], 0, "{result}");
+}
+
+#[test]
+fn an_obstacle_appearing_on_the_route_is_flown_around() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let (ok, stdout, result) =
+        arena_demo("obstacle", &["--faults", "{root}/config/faults/arena_obstacle.toml"]);
+    assert!(ok, "{stdout}");
+    assert_eq!(result["collisions"], 0, "{result}");
+    check_inspections(
+        &result,
+        &format!("{root}/config/worlds/arena_5x5.json"),
+        &format!("{root}/config/missions/arena.toml"),
+    );
 }

@@ -37,6 +37,9 @@ pub enum FcNodeError {
     Bus(#[from] BusError),
 }
 
+/// The state's `status_text` says this while the node's own safety action (hold or land on a stale
+/// pose) owns the vehicle, until a new command; the mission watches for it.
+pub const SAFETY_ACTION: &str = "safety action taken";
 /// Safety checks run at this rate, Hz (a stale pose is caught within stale_pose_s + 1/rate).
 const SAFETY_RATE_HZ: f64 = 50.0;
 /// After the link comes back, how long fresh poses get to arrive before the stale check resumes, s.
@@ -203,7 +206,7 @@ pub async fn run(
                     config.stale_action
                 );
                 override_reason = Some(Override::StalePose);
-                refusal = "pose stale: safety action taken".into();
+                refusal = format!("pose stale: {SAFETY_ACTION}");
                 next_state = now;
                 if let Some(op) = operation.take() {
                     op.interrupt("the pose went stale: safety action taken".into());

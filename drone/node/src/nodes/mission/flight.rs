@@ -22,6 +22,7 @@ use uav_protocol::msg::{
 
 use super::capture::{Camera, POLL_NS, patience_ns};
 use super::{Ctx, Progress, fc, lock};
+use crate::nodes::fc::SAFETY_ACTION;
 use crate::nodes::navigator::{NavConfig, NavError, Navigator};
 
 /// Viewpoints keep this clear of the map's occupied voxels beyond the drone's radius, m.
@@ -294,6 +295,19 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
     }
 }
 
+/// Resolves with the fc node's words when it takes a safety action on its own (its state's text
+/// says so until a new command).
+async fn taken_over(fc_state: &Subscriber<FcState>) -> String {
+    loop {
+        match fc_state.recv().await {
+            Ok(s) if s.msg.status_text.contains(SAFETY_ACTION) => return s.msg.status_text,
+            Ok(_) => {}
+            // Without the fc node's state there is nothing to watch; the flight goes on.
+            Err(_) => std::future::pending::<()>().await,
+        }
+    }
+}
+
 /// The whole mission: the executive's decisions, each behaviour run to its end (or preempted),
 /// until the root task is accomplished; a low battery ends it with a landing.
 pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receiver<bool>) {
@@ -330,6 +344,10 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             ctx: ctx.clone(),
         };
         Ok::<_, uav_protocol::BusError>((nav, camera, mind))
+    };
+    let safety = match ctx.bus.subscriber(&keys::fc_state(&ctx.id)).await {
+        Ok(s) => s,
+        Err(e) => return fail(e.to_string()),
     };
     let (mut nav, mut camera, mut mind) = match setup.await {
         Ok(s) => s,
@@ -375,7 +393,18 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             };
         }
         tracing::info!("mission: {} ({})", mind.exec.nodes()[a.node].name, a.behaviour.name());
-        match run(&mut nav, &mut camera, &mut mind, &a).await {
+        let ended = tokio::select! {
+            ended = run(&mut nav, &mut camera, &mut mind, &a) => ended,
+            why = taken_over(&safety) => {
+                // The fc node's safety action (a stale pose: hold or land) owns the vehicle now.
+                mind.publish();
+                let mut p = lock(&progress);
+                p.last_error = format!("the flight controller took over: {why}");
+                p.phase = MissionPhase::Aborted;
+                return;
+            }
+        };
+        match ended {
             Ended::Outcome(o) => {
                 if let Outcome::Failed(reason) = &o {
                     tracing::warn!("mission: {} failed: {reason}", mind.exec.nodes()[a.node].name);

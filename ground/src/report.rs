@@ -1,0 +1,503 @@
+//! `uav-ground report IN.mcap --out DIR`: what a plant engineer takes away from a flight. One HTML
+//! page (`index.html`) per recording: the mission summary of every drone, a top view of its map with
+//! the flown path, its position and yaw over time coloured by the executive's command (the paper's
+//! Figs. 7 and 8), and for every inspected spot its id, world position, time, and the images
+//! captured at the approach and the four square viewpoints with the marker's box drawn (PNG files
+//! beside the page). The plots are SVG inside the page, so their axes and labels stay sharp.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use uav_protocol::codec::decode;
+use uav_protocol::msg::{
+    InspectionCapture, InspectionTarget, MissionPhase, MissionStatus, PointCloud2, PoseStamped,
+};
+
+/// Time s, position m, yaw rad and the executive's command then.
+type TrackPoint = (f64, [f64; 3], f64, MissionPhase);
+/// One plotted quantity of a track point.
+type Axis = fn(&TrackPoint) -> f64;
+
+/// What one drone did, from its messages in the recording.
+#[derive(Debug, Default)]
+struct Flight {
+    /// At most every `TRACK_PERIOD_S`.
+    track: Vec<TrackPoint>,
+    status: Option<MissionStatus>,
+    phase: MissionPhase,
+    captures: Vec<InspectionCapture>,
+    targets: BTreeMap<u32, InspectionTarget>,
+    cloud: Vec<[f32; 2]>,
+}
+
+/// The report written.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The page.
+    pub html: PathBuf,
+    /// Drones in it.
+    pub drones: usize,
+    /// Inspected spots shown (all drones).
+    pub spots: usize,
+    /// Capture images written.
+    pub images: usize,
+    /// Why reading stopped early, if the recording was cut (what was read is still reported).
+    pub cut: Option<String>,
+}
+
+/// Track points closer in time than this are thinned out, s.
+const TRACK_PERIOD_S: f64 = 0.2;
+
+fn command(phase: MissionPhase) -> (&'static str, &'static str) {
+    match phase {
+        MissionPhase::TakingOff => ("take-off", "#e69f00"),
+        MissionPhase::Exploring => ("exploration", "#0072b2"),
+        MissionPhase::Inspecting => ("inspection", "#d55e00"),
+        MissionPhase::Landing => ("landing", "#009e73"),
+        _ => ("idle", "#999999"),
+    }
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// Reads the recording: each drone's flight, keyed by id.
+fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
+    let mut flights: BTreeMap<String, Flight> = BTreeMap::new();
+    let mut t0: Option<u64> = None;
+    let mut cut = None;
+    for message in mcap::io::MessageReader::new(input) {
+        let m = match message {
+            Ok(m) => m,
+            Err(e) => {
+                cut = Some(e.to_string());
+                break;
+            }
+        };
+        let topic = m.channel.topic.as_str();
+        let mut parts = topic.splitn(3, '/');
+        let (Some("uav"), Some(id), Some(rest)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let start = *t0.get_or_insert(m.log_time);
+        let t = m.log_time.saturating_sub(start) as f64 * 1e-9;
+        let f = flights.entry(id.to_string()).or_default();
+        // A message that does not decode is left out; the rest of the flight still reports.
+        match rest {
+            "pose" => {
+                if let Ok(p) = decode::<PoseStamped>(&m.data)
+                    && f.track.last().is_none_or(|last| t - last.0 >= TRACK_PERIOD_S)
+                {
+                    let q = p.pose.position;
+                    let yaw = p.pose.orientation.to_unit().map_or(0.0, |u| u.euler_angles().2);
+                    f.track.push((t, [q.x, q.y, q.z], yaw, f.phase));
+                }
+            }
+            "mission/status" => {
+                if let Ok(s) = decode::<MissionStatus>(&m.data) {
+                    f.phase = s.phase;
+                    f.status = Some(s);
+                }
+            }
+            "capture" => {
+                if let Ok(c) = decode::<InspectionCapture>(&m.data) {
+                    f.captures.push(c);
+                }
+            }
+            "targets" => {
+                if let Ok(target) = decode::<InspectionTarget>(&m.data) {
+                    f.targets.insert(target.marker_id, target);
+                }
+            }
+            "map/cloud" => {
+                if let Ok(c) = decode::<PointCloud2>(&m.data) {
+                    f.cloud = cloud_xy(&c);
+                }
+            }
+            _ => {}
+        }
+    }
+    flights.retain(|_, f| !f.track.is_empty() || f.status.is_some());
+    (flights, cut)
+}
+
+fn cloud_xy(c: &PointCloud2) -> Vec<[f32; 2]> {
+    let step = c.point_step as usize;
+    if step < 8 || c.is_bigendian {
+        return Vec::new();
+    }
+    let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    c.data.chunks_exact(step).map(|p| [f(&p[0..4]), f(&p[4..8])]).collect()
+}
+
+/// Maps data coordinates into an SVG box.
+struct Frame {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    left: f64,
+    top: f64,
+    width: f64,
+    height: f64,
+}
+
+impl Frame {
+    fn x(&self, v: f64) -> f64 {
+        self.left + (v - self.x0) / (self.x1 - self.x0).max(1e-9) * self.width
+    }
+    fn y(&self, v: f64) -> f64 {
+        self.top + self.height - (v - self.y0) / (self.y1 - self.y0).max(1e-9) * self.height
+    }
+    /// Axes with five ticks each and their labels.
+    fn axes(&self, svg: &mut String, x_label: &str, y_label: &str) {
+        let (l, t, w, h) = (self.left, self.top, self.width, self.height);
+        let _ =
+            write!(svg, r##"<rect x="{l}" y="{t}" width="{w}" height="{h}" fill="none" stroke="#444"/>"##);
+        for k in 0..=4 {
+            let u = f64::from(k) / 4.0;
+            let (vx, vy) = (self.x0 + u * (self.x1 - self.x0), self.y0 + u * (self.y1 - self.y0));
+            let (px, py) = (self.x(vx), self.y(vy));
+            let _ = write!(
+                svg,
+                r#"<text x="{px:.1}" y="{:.1}" font-size="11" text-anchor="middle">{vx:.1}</text><text x="{:.1}" y="{:.1}" font-size="11" text-anchor="end">{vy:.2}</text>"#,
+                t + h + 14.0,
+                l - 4.0,
+                py + 4.0
+            );
+        }
+        let _ = write!(
+            svg,
+            r#"<text x="{:.1}" y="{:.1}" font-size="12" text-anchor="middle">{x_label}</text><text x="{:.1}" y="{:.1}" font-size="12">{y_label}</text>"#,
+            l + w / 2.0,
+            t + h + 30.0,
+            l,
+            t - 6.0
+        );
+    }
+}
+
+fn legend(svg: &mut String, x: f64, y: f64) {
+    for (k, phase) in
+        [MissionPhase::TakingOff, MissionPhase::Exploring, MissionPhase::Inspecting, MissionPhase::Landing]
+            .into_iter()
+            .enumerate()
+    {
+        let (name, color) = command(phase);
+        let dx = x + k as f64 * 110.0;
+        let _ = write!(
+            svg,
+            r#"<rect x="{dx}" y="{y}" width="12" height="12" fill="{color}"/><text x="{:.0}" y="{:.0}" font-size="12">{name}</text>"#,
+            dx + 16.0,
+            y + 11.0
+        );
+    }
+}
+
+/// The top view: map voxels, the path coloured by command, the markers and the capture places.
+fn top_view(f: &Flight) -> String {
+    let mut xs: Vec<f64> =
+        f.track.iter().map(|p| p.1[0]).chain(f.cloud.iter().map(|c| f64::from(c[0]))).collect();
+    let mut ys: Vec<f64> =
+        f.track.iter().map(|p| p.1[1]).chain(f.cloud.iter().map(|c| f64::from(c[1]))).collect();
+    xs.retain(|v| v.is_finite());
+    ys.retain(|v| v.is_finite());
+    let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min) - 0.5;
+    let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 0.5;
+    let (x0, x1, y0, y1) = (lo(&xs), hi(&xs), lo(&ys), hi(&ys));
+    if !(x0.is_finite() && y0.is_finite()) {
+        return String::from("<p>No pose was recorded.</p>");
+    }
+    // Equal scales on both axes.
+    let scale = (760.0 / (x1 - x0)).min(520.0 / (y1 - y0));
+    let (width, height) = ((x1 - x0) * scale, (y1 - y0) * scale);
+    let frame = Frame { x0, x1, y0, y1, left: 50.0, top: 40.0, width, height };
+    let mut svg = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}">"#,
+        width + 80.0,
+        height + 110.0
+    );
+    for c in f.cloud.iter().step_by((f.cloud.len() / 20_000).max(1)) {
+        let _ = write!(
+            svg,
+            r##"<rect x="{:.1}" y="{:.1}" width="2" height="2" fill="#bbb"/>"##,
+            frame.x(f64::from(c[0])),
+            frame.y(f64::from(c[1]))
+        );
+    }
+    for pair in f.track.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        let _ = write!(
+            svg,
+            r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="2"/>"#,
+            frame.x(a.1[0]),
+            frame.y(a.1[1]),
+            frame.x(b.1[0]),
+            frame.y(b.1[1]),
+            command(b.3).1
+        );
+    }
+    for c in &f.captures {
+        let p = c.world_from_body.position;
+        let _ = write!(
+            svg,
+            r##"<circle cx="{:.1}" cy="{:.1}" r="4" fill="none" stroke="#000"/>"##,
+            frame.x(p.x),
+            frame.y(p.y)
+        );
+    }
+    for (id, t) in &f.targets {
+        let p = t.world_from_marker.position;
+        let (x, y) = (frame.x(p.x), frame.y(p.y));
+        let _ = write!(
+            svg,
+            r##"<rect x="{:.1}" y="{:.1}" width="8" height="8" fill="#e00"/><text x="{:.1}" y="{:.1}" font-size="12" fill="#e00">marker {id}</text>"##,
+            x - 4.0,
+            y - 4.0,
+            x + 6.0,
+            y - 6.0
+        );
+    }
+    frame.axes(&mut svg, "x (m, world ENU)", "y (m)");
+    legend(&mut svg, 50.0, height + 80.0);
+    svg.push_str("</svg>");
+    svg
+}
+
+/// Position and yaw over time, one panel each, points coloured by command.
+fn timeline(f: &Flight) -> String {
+    let t_end = f.track.last().map_or(1.0, |p| p.0.max(1.0));
+    let mut svg = String::from(r#"<svg xmlns="http://www.w3.org/2000/svg" width="860" height="760">"#);
+    let panels: [(&str, Axis); 4] =
+        [("x (m)", |p| p.1[0]), ("y (m)", |p| p.1[1]), ("z (m)", |p| p.1[2]), ("yaw (rad)", |p| p.2)];
+    for (k, (label, value)) in panels.iter().enumerate() {
+        let vs: Vec<f64> = f.track.iter().map(value).filter(|v| v.is_finite()).collect();
+        let lo = vs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = vs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (lo, hi) = if lo.is_finite() { (lo - 0.1, hi + 0.1) } else { (0.0, 1.0) };
+        let frame = Frame {
+            x0: 0.0,
+            x1: t_end,
+            y0: lo,
+            y1: hi,
+            left: 60.0,
+            top: 30.0 + k as f64 * 170.0,
+            width: 780.0,
+            height: 120.0,
+        };
+        for p in &f.track {
+            let _ = write!(
+                svg,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{}"/>"#,
+                frame.x(p.0),
+                frame.y(value(p)),
+                command(p.3).1
+            );
+        }
+        frame.axes(&mut svg, if k == 3 { "time (s)" } else { "" }, label);
+    }
+    legend(&mut svg, 60.0, 730.0);
+    svg.push_str("</svg>");
+    svg
+}
+
+/// Writes a capture's image as PNG with the marker's box drawn, and returns its file name.
+fn capture_png(c: &InspectionCapture, dir: &Path, drone: &str) -> anyhow::Result<Option<String>> {
+    let i = &c.image;
+    if i.encoding != "rgb8" || i.data.len() != (i.width * i.height * 3) as usize {
+        return Ok(None);
+    }
+    let Some(mut img) = image::RgbImage::from_raw(i.width, i.height, i.data.clone()) else { return Ok(None) };
+    let k = &c.marker_corners_px;
+    for e in 0..4 {
+        let (a, b) = ((k[2 * e], k[2 * e + 1]), (k[(2 * e + 2) % 8], k[(2 * e + 3) % 8]));
+        let n = ((b.0 - a.0).hypot(b.1 - a.1).ceil() as usize).clamp(1, 4000);
+        for s in 0..=n {
+            let u = s as f64 / n as f64;
+            let (x, y) = (a.0 + (b.0 - a.0) * u, a.1 + (b.1 - a.1) * u);
+            if x.is_finite()
+                && y.is_finite()
+                && x >= 0.0
+                && y >= 0.0
+                && (x as u32) < i.width
+                && (y as u32) < i.height
+            {
+                img.put_pixel(x as u32, y as u32, image::Rgb([0, 255, 0]));
+            }
+        }
+    }
+    let name = format!("drone{drone}_marker{}_{}.png", c.marker_id, c.viewpoint);
+    img.save(dir.join(&name)).with_context(|| format!("cannot write {}", dir.join(&name).display()))?;
+    Ok(Some(name))
+}
+
+fn summary_table(id: &str, f: &Flight) -> String {
+    let Some(s) = &f.status else { return format!("<p>Drone {id}: no mission status was recorded.</p>") };
+    let row = |k: &str, v: String| format!("<tr><th>{k}</th><td>{}</td></tr>", html_escape(&v));
+    [
+        "<table>".to_string(),
+        row("mission", s.mission_name.clone()),
+        row("outcome", format!("{:?}", s.phase)),
+        row("mission time", format!("{:.1} s", s.elapsed_s)),
+        row("distance flown", format!("{:.1} m", s.distance_m)),
+        row(
+            "exploration points",
+            format!("{} of {}", s.exploration_points_reached, s.exploration_points_total),
+        ),
+        row(
+            "spots",
+            format!("{} found, {} inspected, {} skipped", s.spots_found, s.spots_inspected, s.spots_skipped),
+        ),
+        row("plans", format!("{} onboard, {} on the ground", s.plans_onboard, s.plans_ground)),
+        row("last error", if s.last_error.is_empty() { "none".into() } else { s.last_error.clone() }),
+        "</table>".to_string(),
+    ]
+    .concat()
+}
+
+/// Reads `input` (an MCAP recording) and writes the report into `out`.
+pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Report> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let (flights, cut) = read(input);
+    if flights.is_empty() {
+        anyhow::bail!("{title}: no drone's pose or mission status in it: nothing to report");
+    }
+    let mut html = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>Inspection report: {t}</title><style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}th{{text-align:left;padding-right:1em}}img{{width:300px;margin:2px}}</style></head><body><h1>Inspection report</h1><p>{t}</p>",
+        t = html_escape(title)
+    );
+    if let Some(why) = &cut {
+        let _ = write!(
+            html,
+            "<p><b>The recording is cut short</b> ({}); this is what it holds.</p>",
+            html_escape(why)
+        );
+    }
+    let (mut spots, mut images) = (0, 0);
+    for (id, f) in &flights {
+        let _ = write!(html, "<h2>Drone {}</h2>{}", html_escape(id), summary_table(id, f));
+        let _ = write!(html, "<h3>Top view: map and flown path</h3>{}", top_view(f));
+        let _ = write!(html, "<h3>Position and yaw by command</h3>{}", timeline(f));
+        html.push_str("<h3>Inspected spots</h3>");
+        let mut by_marker: BTreeMap<u32, Vec<&InspectionCapture>> = BTreeMap::new();
+        for c in &f.captures {
+            by_marker.entry(c.marker_id).or_default().push(c);
+        }
+        if by_marker.is_empty() {
+            html.push_str("<p>None.</p>");
+        }
+        for (marker, captures) in by_marker {
+            spots += 1;
+            let position = f.targets.get(&marker).map_or_else(
+                || "unknown".to_string(),
+                |t| {
+                    let p = t.world_from_marker.position;
+                    format!("({:.2}, {:.2}, {:.2}) m, from {} sightings", p.x, p.y, p.z, t.sightings)
+                },
+            );
+            let first = captures.iter().map(|c| c.header.stamp.as_ns()).min().unwrap_or(0) as f64 * 1e-9;
+            let _ = write!(
+                html,
+                "<h4>Spot {marker}</h4><p>World position {position}; inspected at {first:.1} s of simulated time.</p><div>"
+            );
+            for c in captures {
+                if let Some(name) = capture_png(c, out, id)? {
+                    images += 1;
+                    let view = html_escape(&c.viewpoint);
+                    let seen = if c.marker_in_view { "" } else { " (marker partly out of view)" };
+                    let _ = write!(
+                        html,
+                        "<figure style=\"display:inline-block\"><img src=\"{name}\" alt=\"{view}\"><figcaption>{view}{seen}</figcaption></figure>"
+                    );
+                }
+            }
+            html.push_str("</div>");
+        }
+    }
+    html.push_str("</body></html>");
+    let path = out.join("index.html");
+    std::fs::write(&path, html).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(Report { html: path, drones: flights.len(), spots, images, cut })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Cursor;
+
+    use uav_protocol::Envelope;
+    use uav_protocol::msg::{Header, Image, Pose};
+
+    use super::*;
+    use crate::record::Recorder;
+
+    #[test]
+    fn a_recorded_flight_becomes_a_page_with_its_spots_and_images() {
+        let mut buf = Cursor::new(Vec::new());
+        let mut r = Recorder::new(&mut buf).unwrap();
+        for k in 0..50u64 {
+            let t = k * 100_000_000;
+            let pose = PoseStamped {
+                header: Header::new(t, "world"),
+                pose: Pose::new(
+                    nalgebra::Vector3::new(k as f64 * 0.1, 1.0, 1.5),
+                    nalgebra::UnitQuaternion::identity(),
+                ),
+            };
+            r.write(&Envelope::encode("uav/7/pose", &pose).unwrap(), t).unwrap();
+        }
+        let status = MissionStatus {
+            phase: MissionPhase::Completed,
+            mission_name: "m".into(),
+            spots_inspected: 1,
+            ..MissionStatus::default()
+        };
+        r.write(&Envelope::encode("uav/7/mission/status", &status).unwrap(), 1).unwrap();
+        for view in ["approach", "TL", "TR", "BR", "BL"] {
+            let capture = InspectionCapture {
+                header: Header::new(2_000_000_000, "world"),
+                marker_id: 3,
+                viewpoint: view.into(),
+                image: Image {
+                    width: 8,
+                    height: 6,
+                    encoding: "rgb8".into(),
+                    step: 24,
+                    data: vec![90; 144],
+                    ..Image::default()
+                },
+                marker_corners_px: [1.0, 1.0, 6.0, 1.0, 6.0, 4.0, 1.0, 4.0],
+                marker_in_view: true,
+                ..InspectionCapture::default()
+            };
+            r.write(&Envelope::encode("uav/7/capture", &capture).unwrap(), 2_000_000_000).unwrap();
+        }
+        // Not a drone's key: left alone.
+        r.write(&Envelope::encode("sim/truth/7/pose", &PoseStamped::default()).unwrap(), 3).unwrap();
+        r.finish().unwrap();
+        let dir = std::env::temp_dir().join(format!("uav-report-test-{}", std::process::id()));
+        let done = report(buf.into_inner().as_slice(), "test flight", &dir).unwrap();
+        assert_eq!((done.drones, done.spots, done.images, done.cut), (1, 1, 5, None));
+        let html = std::fs::read_to_string(&done.html).unwrap();
+        for wanted in ["Drone 7", "Spot 3", "drone7_marker3_TL.png", "Completed", "<svg", "exploration"] {
+            assert!(html.contains(wanted), "{wanted} missing");
+        }
+        let png = image::open(dir.join("drone7_marker3_BR.png")).unwrap().to_rgb8();
+        assert_eq!(png.get_pixel(1, 1).0, [0, 255, 0], "the marker's box is drawn");
+        assert_eq!(png.get_pixel(3, 2).0, [90, 90, 90]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_recording_without_a_drone_is_an_error_not_an_empty_page() {
+        let mut buf = Cursor::new(Vec::new());
+        Recorder::new(&mut buf).unwrap().finish().unwrap();
+        let e =
+            report(buf.into_inner().as_slice(), "empty.mcap", &std::env::temp_dir().join("uav-report-empty"))
+                .unwrap_err();
+        assert!(e.to_string().contains("nothing to report"), "{e}");
+    }
+}
