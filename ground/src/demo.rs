@@ -125,7 +125,7 @@ async fn stop(child: &mut Child, grace: Duration) {
 }
 
 /// Left out of the demo's recording (see `run`).
-pub const RECORD_EXCLUDE: &str = "uav/*/sensor/depth";
+pub const RECORD_EXCLUDE: [&str; 2] = ["uav/*/sensor/depth", "uav/*/sensor/rgb"];
 
 /// Runs the demo; `Ok` only if the drone came up, flew the mission and the mission succeeded
 /// (every exploration point reached, every marker inspected, no collision).
@@ -147,8 +147,8 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let _ground_token = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
     let clock = bus.sim_clock().await?;
     // Everything the flight puts on the network goes into the recording, from before the
-    // processes start, but the raw depth images: at 15 Hz they would be most of a plant mission's
-    // gigabyte, and the map deltas hold what the drone made of them.
+    // processes start, but the raw camera streams: they would be gigabytes for the plant, and the
+    // map deltas, detections and inspection captures hold what the drone made of them.
     let recording_path = opts.out.join("mission.mcap");
     let file = std::fs::File::create(&recording_path)
         .with_context(|| format!("cannot create {}", recording_path.display()))?;
@@ -161,7 +161,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
                 &bus,
                 &clock,
                 &["uav/**".to_string(), "sim/**".to_string()],
-                &[RECORD_EXCLUDE.to_string()],
+                &RECORD_EXCLUDE.map(String::from),
                 std::io::BufWriter::new(file),
                 None,
                 Duration::from_secs(1),
@@ -190,7 +190,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         .map(|sink| {
             let (bus, world, mut stopped) = (bus.clone(), world.clone(), stop_recording.subscribe());
             tokio::spawn(async move {
-                let opts = crate::view::ViewOptions { sink, world: Some(world), image_rate_hz: 0.5 };
+                let opts = crate::view::ViewOptions { sink, world: Some(world), image_rate_hz: 0.2 };
                 crate::view::run(&bus, &opts, async move {
                     let _ = stopped.wait_for(|s| *s).await;
                 })

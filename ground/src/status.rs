@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 use uav_protocol::keys::{self, Id, Key};
-use uav_protocol::msg::{FcState, Health, MissionStatus};
+use uav_protocol::msg::{ExecutiveState, FcState, Health, MissionStatus};
 use uav_protocol::{Bus, BusError};
 
 /// What the ground knows about one drone.
@@ -38,6 +38,8 @@ pub struct DroneStatus {
     pub memory_rss_bytes: Option<u64>,
     /// Last error reported.
     pub last_error: Option<String>,
+    /// The executive's running task (`approach(DMG[2])`), if one runs.
+    pub task: Option<String>,
 }
 
 /// Listens for `listen` and returns every drone seen alive or reporting, sorted by id.
@@ -45,6 +47,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
     let health = bus.subscriber(&Key::<Health>::all(&keys::HEALTH)).await?;
     let fc = bus.subscriber(&Key::<FcState>::all(&keys::FC_STATE)).await?;
     let mission = bus.subscriber(&Key::<MissionStatus>::all(&keys::MISSION_STATUS)).await?;
+    let executive = bus.subscriber(&Key::<ExecutiveState>::all(&keys::EXECUTIVE)).await?;
     let mut drones: BTreeMap<Id, DroneStatus> = BTreeMap::new();
     let deadline = tokio::time::sleep(listen);
     tokio::pin!(deadline);
@@ -76,6 +79,12 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                     d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
                     d.spots = Some((m.spots_inspected, m.spots_found));
                     d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
+                },
+                Err(e) => tracing::warn!("status: {e}"),
+            },
+            r = executive.recv() => match r {
+                Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
+                    d.task = r.msg.nodes.iter().find(|n| i64::from(n.id) == i64::from(r.msg.active_node)).map(|n| n.name.clone());
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },

@@ -48,6 +48,8 @@ pub struct ViewOptions {
 
 /// Poses go to the plots and the trail at most this often, ns.
 const PLOT_PERIOD_NS: u64 = 200_000_000;
+/// The map's voxels are drawn at most this often, ns (each cloud is all of them).
+const CLOUD_PERIOD_NS: u64 = 5_000_000_000;
 /// Setpoints are drawn at most this often, ns.
 const SETPOINT_PERIOD_NS: u64 = 200_000_000;
 
@@ -56,6 +58,7 @@ struct DroneView {
     trail: Vec<[f32; 3]>,
     last_plot_ns: u64,
     last_setpoint_ns: u64,
+    last_cloud_ns: Option<u64>,
     last_image_ns: Option<u64>,
     phase: MissionPhase,
     executive_text: String,
@@ -205,7 +208,13 @@ impl Viewer {
 
     /// The occupied voxels.
     pub fn cloud(&mut self, id: &str, m: &PointCloud2) -> anyhow::Result<()> {
-        self.at(m.header.stamp.as_ns());
+        let stamp = m.header.stamp.as_ns();
+        let d = self.drone(id);
+        if d.last_cloud_ns.is_some_and(|t| stamp.saturating_sub(t) < CLOUD_PERIOD_NS) {
+            return Ok(());
+        }
+        d.last_cloud_ns = Some(stamp);
+        self.at(stamp);
         let step = m.point_step as usize;
         if step < 12 || m.is_bigendian {
             return Ok(());

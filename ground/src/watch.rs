@@ -1,5 +1,5 @@
 //! `uav-ground watch`: a live terminal view of every drone: a progress bar of the exploration, the
-//! mission phase, mode and battery, refreshed about once a second. It ends by itself once every
+//! spots inspected of those found, the mission phase, the executive's running task, mode and battery, refreshed about once a second. It ends by itself once every
 //! drone that ran a mission has finished it (completed, failed, aborted or landed), or on Ctrl-C.
 
 use std::fmt::Write as _;
@@ -30,12 +30,14 @@ pub fn render(drones: &[DroneStatus]) -> String {
     }
     for d in drones {
         let (done, total) = d.exploration.unwrap_or((0, 0));
+        let (inspected, found) = d.spots.unwrap_or((0, 0));
         let _ = writeln!(
             out,
-            "drone {:<6} {} {:<10} mode {:<9} battery {:>4}  {}",
+            "drone {:<6} {} spots {inspected}/{found} {:<10} {:<18} mode {:<9} battery {:>4}  {}",
             d.id,
             bar(done, total),
             d.phase.as_deref().unwrap_or("-"),
+            d.task.as_deref().unwrap_or("-"),
             d.mode.as_deref().unwrap_or("-"),
             d.battery.map_or_else(|| "-".into(), |b| format!("{:.0}%", b * 100.0)),
             d.last_error.as_deref().unwrap_or(""),
@@ -84,10 +86,13 @@ mod tests {
             id: "1".into(),
             phase: Some(phase.into()),
             exploration: Some((2, 4)),
+            spots: Some((1, 2)),
+            task: Some("approach(DMG[2])".into()),
             ..DroneStatus::default()
         };
         let view = render(&[d("Exploring")]);
         assert!(view.contains("drone 1") && view.contains("2/4") && view.contains("Exploring"), "{view}");
+        assert!(view.contains("spots 1/2") && view.contains("approach(DMG[2])"), "{view}");
         assert!(!finished(&[d("Exploring")], true));
         assert!(finished(&[d("Completed")], true));
         assert!(!finished(&[d("Completed")], false), "a mission that ended before the view began");

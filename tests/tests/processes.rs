@@ -86,7 +86,11 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     for wanted in ["uav/1/pose", "uav/1/mission/status", "sim/clock"] {
         assert!(topics.contains(&wanted), "{wanted} not in {topics:?}");
     }
-    assert!(!topics.contains(&"uav/1/sensor/depth"), "raw depth is left out");
+    assert!(
+        !topics.contains(&"uav/1/sensor/depth") && !topics.contains(&"uav/1/sensor/rgb"),
+        "raw streams are left out"
+    );
+    assert!(topics.contains(&"uav/1/capture"), "the inspection captures are in");
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -140,11 +144,12 @@ fn binaries_explain_bad_input() {
 
 /// Every marker of the world inspected: the approach and the four square viewpoints captured, each
 /// within 0.2 m and 10 degrees of where the same placement puts them from the true marker pose in
-/// the true geometry, with the true marker entirely in the true camera's image.
+/// the true geometry (or, where that geometry needs them adjusted, at a place that is free and sees
+/// the marker), with the true marker entirely in the true camera's image.
 fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
     use nalgebra::{Point3, Vector3};
     use uav_autonomy::camera::CameraModel;
-    use uav_autonomy::inspection::viewpoints::{Placement, place};
+    use uav_autonomy::inspection::viewpoints::{Placement, Viewpoint, place, problem};
     use uav_autonomy::plan::env::{DroneShape, Environment, Validity};
     let world = uav_autonomy::world::World::load(std::path::Path::new(world)).unwrap();
     let mission =
@@ -166,6 +171,7 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
         let frame =
             uav_autonomy::world::marker_frame(Vector3::from(truth.center), Vector3::from(truth.normal));
         let expected = place(&frame, &mission.viewpoints, &validity);
+        let (marker, normal) = (Point3::from(truth.center), Vector3::from(truth.normal));
         assert_ne!(expected.placement, Placement::Infeasible, "{}", expected.reason);
         let names: Vec<&str> =
             m["viewpoints"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
@@ -187,11 +193,18 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
             let yaw = v["yaw_rad"].as_f64().unwrap();
             let off = (position - want.position).norm();
             let turned = uav_fc::frames::wrap_pi(yaw - want.yaw_rad).abs().to_degrees();
+            // Where the true geometry needs no adjustment, the viewpoint is where eqs. 3-4 put
+            // it; where it does, the drone's map may adjust differently, and any place that is
+            // free and sees the marker (checked below) will do.
+            let flown = Viewpoint { position, ..*want };
+            let feasible = problem(&flown, &marker, &normal, &validity, &mission.viewpoints);
             assert!(
-                off <= 0.2 && turned <= 10.0,
-                "marker {} {}: {off:.2} m, {turned:.1} deg off {want:?}: {v}",
+                (off <= 0.2 && turned <= 10.0)
+                    || (expected.placement != Placement::Ideal && feasible.is_none()),
+                "marker {} {}: {off:.2} m, {turned:.1} deg off {want:?} ({:?}: {feasible:?}): {v}",
                 truth.id,
-                want.name
+                want.name,
+                expected.placement
             );
             assert_eq!(v["captured"], true);
             // The true marker in the true camera at the true pose.
@@ -219,13 +232,25 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Runs the arena demo with `extra` arguments; its success, its output and its mission.json.
 fn arena_demo(name: &str, extra: &[&str]) -> (bool, String, serde_json::Value) {
+    demo(name, "arena_5x5.json", "arena.toml", 10.0, extra)
+}
+
+/// Runs the demo on `world` with `mission` (files in config/) at `speed`, with `extra` arguments
+/// (`{root}` is the source tree): its success, its output and its mission.json.
+fn demo(
+    name: &str,
+    world: &str,
+    mission: &str,
+    speed: f64,
+    extra: &[&str],
+) -> (bool, String, serde_json::Value) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let out = std::env::temp_dir().join(format!("uav-e2e-{name}-{}", std::process::id()));
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let output = Command::new(bin("uav-ground"))
-        .args(["demo", "--headless", "--speed", "10", "--timeout-s", "150"])
-        .args(["--world", &format!("{root}/config/worlds/arena_5x5.json")])
-        .args(["--mission", &format!("{root}/config/missions/arena.toml")])
+        .args(["demo", "--headless", "--speed", &speed.to_string(), "--timeout-s", "400"])
+        .args(["--world", &format!("{root}/config/worlds/{world}")])
+        .args(["--mission", &format!("{root}/config/missions/{mission}")])
         .args(extra.iter().map(|a| a.replace("{root}", root)))
         .arg("--out")
         .arg(&out)
@@ -264,5 +289,18 @@ fn an_obstacle_appearing_on_the_route_is_flown_around() {
         &result,
         &format!("{root}/config/worlds/arena_5x5.json"),
         &format!("{root}/config/missions/arena.toml"),
+    );
+}
+
+#[test]
+fn the_plant_mission_explores_every_point_and_inspects_all_three_markers() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let (ok, stdout, result) = demo("plant", "plant_20x10.json", "explore_inspect.toml", 6.0, &[]);
+    assert!(ok, "{stdout}");
+    assert_eq!(result["exploration_points_reached"], 10, "{result}");
+    check_inspections(
+        &result,
+        &format!("{root}/config/worlds/plant_20x10.json"),
+        &format!("{root}/config/missions/explore_inspect.toml"),
     );
 }

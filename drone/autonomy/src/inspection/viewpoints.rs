@@ -119,8 +119,9 @@ pub fn ideal(
     (approach, square)
 }
 
-/// Why `vp` does not work, if it does not.
-fn problem(
+/// Why `vp` does not work (outside the bounds, in collision, or the marker hidden from it), if it
+/// does not.
+pub fn problem(
     vp: &Viewpoint,
     marker: &Point3<f64>,
     normal: &Vector3<f64>,
