@@ -5,9 +5,9 @@
 //! sighting to the end of its inspection, the onboard process's CPU time per simulated second, and
 //! how much faster than real time the run went.
 //!
-//! Usage: `cargo run --release -p uav-e2e --bin mission-bench -- [--world FILE] [--speed X]
-//! [--seed N] [--out DIR]` (or `scripts/mission-bench.sh`). The binaries it starts are the ones
-//! next to it.
+//! Usage: `scripts/mission-bench.sh [--world FILE] [--speed X] [--seed N] [--out DIR]`. The
+//! binaries it starts are the ones next to it (the dev profile, optimized as the demo is). The real
+//! time factor is that of processes paced by the simulator at `--speed`, not of a lockstep host.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
