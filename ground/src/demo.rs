@@ -22,6 +22,8 @@ use uav_protocol::msg::{Collision, CommandKind, MissionPhase, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
+use uav_drone::config_offload::OffloadPolicy;
+
 use crate::result::{MissionResult, Observer};
 use crate::status::{self, DroneStatus};
 
@@ -45,6 +47,10 @@ pub struct DemoOptions {
     pub headless: bool,
     /// Fault file for the simulator (`config/faults/`).
     pub faults: Option<PathBuf>,
+    /// The drone's offload policy; unless `Never` this ground hosts a planner for it.
+    pub offload: OffloadPolicy,
+    /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
+    pub ground_planner_s: Option<f64>,
 }
 
 /// What the demo saw.
@@ -232,7 +238,44 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--nodes".into(),
         "fc,health,mapping,planner,detection,mission".into(),
     ];
+    // The drone's configuration: the built-in one with the offload policy asked for.
+    let drone_config = opts.out.join("drone.toml");
+    let policy = match opts.offload {
+        OffloadPolicy::Auto => "auto",
+        OffloadPolicy::Always => "always",
+        OffloadPolicy::Never => "never",
+    };
+    std::fs::write(
+        &drone_config,
+        format!("# Written by uav-ground demo.\n[offload]\npolicy = \"{policy}\"\n"),
+    )
+    .with_context(|| format!("cannot write {}", drone_config.display()))?;
+    drone_args.extend(["--config".to_string(), drone_config.display().to_string()]);
     drone_args.extend(connect.iter().cloned());
+    // The ground planner, unless offloading is off; it may be told to leave mid-mission.
+    let (stop_planner, planner_stopped) = tokio::sync::watch::channel(false);
+    // The drone runs its built-in [mapping]: the mirror must use the same voxels.
+    let drone_map =
+        uav_protocol::config::load_validated::<uav_drone::config::RawDroneConfig>(None)?.mapping.map;
+    let planner = (opts.offload != OffloadPolicy::Never).then(|| {
+        let host = crate::plan_host::PlanHost {
+            drones: vec![Id::new("1").expect("a valid id")],
+            ground_id: "ground".into(),
+            bounds: world.bounds,
+            map: drone_map.clone(),
+            budget_factor: uav_drone::config_offload::OffloadConfig::default().ground_budget_factor,
+        };
+        let (bus, clock) = (bus.clone(), clock.clone());
+        tokio::spawn(async move { crate::plan_host::run(&bus, &clock, &host, planner_stopped).await })
+    });
+    if let Some(after_s) = opts.ground_planner_s {
+        let (clock, stop_planner) = (clock.clone(), stop_planner.clone());
+        tokio::spawn(async move {
+            clock.sleep_until(uav_protocol::clock::secs_to_ns(after_s)).await;
+            println!("demo: the ground planner leaves at {after_s:.0} s");
+            let _ = stop_planner.send(true);
+        });
+    }
     let mut drone = spawn(&sibling("uav-drone")?, &drone_args, &opts.out.join("uav-drone.log"))?;
     println!("demo: simulator and drone started; logs in {}", opts.out.display());
 
@@ -289,6 +332,14 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     stop(&mut drone, Duration::from_secs(5)).await;
     stop(&mut sim, Duration::from_secs(5)).await;
     let _ = stop_recording.send(true);
+    let _ = stop_planner.send(true);
+    if let Some(p) = planner {
+        match p.await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => println!("demo: the ground planner failed: {e:#}"),
+            Err(e) => println!("demo: the ground planner failed: {e}"),
+        }
+    }
     let recorded = recording.await.map_err(|e| anyhow::anyhow!("the recorder failed: {e}"))?;
     for v in viewers {
         match v.await {

@@ -5,6 +5,7 @@
 pub mod config;
 pub mod control;
 pub mod demo;
+pub mod plan_host;
 pub mod record;
 pub mod replay;
 pub mod report;

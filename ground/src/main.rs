@@ -113,6 +113,22 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "report")]
         out: PathBuf,
     },
+    /// Host the planner for drones that offload their planning (`[offload]` in their drone.toml):
+    /// their own planner code on uav/<id>/plan/ground, with a larger budget, on their mirrored maps.
+    PlanHost {
+        /// The flight volume (the drones' world file).
+        #[arg(long, value_name = "FILE")]
+        world: PathBuf,
+        /// A drone to plan for (repeatable).
+        #[arg(long = "drone", value_name = "ID", required = true)]
+        drones: Vec<String>,
+        /// The drones' configuration (for their map's voxels; default: the built-in one).
+        #[arg(long, value_name = "FILE")]
+        drone_config: Option<PathBuf>,
+        /// Budget multiplier over each request's.
+        #[arg(long, value_name = "X", default_value_t = 4.0)]
+        budget_factor: f64,
+    },
     /// Repair a recording a killed recorder left: every readable message into a complete file.
     Recover {
         /// The damaged recording.
@@ -147,6 +163,13 @@ enum Command {
         /// Fault file for the simulator (config/faults/*.toml).
         #[arg(long, value_name = "FILE")]
         faults: Option<PathBuf>,
+        /// Where the drone's plans are computed: auto (on this ground's planner when the drone's
+        /// CPU is saturated), always, or never (no ground planner).
+        #[arg(long, value_name = "POLICY", default_value = "auto", value_parser = ["auto", "always", "never"])]
+        offload: String,
+        /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
+        #[arg(long, value_name = "S")]
+        ground_planner_s: Option<f64>,
     },
 }
 
@@ -318,6 +341,34 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("the recording was cut short ({why}); the report holds what it had");
             }
         }
+        Command::PlanHost { world, drones, drone_config, budget_factor } => {
+            if !(1.0..=100.0).contains(&budget_factor) {
+                anyhow::bail!("--budget-factor {budget_factor}: must be within 1..=100");
+            }
+            let world = uav_autonomy::world::World::load(&world)?;
+            let map =
+                load_validated::<uav_drone::config::RawDroneConfig>(drone_config.as_deref())?.mapping.map;
+            let drones =
+                drones.iter().map(|d| uav_protocol::Id::new(d.clone())).collect::<Result<Vec<_>, _>>()?;
+            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let gid = cli.common.id.clone();
+            let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&gid)).await?;
+            let clock = uav_protocol::Clock::real();
+            let host = uav_ground::plan_host::PlanHost {
+                drones,
+                ground_id: gid.to_string(),
+                bounds: world.bounds,
+                map,
+                budget_factor,
+            };
+            let (stop, stopped) = tokio::sync::watch::channel(false);
+            let served =
+                tokio::spawn(async move { uav_ground::plan_host::run(&bus, &clock, &host, stopped).await });
+            let mut signal = uav_protocol::cli::shutdown_signal();
+            let _ = signal.wait_for(|s| *s).await;
+            let _ = stop.send(true);
+            served.await??;
+        }
         Command::Watch => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
             let result = uav_ground::watch::run(&bus, async {
@@ -341,8 +392,35 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
-        Command::Demo { world, speed, out, timeout_s, mission, seed, headless, faults } => {
-            let opts = demo::DemoOptions { world, speed, out, timeout_s, mission, seed, headless, faults };
+        Command::Demo {
+            world,
+            speed,
+            out,
+            timeout_s,
+            mission,
+            seed,
+            headless,
+            faults,
+            offload,
+            ground_planner_s,
+        } => {
+            let offload = match offload.as_str() {
+                "always" => uav_drone::config_offload::OffloadPolicy::Always,
+                "never" => uav_drone::config_offload::OffloadPolicy::Never,
+                _ => uav_drone::config_offload::OffloadPolicy::Auto,
+            };
+            let opts = demo::DemoOptions {
+                world,
+                speed,
+                out,
+                timeout_s,
+                mission,
+                seed,
+                headless,
+                faults,
+                offload,
+                ground_planner_s,
+            };
             demo::run(&opts).await?;
         }
     }

@@ -304,3 +304,15 @@ fn the_plant_mission_explores_every_point_and_inspects_all_three_markers() {
         &format!("{root}/config/missions/explore_inspect.toml"),
     );
 }
+
+#[test]
+fn plans_go_to_the_ground_planner_and_fall_back_onboard_when_it_leaves() {
+    let (ok, stdout, result) = arena_demo("offload", &["--offload", "always", "--ground-planner-s", "110"]);
+    assert!(ok, "{stdout}");
+    let (ground, onboard) =
+        (result["planner"]["ground"].as_u64().unwrap(), result["planner"]["onboard"].as_u64().unwrap());
+    assert!(ground > 0, "plans went to the ground while it was there: {result}");
+    assert!(onboard > 0, "and were made onboard once it left: {result}");
+    assert!(stdout.contains("the ground planner leaves"), "{stdout}");
+    assert_eq!(result["collisions"], 0);
+}

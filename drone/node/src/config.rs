@@ -22,6 +22,8 @@ pub struct RawDroneConfig {
     pub mapping: crate::config_sensing::RawMapping,
     /// `[detection]`.
     pub detection: crate::config_detection::RawDetection,
+    /// `[offload]`.
+    pub offload: crate::config_offload::RawOffload,
 }
 
 /// Raw `[fc]`.
@@ -148,6 +150,7 @@ impl Default for RawDroneConfig {
             cameras: crate::config_sensing::RawCameras::default(),
             mapping: crate::config_sensing::RawMapping::default(),
             detection: crate::config_detection::RawDetection::default(),
+            offload: crate::config_offload::RawOffload::default(),
         }
     }
 }
@@ -173,6 +176,8 @@ pub struct DroneConfig {
     pub mapping: crate::config_sensing::MappingConfig,
     /// The detection node.
     pub detection: crate::config_detection::DetectionConfig,
+    /// Where the navigator's plans are computed.
+    pub offload: crate::config_offload::OffloadConfig,
 }
 
 /// Checks a node list against [`KNOWN_NODES`].
@@ -202,6 +207,7 @@ impl Validate for RawDroneConfig {
             cameras: self.cameras.validate(file)?,
             mapping: self.mapping.validate(file)?,
             detection: self.detection.validate(file)?,
+            offload: self.offload.validate(file)?,
         })
     }
 }

@@ -5,6 +5,7 @@
 pub mod camera_info;
 pub mod config;
 pub mod config_detection;
+pub mod config_offload;
 pub mod config_sensing;
 pub mod detect_tool;
 pub mod image_io;
@@ -86,7 +87,7 @@ pub async fn run(
                     id.clone(),
                     needs_world("planner")?.bounds,
                     config.mapping.map.clone(),
-                    uav_autonomy::plan::env::UnknownPolicy::Free,
+                    nodes::planner::PlanService::onboard(&id),
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),
@@ -96,7 +97,10 @@ pub async fn run(
                 let setup = nodes::mission::MissionSetup {
                     world: needs_world("mission")?,
                     map: config.mapping.map.clone(),
-                    nav: nodes::navigator::NavConfig::default(),
+                    nav: nodes::navigator::NavConfig {
+                        offload: config.offload,
+                        ..nodes::navigator::NavConfig::default()
+                    },
                     detection: config.detection.clone(),
                     body_from_rgb: config.cameras.body_from_rgb,
                 };

@@ -106,7 +106,7 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
             id.clone(),
             world.bounds,
             config.mapping.map.clone(),
-            uav_autonomy::plan::env::UnknownPolicy::Free,
+            planner::PlanService::onboard(&id),
             drone_bus.clone(),
             clock.clone(),
             stop_rx.clone(),

@@ -5,7 +5,6 @@ use std::time::Duration;
 
 use tokio::sync::watch;
 use uav_autonomy::map::{MapDelta, MapParams, Occupancy};
-use uav_autonomy::plan::env::UnknownPolicy;
 use uav_autonomy::world::Bounds;
 use uav_drone::nodes::{mapping, planner};
 use uav_protocol::msg::{PlanReply, PlanRequest, PlanStatus, Point};
@@ -36,7 +35,7 @@ async fn the_planner_answers_against_its_map_mirror() {
         id.clone(),
         bounds,
         params.clone(),
-        UnknownPolicy::Free,
+        planner::PlanService::onboard(&id),
         drone_bus.clone(),
         Clock::real(),
         stop_rx,

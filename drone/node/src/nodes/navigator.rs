@@ -19,6 +19,7 @@ use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point,
 use uav_protocol::{Bus, BusError, Clock};
 
 use super::mapping::MapMirror;
+use crate::config_offload::{OffloadConfig, OffloadPolicy};
 
 /// After a trajectory's end, this long short of the goal means flying on from the pose, s.
 const LATE_S: f64 = 5.0;
@@ -48,6 +49,8 @@ pub struct NavConfig {
     pub arrive_m: f64,
     /// The trajectory ahead is re-checked this far at each map delta, s (infinite: all that remains).
     pub lookahead_s: f64,
+    /// When plans are computed on the ground.
+    pub offload: OffloadConfig,
 }
 
 impl Default for NavConfig {
@@ -60,6 +63,7 @@ impl Default for NavConfig {
             rate_hz: 30.0,
             arrive_m: 0.25,
             lookahead_s: 6.0,
+            offload: OffloadConfig::default(),
         }
     }
 }
@@ -93,6 +97,11 @@ pub struct NavReport {
     pub replans: u32,
     /// Times it held because no replan came.
     pub holds: u32,
+    /// Of the plans, those computed on the ground.
+    pub plans_ground: u32,
+    /// Plans meant for the ground that were computed onboard (no answer in time, no path, or a
+    /// path the drone's own map refused).
+    pub fallbacks: u32,
 }
 
 /// The navigator of one drone.
@@ -115,6 +124,42 @@ pub struct Navigator {
     pause: Option<tokio::sync::watch::Receiver<bool>>,
     /// What it has done so far.
     pub report: NavReport,
+    trajectories: Publisher<PlanReply>,
+    cpu: CpuWindow,
+    /// The ground's last measured round trip (reply time less its compute time), ms.
+    ground_rtt_ms: Option<f64>,
+}
+
+/// CPU load over a sliding window, from `/proc` (real time: load is a wall-clock matter).
+struct CpuWindow {
+    samples: std::collections::VecDeque<(f64, uav_protocol::proc_stats::CpuCounters)>,
+    watch: uav_protocol::clock::Stopwatch,
+}
+
+impl CpuWindow {
+    fn new() -> Self {
+        Self { samples: std::collections::VecDeque::new(), watch: uav_protocol::clock::Stopwatch::start() }
+    }
+
+    /// True if the whole computer's CPU averaged `threshold_pct` or more over the last `window_s`
+    /// (with at least that much history).
+    fn saturated(&mut self, threshold_pct: f64, window_s: f64) -> bool {
+        let now = self.watch.elapsed().as_secs_f64();
+        self.samples.push_back((now, uav_protocol::proc_stats::read_cpu()));
+        // Keep the newest sample at least a window old, and nothing older.
+        while self.samples.len() > 2 && self.samples[1].0 <= now - window_s {
+            self.samples.pop_front();
+        }
+        let (Some(&(t0, old)), Some(&(t1, new))) = (self.samples.front(), self.samples.back()) else {
+            return false;
+        };
+        if t1 - t0 < window_s || threshold_pct <= 0.0 {
+            // No history yet: a zero threshold counts as saturated (forced offloading).
+            return threshold_pct <= 0.0;
+        }
+        let (_, system_pct) = uav_protocol::proc_stats::cpu_percent(old, new, t1 - t0);
+        f64::from(system_pct) >= threshold_pct
+    }
 }
 
 fn point(p: &Point3<f64>) -> Point {
@@ -154,6 +199,9 @@ impl Navigator {
             next_id: 1,
             pause: None,
             report: NavReport::default(),
+            trajectories: bus.publisher(&keys::trajectory(&id)).await?,
+            cpu: CpuWindow::new(),
+            ground_rtt_ms: None,
             id,
             bus,
             clock,
@@ -216,7 +264,6 @@ impl Navigator {
         goal: &Point3<f64>,
         budget_ms: u32,
     ) -> Result<PlanReply, NavError> {
-        self.report.plans += 1;
         let request = PlanRequest {
             header: Header::new(self.clock.now_ns(), "world"),
             request_id: self.next_id,
@@ -233,6 +280,21 @@ impl Navigator {
             ..PlanRequest::default()
         };
         self.next_id += 1;
+        if self.offloading() {
+            match self.ask_ground(&request).await {
+                Ok(reply) => {
+                    self.report.plans += 1;
+                    self.report.plans_ground += 1;
+                    self.publish_plan(&reply).await;
+                    return Ok(reply);
+                }
+                Err(why) => {
+                    self.report.fallbacks += 1;
+                    tracing::info!("navigator: planning onboard instead: {why}");
+                }
+            }
+        }
+        self.report.plans += 1;
         // Wall-clock patience: the budget plus the round trip, generously.
         let timeout = Duration::from_millis(u64::from(budget_ms) * 3 + 2_000);
         let reply: PlanReply = self
@@ -243,7 +305,55 @@ impl Navigator {
         if reply.status != PlanStatus::Exact {
             return Err(NavError::NoPath(reply.status));
         }
+        self.publish_plan(&reply).await;
         Ok(reply)
+    }
+
+    /// The plan flown, for the ground and the recording (`planner_host` says where it was computed).
+    async fn publish_plan(&mut self, reply: &PlanReply) {
+        if let Err(e) = self.trajectories.put(reply).await {
+            tracing::warn!("navigator: trajectory not published: {e}");
+        }
+    }
+
+    /// True if this plan should go to the ground, by the offload policy.
+    fn offloading(&mut self) -> bool {
+        let o = self.config.offload;
+        let rtt_ok = self.ground_rtt_ms.is_none_or(|r| r <= o.max_rtt_ms);
+        match o.policy {
+            OffloadPolicy::Never => false,
+            OffloadPolicy::Always => true,
+            OffloadPolicy::Auto => rtt_ok && self.cpu.saturated(o.cpu_threshold_pct, o.window_s),
+        }
+    }
+
+    /// The ground planner's answer to `request`, checked against the drone's own map; why not, if
+    /// it cannot be used (no ground, late, no path, or a path the map refuses).
+    async fn ask_ground(&mut self, request: &PlanRequest) -> Result<PlanReply, String> {
+        let o = self.config.offload;
+        let patience_ms = f64::from(request.budget_ms) * o.ground_budget_factor + o.max_rtt_ms + 300.0;
+        let watch = uav_protocol::clock::Stopwatch::start();
+        let reply: PlanReply = self
+            .bus
+            .query(&keys::plan_ground(&self.id), request, Duration::from_secs_f64(patience_ms / 1e3))
+            .await
+            .map_err(|e| format!("the ground planner did not answer: {e}"))?;
+        self.ground_rtt_ms = Some((watch.elapsed_ms() - reply.compute_time_ms).max(0.0));
+        if reply.status != PlanStatus::Exact {
+            return Err(format!("the ground planner found no path ({:?})", reply.status));
+        }
+        if !self.path_is_free(&reply.path) {
+            return Err("the ground's path crosses the drone's own map".into());
+        }
+        Ok(reply)
+    }
+
+    /// True if every segment of `path` is free in the navigator's map.
+    fn path_is_free(&self, path: &[Point]) -> bool {
+        let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
+        let points: Vec<Point3<f64>> = path.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
+        points.len() >= 2 && points.windows(2).all(|w| validity.motion_valid(&w[0], &w[1]))
     }
 
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free

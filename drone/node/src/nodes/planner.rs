@@ -1,5 +1,6 @@
 //! The planner: RRT* and the simplifier under a wall-clock budget, then a quintic trajectory, as a
-//! service on `uav/<id>/plan/onboard` (the ground answers the same request on `plan/ground`). The
+//! service on `uav/<id>/plan/onboard`; a ground station hosts the same node on `plan/ground`
+//! (`PlanService`) with a larger budget. The
 //! environment is the drone's map, mirrored from its deltas like any other follower, or, offline,
 //! the exact world geometry.
 
@@ -146,13 +147,14 @@ pub async fn run(
     id: Id,
     bounds: Bounds,
     map_params: uav_autonomy::map::MapParams,
-    unknown: UnknownPolicy,
+    service: PlanService,
     bus: Bus,
     clock: Clock,
     mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
-    let service = bus.queryable(&keys::plan_onboard(&id)).await?;
+    let PlanService { key, host, budget_factor, unknown } = service;
+    let service = bus.queryable(&key).await?;
     let mut mirror = super::mapping::MapMirror::new(map_params);
     loop {
         tokio::select! {
@@ -167,7 +169,7 @@ pub async fn run(
                 let Ok((req, request)) = request else { break };
                 let answer = match problem_of(&req) {
                     Ok(problem) => {
-                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms), seed: req.seed, simplify: true, resolution_m: 0.05 };
+                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05 };
                         let map = mirror.map().clone();
                         let version = map.version();
                         let outcome = tokio::task::spawn_blocking(move || {
@@ -175,7 +177,7 @@ pub async fn run(
                             plan(&env, &problem, &settings)
                         }).await;
                         match outcome {
-                            Ok(o) => Ok(reply(&req, &o, version, "onboard", clock.now_ns())),
+                            Ok(o) => Ok(reply(&req, &o, version, &host, clock.now_ns())),
                             Err(e) => Err(format!("planning failed: {e}")),
                         }
                     }
@@ -192,6 +194,41 @@ pub async fn run(
         }
     }
     Ok(())
+}
+
+/// Which planning service a planner node answers.
+#[derive(Debug, Clone)]
+pub struct PlanService {
+    /// The service key (`uav/<id>/plan/onboard` or `plan/ground`).
+    pub key: keys::Key<PlanRequest>,
+    /// Where its replies say they were computed (`onboard`, `ground/<gid>`).
+    pub host: String,
+    /// Each request's budget is multiplied by this (the ground has the larger computer).
+    pub budget_factor: f64,
+    /// How it treats the map's unknown space.
+    pub unknown: UnknownPolicy,
+}
+
+impl PlanService {
+    /// The drone's own planner for drone `id`.
+    pub fn onboard(id: &Id) -> Self {
+        Self {
+            key: keys::plan_onboard(id),
+            host: "onboard".into(),
+            budget_factor: 1.0,
+            unknown: UnknownPolicy::Free,
+        }
+    }
+
+    /// Ground station `gid`'s planner for drone `id`, with `budget_factor` times the budget.
+    pub fn ground(id: &Id, gid: &str, budget_factor: f64) -> Self {
+        Self {
+            key: keys::plan_ground(id),
+            host: format!("ground/{gid}"),
+            budget_factor,
+            unknown: UnknownPolicy::Free,
+        }
+    }
 }
 
 /// A direction from a heading (for requests that carry the start heading as a velocity).

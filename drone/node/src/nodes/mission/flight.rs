@@ -429,7 +429,11 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
                 next = Some(b);
             }
         }
-        lock(&progress).plans = nav.report.plans;
+        {
+            let mut p = lock(&progress);
+            p.plans = nav.report.plans - nav.report.plans_ground;
+            p.plans_ground = nav.report.plans_ground;
+        }
     }
     mind.publish();
     lock(&progress).phase = MissionPhase::Completed;

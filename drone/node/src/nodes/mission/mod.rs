@@ -38,7 +38,9 @@ struct Progress {
     distance_m: f64,
     started_ns: u64,
     last_error: String,
+    /// Plans computed onboard and on the ground.
     plans: u32,
+    plans_ground: u32,
     /// The executive's working memory and its running node (-1 if none).
     nodes: Vec<msg::TaskNode>,
     active: i32,
@@ -209,6 +211,7 @@ pub async fn run(
                     elapsed_s,
                     last_error: p.last_error,
                     plans_onboard: p.plans,
+                    plans_ground: p.plans_ground,
                     ..MissionStatus::default()
                 };
                 status.put(&msg).await?;
