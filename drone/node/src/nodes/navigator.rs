@@ -128,7 +128,13 @@ pub struct Navigator {
     cpu: CpuWindow,
     /// The ground's last measured round trip (reply time less its compute time), ms.
     ground_rtt_ms: Option<f64>,
+    /// After the ground failed to answer, it is not asked again before this (wall time, s since
+    /// the CPU window's start): a ground that left costs one timeout, not one per plan.
+    ground_retry_at_s: f64,
 }
+
+/// A ground planner that did not answer is asked again after this long, s.
+const GROUND_RETRY_S: f64 = 20.0;
 
 /// CPU load over a sliding window, from `/proc` (real time: load is a wall-clock matter).
 struct CpuWindow {
@@ -139,6 +145,11 @@ struct CpuWindow {
 impl CpuWindow {
     fn new() -> Self {
         Self { samples: std::collections::VecDeque::new(), watch: uav_protocol::clock::Stopwatch::start() }
+    }
+
+    /// Seconds since the window started (wall time).
+    fn now_s(&self) -> f64 {
+        self.watch.elapsed().as_secs_f64()
     }
 
     /// True if the whole computer's CPU averaged `threshold_pct` or more over the last `window_s`
@@ -202,6 +213,7 @@ impl Navigator {
             trajectories: bus.publisher(&keys::trajectory(&id)).await?,
             cpu: CpuWindow::new(),
             ground_rtt_ms: None,
+            ground_retry_at_s: 0.0,
             id,
             bus,
             clock,
@@ -320,6 +332,9 @@ impl Navigator {
     fn offloading(&mut self) -> bool {
         let o = self.config.offload;
         let rtt_ok = self.ground_rtt_ms.is_none_or(|r| r <= o.max_rtt_ms);
+        if self.cpu.now_s() < self.ground_retry_at_s {
+            return false;
+        }
         match o.policy {
             OffloadPolicy::Never => false,
             OffloadPolicy::Always => true,
@@ -331,13 +346,17 @@ impl Navigator {
     /// it cannot be used (no ground, late, no path, or a path the map refuses).
     async fn ask_ground(&mut self, request: &PlanRequest) -> Result<PlanReply, String> {
         let o = self.config.offload;
-        let patience_ms = f64::from(request.budget_ms) * o.ground_budget_factor + o.max_rtt_ms + 300.0;
+        // The ground's planner spends its whole (larger) budget; a loaded machine adds to it.
+        let patience_ms = f64::from(request.budget_ms) * o.ground_budget_factor * 1.5 + o.max_rtt_ms + 300.0;
         let watch = uav_protocol::clock::Stopwatch::start();
         let reply: PlanReply = self
             .bus
             .query(&keys::plan_ground(&self.id), request, Duration::from_secs_f64(patience_ms / 1e3))
             .await
-            .map_err(|e| format!("the ground planner did not answer: {e}"))?;
+            .map_err(|e| {
+                self.ground_retry_at_s = self.cpu.now_s() + GROUND_RETRY_S;
+                format!("the ground planner did not answer (not asked again for {GROUND_RETRY_S:.0} s): {e}")
+            })?;
         self.ground_rtt_ms = Some((watch.elapsed_ms() - reply.compute_time_ms).max(0.0));
         if reply.status != PlanStatus::Exact {
             return Err(format!("the ground planner found no path ({:?})", reply.status));
