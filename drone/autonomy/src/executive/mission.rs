@@ -19,6 +19,7 @@ struct Inspection {
     min_standoff_m: f64,
     min_square_side_m: f64,
     settle_s: f64,
+    max_elevation_deg: f64,
     priority: BTreeMap<String, f64>,
 }
 
@@ -30,6 +31,7 @@ impl Default for Inspection {
             min_standoff_m: 0.8,
             min_square_side_m: 0.3,
             settle_s: 1.0,
+            max_elevation_deg: 18.0,
             priority: BTreeMap::new(),
         }
     }
@@ -105,6 +107,12 @@ impl Mission {
                 inspection.min_square_side_m,
                 0.0,
                 square_side_m,
+            )?,
+            max_elevation_deg: check(
+                "inspection.max_elevation_deg",
+                inspection.max_elevation_deg,
+                1.0,
+                89.0,
             )?,
             ..ViewpointParams::default()
         };

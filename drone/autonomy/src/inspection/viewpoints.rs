@@ -27,6 +27,10 @@ pub struct ViewpointParams {
     pub steps: usize,
     /// Sight lines stop this short of the marker's face (the face itself is occupied), m.
     pub sight_stop_m: f64,
+    /// The marker may be at most this far above or below the horizontal from a viewpoint, deg: the
+    /// camera is level, and the marker must fit in its vertical field of view (the simulator's and
+    /// a D435's colour camera: 27 deg each side; the rest leaves room for the marker's own size).
+    pub max_elevation_deg: f64,
 }
 
 impl Default for ViewpointParams {
@@ -38,6 +42,7 @@ impl Default for ViewpointParams {
             min_square_side_m: 0.3,
             steps: 7,
             sight_stop_m: 0.2,
+            max_elevation_deg: 18.0,
         }
     }
 }
@@ -139,6 +144,15 @@ pub fn problem(
         return Some(format!(
             "{} viewpoint at ({:.2}, {:.2}, {:.2}) is in collision",
             vp.name, p.x, p.y, p.z
+        ));
+    }
+    let to = marker - p;
+    let elevation_deg = to.z.abs().atan2(to.xy().norm()).to_degrees();
+    if elevation_deg > params.max_elevation_deg {
+        return Some(format!(
+            "the marker is {elevation_deg:.0} deg {} the {} viewpoint, out of the level camera's view",
+            if to.z < 0.0 { "below" } else { "above" },
+            vp.name
         ));
     }
     // The sight line, to just in front of the face: clear if no obstacle comes closer than a few

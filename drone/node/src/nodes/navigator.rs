@@ -56,7 +56,9 @@ pub struct NavConfig {
 impl Default for NavConfig {
     fn default() -> Self {
         Self {
-            radius_m: 0.35,
+            // The simulated drone's 0.35 m plus 0.1 m: unseen corners of the map count as free, and
+            // a path planned at the bare radius grazed the plant's low pipe rack.
+            radius_m: 0.45,
             cruise_m_s: 0.5,
             budget_ms: 300,
             replan_budget_ms: 150,

@@ -25,8 +25,9 @@ use super::{Ctx, Progress, fc, lock};
 use crate::nodes::fc::SAFETY_ACTION;
 use crate::nodes::navigator::{NavConfig, NavError, Navigator};
 
-/// Viewpoints keep this clear of the map's occupied voxels beyond the drone's radius, m.
-const VIEWPOINT_MARGIN_M: f64 = 0.1;
+/// Viewpoints keep this clear of the map's occupied voxels beyond the planning radius (itself the
+/// drone's radius plus a margin), m.
+const VIEWPOINT_MARGIN_M: f64 = 0.05;
 /// The parameter inspection targets bind to in mission files.
 const TARGET_PARAM: &str = "DMG";
 
