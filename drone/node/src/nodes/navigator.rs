@@ -374,7 +374,12 @@ impl Navigator {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
         let points: Vec<Point3<f64>> = path.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
-        points.len() >= 2 && points.windows(2).all(|w| validity.motion_valid(&w[0], &w[1]))
+        // As the planner may, the path can step out of the margin first.
+        let free_from = points.iter().position(|p| validity.is_valid(p)).unwrap_or(points.len());
+        points.len() >= 2
+            && points[free_from.min(points.len() - 1)..]
+                .windows(2)
+                .all(|w| validity.motion_valid(&w[0], &w[1]))
     }
 
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
@@ -387,12 +392,13 @@ impl Navigator {
         let mut previous: Option<Point3<f64>> = None;
         while u <= end {
             let Some(s) = trajectory.sample(u) else { return true };
-            if let Some(p) = previous
-                && !validity.motion_valid(&p, &s.position)
-            {
-                return false;
+            match previous {
+                Some(p) if !validity.motion_valid(&p, &s.position) => return false,
+                Some(_) => previous = Some(s.position),
+                // A plan may start inside the margin (the planner steps out to the nearest free
+                // point first): the check begins where the trajectory is free.
+                None => previous = validity.is_valid(&s.position).then_some(s.position),
             }
-            previous = Some(s.position);
             u += 0.2;
         }
         true

@@ -61,15 +61,42 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     let search_stop = || watch.elapsed_ms() >= search_ms;
     let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&search_stop) };
     let config = RrtStarConfig { seed: settings.seed, ..RrtStarConfig::default() };
-    let solution = rrt_star::solve(problem, &validity, &config, &stop);
-    let path = if settings.simplify && solution.path.len() > 2 {
+    // A drone that drifted within its margin of an obstacle is not stuck: it plans from the
+    // nearest free point and steps out to it first.
+    let repaired =
+        (!validity.is_valid(&problem.start)).then(|| nearest_free(&validity, &problem.start)).flatten();
+    let from = Problem { start: repaired.unwrap_or(problem.start), ..problem.clone() };
+    let solution = rrt_star::solve(&from, &validity, &config, &stop);
+    let mut path = if settings.simplify && solution.path.len() > 2 {
         let total_stop = || watch.elapsed_ms() >= budget_ms;
         let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&total_stop) };
         simplify::simplify(&solution.path, &validity, &stop, settings.seed)
     } else {
         solution.path.clone()
     };
+    if repaired.is_some() && !path.is_empty() {
+        path.insert(0, problem.start);
+    }
     PlanOutcome { solution, path, time_ms: watch.elapsed_ms() }
+}
+
+/// How far a start in collision may be moved to the nearest free point, m.
+const START_REPAIR_M: f64 = 0.3;
+
+/// The free point nearest `p` within `START_REPAIR_M` (on a 5 cm grid), if any.
+fn nearest_free(validity: &Validity<'_>, p: &Point3<f64>) -> Option<Point3<f64>> {
+    let step = 0.05;
+    let n = (START_REPAIR_M / step).round() as i32;
+    let mut offsets: Vec<Vector3<f64>> = (-n..=n)
+        .flat_map(|i| {
+            (-n..=n).flat_map(move |j| {
+                (-n..=n).map(move |k| Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * step)
+            })
+        })
+        .filter(|o| o.norm() <= START_REPAIR_M + 1e-9)
+        .collect();
+    offsets.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
+    offsets.into_iter().map(|o| p + o).find(|q| validity.is_valid(q))
 }
 
 fn wire_status(s: Status) -> PlanStatus {
@@ -234,4 +261,44 @@ impl PlanService {
 /// A direction from a heading (for requests that carry the start heading as a velocity).
 pub fn heading_vector(yaw_rad: f64) -> Vector3<f64> {
     Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_start_inside_the_margin_steps_out_first() {
+        let world = uav_autonomy::world::World::from_json(
+            r#"{"name": "t", "bounds": {"min": [0, 0, 0], "max": [6, 6, 3]},
+            "boxes": [{"name": "wall", "center": [3, 4, 1.5], "size": [6, 0.2, 3]}],
+            "markers": [], "exploration_points": [], "drone": {"radius_m": 0.35}}"#,
+            "t.json",
+        )
+        .unwrap();
+        let env = Environment::world(&world);
+        // 0.35 m from the wall's face: inside the 0.45 m the planner keeps.
+        let start = Point3::new(1.0, 3.55, 1.5);
+        let problem = Problem { start, goal: Point3::new(5.0, 1.0, 1.5), goal_tolerance_m: 0.05 };
+        let settings = PlanSettings {
+            radius_m: 0.45,
+            margin_m: 0.0,
+            budget_ms: 50.0,
+            seed: 1,
+            simplify: true,
+            resolution_m: 0.05,
+        };
+        let out = plan(&env, &problem, &settings);
+        assert_eq!(out.solution.status, Status::Exact);
+        assert_eq!(out.path[0], start, "the path begins where the drone is");
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.45 }, 0.0, 0.05);
+        assert!(
+            validity.is_valid(&out.path[1]) && out.path[1].y < 3.5,
+            "then it is clear: {:?}",
+            out.path[1]
+        );
+        // Deep inside an obstacle there is nothing near to step out to.
+        let buried = Problem { start: Point3::new(3.0, 4.0, 1.5), ..problem };
+        assert_eq!(plan(&env, &buried, &settings).solution.status, Status::InvalidStart);
+    }
 }
