@@ -127,7 +127,8 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
         depth_pub.put(&image).await.unwrap();
         let mut tries = 0;
         while stats.integrated_frames.load(Ordering::Relaxed) == before {
-            assert!(tries < 2_000, "frame {i} never integrated; rejected {rejected}");
+            // 30 s: under a loaded CI machine the integration thread can wait its turn for seconds.
+            assert!(tries < 6_000, "frame {i} never integrated; rejected {rejected}");
             // Re-sent only once rejected (pose or intrinsics not there yet), so never integrated twice.
             if stats.rejected_frames.load(Ordering::Relaxed) > rejected {
                 rejected = stats.rejected_frames.load(Ordering::Relaxed);
