@@ -240,11 +240,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     ];
     // The drone's configuration: the built-in one with the offload policy asked for.
     let drone_config = opts.out.join("drone.toml");
-    let policy = match opts.offload {
-        OffloadPolicy::Auto => "auto",
-        OffloadPolicy::Always => "always",
-        OffloadPolicy::Never => "never",
-    };
+    let policy = opts.offload.name();
     std::fs::write(
         &drone_config,
         format!("# Written by uav-ground demo.\n[offload]\npolicy = \"{policy}\"\n"),

@@ -404,11 +404,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             offload,
             ground_planner_s,
         } => {
-            let offload = match offload.as_str() {
-                "always" => uav_drone::config_offload::OffloadPolicy::Always,
-                "never" => uav_drone::config_offload::OffloadPolicy::Never,
-                _ => uav_drone::config_offload::OffloadPolicy::Auto,
-            };
+            // clap has checked the name against the same three.
+            let offload = uav_drone::config_offload::OffloadPolicy::from_name(&offload).unwrap_or_default();
             let opts = demo::DemoOptions {
                 world,
                 speed,

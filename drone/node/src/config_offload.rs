@@ -16,6 +16,22 @@ pub enum OffloadPolicy {
     Never,
 }
 
+impl OffloadPolicy {
+    /// The three, by their names in `drone.toml`.
+    pub const ALL: [(Self, &'static str); 3] =
+        [(Self::Auto, "auto"), (Self::Always, "always"), (Self::Never, "never")];
+
+    /// Its name in `drone.toml`.
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(p, _)| *p == self).map_or("auto", |(_, n)| n)
+    }
+
+    /// The policy called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().find(|(_, n)| *n == name).map(|(p, _)| *p)
+    }
+}
+
 /// Raw `[offload]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -25,13 +25,15 @@ struct Inspection {
 
 impl Default for Inspection {
     fn default() -> Self {
+        // The viewpoint defaults have one home: `ViewpointParams`.
+        let v = ViewpointParams::default();
         Self {
-            standoff_m: 2.0,
-            square_side_m: 1.0,
-            min_standoff_m: 0.8,
-            min_square_side_m: 0.3,
+            standoff_m: v.standoff_m,
+            square_side_m: v.square_side_m,
+            min_standoff_m: v.min_standoff_m,
+            min_square_side_m: v.min_square_side_m,
             settle_s: 1.0,
-            max_elevation_deg: 18.0,
+            max_elevation_deg: v.max_elevation_deg,
             priority: BTreeMap::new(),
         }
     }
