@@ -9,6 +9,7 @@
 //! table, writes `status.json` (with the flight's figures) into the output folder and stops the drone,
 //! then the simulator, with SIGTERM. Detection and inspection of spots come with the executive.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
@@ -49,6 +50,9 @@ pub struct DemoOptions {
     pub faults: Option<PathBuf>,
     /// The drone's offload policy; unless `Never` this ground hosts a planner for it.
     pub offload: OffloadPolicy,
+    /// The drone's saturation threshold for `auto`, percent of all cores (0 forces offloading);
+    /// `None` keeps its default.
+    pub offload_cpu_pct: Option<f64>,
     /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
     pub ground_planner_s: Option<f64>,
 }
@@ -240,12 +244,12 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     ];
     // The drone's configuration: the built-in one with the offload policy asked for.
     let drone_config = opts.out.join("drone.toml");
-    let policy = opts.offload.name();
-    std::fs::write(
-        &drone_config,
-        format!("# Written by uav-ground demo.\n[offload]\npolicy = \"{policy}\"\n"),
-    )
-    .with_context(|| format!("cannot write {}", drone_config.display()))?;
+    let mut offload = format!("policy = \"{}\"\n", opts.offload.name());
+    if let Some(pct) = opts.offload_cpu_pct {
+        let _ = writeln!(offload, "cpu_threshold_pct = {pct:?}");
+    }
+    std::fs::write(&drone_config, format!("# Written by uav-ground demo.\n[offload]\n{offload}"))
+        .with_context(|| format!("cannot write {}", drone_config.display()))?;
     drone_args.extend(["--config".to_string(), drone_config.display().to_string()]);
     drone_args.extend(connect.iter().cloned());
     // The ground planner, unless offloading is off; it may be told to leave mid-mission.

@@ -167,6 +167,10 @@ enum Command {
         /// CPU is saturated), always, or never (no ground planner).
         #[arg(long, value_name = "POLICY", default_value = "auto", value_parser = ["auto", "always", "never"])]
         offload: String,
+        /// With `--offload auto`: the drone's CPU threshold, percent of all cores, above which
+        /// it offloads (0 forces offloading, as under saturation).
+        #[arg(long, value_name = "PCT")]
+        offload_cpu_pct: Option<f64>,
         /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
         #[arg(long, value_name = "S")]
         ground_planner_s: Option<f64>,
@@ -402,6 +406,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             headless,
             faults,
             offload,
+            offload_cpu_pct,
             ground_planner_s,
         } => {
             // clap has checked the name against the same three.
@@ -416,6 +421,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 headless,
                 faults,
                 offload,
+                offload_cpu_pct,
                 ground_planner_s,
             };
             demo::run(&opts).await?;

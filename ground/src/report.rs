@@ -352,7 +352,7 @@ fn summary_table(id: &str, f: &Flight) -> String {
             "spots",
             format!("{} found, {} inspected, {} skipped", s.spots_found, s.spots_inspected, s.spots_skipped),
         ),
-        row("plans", format!("{} onboard, {} on the ground", s.plans_onboard, s.plans_ground)),
+        row("plans", plans_text(s)),
         row("last error", if s.last_error.is_empty() { "none".into() } else { s.last_error.clone() }),
         "</table>".to_string(),
     ]
@@ -422,6 +422,18 @@ pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Repor
     let path = out.join("index.html");
     std::fs::write(&path, html).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(Report { html: path, drones: flights.len(), spots, images, cut })
+}
+
+/// Where the plans were computed, as the report's summary says it.
+fn plans_text(s: &MissionStatus) -> String {
+    let mut text = format!("{} onboard, {} on the ground", s.plans_onboard, s.plans_ground);
+    if s.plan_fallbacks > 0 {
+        let _ = write!(text, " ({} meant for the ground made onboard)", s.plan_fallbacks);
+    }
+    if s.ground_rtt_ms.is_finite() {
+        let _ = write!(text, "; ground round trip {:.1} ms", s.ground_rtt_ms);
+    }
+    text
 }
 
 #[cfg(test)]

@@ -179,6 +179,11 @@ pub struct PlannerJson {
     pub onboard: u32,
     /// On a ground station.
     pub ground: u32,
+    /// Meant for the ground, computed onboard (the ground was late, gone, or its path refused).
+    pub fallbacks: u32,
+    /// The ground planner's last round trip as the drone measured it (reply time less compute
+    /// time), ms; absent if the ground never answered.
+    pub ground_rtt_ms: Option<f64>,
 }
 
 /// `mission.json`.
@@ -317,7 +322,12 @@ impl MissionResult {
             phase: format!("{:?}", status.phase),
             last_error: status.last_error,
             markers,
-            planner: PlannerJson { onboard: status.plans_onboard, ground: status.plans_ground },
+            planner: PlannerJson {
+                onboard: status.plans_onboard,
+                ground: status.plans_ground,
+                fallbacks: status.plan_fallbacks,
+                ground_rtt_ms: status.ground_rtt_ms.is_finite().then_some(status.ground_rtt_ms),
+            },
             onboard_cpu_s: seen.onboard_cpu_s,
             onboard_cpu_s_per_sim_s: seen
                 .onboard_cpu_s

@@ -38,8 +38,23 @@ pub struct DroneStatus {
     pub memory_rss_bytes: Option<u64>,
     /// Last error reported.
     pub last_error: Option<String>,
+    /// Plans computed onboard and on the ground, and plans meant for the ground made onboard.
+    pub plans: Option<PlanCounts>,
+    /// The ground planner's last round trip as the drone measured it, ms.
+    pub ground_rtt_ms: Option<f64>,
     /// The executive's running task (`approach(DMG[2])`), if one runs.
     pub task: Option<String>,
+}
+
+/// Where a drone's plans were computed.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq, Eq)]
+pub struct PlanCounts {
+    /// On the drone.
+    pub onboard: u32,
+    /// On a ground station.
+    pub ground: u32,
+    /// Meant for the ground, made onboard (the ground was late, gone, or its path refused).
+    pub fallbacks: u32,
 }
 
 /// Listens for `listen` and returns every drone seen alive or reporting, sorted by id.
@@ -79,6 +94,8 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                     d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
                     d.spots = Some((m.spots_inspected, m.spots_found));
                     d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
+                    d.plans = Some(PlanCounts { onboard: m.plans_onboard, ground: m.plans_ground, fallbacks: m.plan_fallbacks });
+                    d.ground_rtt_ms = m.ground_rtt_ms.is_finite().then_some(m.ground_rtt_ms);
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },
@@ -117,7 +134,7 @@ fn or_dash<T: std::fmt::Display>(v: Option<T>) -> String {
 /// A fixed-width table for terminals.
 pub fn render_table(drones: &[DroneStatus]) -> String {
     let mut out = format!(
-        "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}\n",
+        "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {:<10} {}\n",
         "ID",
         "ALIVE",
         "PX4",
@@ -129,12 +146,13 @@ pub fn render_table(drones: &[DroneStatus]) -> String {
         "SPOTS",
         "CPU%",
         "RSS",
+        "PLANS",
         "LAST ERROR"
     );
     for d in drones {
         let _ = writeln!(
             out,
-            "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {}",
+            "{:<8} {:<6} {:<9} {:<10} {:<6} {:<8} {:<11} {:<9} {:<9} {:<7} {:<9} {:<10} {}",
             d.id,
             if d.alive { "yes" } else { "no" },
             match (d.fc_connected, d.link_rtt_ms) {
@@ -151,6 +169,7 @@ pub fn render_table(drones: &[DroneStatus]) -> String {
             or_dash(d.spots.map(|(a, b)| format!("{a}/{b}"))),
             or_dash(d.cpu_pct.map(|c| format!("{c:.1}"))),
             or_dash(d.memory_rss_bytes.map(|m| format!("{:.1}MB", m as f64 / 1e6))),
+            or_dash(d.plans.map(|p| format!("{}+{}g", p.onboard, p.ground))),
             or_dash(d.last_error.as_deref()),
         );
     }
@@ -171,6 +190,7 @@ mod tests {
             alive: true,
             fc_connected: Some(true),
             link_rtt_ms: Some(0.42),
+            plans: Some(PlanCounts { onboard: 3, ground: 5, fallbacks: 1 }),
             ..DroneStatus::default()
         };
         let lost = DroneStatus { id: "2".into(), fc_connected: Some(false), ..DroneStatus::default() };
@@ -178,6 +198,7 @@ mod tests {
         let lines: Vec<&str> = table.lines().collect();
         assert!(lines[0].contains("PX4"));
         assert!(lines[1].contains("0.4ms"), "{table}");
+        assert!(lines[0].contains("PLANS") && lines[1].contains("3+5g"), "{table}");
         assert!(lines[2].contains("LOST"), "{table}");
         assert!(render_table(&[]).contains("no drone"));
     }

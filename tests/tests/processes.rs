@@ -309,14 +309,20 @@ fn the_plant_mission_explores_every_point_and_inspects_all_three_markers() {
     );
 }
 
+/// `auto` under forced saturation (a zero CPU threshold): the plans go to the ground while it is
+/// there, and onboard once it has left.
 #[test]
-fn plans_go_to_the_ground_planner_and_fall_back_onboard_when_it_leaves() {
-    let (ok, stdout, result) = arena_demo("offload", &["--offload", "always", "--ground-planner-s", "110"]);
+fn under_saturation_plans_go_to_the_ground_and_fall_back_onboard_when_it_leaves() {
+    let (ok, stdout, result) =
+        arena_demo("offload", &["--offload", "auto", "--offload-cpu-pct", "0", "--ground-planner-s", "110"]);
     assert!(ok, "{stdout}");
-    let (ground, onboard) =
-        (result["planner"]["ground"].as_u64().unwrap(), result["planner"]["onboard"].as_u64().unwrap());
+    let planner = &result["planner"];
+    let (ground, onboard) = (planner["ground"].as_u64().unwrap(), planner["onboard"].as_u64().unwrap());
     assert!(ground > 0, "plans went to the ground while it was there: {result}");
     assert!(onboard > 0, "and were made onboard once it left: {result}");
+    assert!(planner["fallbacks"].as_u64().unwrap() >= 1, "the first plan after it left fell back: {result}");
+    let rtt_ms = planner["ground_rtt_ms"].as_f64().expect("a measured round trip");
+    assert!((0.0..200.0).contains(&rtt_ms), "loopback round trip {rtt_ms} ms");
     assert!(stdout.contains("the ground planner leaves"), "{stdout}");
     assert_eq!(result["collisions"], 0);
 }

@@ -23,3 +23,7 @@ string last_error
 bool ground_link_ok
 uint32 plans_onboard
 uint32 plans_ground
+# Plans meant for the ground that were computed onboard (late, gone, no path, refused).
+uint32 plan_fallbacks
+# The ground planner's last measured round trip (reply time less its compute time); NaN before one.
+float64 ground_rtt_ms

@@ -380,6 +380,11 @@ pub struct MissionStatus {
     pub plans_onboard: u32,
     /// Plans computed on the ground.
     pub plans_ground: u32,
+    /// Plans meant for the ground that were computed onboard (late, gone, no path, refused).
+    pub plan_fallbacks: u32,
+    /// The ground planner's last measured round trip (reply time less its compute time), ms; NaN
+    /// before one was measured.
+    pub ground_rtt_ms: f64,
 }
 
 /// Task-node state (`TaskNode.STATE_*`).

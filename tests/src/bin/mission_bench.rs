@@ -5,7 +5,12 @@
 //! sighting to the end of its inspection, the onboard process's CPU time per simulated second, and
 //! how much faster than real time the run went.
 //!
-//! Usage: `scripts/mission-bench.sh [--world FILE] [--speed X] [--seed N] [--out DIR]`. The
+//! With `--compare offload` the two runs are instead the attention mission with every plan onboard
+//! (`--offload never`) and under forced saturation (`auto` with a zero CPU threshold), with where
+//! the plans were computed: how often the drone offloaded, and the onboard CPU that saved.
+//!
+//! Usage: `scripts/mission-bench.sh [--world FILE] [--speed X] [--seed N] [--out DIR]
+//! [--compare policy|offload]`. The
 //! binaries it starts are the ones next to it (the dev profile, optimized as the demo is). The real
 //! time factor is that of processes paced by the simulator at `--speed`, not of a lockstep host.
 
@@ -20,6 +25,7 @@ struct Args {
     speed: f64,
     seed: u64,
     out: PathBuf,
+    offload: bool,
 }
 
 fn args() -> anyhow::Result<Args> {
@@ -29,6 +35,7 @@ fn args() -> anyhow::Result<Args> {
         speed: 5.0,
         seed: 1,
         out: std::env::temp_dir().join("mission-bench"),
+        offload: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -38,7 +45,12 @@ fn args() -> anyhow::Result<Args> {
             "--speed" => a.speed = value()?.parse().context("--speed")?,
             "--seed" => a.seed = value()?.parse().context("--seed")?,
             "--out" => a.out = value()?.into(),
-            other => bail!("unknown flag {other} (known: --world --speed --seed --out)"),
+            "--compare" => match value()?.as_str() {
+                "policy" => a.offload = false,
+                "offload" => a.offload = true,
+                other => bail!("--compare {other}: policy or offload"),
+            },
+            other => bail!("unknown flag {other} (known: --world --speed --seed --out --compare)"),
         }
     }
     Ok(a)
@@ -56,8 +68,9 @@ fn ground() -> anyhow::Result<PathBuf> {
     Ok(path)
 }
 
-/// One mission with `mission`; its `mission.json` and the wall-clock seconds it took.
-fn run(a: &Args, name: &str, mission: &Path) -> anyhow::Result<(serde_json::Value, f64)> {
+/// One mission with `mission` and `extra` demo flags; its `mission.json` and the wall-clock
+/// seconds it took.
+fn run(a: &Args, name: &str, mission: &Path, extra: &[&str]) -> anyhow::Result<(serde_json::Value, f64)> {
     let out = a.out.join(name);
     let watch = Stopwatch::start();
     let status = Command::new(ground()?)
@@ -66,6 +79,7 @@ fn run(a: &Args, name: &str, mission: &Path) -> anyhow::Result<(serde_json::Valu
         .arg(&a.world)
         .arg("--mission")
         .arg(mission)
+        .args(extra)
         .args(["--speed", &a.speed.to_string(), "--seed", &a.seed.to_string(), "--out"])
         .arg(&out)
         .status()
@@ -79,17 +93,24 @@ fn run(a: &Args, name: &str, mission: &Path) -> anyhow::Result<(serde_json::Valu
 fn main() -> anyhow::Result<()> {
     let a = args()?;
     let missions = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/missions");
-    let policies = [("attention", "explore_inspect.toml"), ("naive", "explore_then_inspect.toml")];
+    let runs: [(&str, &str, &[&str]); 2] = if a.offload {
+        [
+            ("never", "explore_inspect.toml", &["--offload", "never"]),
+            ("auto-saturated", "explore_inspect.toml", &["--offload", "auto", "--offload-cpu-pct", "0"]),
+        ]
+    } else {
+        [("attention", "explore_inspect.toml", &[]), ("naive", "explore_then_inspect.toml", &[])]
+    };
     let mut rows = Vec::new();
-    for (name, file) in policies {
-        let (r, wall_s) = run(&a, name, &missions.join(file))?;
+    for (name, file, extra) in runs {
+        let (r, wall_s) = run(&a, name, &missions.join(file), extra)?;
         rows.push((name, r, wall_s));
     }
     println!("\nworld {}, seed {}, --speed {}", a.world.display(), a.seed, a.speed);
     println!(
-        "| policy | mission time s | distance m | points | inspected | collisions | sighting -> inspected s (per marker) | onboard CPU s per sim s | sim s per wall s |"
+        "| policy | mission time s | distance m | points | inspected | collisions | sighting -> inspected s (per marker) | onboard CPU s per sim s | sim s per wall s | plans onboard / ground / fallbacks | ground round trip ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, r, wall_s) in &rows {
         let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
         let markers = r["markers"].as_array().cloned().unwrap_or_default();
@@ -102,7 +123,7 @@ fn main() -> anyhow::Result<()> {
             })
             .collect();
         println!(
-            "| {name} | {:.1} | {:.1} | {}/{} | {inspected}/{} | {} | {} | {:.3} | {:.1} |",
+            "| {name} | {:.1} | {:.1} | {}/{} | {inspected}/{} | {} | {} | {:.3} | {:.1} | {} / {} / {} | {} |",
             f("mission_time_s"),
             f("distance_m"),
             r["exploration_points_reached"],
@@ -112,6 +133,10 @@ fn main() -> anyhow::Result<()> {
             delays.join(", "),
             f("onboard_cpu_s_per_sim_s"),
             f("mission_time_s") / wall_s,
+            r["planner"]["onboard"],
+            r["planner"]["ground"],
+            r["planner"]["fallbacks"],
+            r["planner"]["ground_rtt_ms"].as_f64().map_or("-".into(), |ms| format!("{ms:.1}")),
         );
     }
     Ok(())

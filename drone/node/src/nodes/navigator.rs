@@ -104,6 +104,8 @@ pub struct NavReport {
     /// Plans meant for the ground that were computed onboard (no answer in time, no path, or a
     /// path the drone's own map refused).
     pub fallbacks: u32,
+    /// The ground's last measured round trip (reply time less its compute time), ms.
+    pub ground_rtt_ms: Option<f64>,
 }
 
 /// The navigator of one drone.
@@ -128,8 +130,6 @@ pub struct Navigator {
     pub report: NavReport,
     trajectories: Publisher<PlanReply>,
     cpu: CpuWindow,
-    /// The ground's last measured round trip (reply time less its compute time), ms.
-    ground_rtt_ms: Option<f64>,
     /// After the ground failed to answer, it is not asked again before this (wall time, s since
     /// the CPU window's start): a ground that left costs one timeout, not one per plan.
     ground_retry_at_s: f64,
@@ -214,7 +214,6 @@ impl Navigator {
             report: NavReport::default(),
             trajectories: bus.publisher(&keys::trajectory(&id)).await?,
             cpu: CpuWindow::new(),
-            ground_rtt_ms: None,
             ground_retry_at_s: 0.0,
             id,
             bus,
@@ -333,7 +332,7 @@ impl Navigator {
     /// True if this plan should go to the ground, by the offload policy.
     fn offloading(&mut self) -> bool {
         let o = self.config.offload;
-        let rtt_ok = self.ground_rtt_ms.is_none_or(|r| r <= o.max_rtt_ms);
+        let rtt_ok = self.report.ground_rtt_ms.is_none_or(|r| r <= o.max_rtt_ms);
         if self.cpu.now_s() < self.ground_retry_at_s {
             return false;
         }
@@ -359,7 +358,7 @@ impl Navigator {
                 self.ground_retry_at_s = self.cpu.now_s() + GROUND_RETRY_S;
                 format!("the ground planner did not answer (not asked again for {GROUND_RETRY_S:.0} s): {e}")
             })?;
-        self.ground_rtt_ms = Some((watch.elapsed_ms() - reply.compute_time_ms).max(0.0));
+        self.report.ground_rtt_ms = Some((watch.elapsed_ms() - reply.compute_time_ms).max(0.0));
         if reply.status != PlanStatus::Exact {
             return Err(format!("the ground planner found no path ({:?})", reply.status));
         }

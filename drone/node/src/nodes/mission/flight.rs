@@ -434,6 +434,8 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             let mut p = lock(&progress);
             p.plans = nav.report.plans - nav.report.plans_ground;
             p.plans_ground = nav.report.plans_ground;
+            p.fallbacks = nav.report.fallbacks;
+            p.ground_rtt_ms = nav.report.ground_rtt_ms;
         }
     }
     mind.publish();

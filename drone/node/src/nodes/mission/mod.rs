@@ -41,6 +41,8 @@ struct Progress {
     /// Plans computed onboard and on the ground.
     plans: u32,
     plans_ground: u32,
+    fallbacks: u32,
+    ground_rtt_ms: Option<f64>,
     /// The executive's working memory and its running node (-1 if none).
     nodes: Vec<msg::TaskNode>,
     active: i32,
@@ -212,6 +214,8 @@ pub async fn run(
                     last_error: p.last_error,
                     plans_onboard: p.plans,
                     plans_ground: p.plans_ground,
+                    plan_fallbacks: p.fallbacks,
+                    ground_rtt_ms: p.ground_rtt_ms.unwrap_or(f64::NAN),
                     ..MissionStatus::default()
                 };
                 status.put(&msg).await?;
