@@ -193,6 +193,19 @@ pub struct Telemetry {
     pub home_known: bool,
     /// When the latest message from the autopilot arrived, on our clock.
     pub last_message_ns: StampNs,
+    /// The newest timestamp the autopilot has put on a message, µs since its boot: its "now".
+    pub autopilot_time_us: u64,
+    /// The autopilot's timestamp of `position`, µs since its boot.
+    pub position_time_us: Option<u64>,
+}
+
+impl Telemetry {
+    /// How old the position estimate is on the autopilot's own clock (its newest timestamp less
+    /// the estimate's), ns: an estimate that stopped updating, untouched by the link's delay or by
+    /// this process being descheduled (which on our clock would look the same).
+    pub fn estimate_age_ns(&self) -> Option<u64> {
+        self.position_time_us.map(|p| self.autopilot_time_us.saturating_sub(p).saturating_mul(1000))
+    }
 }
 
 /// The client.
@@ -302,6 +315,14 @@ impl FcClient {
         }
         let t = &mut self.telemetry;
         t.last_message_ns = now_ns;
+        if let Some(us) = autopilot_time_us(msg) {
+            // Time going back by more than a message's lateness is a reboot: start again from it.
+            t.autopilot_time_us = if us.saturating_add(AUTOPILOT_REBOOT_US) < t.autopilot_time_us {
+                us
+            } else {
+                t.autopilot_time_us.max(us)
+            };
+        }
         match msg {
             MavMessage::HEARTBEAT(h) => {
                 self.last_heartbeat_ns = Some(now_ns);
@@ -350,6 +371,7 @@ impl FcClient {
                 let p = Vector3::new(f64::from(o.x), f64::from(o.y), f64::from(o.z));
                 if p.iter().all(|c| c.is_finite()) {
                     t.position = Some((frames::ned_to_enu(&p), stamp));
+                    t.position_time_us = Some(o.time_usec);
                 }
                 if let Some(q) = frames::quat_from_wxyz_f32(o.q) {
                     t.attitude = Some((frames::ned_frd_to_enu_flu(&q), stamp));
@@ -374,6 +396,7 @@ impl FcClient {
                 // ODOMETRY is the richer source; LOCAL_POSITION_NED fills in when it is not streamed.
                 if p.iter().all(|c| c.is_finite()) && t.position.is_none_or(|(_, s)| stamp > s) {
                     t.position = Some((frames::ned_to_enu(&p), stamp));
+                    t.position_time_us = Some(u64::from(l.time_boot_ms) * 1000);
                     let v = Vector3::new(f64::from(l.vx), f64::from(l.vy), f64::from(l.vz));
                     t.velocity = Some(frames::ned_to_enu(&v));
                 }
@@ -788,6 +811,27 @@ impl FcClient {
             self.params.retain(|p| p.id != id);
             self.outcomes.push((id, CommandOutcome::Timeout));
         }
+    }
+}
+
+/// An autopilot timestamp this far behind the newest one is a reboot, not a late message, µs.
+const AUTOPILOT_REBOOT_US: u64 = 5_000_000;
+
+/// The autopilot's timestamp on `msg`, µs since its boot, for the kinds that carry one (HIGHRES_IMU
+/// and ATTITUDE stream fastest on PX4; an estimate's own messages carry the estimate's time).
+fn autopilot_time_us(msg: &MavMessage) -> Option<u64> {
+    let ms = |t: u32| Some(u64::from(t) * 1000);
+    match msg {
+        MavMessage::ODOMETRY(m) => Some(m.time_usec),
+        MavMessage::HIGHRES_IMU(m) => Some(m.time_usec),
+        MavMessage::ALTITUDE(m) => Some(m.time_usec),
+        MavMessage::ATTITUDE(m) => ms(m.time_boot_ms),
+        MavMessage::ATTITUDE_QUATERNION(m) => ms(m.time_boot_ms),
+        MavMessage::LOCAL_POSITION_NED(m) => ms(m.time_boot_ms),
+        MavMessage::GLOBAL_POSITION_INT(m) => ms(m.time_boot_ms),
+        MavMessage::POSITION_TARGET_LOCAL_NED(m) => ms(m.time_boot_ms),
+        MavMessage::SYSTEM_TIME(m) => ms(m.time_boot_ms),
+        _ => None,
     }
 }
 

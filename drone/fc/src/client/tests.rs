@@ -253,3 +253,42 @@ fn a_late_duplicate_ack_does_not_complete_the_next_command() {
     c.on_message(400 * MS, &PX4, &ack(arm, MavResult::MAV_RESULT_ACCEPTED));
     assert_eq!(c.take_outcomes(), vec![(second, CommandOutcome::Accepted)]);
 }
+
+#[test]
+fn the_estimate_age_is_read_on_the_autopilots_clock() {
+    use mavlink::dialects::common::{ATTITUDE_QUATERNION_DATA, ODOMETRY_DATA};
+    let odometry = |time_usec: u64| {
+        MavMessage::ODOMETRY(ODOMETRY_DATA {
+            time_usec,
+            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+            q: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        })
+    };
+    let attitude = |time_boot_ms: u32| {
+        MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+            time_boot_ms,
+            q1: 1.0,
+            ..Default::default()
+        })
+    };
+    let mut c = FcClient::new(ClientConfig::default());
+    assert_eq!(c.telemetry().estimate_age_ns(), None);
+    c.on_message(10 * MS, &PX4, &odometry(100_000_000));
+    c.on_message(11 * MS, &PX4, &attitude(100_000));
+    assert_eq!(c.telemetry().estimate_age_ns(), Some(0));
+    // This process was descheduled for 400 ms: the messages arrive late, all at once, but on the
+    // autopilot's clock the estimate is as fresh as ever.
+    c.on_message(420 * MS, &PX4, &attitude(100_020));
+    c.on_message(420 * MS, &PX4, &odometry(100_020_000));
+    assert_eq!(c.telemetry().estimate_age_ns(), Some(0));
+    // The estimate freezes while the autopilot's clock goes on.
+    c.on_message(700 * MS, &PX4, &odometry(100_020_000));
+    c.on_message(700 * MS, &PX4, &attitude(100_300));
+    assert_eq!(c.telemetry().estimate_age_ns(), Some(280 * MS));
+    // A reboot starts the clock again.
+    c.on_message(800 * MS, &PX4, &attitude(50));
+    c.on_message(801 * MS, &PX4, &odometry(60_000));
+    assert_eq!(c.telemetry().estimate_age_ns(), Some(0));
+}

@@ -266,8 +266,12 @@ fn flying(t: &Telemetry) -> bool {
 /// that stops while PX4 keeps talking. Measured against our clock instead, a stall of this process
 /// (or a sped-up simulation outrunning it) would look like a freeze; and a silent link is the
 /// link-loss check's business.
+/// The pose's age: on the autopilot's clock when it stamps its messages (so a descheduled drone
+/// process is not taken for a frozen estimate), else since its arrival on ours.
 fn pose_age_ns(t: &Telemetry) -> u64 {
-    t.position.map_or(u64::MAX, |(_, stamp)| t.last_message_ns.saturating_sub(stamp))
+    t.estimate_age_ns()
+        .or_else(|| t.position.map(|(_, stamp)| t.last_message_ns.saturating_sub(stamp)))
+        .unwrap_or(u64::MAX)
 }
 
 /// The safety action: land (always possible on PX4) or hold.
