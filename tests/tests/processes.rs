@@ -292,11 +292,7 @@ fn an_obstacle_appearing_on_the_route_is_flown_around() {
     );
 }
 
-// Out of CI until the marker pose ambiguity is handled: in about one run in six the fused pose of
-// plant marker 2 came out turned by ~50 degrees (an IPPE flip from oblique early sightings), and the
-// approach was flown where that pose put it. Run it with `cargo test -p uav-e2e -- --ignored`.
 #[test]
-#[ignore = "flaky: marker 2's fused pose sometimes flips (see the comment); run with --ignored"]
 fn the_plant_mission_explores_every_point_and_inspects_all_three_markers() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let (ok, stdout, result) = demo("plant", "plant_20x10.json", "explore_inspect.toml", 6.0, &[]);

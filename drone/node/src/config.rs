@@ -24,6 +24,8 @@ pub struct RawDroneConfig {
     pub detection: crate::config_detection::RawDetection,
     /// `[offload]`.
     pub offload: crate::config_offload::RawOffload,
+    /// `[mission]`.
+    pub mission: crate::config_mission::RawMissionConfig,
 }
 
 /// Raw `[fc]`.
@@ -151,6 +153,7 @@ impl Default for RawDroneConfig {
             mapping: crate::config_sensing::RawMapping::default(),
             detection: crate::config_detection::RawDetection::default(),
             offload: crate::config_offload::RawOffload::default(),
+            mission: crate::config_mission::RawMissionConfig::default(),
         }
     }
 }
@@ -178,6 +181,8 @@ pub struct DroneConfig {
     pub detection: crate::config_detection::DetectionConfig,
     /// Where the navigator's plans are computed.
     pub offload: crate::config_offload::OffloadConfig,
+    /// The mission node's safety behaviour.
+    pub mission: crate::config_mission::MissionConfig,
 }
 
 /// Checks a node list against [`KNOWN_NODES`].
@@ -208,6 +213,7 @@ impl Validate for RawDroneConfig {
             mapping: self.mapping.validate(file)?,
             detection: self.detection.validate(file)?,
             offload: self.offload.validate(file)?,
+            mission: self.mission.validate(file)?,
         })
     }
 }

@@ -31,6 +31,8 @@ pub struct RawDetection {
     pub outlier_deg: f64,
     /// Agreeing sightings that make a target.
     pub min_sightings: usize,
+    /// Corner noise assumed when weighing a sighting's two pose solutions, px.
+    pub corner_sigma_px: f64,
     /// Approach distance in front of the marker, m.
     pub standoff_m: f64,
     /// Inspection square side, m.
@@ -54,6 +56,7 @@ impl Default for RawDetection {
             outlier_m: f.outlier_m,
             outlier_deg: f.outlier_deg,
             min_sightings: f.min_sightings,
+            corner_sigma_px: f.corner_sigma_px,
             standoff_m: v.standoff_m,
             square_side_m: v.square_side_m,
             min_standoff_m: v.min_standoff_m,
@@ -129,6 +132,13 @@ impl RawDetection {
                     1.0,
                     1000.0,
                 )? as usize,
+                corner_sigma_px: check_range(
+                    file,
+                    "detection.corner_sigma_px",
+                    self.corner_sigma_px,
+                    0.01,
+                    10.0,
+                )?,
             },
             viewpoints: ViewpointParams {
                 standoff_m,

@@ -5,6 +5,7 @@
 pub mod camera_info;
 pub mod config;
 pub mod config_detection;
+pub mod config_mission;
 pub mod config_offload;
 pub mod config_sensing;
 pub mod detect_tool;
@@ -103,6 +104,7 @@ pub async fn run(
                     },
                     detection: config.detection.clone(),
                     body_from_rgb: config.cameras.body_from_rgb,
+                    config: config.mission,
                 };
                 tasks.spawn(nodes::mission::run(
                     id.clone(),

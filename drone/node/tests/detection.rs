@@ -171,3 +171,80 @@ async fn the_node_publishes_detections_and_a_target_over_zenoh() {
     stop.send(true).unwrap();
     node.await.unwrap().unwrap();
 }
+
+/// Body poses from which the plant route sees marker 2 (on wall_W2 at (12.85, 6, 1.5), facing
+/// -x), in the order a mission meets them: first from 6-7 m past the end of wall_W1, where the
+/// marker spans 12-18 px and its pose is ambiguous (a mission fused it turned by 53 degrees from
+/// there), then along the aisle x = 10.5 and across to (11.5, 9.2), up to 65 degrees off its
+/// normal. The camera is turned towards the marker give or take 25 degrees, so it lands anywhere
+/// across the image.
+/// The first views of [`route_views_of_marker_2`], from past the wall only.
+const FROM_AFAR: usize = 18;
+
+fn route_views_of_marker_2(rng: &mut ChaCha8Rng) -> Vec<Isometry3<f64>> {
+    use rand::Rng;
+    let past_the_wall = (0..6).map(|i| (7.0, 7.3 + 0.1 * f64::from(i))).chain((0..12).map(|_| (6.8, 9.0)));
+    let aisle = (0..=20).map(|i| (10.5, 1.0 + 0.25 * f64::from(i)));
+    let across = (1..=8).map(|i| (10.5 + f64::from(i) / 8.0, 6.0 + 3.2 * f64::from(i) / 8.0));
+    past_the_wall
+        .chain(aisle)
+        .chain(across)
+        .map(|(x, y)| {
+            let yaw = (6.0 - y).atan2(12.85 - x) + rng.random_range(-25f64..25.0).to_radians();
+            Isometry3::from_parts(
+                Translation3::new(x, y, 1.5),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn oblique_and_distant_sightings_of_a_marker_fuse_to_its_true_orientation() {
+    use uav_autonomy::inspection::fusion::MarkerFusion;
+    let world = plant();
+    let config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+    let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+    let cam = Pinhole::from_hfov(640, 480, 69.0);
+    let model = uav_drone::camera_info::camera_model(&cam.info(Header::default()));
+    let m = &world.markers[1];
+    let truth = marker_frame(Vector3::from(m.center), Vector3::from(m.normal));
+    let colour = ColourModel { noise: 2.0, blur_px: 0 };
+    let off_deg = |p: &Isometry3<f64>| p.rotation.angle_to(&truth.rotation).to_degrees();
+    // The worst target estimate over every run once the marker has been seen from a second
+    // direction (the aisle), with both solutions kept and, for comparison, with the best one only;
+    // and the worst while it had been seen from past the wall only, where nothing can tell.
+    let (mut worst, mut worst_single, mut worst_from_afar) = (0f64, 0f64, 0f64);
+    let (mut flipped, mut seen) = (0, 0);
+    for seed in 0..12 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let views = route_views_of_marker_2(&mut rng);
+        let mut perception = Perception::new(config.detection.clone(), config.cameras.body_from_rgb);
+        let mut single = MarkerFusion::new(config.detection.fusion);
+        for (i, body) in views.iter().enumerate() {
+            let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
+            let frame =
+                render(&scene, &cam, &(body * config.cameras.body_from_rgb), &colour, &mut rng, &header);
+            let (array, fused) = perception.process(&frame.image, &model, Some(body)).unwrap();
+            for d in array.detections.iter().filter(|d| d.marker_id == 2) {
+                seen += 1;
+                let w = d.world_from_marker.to_isometry().unwrap();
+                flipped += usize::from(off_deg(&w) > 20.0);
+                let f = single.add(2, w).unwrap();
+                if single.is_target(&f) && i >= FROM_AFAR {
+                    worst_single = worst_single.max(off_deg(&f.world_from_marker));
+                }
+            }
+            for (_, f) in fused.iter().filter(|(id, f)| *id == 2 && perception.fusion.is_target(f)) {
+                let w = if i < FROM_AFAR { &mut worst_from_afar } else { &mut worst };
+                *w = w.max(off_deg(&f.world_from_marker));
+            }
+        }
+    }
+    println!(
+        "{flipped} of {seen} sightings turned > 20 deg; worst target estimate {worst:.1} deg \
+         (best solutions only: {worst_single:.1} deg; from past the wall only: {worst_from_afar:.1} deg)"
+    );
+    assert!(flipped > 0, "the views exercise the ambiguity");
+    assert!(worst < 5.0, "a target estimate was {worst:.1} degrees off");
+}

@@ -26,6 +26,9 @@ pub struct MarkerPose {
     pub reprojection_error_px: f64,
     /// The other IPPE solution's error, px (close to the chosen one: the pose is ambiguous).
     pub alternative_error_px: f64,
+    /// The other IPPE solution (the plane mirrored about the line of sight), if it lies in front of
+    /// the camera: when the two errors are close, only other views can tell which one is true.
+    pub alternative: Option<Isometry3<f64>>,
     /// Covariance of (x, y, z, rx, ry, rz): translation in m, a rotation perturbation in the
     /// camera frame in rad.
     pub covariance: SMatrix<f64, 6, 6>,
@@ -226,6 +229,7 @@ pub fn estimate(camera: &CameraModel, corners_px: &[[f64; 2]; 4], side_m: f64) -
         camera_from_marker: *best,
         reprojection_error_px: rms(r),
         alternative_error_px: solutions.get(1).map_or(f64::INFINITY, |s| rms(&s.1)),
+        alternative: solutions.get(1).map(|s| s.0),
         covariance,
     })
 }

@@ -15,8 +15,10 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use tokio::sync::watch;
-use uav_autonomy::aruco::{CameraModel, Detector, DetectorParams, Dictionary, GrayImage, estimate_pose};
-use uav_autonomy::inspection::fusion::{Fused, MarkerFusion};
+use uav_autonomy::aruco::{
+    CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
+};
+use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
 use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
 use uav_autonomy::inspection::world_from_marker;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
@@ -87,8 +89,8 @@ impl Perception {
             }
             let world = world_from_body
                 .map(|b| world_from_marker(b, &self.body_from_camera, &pose.camera_from_marker));
-            if let Some(w) = world
-                && let Some(f) = self.fusion.add(m.id, w)
+            if let (Some(b), Some(w)) = (world_from_body, world)
+                && let Some(f) = self.fusion.add_sighting(m.id, self.sighting(b, w, &pose))
             {
                 fused.push((m.id, f));
             }
@@ -109,6 +111,32 @@ impl Perception {
         }
         Ok((MarkerDetectionArray { header: image.header.clone(), detections }, fused))
     }
+
+    /// A sighting at world pose `w`, with the pose's other solution when it fits the corners
+    /// well enough to be accepted itself: the fusion decides between the two with other views.
+    fn sighting(&self, world_from_body: &Isometry3<f64>, w: Isometry3<f64>, pose: &MarkerPose) -> Sighting {
+        match pose.alternative {
+            Some(alternative) if pose.alternative_error_px <= self.config.max_reprojection_px => {
+                Sighting::ambiguous(
+                    w,
+                    pose.reprojection_error_px,
+                    world_from_marker(world_from_body, &self.body_from_camera, &alternative),
+                    pose.alternative_error_px,
+                    self.fusion.params().corner_sigma_px,
+                )
+            }
+            _ => Sighting::certain(w),
+        }
+    }
+}
+
+/// A target estimate moved this far is published again, m and degrees.
+const REPUBLISH_M: f64 = 0.02;
+const REPUBLISH_DEG: f64 = 1.0;
+
+fn moved(old: &Isometry3<f64>, new: &Isometry3<f64>) -> bool {
+    (old.translation.vector - new.translation.vector).norm() > REPUBLISH_M
+        || old.rotation.angle_to(&new.rotation).to_degrees() > REPUBLISH_DEG
 }
 
 fn viewpoint_msg(v: &viewpoints::Viewpoint, placement: Placement, reason: &str) -> msg::Viewpoint {
@@ -174,8 +202,8 @@ pub async fn run(
     let mut mirror = MapMirror::new(map_params);
     let mut camera: Option<CameraModel> = None;
     let mut next_frame_ns = 0u64;
-    // Sightings behind the last published target of each id.
-    let mut published: BTreeMap<u32, usize> = BTreeMap::new();
+    // The last published estimate of each target.
+    let mut published: BTreeMap<u32, Isometry3<f64>> = BTreeMap::new();
     let shape = DroneShape::Sphere { radius_m: world.drone.radius_m };
     loop {
         tokio::select! {
@@ -227,10 +255,12 @@ pub async fn run(
                 }
                 for (marker, f) in fused {
                     let is_target = lock(&perception).fusion.is_target(&f);
-                    if !is_target || published.get(&marker) == Some(&f.inliers) {
+                    // A full window keeps its count while the pose still settles (closer views
+                    // outvote distant ambiguous ones): a target goes out again when it moved.
+                    if !is_target || published.get(&marker).is_some_and(|p| !moved(p, &f.world_from_marker)) {
                         continue;
                     }
-                    published.insert(marker, f.inliers);
+                    published.insert(marker, f.world_from_marker);
                     let (map, bounds, params, pose) = (mirror.map().clone(), world.bounds, config.viewpoints, f.world_from_marker);
                     // Tens of sight lines through the map: off the async runtime.
                     let placed = tokio::task::spawn_blocking(move || {

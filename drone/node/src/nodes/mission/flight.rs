@@ -198,13 +198,43 @@ async fn capture(
     }
 }
 
-/// The approach viewpoint with the heading aligned on the marker (the first trajectory), then the
-/// capture there.
-async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) -> Result<(), String> {
-    let (target, vps) = mind.place(id, nav.map()).await?;
-    let a = vps.approach;
-    nav.fly_to(&a.position).await.map_err(|e| format!("approach: {e}"))?;
-    nav.turn_to(a.yaw_rad).await.map_err(|e| format!("facing the marker: {e}"))?;
+/// Flights the approach may take. A target first fused from far off can be its mirror image
+/// (the pose ambiguity of a small marker): the views on the way and at the viewpoint refine it,
+/// and the drone flies again to where the refined estimate puts the viewpoint.
+const APPROACH_PASSES: usize = 3;
+/// An approach viewpoint that moved less than this since the flight there began is reached, m.
+const APPROACH_SETTLED_M: f64 = 0.1;
+/// Or turned less than this, degrees.
+const APPROACH_SETTLED_DEG: f64 = 5.0;
+
+/// The approach viewpoint with the heading aligned on the marker (the first trajectory), flown
+/// again while the closer views move it, then the capture there.
+async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, id: u32) -> Result<(), String> {
+    let (mut target, vps) = mind.place(id, nav.map()).await?;
+    let mut a = vps.approach;
+    for pass in 1..=APPROACH_PASSES {
+        nav.fly_to(&a.position).await.map_err(|e| format!("approach: {e}"))?;
+        nav.turn_to(a.yaw_rad).await.map_err(|e| format!("facing the marker: {e}"))?;
+        nav.hover(mind.ctx.mission.settle_s).await.map_err(|e| format!("approach: {e}"))?;
+        mind.take_in();
+        let (refined, vps) = mind.place(id, nav.map()).await?;
+        target = refined;
+        let moved_m = (vps.approach.position - a.position).norm();
+        let turned_deg = uav_fc::frames::wrap_pi(vps.approach.yaw_rad - a.yaw_rad).abs().to_degrees();
+        if moved_m <= APPROACH_SETTLED_M && turned_deg <= APPROACH_SETTLED_DEG {
+            break;
+        }
+        if pass == APPROACH_PASSES {
+            tracing::warn!(
+                "marker {id}: its approach viewpoint still moves ({moved_m:.2} m); capturing here"
+            );
+            break;
+        }
+        tracing::info!(
+            "marker {id}: the closer views moved its approach viewpoint by {moved_m:.2} m and {turned_deg:.0} degrees; flying there"
+        );
+        a = vps.approach;
+    }
     capture(nav, camera, mind, id, &target, a.name).await.map_err(|e| e.to_string())
 }
 

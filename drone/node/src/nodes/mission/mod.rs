@@ -25,6 +25,7 @@ use uav_protocol::{Bus, BusError, Clock};
 
 use super::navigator::NavConfig;
 use crate::config_detection::DetectionConfig;
+use crate::config_mission::{GroundLost, MissionConfig};
 use uav_autonomy::executive::{DEFAULT_MISSION, Mission};
 
 /// Progress of the running mission, shared by the flight and the command server.
@@ -76,6 +77,47 @@ async fn end_and_land(
     Ok(())
 }
 
+/// The ground stations alive, from their liveliness tokens.
+#[derive(Debug, Default)]
+struct GroundLink {
+    alive: std::collections::BTreeSet<Id>,
+    /// When the last one went (none if one is alive, or none was ever seen).
+    lost_since_ns: Option<u64>,
+    /// The lost-link action was taken for this loss.
+    handled: bool,
+    /// The mission holds because of it.
+    held: bool,
+}
+
+impl GroundLink {
+    /// Takes in a liveliness change; true if this brought a ground back after a loss.
+    fn update(&mut self, event: uav_protocol::bus::Liveliness, now_ns: u64) -> bool {
+        match event {
+            uav_protocol::bus::Liveliness::Alive(g) => {
+                self.alive.insert(g);
+                self.handled = false;
+                self.lost_since_ns.take().is_some()
+            }
+            uav_protocol::bus::Liveliness::Gone(g) => {
+                self.alive.remove(&g);
+                if self.alive.is_empty() && self.lost_since_ns.is_none() {
+                    self.lost_since_ns = Some(now_ns);
+                }
+                false
+            }
+        }
+    }
+
+    fn ok(&self) -> bool {
+        !self.alive.is_empty()
+    }
+
+    /// How long every ground has been gone, s.
+    fn lost_for_s(&self, now_ns: u64) -> Option<f64> {
+        self.lost_since_ns.map(|t| now_ns.saturating_sub(t) as f64 / NS_PER_S as f64)
+    }
+}
+
 /// What a flight needs of the node.
 #[derive(Clone)]
 struct Ctx {
@@ -103,6 +145,8 @@ pub struct MissionSetup {
     pub detection: DetectionConfig,
     /// The colour camera's mount.
     pub body_from_rgb: Isometry3<f64>,
+    /// `[mission]`: what a lost ground link does.
+    pub config: MissionConfig,
 }
 
 /// Runs the mission node for drone `id` in `world` until `shutdown`.
@@ -113,7 +157,9 @@ pub async fn run(
     clock: Clock,
     mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
-    let MissionSetup { world, map, nav, detection, body_from_rgb } = setup;
+    let MissionSetup { world, map, nav, detection, body_from_rgb, config } = setup;
+    let grounds = bus.liveliness_events(&keys::Key::all(&keys::GROUND_ALIVE)).await?;
+    let mut link = GroundLink::default();
     let commands = bus.queryable(&keys::cmd(&id)).await?;
     let mut status = bus.publisher(&keys::mission_status(&id)).await?;
     let mut executive = bus.publisher(&keys::executive(&id)).await?;
@@ -131,6 +177,18 @@ pub async fn run(
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
+            event = grounds.recv() => {
+                let Ok(event) = event else { break };
+                if link.update(event, clock.now_ns()) && link.held {
+                    // The ground is back: a hold for its sake ends.
+                    link.held = false;
+                    if lock(&progress).phase == MissionPhase::Holding {
+                        lock(&progress).phase = MissionPhase::Exploring;
+                        pause.send_replace(false);
+                        tracing::info!("mission: a ground station is back; going on");
+                    }
+                }
+            }
             request = commands.recv() => {
                 let Ok((cmd, request)) = request else { break };
                 let phase = lock(&progress).phase;
@@ -182,6 +240,30 @@ pub async fn run(
             }
             () = clock.sleep_until(next) => {
                 next = clock.now_ns() + period;
+                let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
+                if busy && link.lost_for_s(clock.now_ns()).is_some_and(|s| s >= config.ground_lost_after_s) && !link.handled {
+                    link.handled = true;
+                    let phase = lock(&progress).phase;
+                    match config.ground_lost {
+                        GroundLost::Continue => tracing::warn!("mission: every ground station has gone; going on"),
+                        GroundLost::Hold if matches!(phase, MissionPhase::Exploring | MissionPhase::Inspecting) => {
+                            pause.send_replace(true);
+                            link.held = true;
+                            let mut p = lock(&progress);
+                            p.phase = MissionPhase::Holding;
+                            p.last_error = "ground link lost: holding until a ground station is back".into();
+                        }
+                        GroundLost::Hold => {}
+                        GroundLost::Land => {
+                            let why = match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Aborted).await {
+                                Ok(()) => "ground link lost: landed".to_string(),
+                                Err(e) => format!("ground link lost; landing refused: {e}"),
+                            };
+                            tracing::warn!("mission: {why}");
+                            lock(&progress).last_error = why;
+                        }
+                    }
+                }
                 let mut p = lock(&progress).clone();
                 let mut newest = None;
                 while let Ok(Some(pose)) = poses.try_recv() {
@@ -216,7 +298,7 @@ pub async fn run(
                     plans_ground: p.plans_ground,
                     plan_fallbacks: p.fallbacks,
                     ground_rtt_ms: p.ground_rtt_ms.unwrap_or(f64::NAN),
-                    ..MissionStatus::default()
+                    ground_link_ok: link.ok(),
                 };
                 status.put(&msg).await?;
                 let state = ExecutiveState { header: Header::new(clock.now_ns(), ""), nodes: p.nodes, active_node: p.active };
