@@ -239,6 +239,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let file = std::fs::File::create(&out)
                 .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            // A ground station while it records or shows: the drones see their link to it.
+            let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&cli.common.id)).await?;
             let stats = uav_ground::record::record(
                 &bus,
                 &uav_protocol::Clock::real(),
@@ -309,6 +311,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let world = world.map(|w| uav_autonomy::world::World::load(&w)).transpose()?;
             let opts = uav_ground::view::ViewOptions { sink, world, image_rate_hz };
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            // A ground station while it records or shows: the drones see their link to it.
+            let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&cli.common.id)).await?;
             let logged = uav_ground::view::run(&bus, &opts, async {
                 let mut signal = uav_protocol::cli::shutdown_signal();
                 match duration_s {

@@ -2,5 +2,6 @@
 #![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
 
 mod configs;
+mod ground_loss;
 mod map_accuracy;
 mod processes;

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-fn bin(name: &str) -> PathBuf {
+pub(crate) fn bin(name: &str) -> PathBuf {
     // Test executables live in <target>/<profile>/deps; binaries one level up.
     let exe = std::env::current_exe().unwrap();
     let dir = exe.parent().and_then(|d| d.parent()).unwrap();
@@ -228,7 +228,7 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
 }
 
 /// The demo tests fly one at a time: three simulations on two cores would each fall behind.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+pub(crate) static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Runs the arena demo with `extra` arguments; its success, its output and its mission.json.
 fn arena_demo(name: &str, extra: &[&str]) -> (bool, String, serde_json::Value) {

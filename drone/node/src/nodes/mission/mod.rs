@@ -311,3 +311,26 @@ pub async fn run(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uav_protocol::bus::Liveliness;
+
+    #[test]
+    fn the_ground_link_is_lost_when_the_last_station_goes_and_back_when_one_returns() {
+        let (a, b) = (Id::new("a").unwrap(), Id::new("b").unwrap());
+        let mut link = GroundLink::default();
+        assert!(!link.ok() && link.lost_for_s(5 * NS_PER_S).is_none(), "never seen is not lost");
+        assert!(!link.update(Liveliness::Alive(a.clone()), NS_PER_S));
+        link.update(Liveliness::Alive(b.clone()), NS_PER_S);
+        link.update(Liveliness::Gone(a.clone()), 2 * NS_PER_S);
+        assert!(link.ok() && link.lost_for_s(3 * NS_PER_S).is_none(), "one station is enough");
+        link.update(Liveliness::Gone(b), 4 * NS_PER_S);
+        assert!(!link.ok());
+        assert_eq!(link.lost_for_s(7 * NS_PER_S), Some(3.0));
+        link.handled = true;
+        assert!(link.update(Liveliness::Alive(a), 8 * NS_PER_S), "back after a loss");
+        assert!(link.ok() && !link.handled && link.lost_for_s(9 * NS_PER_S).is_none());
+    }
+}

@@ -1,0 +1,158 @@
+//! The ground station killed mid-mission: the simulator and the drone run as processes, a ground
+//! station (`uav-ground plan-host`, a real process holding a ground liveliness token and serving
+//! the drone's offloaded plans) is started with them, the operator starts the arena mission with
+//! `uav-ground start`, and once plans have gone to the ground the ground process gets SIGKILL.
+//! The drone must notice the lost link, plan onboard from then on (falling back within the
+//! deadline), finish the mission and land, without a collision on the simulator's truth.
+
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use uav_protocol::msg::{Collision, MissionPhase, MissionStatus};
+use uav_protocol::testing::{free_tcp_endpoint, free_udp_port, loopback_config};
+use uav_protocol::{Bus, Id, keys};
+
+use crate::processes::{ONE_AT_A_TIME, bin};
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// A child killed when dropped, whatever the test's outcome.
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(name: &str, args: &[String], log: &std::path::Path) -> Process {
+    let log = std::fs::File::create(log).unwrap();
+    Process(
+        Command::new(bin(name))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap(),
+    )
+}
+
+#[test]
+fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onboard() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let out = std::env::temp_dir().join(format!("uav-e2e-ground-loss-{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    let endpoint = free_tcp_endpoint().unwrap();
+    let port = free_udp_port().unwrap();
+    let world = format!("{ROOT}/config/worlds/arena_5x5.json");
+    let s = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
+    // The drone offloads every plan it can (a zero CPU threshold: forced saturation).
+    let config = out.join("drone.toml");
+    std::fs::write(&config, "[offload]\npolicy = \"auto\"\ncpu_threshold_pct = 0.0\n").unwrap();
+    let _sim = spawn(
+        "uav-sim",
+        &s(&["--world", &world, "--speed", "8", "--mavlink-port", &port.to_string(), "--no-gcs-link"])
+            .into_iter()
+            .chain(s(&["--rgb-rate", "5", "--listen", &endpoint]))
+            .collect::<Vec<_>>(),
+        &out.join("uav-sim.log"),
+    );
+    let _drone = spawn(
+        "uav-drone",
+        &s(&[
+            "run",
+            "--sim-time",
+            "--id",
+            "1",
+            "--fc-url",
+            &format!("udpin://127.0.0.1:{port}"),
+            "--world",
+            &world,
+        ])
+        .into_iter()
+        .chain(s(&["--nodes", "fc,health,mapping,planner,detection,mission", "--connect", &endpoint]))
+        .chain(["--config".to_string(), config.display().to_string()])
+        .collect::<Vec<_>>(),
+        &out.join("uav-drone.log"),
+    );
+    let mut ground = spawn(
+        "uav-ground",
+        &s(&["plan-host", "--world", &world, "--drone", "1", "--id", "station", "--connect", &endpoint]),
+        &out.join("plan-host.log"),
+    );
+
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let (result, collisions) = runtime.block_on(async {
+        let bus = Bus::open(loopback_config(&[], std::slice::from_ref(&endpoint)).unwrap()).await.unwrap();
+        let id = Id::new("1").unwrap();
+        let status = bus.subscriber(&keys::mission_status(&id)).await.unwrap();
+        let truth = bus.subscriber(&keys::truth_collision(&id)).await.unwrap();
+        let fc = bus.subscriber(&keys::fc_state(&id)).await.unwrap();
+        // Up: the drone's PX4 link is up and its mission node sees the ground (bounded).
+        let (mut linked, mut seen) = (false, false);
+        let mut last: Option<MissionStatus> = None;
+        for _ in 0..240 {
+            tokio::select! {
+                s = status.recv() => if let Ok(s) = s { seen |= s.msg.ground_link_ok; last = Some(s.msg) },
+                f = fc.recv() => if let Ok(f) = f { linked |= f.msg.connected },
+                () = tokio::time::sleep(Duration::from_millis(500)) => {}
+            }
+            if linked && seen {
+                break;
+            }
+        }
+        assert!(linked && seen, "the drone came up and saw the ground station (logs in {})", out.display());
+        let mut started = false;
+        for _ in 0..10 {
+            let start = Command::new(bin("uav-ground"))
+                .args(["start", "--drone", "1", "--mission", &format!("{ROOT}/config/missions/arena.toml")])
+                .args(["--connect", &endpoint])
+                .output()
+                .unwrap();
+            if start.status.success() {
+                started = true;
+                break;
+            }
+            // The fc link may still be coming up: the drone refuses with a reason; ask again.
+            tokio::time::sleep(Duration::from_secs(2)).await;
+        }
+        assert!(started, "the mission started");
+        let (mut killed, mut collisions) = (false, 0u64);
+        let deadline = tokio::time::Instant::now() + Duration::from_mins(5);
+        while tokio::time::Instant::now() < deadline {
+            tokio::select! {
+                s = status.recv() => {
+                    let Ok(s) = s else { break };
+                    let s = s.msg;
+                    if !killed && s.plans_ground >= 2 {
+                        ground.0.kill().unwrap();
+                        let _ = ground.0.wait();
+                        killed = true;
+                    }
+                    let ended = matches!(s.phase, MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed);
+                    last = Some(s);
+                    if ended {
+                        break;
+                    }
+                }
+                c = truth.recv() => if let Ok(c) = c {
+                    let c: Collision = c.msg;
+                    collisions = collisions.max(c.count);
+                },
+            }
+        }
+        assert!(killed, "plans went to the ground station before it was killed: {last:?}");
+        (last.unwrap(), collisions)
+    });
+    println!("after the ground station was killed: {result:?}");
+    assert_eq!(result.phase, MissionPhase::Completed, "{result:?} (logs in {})", out.display());
+    assert!(!result.ground_link_ok, "the drone saw the ground station go");
+    assert!(result.plans_ground >= 2 && result.plans_onboard > 0, "{result:?}");
+    assert!(result.plan_fallbacks >= 1, "the first plan after the kill fell back onboard: {result:?}");
+    assert_eq!(result.exploration_points_reached, result.exploration_points_total, "{result:?}");
+    assert!(result.spots_inspected >= 1 && result.spots_inspected == result.spots_found, "{result:?}");
+    assert_eq!(collisions, 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
