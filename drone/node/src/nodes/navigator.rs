@@ -504,11 +504,19 @@ impl Navigator {
         let delta = wrap_pi(yaw_rad - start);
         let turn_s = delta.abs() / YAW_RATE_RAD_S;
         let period = secs_to_ns(1.0 / self.config.rate_hz);
-        let t0 = self.clock.now_ns();
+        let mut t0 = self.clock.now_ns();
         let mut next = t0;
         loop {
             let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
             let yaw = start + delta * (t / turn_s.max(1e-6)).min(1.0);
+            // A hold freezes the turn where it is; it goes on from there when released.
+            let paused_at = self.clock.now_ns();
+            if self.held(&at, yaw).await? {
+                let paused = self.clock.now_ns() - paused_at;
+                t0 += paused;
+                next += paused;
+                continue;
+            }
             self.hold(&at, yaw).await?;
             self.drain().await;
             let now_yaw = self.last.map_or(start, |l| l.1);
@@ -537,8 +545,14 @@ impl Navigator {
         let (at, yaw) = self.pose_now().await?;
         let (at, yaw) = self.last_setpoint.unwrap_or((at, yaw));
         let period = secs_to_ns(1.0 / self.config.rate_hz);
-        let end = self.clock.now_ns() + secs_to_ns(seconds);
+        let mut end = self.clock.now_ns() + secs_to_ns(seconds);
         while self.clock.now_ns() < end {
+            // A hold does not count towards the hover (a capture's settling starts again after it).
+            let paused_at = self.clock.now_ns();
+            if self.held(&at, yaw).await? {
+                end += self.clock.now_ns() - paused_at;
+                continue;
+            }
             self.hold(&at, yaw).await?;
             self.drain().await;
             self.clock.sleep(period).await;
