@@ -80,7 +80,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
             };
             let unknown =
                 if args.unknown == "occupied" { UnknownPolicy::Occupied } else { UnknownPolicy::Free };
-            Environment::map(map, bounds, unknown)
+            Environment::map_with_field(map, bounds, unknown)
         }
         (None, Some(w)) => Environment::world(w),
         (None, None) => anyhow::bail!("give --world WORLD.json or --map MAP.bt to plan in"),

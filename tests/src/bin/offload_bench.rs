@@ -169,6 +169,10 @@ async fn main() -> anyhow::Result<()> {
     let env = Environment::map(std::sync::Arc::new(map), world.bounds, UnknownPolicy::Free);
     let validity =
         Validity::new(&env, DroneShape::Sphere { radius_m: NavConfig::default().radius_m }, 0.0, 0.05);
+    // The first query builds the environment's distance field (the planner's does the same).
+    let watch = Stopwatch::start();
+    std::hint::black_box(validity.is_valid(&problems[0].start));
+    println!("distance field over the plant's bounds built in {:.1} ms", watch.elapsed_ms());
     let mut answers: [Vec<Answer>; 2] = [Vec::new(), Vec::new()];
     let mut n = 1;
     for seed in 1..=a.seeds {

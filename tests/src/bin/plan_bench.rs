@@ -194,7 +194,7 @@ fn main() -> anyhow::Result<()> {
         let (o, pts) = scan.in_world();
         map.insert_scan(&o, &pts);
     }
-    let map_env = Environment::map(map, world.bounds, UnknownPolicy::Free);
+    let map_env = Environment::map_with_field(map, world.bounds, UnknownPolicy::Free);
     let map_validity = Validity::new(&map_env, DroneShape::Sphere { radius_m: RADIUS_M }, 0.0, 0.05);
     println!(
         "validity checks/s against the 0.1 m occupancy map: {:.2} M",

@@ -9,6 +9,7 @@ use parry3d::math::{Pose, Vector as PVector};
 use parry3d::query;
 use parry3d::shape::{Capsule, Cuboid};
 
+use super::field::DistanceField;
 use crate::map::{Occupancy, OccupancyMap};
 use crate::world::{Bounds, World};
 
@@ -91,7 +92,29 @@ pub enum Environment {
         map: std::sync::Arc<OccupancyMap>,
         /// Unknown space.
         unknown: UnknownPolicy,
+        /// The distance field that bounds the map's clearance scans, built at the first query
+        /// (`None`: scan without one).
+        field: Option<std::sync::Arc<std::sync::OnceLock<Option<DistanceField>>>>,
     },
+}
+
+/// How far beyond the bounds the distance field reaches, m.
+const FIELD_PAD_M: f64 = 1.0;
+
+/// The map's clearance at `p` capped at `limit_m`, its scan bounded by the field: the nearest
+/// occupied cube lies within [`DistanceField::scan_radius`], and farther than the centre distance
+/// less a voxel diagonal.
+fn field_clearance(map: &OccupancyMap, field: Option<&DistanceField>, p: &Point3<f64>, limit_m: f64) -> f64 {
+    let Some((field, centre_m)) = field.and_then(|f| Some((f, f.centre_distance(map, p)?))) else {
+        return map.clearance(p, limit_m).unwrap_or(limit_m);
+    };
+    let diagonal = map.resolution_m() * 3f64.sqrt();
+    // Occupied voxels outside the field's box are not in it: the shortcut holds only where the
+    // box reaches `limit_m` around `p` in every direction.
+    if centre_m - diagonal > limit_m && field.reaches(p, limit_m) {
+        return limit_m;
+    }
+    map.clearance(p, limit_m.min(centre_m + diagonal)).unwrap_or(limit_m)
 }
 
 /// Opaque prepared box (public only so `Environment` can be matched).
@@ -125,7 +148,18 @@ impl Environment {
 
     /// An occupancy map with `unknown` space treated as given, inside `bounds`.
     pub fn map(map: impl Into<std::sync::Arc<OccupancyMap>>, bounds: Bounds, unknown: UnknownPolicy) -> Self {
-        Self::Map { bounds, map: map.into(), unknown }
+        Self::Map { bounds, map: map.into(), unknown, field: None }
+    }
+
+    /// The same with a distance field bounding its clearance scans, built at the first query
+    /// (tens of milliseconds over the plant): for the planner, which asks thousands of times;
+    /// a check of one path is faster without.
+    pub fn map_with_field(
+        map: impl Into<std::sync::Arc<OccupancyMap>>,
+        bounds: Bounds,
+        unknown: UnknownPolicy,
+    ) -> Self {
+        Self::Map { bounds, map: map.into(), unknown, field: Some(std::sync::Arc::default()) }
     }
 
     /// The flight volume.
@@ -139,8 +173,14 @@ impl Environment {
     pub fn obstacle_distance(&self, p: &Point3<f64>, limit_m: f64) -> f64 {
         match self {
             Self::World { boxes, .. } => boxes.iter().map(|b| b.0.distance(p)).fold(limit_m, f64::min),
-            Self::Map { map, unknown, .. } => {
-                let mut d = map.clearance(p, limit_m).unwrap_or(limit_m);
+            Self::Map { map, unknown, field, bounds } => {
+                let mut d = match field {
+                    Some(field) if *unknown == UnknownPolicy::Free => {
+                        let field = field.get_or_init(|| DistanceField::build(map, bounds, FIELD_PAD_M));
+                        field_clearance(map, field.as_ref(), p, limit_m)
+                    }
+                    _ => map.clearance(p, limit_m).unwrap_or(limit_m),
+                };
                 if *unknown == UnknownPolicy::Occupied {
                     if map.state_at(p) == Occupancy::Unknown {
                         return 0.0;

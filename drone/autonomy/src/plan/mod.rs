@@ -7,6 +7,7 @@
 //! stop on iteration counts and be deterministic.
 
 pub mod env;
+pub mod field;
 pub mod grid;
 mod nn;
 pub mod rrt_star;

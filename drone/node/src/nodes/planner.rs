@@ -200,7 +200,7 @@ pub async fn run(
                         let map = mirror.map().clone();
                         let version = map.version();
                         let outcome = tokio::task::spawn_blocking(move || {
-                            let env = Environment::map(map, bounds, unknown);
+                            let env = Environment::map_with_field(map, bounds, unknown);
                             plan(&env, &problem, &settings)
                         }).await;
                         match outcome {
