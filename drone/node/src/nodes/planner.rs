@@ -80,6 +80,52 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     PlanOutcome { solution, path, time_ms: watch.elapsed_ms() }
 }
 
+/// How far a path's centre may leave the heights between its start and goal before the planner
+/// looks beyond them, m.
+pub const VERTICAL_SLACK_M: f64 = 0.5;
+/// The share of the budget the height band gets first.
+const BAND_SHARE: f64 = 0.7;
+
+/// The flight volume cut to the heights of `problem`'s start and goal, widened by the drone's
+/// `radius_m` (the bounds count as walls) and [`VERTICAL_SLACK_M`].
+pub fn height_band(bounds: &Bounds, problem: &Problem, radius_m: f64) -> Bounds {
+    let reach = radius_m + VERTICAL_SLACK_M;
+    let lo = problem.start.z.min(problem.goal.z) - reach;
+    let hi = problem.start.z.max(problem.goal.z) + reach;
+    let mut band = *bounds;
+    band.min[2] = band.min[2].max(lo);
+    band.max[2] = band.max[2].min(hi);
+    band
+}
+
+/// Plans in the height band first, then, if that found no exact path, in the whole volume with
+/// the budget left. With unknown space free, a path that dives under what the depth camera has
+/// seen goes where it has not: a plant run planned under the mapped upper part of a wall's end,
+/// at 0.6 m, and clipped its unseen lower corner. Paths at the mission's heights stay where the
+/// drone has been looking.
+pub fn plan_in_band(
+    map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
+    bounds: Bounds,
+    unknown: UnknownPolicy,
+    problem: &Problem,
+    settings: &PlanSettings,
+) -> PlanOutcome {
+    let watch = Stopwatch::start();
+    let band = height_band(&bounds, problem, settings.radius_m);
+    if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
+        return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
+    }
+    let first = PlanSettings { budget_ms: settings.budget_ms * BAND_SHARE, ..settings.clone() };
+    let banded = plan(&Environment::map_with_field(map.clone(), band, unknown), problem, &first);
+    if banded.solution.status == Status::Exact {
+        return PlanOutcome { time_ms: watch.elapsed_ms(), ..banded };
+    }
+    let rest =
+        PlanSettings { budget_ms: (settings.budget_ms - watch.elapsed_ms()).max(0.0), ..settings.clone() };
+    let whole = plan(&Environment::map_with_field(map, bounds, unknown), problem, &rest);
+    PlanOutcome { time_ms: watch.elapsed_ms(), ..whole }
+}
+
 /// How far a start in collision may be moved to the nearest free point, m.
 const START_REPAIR_M: f64 = 0.3;
 
@@ -200,8 +246,7 @@ pub async fn run(
                         let map = mirror.map().clone();
                         let version = map.version();
                         let outcome = tokio::task::spawn_blocking(move || {
-                            let env = Environment::map_with_field(map, bounds, unknown);
-                            plan(&env, &problem, &settings)
+                            plan_in_band(map, bounds, unknown, &problem, &settings)
                         }).await;
                         match outcome {
                             Ok(o) => Ok(reply(&req, &o, version, &host, clock.now_ns())),
@@ -266,6 +311,44 @@ pub fn heading_vector(yaw_rad: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_stay_at_the_missions_heights_rather_than_dive_under_what_was_seen() {
+        use uav_autonomy::map::{MapParams, OccupancyMap};
+        // A wall across the room at x = 3, seen from y = 3 only above 1 m; a gap at its end
+        // (y > 5). Under the seen part, unknown space counts as free: the short way is a dive.
+        let mut map = OccupancyMap::new(MapParams { resolution_m: 0.1, ..MapParams::default() }).unwrap();
+        let hits: Vec<Point3<f32>> = (0..50)
+            .flat_map(|i| {
+                (0..20).map(move |k| Point3::new(3.05, 0.05 + 0.1 * i as f32, 1.05 + 0.1 * k as f32))
+            })
+            .filter(|p| p.y < 5.0)
+            .collect();
+        for _ in 0..3 {
+            map.insert_scan(&Point3::new(1.0, 3.0, 2.0), &hits);
+        }
+        let bounds = Bounds { min: [0.0, 0.0, 0.0], max: [6.0, 6.0, 3.0] };
+        let problem = Problem {
+            start: Point3::new(1.0, 1.0, 1.5),
+            goal: Point3::new(5.0, 1.0, 1.5),
+            goal_tolerance_m: 0.05,
+        };
+        let band = height_band(&bounds, &problem, 0.45);
+        assert!((band.min[2] - 0.55).abs() < 1e-9 && (band.max[2] - 2.45).abs() < 1e-9, "{band:?}");
+        let settings = PlanSettings {
+            radius_m: 0.45,
+            margin_m: 0.0,
+            budget_ms: 400.0,
+            seed: 3,
+            simplify: true,
+            resolution_m: 0.05,
+        };
+        let out = plan_in_band(std::sync::Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
+        assert_eq!(out.solution.status, Status::Exact);
+        let lowest = out.path.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        assert!(lowest >= 1.5 - VERTICAL_SLACK_M - 1e-6, "the path dived to {lowest:.2} m: {:?}", out.path);
+        assert!(out.path.iter().any(|p| p.y > 4.9), "it went round the wall's end: {:?}", out.path);
+    }
 
     #[test]
     fn a_start_inside_the_margin_steps_out_first() {
