@@ -70,7 +70,17 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     let mut path = if settings.simplify && solution.path.len() > 2 {
         let total_stop = || watch.elapsed_ms() >= budget_ms;
         let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&total_stop) };
-        simplify::simplify(&solution.path, &validity, &stop, settings.seed)
+        // Shortcuts keep more room than the search needs: pulled taut at the bare radius, a path
+        // grazes every corner it passes once tracking errors count (a ground plan with four times
+        // the budget touched a pipe rack so); where a shortcut cannot keep it, the search's own
+        // segment stays.
+        let roomy = Validity::new(
+            env,
+            DroneShape::Sphere { radius_m: settings.radius_m },
+            settings.margin_m + SHORTCUT_MARGIN_M,
+            settings.resolution_m,
+        );
+        simplify::simplify(&solution.path, &roomy, &stop, settings.seed)
     } else {
         solution.path.clone()
     };
@@ -79,6 +89,9 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     }
     PlanOutcome { solution, path, time_ms: watch.elapsed_ms() }
 }
+
+/// Room shortcuts keep beyond the radius and margin the search keeps, m.
+pub const SHORTCUT_MARGIN_M: f64 = 0.1;
 
 /// How far a path's centre may leave the heights between its start and goal before the planner
 /// looks beyond them, m.
