@@ -166,13 +166,13 @@ async fn main() -> anyhow::Result<()> {
         bail!("the planners did not mirror the map within 10 s");
     }
 
+    // What each plan's environment builds at its first query (the drone's path check goes without).
+    let watch = Stopwatch::start();
+    std::hint::black_box(uav_autonomy::plan::field::DistanceField::build(&map, &world.bounds, 1.0));
+    println!("a planning environment's distance field over the plant: {:.1} ms to build", watch.elapsed_ms());
     let env = Environment::map(std::sync::Arc::new(map), world.bounds, UnknownPolicy::Free);
     let validity =
         Validity::new(&env, DroneShape::Sphere { radius_m: NavConfig::default().radius_m }, 0.0, 0.05);
-    // The first query builds the environment's distance field (the planner's does the same).
-    let watch = Stopwatch::start();
-    std::hint::black_box(validity.is_valid(&problems[0].start));
-    println!("distance field over the plant's bounds built in {:.1} ms", watch.elapsed_ms());
     let mut answers: [Vec<Answer>; 2] = [Vec::new(), Vec::new()];
     let mut n = 1;
     for seed in 1..=a.seeds {
