@@ -3,7 +3,8 @@
 //! the drone's offloaded plans) is started with them, the operator starts the arena mission with
 //! `uav-ground start`, and once plans have gone to the ground the ground process gets SIGKILL.
 //! The drone must notice the lost link, plan onboard from then on (falling back within the
-//! deadline), finish the mission and land, without a collision on the simulator's truth.
+//! deadline), finish the mission and land, without a collision on the simulator's truth; with
+//! `[mission] ground_lost = "land"` it must end the mission and land instead.
 
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -39,10 +40,12 @@ fn spawn(name: &str, args: &[String], log: &std::path::Path) -> Process {
     )
 }
 
-#[test]
-fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onboard() {
+/// Flies the arena mission with `drone_toml` (forced offloading, and what else it says), kills
+/// the ground station after two ground plans, and returns the last mission status, the
+/// simulator's collision count and the folder with the logs.
+fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64, std::path::PathBuf) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    let out = std::env::temp_dir().join(format!("uav-e2e-ground-loss-{}", std::process::id()));
+    let out = std::env::temp_dir().join(format!("uav-e2e-ground-loss-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     let endpoint = free_tcp_endpoint().unwrap();
     let port = free_udp_port().unwrap();
@@ -50,7 +53,8 @@ fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onb
     let s = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
     // The drone offloads every plan it can (a zero CPU threshold: forced saturation).
     let config = out.join("drone.toml");
-    std::fs::write(&config, "[offload]\npolicy = \"auto\"\ncpu_threshold_pct = 0.0\n").unwrap();
+    std::fs::write(&config, format!("[offload]\npolicy = \"auto\"\ncpu_threshold_pct = 0.0\n{drone_toml}"))
+        .unwrap();
     let _sim = spawn(
         "uav-sim",
         &s(&["--world", &world, "--speed", "8", "--mavlink-port", &port.to_string(), "--no-gcs-link"])
@@ -147,12 +151,32 @@ fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onb
         (last.unwrap(), collisions)
     });
     println!("after the ground station was killed: {result:?}");
+    (result, collisions, out)
+}
+
+#[test]
+fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onboard() {
+    let (result, collisions, out) = fly_and_kill_the_ground("continue", "");
     assert_eq!(result.phase, MissionPhase::Completed, "{result:?} (logs in {})", out.display());
     assert!(!result.ground_link_ok, "the drone saw the ground station go");
     assert!(result.plans_ground >= 2 && result.plans_onboard > 0, "{result:?}");
     assert!(result.plan_fallbacks >= 1, "the first plan after the kill fell back onboard: {result:?}");
     assert_eq!(result.exploration_points_reached, result.exploration_points_total, "{result:?}");
     assert!(result.spots_inspected >= 1 && result.spots_inspected == result.spots_found, "{result:?}");
+    assert_eq!(collisions, 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn with_ground_lost_land_the_drone_lands_when_the_ground_station_is_killed() {
+    let (result, collisions, out) =
+        fly_and_kill_the_ground("land", "[mission]\nground_lost = \"land\"\nground_lost_after_s = 1.0\n");
+    assert_eq!(result.phase, MissionPhase::Aborted, "{result:?} (logs in {})", out.display());
+    assert!(result.last_error.contains("ground link lost: landed"), "{result:?}");
+    assert!(
+        result.exploration_points_reached < result.exploration_points_total,
+        "it ended early: {result:?}"
+    );
     assert_eq!(collisions, 0);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -202,13 +202,13 @@ async fn capture(
 /// (the pose ambiguity of a small marker): the views on the way and at the viewpoint refine it,
 /// and the drone flies again to where the refined estimate puts the viewpoint.
 const APPROACH_PASSES: usize = 3;
-/// An approach viewpoint that moved less than this since the flight there began is reached, m.
-const APPROACH_SETTLED_M: f64 = 0.1;
-/// Or turned less than this, degrees.
-const APPROACH_SETTLED_DEG: f64 = 5.0;
+/// A marker estimate that moved less than this during a pass is settled, m.
+const MARKER_SETTLED_M: f64 = 0.05;
+/// Or turned less than this, degrees (3 degrees swing a 2 m standoff's viewpoint by 0.1 m).
+const MARKER_SETTLED_DEG: f64 = 3.0;
 
 /// The approach viewpoint with the heading aligned on the marker (the first trajectory), flown
-/// again while the closer views move it, then the capture there.
+/// again while the closer views move the marker's estimate, then the capture there.
 async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, id: u32) -> Result<(), String> {
     let (mut target, vps) = mind.place(id, nav.map()).await?;
     let mut a = vps.approach;
@@ -217,22 +217,24 @@ async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, id:
         nav.turn_to(a.yaw_rad).await.map_err(|e| format!("facing the marker: {e}"))?;
         nav.hover(mind.ctx.mission.settle_s).await.map_err(|e| format!("approach: {e}"))?;
         mind.take_in();
-        let (refined, vps) = mind.place(id, nav.map()).await?;
-        target = refined;
-        let moved_m = (vps.approach.position - a.position).norm();
-        let turned_deg = uav_fc::frames::wrap_pi(vps.approach.yaw_rad - a.yaw_rad).abs().to_degrees();
-        if moved_m <= APPROACH_SETTLED_M && turned_deg <= APPROACH_SETTLED_DEG {
+        let Some(refined) = mind.targets.get(&id) else { break };
+        let (was, now) = (&target.world_from_marker, &refined.world_from_marker);
+        let moved_m = (now.translation.vector - was.translation.vector).norm();
+        let turned_deg = now.rotation.angle_to(&was.rotation).to_degrees();
+        if moved_m <= MARKER_SETTLED_M && turned_deg <= MARKER_SETTLED_DEG {
             break;
         }
         if pass == APPROACH_PASSES {
             tracing::warn!(
-                "marker {id}: its approach viewpoint still moves ({moved_m:.2} m); capturing here"
+                "marker {id}: its estimate still moves ({moved_m:.2} m, {turned_deg:.0} degrees); capturing here"
             );
             break;
         }
         tracing::info!(
-            "marker {id}: the closer views moved its approach viewpoint by {moved_m:.2} m and {turned_deg:.0} degrees; flying there"
+            "marker {id}: the closer views moved its estimate by {moved_m:.2} m and {turned_deg:.0} degrees; placing the approach again"
         );
+        let (refined, vps) = mind.place(id, nav.map()).await?;
+        target = refined;
         a = vps.approach;
     }
     capture(nav, camera, mind, id, &target, a.name).await.map_err(|e| e.to_string())
