@@ -11,6 +11,8 @@ use crate::plan::env::Validity;
 
 /// The names of the square's corners, in flying order.
 pub const SQUARE_NAMES: [&str; 4] = ["TL", "TR", "BR", "BL"];
+/// The approach viewpoint's name.
+pub const APPROACH: &str = "approach";
 
 /// Viewpoint settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,6 +33,9 @@ pub struct ViewpointParams {
     /// camera is level, and the marker must fit in its vertical field of view (the simulator's and
     /// a D435's colour camera: 27 deg each side; the rest leaves room for the marker's own size).
     pub max_elevation_deg: f64,
+    /// Unseen space within this of a viewpoint (across; up and down within
+    /// `UNSEEN_HALF_HEIGHT_M`) is trouble, m: the drone's body (the simulated drone's 0.35 m).
+    pub unseen_radius_m: f64,
 }
 
 impl Default for ViewpointParams {
@@ -43,6 +48,7 @@ impl Default for ViewpointParams {
             steps: 7,
             sight_stop_m: 0.2,
             max_elevation_deg: 18.0,
+            unseen_radius_m: 0.35,
         }
     }
 }
@@ -116,7 +122,7 @@ pub fn ideal(
     let (right, up) = square_axes(world_from_marker);
     let h = side_m / 2.0;
     let offsets = [-right + up, right + up, right - up, -right - up];
-    let approach = Viewpoint { name: "approach", position: centre, yaw_rad: yaw_towards(&centre, &marker) };
+    let approach = Viewpoint { name: APPROACH, position: centre, yaw_rad: yaw_towards(&centre, &marker) };
     let square = std::array::from_fn(|i| {
         let position = centre + offsets[i] * h;
         Viewpoint { name: SQUARE_NAMES[i], position, yaw_rad: yaw_towards(&position, &marker) }
@@ -227,6 +233,26 @@ pub fn place(
     place_each(world_from_marker, params, validity, first_problem.unwrap_or_default())
 }
 
+/// The first of `placed`'s viewpoints with space the map has not observed within
+/// `params.unseen_radius_m` beside it (at its height, within `UNSEEN_HALF_HEIGHT_M`), and how far:
+/// paths may cross unknown space, checked again as the map grows, but the drone stops at a
+/// viewpoint, perhaps beside an obstacle it has not seen. Space below does not count: a level camera
+/// seldom sees under a low viewpoint.
+pub fn unseen_beside(
+    placed: &TargetViewpoints,
+    params: &ViewpointParams,
+    env: &crate::plan::env::Environment,
+) -> Option<(&'static str, f64)> {
+    let body_m = params.unseen_radius_m;
+    std::iter::once(&placed.approach).chain(&placed.square).find_map(|vp| {
+        let d = env.unknown_beside(&vp.position, body_m, UNSEEN_HALF_HEIGHT_M);
+        (d < body_m).then_some((vp.name, d))
+    })
+}
+
+/// Unseen space counts within this above and below a viewpoint, m.
+const UNSEEN_HALF_HEIGHT_M: f64 = 0.1;
+
 /// Offsets within `SEARCH_RADIUS_M` on a `SEARCH_STEP_M` grid, nearest first.
 fn search_offsets() -> Vec<Vector3<f64>> {
     let n = (SEARCH_RADIUS_M / SEARCH_STEP_M).round() as i32;
@@ -268,6 +294,15 @@ fn place_each(
         reason: String::new(),
     };
     let offsets = search_offsets();
+    // A move goes where the map has room, and unseen space has room: a moved approach (where the
+    // drone arrives before it can look around; the square gets a look first, `unseen_beside`) must
+    // have none beside it. In the arena, one moved off a box into the unseen side of another came
+    // 0.01 m from touching it.
+    let beside_unseen = |vp: &Viewpoint| {
+        vp.name == APPROACH
+            && validity.env().unknown_beside(&vp.position, params.unseen_radius_m, UNSEEN_HALF_HEIGHT_M)
+                < params.unseen_radius_m
+    };
     let mut moved = Vec::new();
     for vp in std::iter::once(&mut placed.approach).chain(placed.square.iter_mut()) {
         let Some(trouble) = problem(vp, &marker, &normal, validity, params) else { continue };
@@ -280,6 +315,7 @@ fn place_each(
             usable(p) && {
                 let candidate = Viewpoint { position: *p, yaw_rad: yaw_towards(p, &marker), ..*vp };
                 problem(&candidate, &marker, &normal, validity, params).is_none()
+                    && !beside_unseen(&candidate)
             }
         });
         let Some(p) = found else {
@@ -419,5 +455,44 @@ mod tests {
                 vp.name
             );
         }
+    }
+    #[test]
+    fn unseen_space_beside_a_viewpoint_is_found_but_not_below_it() {
+        use crate::map::{MapParams, OccupancyMap};
+        use crate::plan::env::UnknownPolicy;
+        let shape = DroneShape::Sphere { radius_m: 0.3 };
+        let m = marker_frame(Vector3::new(5.0, 8.8, 1.5), Vector3::new(0.0, -1.0, 0.0));
+        let bounds = world("").bounds;
+        // Rays straight at the wall from y = 4 observe the space in front of it at heights
+        // 0.8..2.2, but for a column at x 5.7..6.3 if `hole`.
+        let observed = |hole: bool| {
+            let mut map = OccupancyMap::new(MapParams::default()).unwrap();
+            for i in 0..=80 {
+                for k in 0..=27 {
+                    let (x, z) = (3.0 + 0.05 * f64::from(i), 0.85 + 0.05 * f64::from(k));
+                    if hole && (5.62..=6.25).contains(&x) {
+                        continue;
+                    }
+                    let origin = Point3::new(x as f32, 4.0, z as f32);
+                    map.insert_scan(&origin, &[Point3::new(x as f32, 8.8, z as f32)]);
+                }
+            }
+            Environment::map(map, bounds, UnknownPolicy::Free)
+        };
+        // The 1 m square's lower corners at 1.0 m are 0.2 m above unseen space: no matter.
+        let seen = observed(false);
+        let validity = Validity::new(&seen, shape, 0.1, 0.1);
+        let v = place(&m, &ViewpointParams::default(), &validity);
+        assert_eq!(v.placement, Placement::Ideal, "{}", v.reason);
+        assert_eq!(unseen_beside(&v, &ViewpointParams::default(), &seen), None);
+        // TR (x = 5.5) is 0.2 m or less from the unseen column, free for paths all the same.
+        let holed = observed(true);
+        let validity = Validity::new(&holed, shape, 0.1, 0.1);
+        let v = place(&m, &ViewpointParams::default(), &validity);
+        assert_eq!(v.placement, Placement::Ideal, "{}", v.reason);
+        let (name, d) =
+            unseen_beside(&v, &ViewpointParams::default(), &holed).expect("TR is beside the unseen column");
+        assert_eq!(name, "TR");
+        assert!(d <= 0.2 + 1e-9, "{d}");
     }
 }

@@ -103,22 +103,25 @@ impl OccupancyMap {
     /// Distance from `p` to the nearest voxel in `state` within `radius_m` (unknown voxels lie
     /// everywhere outside the known bounds too).
     pub fn clearance_to(&self, p: &Point3<f64>, radius_m: f64, state: Occupancy) -> Option<f64> {
-        let r = Vector3::repeat(radius_m);
+        self.nearest_in(p, &Vector3::repeat(radius_m), state).filter(|&d| d <= radius_m)
+    }
+
+    /// Distance from `p` to the nearest voxel in `state` whose cube meets the box `p ± half`.
+    pub fn nearest_in(&self, p: &Point3<f64>, half: &Vector3<f64>, state: Occupancy) -> Option<f64> {
         let range = if state == Occupancy::Unknown {
             let g = self.grid();
-            let (lo, hi) = (g.key_f64(&(p - r))?, g.key_f64(&(p + r))?);
-            (lo, hi)
+            (g.key_f64(&(p - half))?, g.key_f64(&(p + half))?)
         } else {
-            self.key_box(&(p - r), &(p + r))?
+            self.key_box(&(p - half), &(p + half))?
         };
-        let half = self.resolution_m() / 2.0;
+        let res_half = self.resolution_m() / 2.0;
         let mut best = f64::INFINITY;
         self.for_each_in(range, state, |k| {
             let c = self.grid().centre(&k);
-            let outside = (p - c).map(|d| (d.abs() - half).max(0.0));
+            let outside = (p - c).map(|d| (d.abs() - res_half).max(0.0));
             best = best.min(outside.norm());
         });
-        (best <= radius_m).then_some(best)
+        best.is_finite().then_some(best)
     }
 
     /// The first occupied voxel along the ray from `origin` in `direction` within `max_m`.

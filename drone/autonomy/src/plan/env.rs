@@ -192,6 +192,17 @@ impl Environment {
         }
     }
 
+    /// Distance from `p` to the nearest space the map has not observed within `radius_m` across
+    /// and `half_height_m` up and down, capped at `radius_m` (a world is all known).
+    pub fn unknown_beside(&self, p: &Point3<f64>, radius_m: f64, half_height_m: f64) -> f64 {
+        match self {
+            Self::World { .. } => radius_m,
+            Self::Map { map, .. } => map
+                .nearest_in(p, &Vector3::new(radius_m, radius_m, half_height_m), Occupancy::Unknown)
+                .map_or(radius_m, |d| d.min(radius_m)),
+        }
+    }
+
     /// Distance from a capsule at `p` to the nearest world box (parry3d), capped at `limit_m`.
     fn capsule_distance(&self, p: &Point3<f64>, capsule: &Capsule, limit_m: f64) -> f64 {
         match self {

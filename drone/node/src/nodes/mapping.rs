@@ -366,9 +366,33 @@ pub async fn run(
         let integrate_at = async {
             if has_frame { clock.sleep_until(next_integrate).await } else { std::future::pending().await }
         };
+        // Publishing and snapshots come before integration: when frames keep integration busy
+        // (a saturated CPU), a biased select starved them, and the navigator flew 11 s on a map
+        // that had stopped following it (into the plant's low pipe rack).
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
+            () = clock.sleep_until(next_publish) => {
+                let now = clock.now_ns();
+                if now >= next_delta && let Some(delta) = pending.take(resolution_m) {
+                    delta_pub.put(&delta_to_msg(&delta, now)).await?;
+                    next_delta = now.saturating_add(delta_period);
+                }
+                if now >= next_cloud {
+                    let cloud = occupied_cloud(&lock(&integrator).map, now);
+                    cloud_pub.put(&cloud).await?;
+                    next_cloud = now.saturating_add(cloud_period);
+                }
+            }
+            () = shared.ready.notified(), if !has_frame => {}
+            request = snapshots.recv() => {
+                let Ok((_, request)) = request else { break };
+                let snapshot = lock(&integrator).map.snapshot();
+                let reply = snapshot_to_msg(&snapshot, clock.now_ns());
+                if let Err(e) = request.reply(&reply).await {
+                    tracing::warn!("mapping: snapshot reply failed: {e}");
+                }
+            }
             () = integrate_at => {
                 let Some(frame) = lock(&shared.frames).pop_front() else { continue };
                 let started = clock.now_ns();
@@ -394,27 +418,6 @@ pub async fn run(
                         }
                     }
                     Err(e) => tracing::error!("mapping: integration task failed: {e}"),
-                }
-            }
-            () = shared.ready.notified(), if !has_frame => {}
-            request = snapshots.recv() => {
-                let Ok((_, request)) = request else { break };
-                let snapshot = lock(&integrator).map.snapshot();
-                let reply = snapshot_to_msg(&snapshot, clock.now_ns());
-                if let Err(e) = request.reply(&reply).await {
-                    tracing::warn!("mapping: snapshot reply failed: {e}");
-                }
-            }
-            () = clock.sleep_until(next_publish) => {
-                let now = clock.now_ns();
-                if now >= next_delta && let Some(delta) = pending.take(resolution_m) {
-                    delta_pub.put(&delta_to_msg(&delta, now)).await?;
-                    next_delta = now.saturating_add(delta_period);
-                }
-                if now >= next_cloud {
-                    let cloud = occupied_cloud(&lock(&integrator).map, now);
-                    cloud_pub.put(&cloud).await?;
-                    next_cloud = now.saturating_add(cloud_period);
                 }
             }
         }

@@ -147,6 +147,18 @@ impl Mind {
         p.nodes = nodes;
     }
 
+    /// The first of `vps` with space `map` has not seen beside it, and how far.
+    async fn unseen_beside(&self, vps: &TargetViewpoints, map: &OccupancyMap) -> Option<(&'static str, f64)> {
+        let (map, bounds, vps, params) =
+            (map.clone(), self.ctx.world.bounds, vps.clone(), self.ctx.mission.viewpoints);
+        tokio::task::spawn_blocking(move || {
+            viewpoints::unseen_beside(&vps, &params, &Environment::map(map, bounds, UnknownPolicy::Free))
+        })
+        .await
+        .ok()
+        .flatten()
+    }
+
     /// The viewpoints of marker `id` in the map as it is now.
     async fn place(&self, id: u32, map: &OccupancyMap) -> Result<(Target, TargetViewpoints), String> {
         let target = self.targets.get(&id).cloned().ok_or_else(|| format!("marker {id} is not a target"))?;
@@ -243,7 +255,15 @@ async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, id:
 /// The square TL, TR, BR, BL with the heading locked on the marker (the second trajectory), a
 /// capture at each corner.
 async fn square(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) -> Result<(), String> {
-    let (target, vps) = mind.place(id, nav.map()).await?;
+    let (mut target, mut vps) = mind.place(id, nav.map()).await?;
+    // The camera has looked at the marker, not beside the drone: where the map has not seen the
+    // space beside a viewpoint, the drone looks around first (in the arena, an unseen face of the
+    // box behind the square let a corner be placed 0.02 m from touching it).
+    if let Some((name, d)) = mind.unseen_beside(&vps, nav.map()).await {
+        tracing::info!("marker {id}: unseen space {d:.2} m beside {name}: looking around before the square");
+        nav.look_around().await.map_err(|e| format!("looking around: {e}"))?;
+        (target, vps) = mind.place(id, nav.map()).await?;
+    }
     let marker = Point3::from(target.world_from_marker.translation.vector);
     for v in &vps.square {
         nav.fly_to_with(&v.position, Heading::LockedOn(marker))
