@@ -233,20 +233,18 @@ pub fn place(
     place_each(world_from_marker, params, validity, first_problem.unwrap_or_default())
 }
 
-/// The first of `placed`'s viewpoints with space the map has not observed within
-/// `params.unseen_radius_m` beside it (at its height, within `UNSEEN_HALF_HEIGHT_M`), and how far:
-/// paths may cross unknown space, checked again as the map grows, but the drone stops at a
-/// viewpoint, perhaps beside an obstacle it has not seen. Space below does not count: a level camera
-/// seldom sees under a low viewpoint.
+/// The first of `placed`'s viewpoints with space the map has not observed within `radius_m` beside
+/// it (at its height, within `UNSEEN_HALF_HEIGHT_M`), and how far: paths may cross unknown space,
+/// checked again as the map grows, but the drone stops at a viewpoint, perhaps beside an obstacle
+/// it has not seen. Space below does not count: a level camera seldom sees under a low viewpoint.
 pub fn unseen_beside(
     placed: &TargetViewpoints,
-    params: &ViewpointParams,
+    radius_m: f64,
     env: &crate::plan::env::Environment,
 ) -> Option<(&'static str, f64)> {
-    let body_m = params.unseen_radius_m;
     std::iter::once(&placed.approach).chain(&placed.square).find_map(|vp| {
-        let d = env.unknown_beside(&vp.position, body_m, UNSEEN_HALF_HEIGHT_M);
-        (d < body_m).then_some((vp.name, d))
+        let d = env.unknown_beside(&vp.position, radius_m, UNSEEN_HALF_HEIGHT_M);
+        (d < radius_m).then_some((vp.name, d))
     })
 }
 
@@ -484,14 +482,13 @@ mod tests {
         let validity = Validity::new(&seen, shape, 0.1, 0.1);
         let v = place(&m, &ViewpointParams::default(), &validity);
         assert_eq!(v.placement, Placement::Ideal, "{}", v.reason);
-        assert_eq!(unseen_beside(&v, &ViewpointParams::default(), &seen), None);
+        assert_eq!(unseen_beside(&v, 0.3, &seen), None);
         // TR (x = 5.5) is 0.2 m or less from the unseen column, free for paths all the same.
         let holed = observed(true);
         let validity = Validity::new(&holed, shape, 0.1, 0.1);
         let v = place(&m, &ViewpointParams::default(), &validity);
         assert_eq!(v.placement, Placement::Ideal, "{}", v.reason);
-        let (name, d) =
-            unseen_beside(&v, &ViewpointParams::default(), &holed).expect("TR is beside the unseen column");
+        let (name, d) = unseen_beside(&v, 0.3, &holed).expect("TR is beside the unseen column");
         assert_eq!(name, "TR");
         assert!(d <= 0.2 + 1e-9, "{d}");
     }

@@ -147,12 +147,14 @@ impl Mind {
         p.nodes = nodes;
     }
 
-    /// The first of `vps` with space `map` has not seen beside it, and how far.
+    /// The first of `vps` with space `map` has not seen within the navigator's radius beside it
+    /// (the drone and its margin: a ray grazing a box's face clears the voxels along it, and in
+    /// the arena the face's own voxels, never hit, sat 0.35 m from a corner), and how far.
     async fn unseen_beside(&self, vps: &TargetViewpoints, map: &OccupancyMap) -> Option<(&'static str, f64)> {
-        let (map, bounds, vps, params) =
-            (map.clone(), self.ctx.world.bounds, vps.clone(), self.ctx.mission.viewpoints);
+        let (map, bounds, vps, radius_m) =
+            (map.clone(), self.ctx.world.bounds, vps.clone(), self.ctx.nav.radius_m);
         tokio::task::spawn_blocking(move || {
-            viewpoints::unseen_beside(&vps, &params, &Environment::map(map, bounds, UnknownPolicy::Free))
+            viewpoints::unseen_beside(&vps, radius_m, &Environment::map(map, bounds, UnknownPolicy::Free))
         })
         .await
         .ok()
