@@ -242,10 +242,15 @@ pub fn unseen_beside(
     radius_m: f64,
     env: &crate::plan::env::Environment,
 ) -> Option<(&'static str, f64)> {
-    std::iter::once(&placed.approach).chain(&placed.square).find_map(|vp| {
-        let d = env.unknown_beside(&vp.position, radius_m, UNSEEN_HALF_HEIGHT_M);
-        (d < radius_m).then_some((vp.name, d))
-    })
+    std::iter::once(&placed.approach)
+        .chain(&placed.square)
+        .find_map(|vp| unseen_within(env, &vp.position, radius_m).map(|d| (vp.name, d)))
+}
+
+/// How far the nearest unseen space within `radius_m` beside `p` is, if there is any.
+fn unseen_within(env: &crate::plan::env::Environment, p: &Point3<f64>, radius_m: f64) -> Option<f64> {
+    let d = env.unknown_beside(p, radius_m, UNSEEN_HALF_HEIGHT_M);
+    (d < radius_m).then_some(d)
 }
 
 /// Unseen space counts within this above and below a viewpoint, m.
@@ -297,9 +302,7 @@ fn place_each(
     // have none beside it. In the arena, one moved off a box into the unseen side of another came
     // 0.01 m from touching it.
     let beside_unseen = |vp: &Viewpoint| {
-        vp.name == APPROACH
-            && validity.env().unknown_beside(&vp.position, params.unseen_radius_m, UNSEEN_HALF_HEIGHT_M)
-                < params.unseen_radius_m
+        vp.name == APPROACH && unseen_within(validity.env(), &vp.position, params.unseen_radius_m).is_some()
     };
     let mut moved = Vec::new();
     for vp in std::iter::once(&mut placed.approach).chain(placed.square.iter_mut()) {
