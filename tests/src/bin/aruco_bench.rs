@@ -34,13 +34,21 @@ struct Args {
     dir: PathBuf,
     /// Timed passes over the set (more for profiling); the figures are the last pass's.
     repeat: usize,
+    /// The extra passes only over this category's frames (to profile one kind of image).
+    only: Option<String>,
     /// Threshold windows (min, max, step), OpenCV's by default.
     windows: Option<[usize; 3]>,
 }
 
 fn args() -> anyhow::Result<Args> {
-    let mut a =
-        Args { images: 320, seed: 1, dir: PathBuf::from("out/aruco-bench"), repeat: 1, windows: None };
+    let mut a = Args {
+        images: 320,
+        seed: 1,
+        dir: PathBuf::from("out/aruco-bench"),
+        repeat: 1,
+        only: None,
+        windows: None,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().with_context(|| format!("{flag} needs a value"));
@@ -49,6 +57,14 @@ fn args() -> anyhow::Result<Args> {
             "--seed" => a.seed = value()?.parse().context("--seed")?,
             "--dir" => a.dir = value()?.into(),
             "--repeat" => a.repeat = value()?.parse().context("--repeat")?,
+            "--only" => {
+                let category = value()?;
+                anyhow::ensure!(
+                    CATEGORIES.contains(&category.as_str()),
+                    "--only takes one of {CATEGORIES:?}"
+                );
+                a.only = Some(category);
+            }
             "--windows" => {
                 let v: Vec<usize> =
                     value()?.split(',').map(str::parse).collect::<Result<_, _>>().context("--windows")?;
@@ -56,7 +72,7 @@ fn args() -> anyhow::Result<Args> {
             }
             "-h" | "--help" => {
                 println!(
-                    "aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K] [--windows MIN,MAX,STEP]"
+                    "aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K [--only CATEGORY]] [--windows MIN,MAX,STEP]"
                 );
                 std::process::exit(0);
             }
@@ -289,8 +305,10 @@ fn main() -> anyhow::Result<()> {
     let mut ours = String::new();
     let mut times = Vec::new();
     for _ in 1..args.repeat {
-        for image in &images {
-            detector.detect(image);
+        for ((name, _), image) in files.iter().zip(&images) {
+            if args.only.as_ref().is_none_or(|c| name.ends_with(&format!("_{c}.png"))) {
+                detector.detect(image);
+            }
         }
     }
     for ((name, truth), image) in files.iter().zip(&images) {

@@ -2,7 +2,7 @@
 //! borders -> convex quadrilaterals -> cells -> dictionary match -> duplicates removed -> corners
 //! refined by edge fitting. Parameters keep OpenCV's names and defaults.
 
-use super::contour::Tracer;
+use super::contour::{Borders, Tracer};
 use super::decode::{DecodeParams, sample_cells};
 use super::dictionary::Dictionary;
 use super::image::GrayImage;
@@ -26,6 +26,10 @@ pub struct DetectorParams {
     pub min_marker_perimeter_rate: f32,
     /// Longest border, as a fraction of the image's larger side.
     pub max_marker_perimeter_rate: f32,
+    /// Longest border as a multiple of its region's bounding-box perimeter (not in OpenCV): a
+    /// quadrilateral's outline is no longer than its box's but for edge noise, a noise region's
+    /// full of inlets is much longer, and its trace stops there.
+    pub max_border_to_box_ratio: f32,
     /// Polygon and shape filters.
     pub quad: QuadFilter,
     /// Cell reading and matching.
@@ -45,6 +49,8 @@ impl Default for DetectorParams {
             adaptive_thresh_constant: 7,
             min_marker_perimeter_rate: 0.03,
             max_marker_perimeter_rate: 4.0,
+            // The markers of aruco-bench (noise, blur and tilt included) reach 1.04.
+            max_border_to_box_ratio: 1.5,
             quad: QuadFilter {
                 approx_rate: 0.03,
                 min_corner_distance_rate: 0.05,
@@ -90,7 +96,7 @@ pub struct Detector {
     params: DetectorParams,
     tracer: Option<Tracer>,
     size: (usize, usize),
-    borders: Vec<Vec<[i32; 2]>>,
+    borders: Borders,
 }
 
 struct Found {
@@ -133,7 +139,7 @@ impl Detector {
 
     /// A detector for `dictionary`.
     pub fn new(dictionary: &'static Dictionary, params: DetectorParams) -> Self {
-        Self { dictionary, params, tracer: None, size: (0, 0), borders: Vec::new() }
+        Self { dictionary, params, tracer: None, size: (0, 0), borders: Borders::default() }
     }
 
     /// The dictionary searched.
@@ -161,8 +167,13 @@ impl Detector {
         for window in self.params.windows() {
             integral.threshold_into(image, window, self.params.adaptive_thresh_constant, tracer.labels_mut());
             self.borders.clear();
-            tracer.outer_borders(min_len.max(4), max_len, &mut self.borders);
-            for border in &self.borders {
+            tracer.outer_borders(
+                min_len.max(4),
+                max_len,
+                self.params.max_border_to_box_ratio,
+                &mut self.borders,
+            );
+            for border in self.borders.iter() {
                 let Some(quad) = self.params.quad.candidate(border, w, h) else { continue };
                 let quad = expand(&quad, 0.5);
                 let Some(decoded) = sample_cells(image, &quad, cells, self.params.decode.min_otsu_std_dev)

@@ -49,7 +49,9 @@ pub fn approx_closed(points: &[[i32; 2]], eps: f32, max_vertices: usize) -> Vec<
     let mut splits = 2;
     let eps_sq = f64::from(eps) * f64::from(eps);
     // The curve from `a` round to `a` again, in one slice: no index wraps in the loops below.
-    let ring: Vec<[i32; 2]> = points[a..].iter().chain(&points[..=a]).copied().collect();
+    let mut ring = Vec::with_capacity(n + 1);
+    ring.extend_from_slice(&points[a..]);
+    ring.extend_from_slice(&points[..=a]);
     let mid = (b + n - a) % n;
     for (from, to) in [(0, mid), (mid, n)] {
         let mut keep = vec![false; to - from + 1];
