@@ -93,20 +93,29 @@ impl GrayImage {
         if self.data.is_empty() || !x.is_finite() || !y.is_finite() {
             return 0.0;
         }
-        let (fx, fy) = (x.floor(), y.floor());
-        let (ax, ay) = (x - fx, y - fy);
-        let (x0, y0) = (fx as isize, fy as isize);
-        let inside = x0 >= 0 && y0 >= 0 && (x0 as usize) + 1 < self.width && (y0 as usize) + 1 < self.height;
-        let [a, b, c, d] = if inside {
-            let i = y0 as usize * self.width + x0 as usize;
-            [self.data[i], self.data[i + 1], self.data[i + self.width], self.data[i + self.width + 1]]
+        // Inside the image, truncation is the floor (and cheaper: without SSE4.1 `floor` is a call).
+        let (tx, ty) = (x as isize, y as isize);
+        let inside =
+            x >= 0.0 && y >= 0.0 && (tx as usize) + 1 < self.width && (ty as usize) + 1 < self.height;
+        let ((ax, ay), [a, b, c, d]) = if inside {
+            let i = ty as usize * self.width + tx as usize;
+            let below = i + self.width;
+            (
+                (x - tx as f32, y - ty as f32),
+                [self.data[i], self.data[i + 1], self.data[below], self.data[below + 1]],
+            )
         } else {
-            [
-                self.at_clamped(x0, y0),
-                self.at_clamped(x0 + 1, y0),
-                self.at_clamped(x0, y0 + 1),
-                self.at_clamped(x0 + 1, y0 + 1),
-            ]
+            let (fx, fy) = (x.floor(), y.floor());
+            let (x0, y0) = (fx as isize, fy as isize);
+            (
+                (x - fx, y - fy),
+                [
+                    self.at_clamped(x0, y0),
+                    self.at_clamped(x0 + 1, y0),
+                    self.at_clamped(x0, y0 + 1),
+                    self.at_clamped(x0 + 1, y0 + 1),
+                ],
+            )
         };
         let top = f32::from(a) + ax * (f32::from(b) - f32::from(a));
         let bottom = f32::from(c) + ax * (f32::from(d) - f32::from(c));

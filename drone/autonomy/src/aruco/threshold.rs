@@ -55,7 +55,8 @@ impl Integral {
                 let area = rows * (x1 - x0) as u32;
                 let total = bottom[x1].wrapping_sub(bottom[x0]).wrapping_sub(top[x1]).wrapping_add(top[x0]);
                 // p <= mean - offset, in integers: (p + offset) * area <= total.
-                line[x] = u8::from((u32::from(pixels[x]) + offset) * area <= total);
+                line[x] =
+                    u8::from(u64::from(u32::from(pixels[x]) + offset) * u64::from(area) <= u64::from(total));
             };
             let inner_from = r.min(w);
             let inner_to = w.saturating_sub(r).max(inner_from);
@@ -66,13 +67,26 @@ impl Integral {
             // Away from the sides every window is whole: one area, shifted slices, vectorizable.
             if inner_to > inner_from {
                 let n = inner_to - inner_from;
-                let area = rows * (2 * r + 1) as u32;
                 let (b1, b0) = (&bottom[inner_from + r + 1..][..n], &bottom[inner_from - r..][..n]);
                 let (t1, t0) = (&top[inner_from + r + 1..][..n], &top[inner_from - r..][..n]);
                 let px = &pixels[inner_from..inner_to];
-                for (i, o) in line[inner_from..inner_to].iter_mut().enumerate() {
+                let line = &mut line[inner_from..inner_to];
+                let area = rows * (2 * r + 1) as u32;
+                // In f32 when exact (every value an integer below 2^24), because SSE2 multiplies
+                // and compares four f32 lanes where it has no 32-bit integer multiply or unsigned
+                // compare; in u64 for windows too large for that.
+                if u64::from(area) * 510 < 1 << 24 {
+                    let (area, offset) = (area as f32, offset as f32);
+                    for (i, o) in line.iter_mut().enumerate() {
+                        let total =
+                            b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]) as i32 as f32;
+                        *o = u8::from((f32::from(px[i]) + offset) * area <= total);
+                    }
+                    continue;
+                }
+                for (i, o) in line.iter_mut().enumerate() {
                     let total = b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]);
-                    *o = u8::from((u32::from(px[i]) + offset) * area <= total);
+                    *o = u8::from(u64::from(u32::from(px[i]) + offset) * u64::from(area) <= u64::from(total));
                 }
             }
         }
@@ -98,6 +112,40 @@ mod tests {
         assert_eq!(fg, [(4, 3)]);
         assert_eq!(out[0], 9, "the frame is left alone");
         assert_eq!(integral.sum.last().copied(), Some(image.data.iter().map(|&p| u32::from(p)).sum()));
+    }
+
+    /// The mean of each window clipped to the image, pixel by pixel.
+    fn naive(image: &GrayImage, window: usize, offset: u8) -> Vec<u8> {
+        let (w, h, r) = (image.width, image.height, window / 2);
+        let mut out = vec![0u8; (w + 2) * (h + 2)];
+        for y in 0..h {
+            for x in 0..w {
+                let (ys, xs) =
+                    (y.saturating_sub(r)..(y + r + 1).min(h), x.saturating_sub(r)..(x + r + 1).min(w));
+                let area = (ys.len() * xs.len()) as u64;
+                let total: u64 =
+                    ys.flat_map(|yy| xs.clone().map(move |xx| u64::from(image.data[yy * w + xx]))).sum();
+                out[(y + 1) * (w + 2) + x + 1] =
+                    u8::from((u64::from(image.data[y * w + x]) + u64::from(offset)) * area <= total);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_window_size_matches_the_plain_definition() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (w, h) = (211, 197);
+        let mut image = GrayImage::filled(w, h, 0);
+        image.data.iter_mut().for_each(|p| *p = rng.random());
+        let integral = Integral::new(&image);
+        // 183 px windows are too large for the f32 path; 255 offsets the largest sums.
+        for (window, offset) in [(3, 7), (7, 7), (23, 7), (23, 255), (183, 7), (183, 255)] {
+            let mut out = vec![0u8; (w + 2) * (h + 2)];
+            integral.threshold_into(&image, window, offset, &mut out);
+            assert!(out == naive(&image, window, offset), "window {window}, offset {offset}");
+        }
     }
 
     #[test]
