@@ -97,6 +97,7 @@ pub struct Detector {
     tracer: Option<Tracer>,
     size: (usize, usize),
     borders: Borders,
+    integral: Integral,
 }
 
 struct Found {
@@ -139,7 +140,14 @@ impl Detector {
 
     /// A detector for `dictionary`.
     pub fn new(dictionary: &'static Dictionary, params: DetectorParams) -> Self {
-        Self { dictionary, params, tracer: None, size: (0, 0), borders: Borders::default() }
+        Self {
+            dictionary,
+            params,
+            tracer: None,
+            size: (0, 0),
+            borders: Borders::default(),
+            integral: Integral::default(),
+        }
     }
 
     /// The dictionary searched.
@@ -157,7 +165,7 @@ impl Detector {
             self.tracer = Some(Tracer::new(w, h));
             self.size = (w, h);
         }
-        let integral = Integral::new(image);
+        self.integral.rebuild(image);
         let longest = w.max(h) as f32;
         let min_len = (self.params.min_marker_perimeter_rate * longest) as usize;
         let max_len = (self.params.max_marker_perimeter_rate * longest) as usize;
@@ -165,7 +173,12 @@ impl Detector {
         let mut found: Vec<Found> = Vec::new();
         let Some(tracer) = self.tracer.as_mut() else { return Vec::new() };
         for window in self.params.windows() {
-            integral.threshold_into(image, window, self.params.adaptive_thresh_constant, tracer.labels_mut());
+            self.integral.threshold_into(
+                image,
+                window,
+                self.params.adaptive_thresh_constant,
+                tracer.labels_mut(),
+            );
             self.borders.clear();
             tracer.outer_borders(
                 min_len.max(4),

@@ -13,26 +13,25 @@ pub struct Integral {
 }
 
 impl Integral {
-    /// Builds the table (exact: 8-bit pixels of an image up to 16 M pixels fit in u32).
-    pub fn new(image: &GrayImage) -> Self {
+    /// Builds the table for `image` in place, keeping the memory for the next frame of its size
+    /// (window sums are exact: the table wraps in u32, and so do their differences).
+    pub fn rebuild(&mut self, image: &GrayImage) {
         let (w, h) = (image.width, image.height);
-        let mut sum = vec![0u32; (w + 1) * (h + 1)];
+        if (self.width, self.height) != (w, h) || self.sum.len() != (w + 1) * (h + 1) {
+            // The zero first row and column are never written again.
+            *self = Self { width: w, height: h, sum: vec![0u32; (w + 1) * (h + 1)] };
+        }
+        let sum = &mut self.sum;
         for y in 0..h {
             let mut row = 0u32;
             let (above, here) = sum.split_at_mut((y + 1) * (w + 1));
-            let above = &above[y * (w + 1)..];
-            // The running row sum is serial; adding the row above is not, so it is its own
-            // (vectorized) pass.
-            let here = &mut here[..=w];
-            for (h, &p) in here[1..].iter_mut().zip(&image.data[y * w..(y + 1) * w]) {
+            let above = &above[y * (w + 1) + 1..][..w];
+            // One pass: the running row sum is the only serial chain.
+            for ((h, &a), &p) in here[1..=w].iter_mut().zip(above).zip(&image.data[y * w..(y + 1) * w]) {
                 row = row.wrapping_add(u32::from(p));
-                *h = row;
-            }
-            for (h, &a) in here[1..].iter_mut().zip(&above[1..=w]) {
-                *h = h.wrapping_add(a);
+                *h = row.wrapping_add(a);
             }
         }
-        Self { width: w, height: h, sum }
     }
 
     /// Writes the inverted binary image for a `window` x `window` mean (odd, at least 3) minus
@@ -97,12 +96,18 @@ impl Integral {
 mod tests {
     use super::*;
 
+    fn integral(image: &GrayImage) -> Integral {
+        let mut integral = Integral::default();
+        integral.rebuild(image);
+        integral
+    }
+
     #[test]
     fn dark_pixels_in_bright_surroundings_are_foreground() {
         let mut image = GrayImage::filled(9, 7, 200);
         image.data[3 * 9 + 4] = 20;
         image.data[0] = 195; // darker than its window's mean (197.5) by less than the offset
-        let integral = Integral::new(&image);
+        let integral = integral(&image);
         let mut out = vec![9u8; 11 * 9];
         integral.threshold_into(&image, 3, 7, &mut out);
         let fg: Vec<(usize, usize)> = (0..7)
@@ -139,7 +144,7 @@ mod tests {
         let (w, h) = (211, 197);
         let mut image = GrayImage::filled(w, h, 0);
         image.data.iter_mut().for_each(|p| *p = rng.random());
-        let integral = Integral::new(&image);
+        let integral = integral(&image);
         // 183 px windows are too large for the f32 path; 255 offsets the largest sums.
         for (window, offset) in [(3, 7), (7, 7), (23, 7), (23, 255), (183, 7), (183, 255)] {
             let mut out = vec![0u8; (w + 2) * (h + 2)];
@@ -153,7 +158,7 @@ mod tests {
         for level in [0, 128, 255] {
             let image = GrayImage::filled(5, 4, level);
             let mut out = vec![0u8; 7 * 6];
-            Integral::new(&image).threshold_into(&image, 13, 7, &mut out);
+            integral(&image).threshold_into(&image, 13, 7, &mut out);
             assert!(out.iter().all(|&v| v == 0));
         }
     }
