@@ -54,6 +54,7 @@ pub async fn run(
     let mut fc_task = None;
     let mut tasks = tokio::task::JoinSet::new();
     let mapping_stats = std::sync::Arc::new(nodes::mapping::MappingStats::default());
+    let detection_stats = std::sync::Arc::new(nodes::detection::DetectionStats::default());
     // The planner (its flight volume), the mission (its points) and detection (viewpoints stay in
     // the bounds) need the mission area.
     let needs_world = |node: &str| {
@@ -78,6 +79,11 @@ pub async fn run(
                 let node = nodes::health::HealthNode::new(id.clone(), config.health_rate_hz, host.monitor());
                 let node = if nodes.iter().any(|n| n == "mapping") {
                     node.with_mapping(mapping_stats.clone())
+                } else {
+                    node
+                };
+                let node = if nodes.iter().any(|n| n == "detection") {
+                    node.with_detection(detection_stats.clone())
                 } else {
                     node
                 };
@@ -124,7 +130,7 @@ pub async fn run(
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),
-                    std::sync::Arc::new(nodes::detection::DetectionStats::default()),
+                    detection_stats.clone(),
                 ));
             }
             "mapping" => {

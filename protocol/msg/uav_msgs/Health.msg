@@ -12,3 +12,8 @@ NodeLoop[] loops
 # Round trip to the flight controller (TIMESYNC); NaN when unknown.
 float32 link_rtt_ms
 uint64 dropped_frames
+# Colour images the detection node searched, left (over its rate or while busy), and the markers
+# it found in them.
+uint64 detection_frames
+uint64 detection_skipped_frames
+uint64 markers_detected

@@ -564,6 +564,12 @@ pub struct Health {
     pub link_rtt_ms: f32,
     /// Frames dropped by nodes that fell behind.
     pub dropped_frames: u64,
+    /// Colour images the detection node searched for markers.
+    pub detection_frames: u64,
+    /// Colour images it left (over its rate, or while still busy with the previous one).
+    pub detection_skipped_frames: u64,
+    /// Markers it found, all images together.
+    pub markers_detected: u64,
 }
 
 /// `uav_msgs/msg/InspectionCapture`.

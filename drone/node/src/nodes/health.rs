@@ -7,6 +7,8 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{FcState, Header, Health, NodeLoop};
 use uav_protocol::{Envelope, Input, Node, Outbox};
 
+use std::sync::atomic::Ordering::Relaxed;
+
 use uav_protocol::proc_stats::{self, CpuCounters};
 
 /// Publishes `uav/<id>/health`.
@@ -18,6 +20,7 @@ pub struct HealthNode {
     cpu_pct: (f32, f32),
     link_rtt_ms: f32,
     mapping: Option<std::sync::Arc<crate::nodes::mapping::MappingStats>>,
+    detection: Option<std::sync::Arc<crate::nodes::detection::DetectionStats>>,
 }
 
 /// Shortest real-time window for a CPU figure, s: /proc counts in 10 ms ticks, so shorter windows
@@ -35,6 +38,7 @@ impl HealthNode {
             cpu_pct: (0.0, 0.0),
             link_rtt_ms: f32::NAN,
             mapping: None,
+            detection: None,
         }
     }
 
@@ -42,6 +46,13 @@ impl HealthNode {
     #[must_use]
     pub fn with_mapping(mut self, stats: std::sync::Arc<crate::nodes::mapping::MappingStats>) -> Self {
         self.mapping = Some(stats);
+        self
+    }
+
+    /// Also reports the detection node's counters.
+    #[must_use]
+    pub fn with_detection(mut self, stats: std::sync::Arc<crate::nodes::detection::DetectionStats>) -> Self {
+        self.detection = Some(stats);
         self
     }
 
@@ -81,10 +92,10 @@ impl HealthNode {
             memory_system_total_bytes: memory.system_total_bytes,
             loops,
             link_rtt_ms: self.link_rtt_ms,
-            dropped_frames: self
-                .mapping
-                .as_ref()
-                .map_or(0, |m| m.dropped_frames.load(std::sync::atomic::Ordering::Relaxed)),
+            dropped_frames: self.mapping.as_ref().map_or(0, |m| m.dropped_frames.load(Relaxed)),
+            detection_frames: self.detection.as_ref().map_or(0, |d| d.processed_frames.load(Relaxed)),
+            detection_skipped_frames: self.detection.as_ref().map_or(0, |d| d.skipped_frames.load(Relaxed)),
+            markers_detected: self.detection.as_ref().map_or(0, |d| d.markers.load(Relaxed)),
         }
     }
 }
@@ -123,8 +134,12 @@ mod tests {
         monitor.record("mapping", 2.0);
         monitor.record("mapping", 4.0);
         let id = Id::new("1").unwrap();
+        let detection = std::sync::Arc::new(crate::nodes::detection::DetectionStats::default());
+        detection.processed_frames.store(7, Relaxed);
+        detection.skipped_frames.store(2, Relaxed);
+        detection.markers.store(3, Relaxed);
         let mut host = Lockstep::new();
-        host.add(Box::new(HealthNode::new(id, 1.0, monitor))).unwrap();
+        host.add(Box::new(HealthNode::new(id, 1.0, monitor).with_detection(detection))).unwrap();
         let tap = host.tap("uav/1/health").unwrap();
         host.run_until(2_000_000_000, |_| false).unwrap();
         let reports = host.tapped(tap).decoded::<Health>();
@@ -135,6 +150,8 @@ mod tests {
             vec![NodeLoop { name: "mapping".into(), mean_ms: 3.0, max_ms: 4.0, count: 2 }]
         );
         assert!(first.memory_rss_bytes > 0);
+        let counts = (first.detection_frames, first.detection_skipped_frames, first.markers_detected);
+        assert_eq!(counts, (7, 2, 3));
         assert_eq!(reports[1].1.loops[0].count, 0, "each report covers its own window");
     }
 }
