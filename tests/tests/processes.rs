@@ -149,7 +149,7 @@ fn binaries_explain_bad_input() {
 fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
     use nalgebra::{Point3, Vector3};
     use uav_autonomy::camera::CameraModel;
-    use uav_autonomy::inspection::viewpoints::{Placement, Viewpoint, place, problem};
+    use uav_autonomy::inspection::viewpoints::{Placement, Viewpoint, ViewpointParams, place, problem};
     use uav_autonomy::plan::env::{DroneShape, Environment, Validity};
     let world = uav_autonomy::world::World::load(std::path::Path::new(world)).unwrap();
     let mission =
@@ -170,7 +170,8 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
         assert_eq!(m["status"], "inspected", "{m}");
         let frame =
             uav_autonomy::world::marker_frame(Vector3::from(truth.center), Vector3::from(truth.normal));
-        let expected = place(&frame, &mission.viewpoints, &validity);
+        let params = ViewpointParams { marker_side_m: truth.side_m, ..mission.viewpoints };
+        let expected = place(&frame, &params, &validity);
         let (marker, normal) = (Point3::from(truth.center), Vector3::from(truth.normal));
         assert_ne!(expected.placement, Placement::Infeasible, "{}", expected.reason);
         let names: Vec<&str> =
@@ -197,7 +198,7 @@ fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
             // it; where it does, the drone's map may adjust differently, and any place that is
             // free and sees the marker (checked below) will do.
             let flown = Viewpoint { position, ..*want };
-            let feasible = problem(&flown, &marker, &normal, &validity, &mission.viewpoints);
+            let feasible = problem(&flown, &marker, &normal, &validity, &params);
             assert!(
                 (off <= 0.2 && turned <= 10.0)
                     || (expected.placement != Placement::Ideal && feasible.is_none()),

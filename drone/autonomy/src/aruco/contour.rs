@@ -358,7 +358,17 @@ mod tests {
             let expected = suzuki(t.labels.clone(), w, h, min_len, max_len);
             let mut out = Borders::default();
             t.outer_borders(min_len, max_len, f32::INFINITY, &mut out);
-            proptest::prop_assert_eq!(out.iter().map(<[_]>::to_vec).collect::<Vec<_>>(), expected);
+            proptest::prop_assert_eq!(out.iter().map(<[_]>::to_vec).collect::<Vec<_>>(), expected.clone());
+            // With the ratio, the same less those longer than `ratio` times their box's perimeter.
+            let box_perimeter = |b: &[[i32; 2]]| {
+                let span = |axis: usize| b.iter().map(|p| p[axis]).max().unwrap_or(0) - b.iter().map(|p| p[axis]).min().unwrap_or(0) + 1;
+                2 * (span(0) + span(1)) as usize
+            };
+            let ratio = 1.0 + (seed % 7) as f32 * 0.25;
+            let kept: Vec<_> = expected.into_iter().filter(|b| b.len() <= (ratio * box_perimeter(b) as f32) as usize).collect();
+            out.clear();
+            t.outer_borders(min_len, max_len, ratio, &mut out);
+            proptest::prop_assert_eq!(out.iter().map(<[_]>::to_vec).collect::<Vec<_>>(), kept);
         }
     }
 

@@ -29,10 +29,13 @@ pub struct ViewpointParams {
     pub steps: usize,
     /// Sight lines stop this short of the marker's face (the face itself is occupied), m.
     pub sight_stop_m: f64,
-    /// The marker may be at most this far above or below the horizontal from a viewpoint, deg: the
-    /// camera is level, and the marker must fit in its vertical field of view (the simulator's and
-    /// a D435's colour camera: 27 deg each side; the rest leaves room for the marker's own size).
+    /// The marker's edge farthest from the horizontal may be at most this far above or below it
+    /// from a viewpoint, deg: the camera is level, and the whole marker must stay in its vertical
+    /// field of view (the simulator's and a D435's colour camera: 27 deg each side; the rest
+    /// leaves room for the flight's position error, which matters most at a short standoff).
     pub max_elevation_deg: f64,
+    /// Side of the marker, m (its edges, not only its centre, must stay in view).
+    pub marker_side_m: f64,
     /// Unseen space within this of a viewpoint (across; up and down within
     /// `UNSEEN_HALF_HEIGHT_M`) is trouble, m: the drone's body (the simulated drone's 0.35 m).
     pub unseen_radius_m: f64,
@@ -47,7 +50,8 @@ impl Default for ViewpointParams {
             min_square_side_m: 0.3,
             steps: 7,
             sight_stop_m: 0.2,
-            max_elevation_deg: 18.0,
+            max_elevation_deg: 22.0,
+            marker_side_m: 0.2,
             unseen_radius_m: 0.35,
         }
     }
@@ -153,10 +157,11 @@ pub fn problem(
         ));
     }
     let to = marker - p;
-    let elevation_deg = to.z.abs().atan2(to.xy().norm()).to_degrees();
+    // The edge farther from the horizontal (an upright marker's; any other is no taller).
+    let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(to.xy().norm()).to_degrees();
     if elevation_deg > params.max_elevation_deg {
         return Some(format!(
-            "the marker is {elevation_deg:.0} deg {} the {} viewpoint, out of the level camera's view",
+            "the marker's edge is {elevation_deg:.0} deg {} the {} viewpoint, out of the level camera's view",
             if to.z < 0.0 { "below" } else { "above" },
             vp.name
         ));
