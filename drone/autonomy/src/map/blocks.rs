@@ -15,8 +15,16 @@ pub const BLOCK_EDGE: i32 = 1 << BLOCK_BITS;
 /// Voxels per block.
 pub const BLOCK_VOXELS: usize = (BLOCK_EDGE * BLOCK_EDGE * BLOCK_EDGE) as usize;
 
+/// A voxel's log-odds in fixed point, `LOG_ODDS_STEPS` steps per unit: half the memory of
+/// OctoMap's `f32`. A step is 0.0005, a thousandth of the update rule's smallest change, so sums of
+/// hits and misses stay on the same side of the threshold as OctoMap's (the labels agree, tested).
+pub type LogOdds = i16;
+
+/// Steps per unit of log-odds; `i16` then spans ±16, past any clamp `MapParams` accepts.
+pub const LOG_ODDS_STEPS: f32 = 2048.0;
+
 /// Log-odds of a voxel never observed.
-pub const UNKNOWN: f32 = f32::NAN;
+pub const UNKNOWN: LogOdds = LogOdds::MIN;
 
 /// A block's coordinates: its voxels' keys shifted right by `BLOCK_BITS`.
 pub type BlockCoord = [i32; 3];
@@ -46,7 +54,7 @@ pub fn join(block: &BlockCoord, index: usize) -> VoxelKey {
 /// with that scan's marks slot (insertion bookkeeping, see `OccupancyMap::insert_scan`).
 #[derive(Debug, Clone)]
 pub struct Block {
-    pub log_odds: [f32; BLOCK_VOXELS],
+    pub log_odds: [LogOdds; BLOCK_VOXELS],
     pub scan: u32,
     pub marks: u32,
     /// Occupied voxels in the block: queries for occupied space skip blocks without any.
@@ -130,7 +138,7 @@ impl Blocks {
 
     /// Log-odds of a voxel (`UNKNOWN` when never observed).
     #[inline]
-    pub fn get(&self, key: &VoxelKey) -> f32 {
+    pub fn get(&self, key: &VoxelKey) -> LogOdds {
         let (b, i) = split(key);
         self.find(&b).map_or(UNKNOWN, |slot| self.slots[slot as usize].log_odds[i])
     }

@@ -16,13 +16,14 @@
 //! the misses being voxels a neighbouring ray would have grazed at the end of its path.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
-//! blocks of `f32` log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
+//! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
 //! almost always in the same block, so the walk costs an index computation per voxel and one hash
 //! lookup per block crossed, where an octree descends 16 levels per voxel and OctoMap adds two hash
 //! sets per scan. The per-scan "at most once" rule is kept with a mark byte per voxel in a scratch
-//! slab per touched block (reused from scan to scan), not with sets. Memory is 4 bytes per observed
-//! voxel plus the block overhead: at 0.1 m, where a third of each block's voxels is observed, about
-//! OctoMap's own footprint; at 0.05 m, 0.9x it.
+//! slab per touched block (reused from scan to scan), not with sets. Log-odds are kept in 16-bit
+//! fixed point (`blocks::LogOdds`, steps of 1/2048, clamps and threshold rounded to steps), not
+//! OctoMap's `f32`: memory is 2 bytes per voxel of a touched block plus the block overhead, about
+//! half OctoMap's footprint, with the same labels.
 
 mod blocks;
 pub mod bt;
@@ -35,7 +36,7 @@ pub mod query;
 use nalgebra::Point3;
 use serde::Deserialize;
 
-use blocks::{BLOCK_VOXELS, Blocks, UNKNOWN, join, split};
+use blocks::{BLOCK_VOXELS, Blocks, LOG_ODDS_STEPS, LogOdds, UNKNOWN, join, split};
 pub use delta::MapDelta;
 pub use key::{Grid, VoxelKey};
 
@@ -127,6 +128,19 @@ impl MapParams {
         if self.max_range_m.is_nan() {
             return Err(ParamsError("max_range_m is NaN".into()));
         }
+        // The fixed-point log-odds span ±16 (a probability within 1e-7 of 0 or 1).
+        for (name, p) in [
+            ("prob_hit", self.prob_hit),
+            ("prob_miss", self.prob_miss),
+            ("clamp_min", self.clamp_min),
+            ("clamp_max", self.clamp_max),
+        ] {
+            if f64::from(logit(p)).abs() >= 15.9 {
+                return Err(ParamsError(format!(
+                    "{name} = {p} is too close to 0 or 1 (|log-odds| must stay below 15.9)"
+                )));
+            }
+        }
         Ok(())
     }
 }
@@ -136,19 +150,24 @@ fn logit(p: f64) -> f32 {
     (p / (1.0 - p)).ln() as f32
 }
 
-/// Log-odds constants of the update rule.
+/// `logit(p)` in fixed-point steps (`validate` keeps it in range).
+fn steps(p: f64) -> LogOdds {
+    (logit(p) * LOG_ODDS_STEPS).round() as LogOdds
+}
+
+/// Log-odds constants of the update rule, in fixed-point steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Rule {
-    hit: f32,
-    miss: f32,
-    min: f32,
-    max: f32,
-    occupied: f32,
+    hit: LogOdds,
+    miss: LogOdds,
+    min: LogOdds,
+    max: LogOdds,
+    occupied: LogOdds,
 }
 
 impl Rule {
-    fn classify(&self, log_odds: f32) -> Occupancy {
-        if log_odds.is_nan() {
+    fn classify(&self, log_odds: LogOdds) -> Occupancy {
+        if log_odds == UNKNOWN {
             Occupancy::Unknown
         } else if log_odds >= self.occupied {
             Occupancy::Occupied
@@ -158,13 +177,14 @@ impl Rule {
     }
 
     /// OctoMap's `updateNodeLogOdds` with its early abort at the clamps.
-    fn update(&self, log_odds: f32, hit: bool) -> f32 {
+    fn update(&self, log_odds: LogOdds, hit: bool) -> LogOdds {
         let change = if hit { self.hit } else { self.miss };
-        let lo = if log_odds.is_nan() { 0.0 } else { log_odds };
-        if (change >= 0.0 && lo >= self.max) || (change <= 0.0 && lo <= self.min) {
+        let lo = if log_odds == UNKNOWN { 0 } else { log_odds };
+        if (change >= 0 && lo >= self.max) || (change <= 0 && lo <= self.min) {
             return lo;
         }
-        (lo + change).clamp(self.min, self.max)
+        // Every constant is within ±15.9 x 2048 (`validate`): the sum fits in i32, the clamp in i16.
+        (i32::from(lo) + i32::from(change)).clamp(i32::from(self.min), i32::from(self.max)) as LogOdds
     }
 }
 
@@ -202,11 +222,11 @@ impl OccupancyMap {
     pub fn new(params: MapParams) -> Result<Self, ParamsError> {
         params.validate()?;
         let rule = Rule {
-            hit: logit(params.prob_hit),
-            miss: logit(params.prob_miss),
-            min: logit(params.clamp_min),
-            max: logit(params.clamp_max),
-            occupied: logit(params.occupied_threshold),
+            hit: steps(params.prob_hit),
+            miss: steps(params.prob_miss),
+            min: steps(params.clamp_min),
+            max: steps(params.clamp_max),
+            occupied: steps(params.occupied_threshold),
         };
         Ok(Self {
             grid: Grid::new(params.resolution_m),
@@ -254,7 +274,10 @@ impl OccupancyMap {
 
     /// Log-odds of a voxel, NaN when unknown.
     pub fn log_odds(&self, key: &VoxelKey) -> f32 {
-        self.blocks.get(key)
+        match self.blocks.get(key) {
+            UNKNOWN => f32::NAN,
+            lo => f32::from(lo) / LOG_ODDS_STEPS,
+        }
     }
 
     /// Heap bytes held by the map (scratch of insertion included).
@@ -271,7 +294,7 @@ impl OccupancyMap {
                 .log_odds
                 .iter()
                 .enumerate()
-                .filter(|(_, lo)| !lo.is_nan())
+                .filter(|(_, lo)| **lo != UNKNOWN)
                 .map(move |(i, &lo)| (join(coord, i), self.rule.classify(lo)))
         })
     }
@@ -396,7 +419,7 @@ impl OccupancyMap {
     }
 
     /// The log-odds a mirror stores for a classification: the clamp on its side, or unknown.
-    fn value_of(&self, state: Occupancy) -> f32 {
+    fn value_of(&self, state: Occupancy) -> LogOdds {
         match state {
             Occupancy::Unknown => UNKNOWN,
             Occupancy::Free => self.rule.min,

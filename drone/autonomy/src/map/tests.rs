@@ -16,6 +16,9 @@ fn p(x: f32, y: f32, z: f32) -> Point3<f32> {
 
 const HIT: f32 = 0.847_297_9; // logit(0.7)
 const MISS: f32 = -0.405_465_1; // logit(0.4)
+/// The fixed-point store rounds each constant to its nearest step (half a step off at most), so a
+/// sum of two is within a step.
+const STEP: f32 = 1.0 / LOG_ODDS_STEPS;
 
 #[test]
 fn a_single_ray_frees_its_path_and_hits_its_end() {
@@ -23,10 +26,10 @@ fn a_single_ray_frees_its_path_and_hits_its_end() {
     let delta = m.insert_scan(&p(0.05, 0.05, 0.05), &[p(1.05, 0.05, 0.05)]);
     for x in 0..10 {
         assert_eq!(m.state(&[x, 0, 0]), Occupancy::Free, "voxel {x}");
-        assert!((m.log_odds(&[x, 0, 0]) - MISS).abs() < 1e-6);
+        assert!((m.log_odds(&[x, 0, 0]) - MISS).abs() <= STEP / 2.0);
     }
     assert_eq!(m.state(&[10, 0, 0]), Occupancy::Occupied);
-    assert!((m.log_odds(&[10, 0, 0]) - HIT).abs() < 1e-6);
+    assert!((m.log_odds(&[10, 0, 0]) - HIT).abs() <= STEP / 2.0);
     assert_eq!(m.state(&[11, 0, 0]), Occupancy::Unknown);
     assert_eq!(m.state(&[0, 1, 0]), Occupancy::Unknown);
     assert_eq!((delta.from_version, delta.to_version, delta.changes.len()), (0, 1, 11));
@@ -39,11 +42,11 @@ fn repeated_hits_and_misses_stop_at_the_clamps() {
     for _ in 0..20 {
         m.insert_scan(&origin, &[end]);
     }
-    assert!((m.log_odds(&[5, 0, 0]) - logit(0.97)).abs() < 1e-6, "upper clamp");
-    assert!((m.log_odds(&[2, 0, 0]) - logit(0.12)).abs() < 1e-6, "lower clamp");
+    assert!((m.log_odds(&[5, 0, 0]) - logit(0.97)).abs() <= STEP / 2.0, "upper clamp");
+    assert!((m.log_odds(&[2, 0, 0]) - logit(0.12)).abs() <= STEP / 2.0, "lower clamp");
     // From the upper clamp a free observation takes one miss off.
     m.insert_scan(&origin, &[p(1.05, 0.05, 0.05)]);
-    assert!((m.log_odds(&[5, 0, 0]) - (logit(0.97) + MISS)).abs() < 1e-5);
+    assert!((m.log_odds(&[5, 0, 0]) - (logit(0.97) + MISS)).abs() <= STEP);
 }
 
 #[test]
@@ -66,8 +69,8 @@ fn a_voxel_both_hit_and_crossed_in_one_scan_counts_as_a_hit_once() {
     let origin = p(0.05, 0.05, 0.05);
     // The second ray passes through the first ray's endpoint voxel, twice over.
     m.insert_scan(&origin, &[p(0.55, 0.05, 0.05), p(1.05, 0.05, 0.05), p(1.05, 0.06, 0.05)]);
-    assert!((m.log_odds(&[5, 0, 0]) - HIT).abs() < 1e-6);
-    assert!((m.log_odds(&[3, 0, 0]) - MISS).abs() < 1e-6, "once per scan, not once per ray");
+    assert!((m.log_odds(&[5, 0, 0]) - HIT).abs() <= STEP / 2.0);
+    assert!((m.log_odds(&[3, 0, 0]) - MISS).abs() <= STEP / 2.0, "once per scan, not once per ray");
 }
 
 #[test]
@@ -267,6 +270,9 @@ fn bad_parameters_are_refused() {
         MapParams { prob_hit: 0.4, ..MapParams::default() },
         MapParams { clamp_min: 0.6, ..MapParams::default() },
         MapParams { max_range_m: f64::NAN, ..MapParams::default() },
+        // Past the fixed-point log-odds' span.
+        MapParams { clamp_max: 0.999_999_99, ..MapParams::default() },
+        MapParams { prob_hit: 0.999_999_99, ..MapParams::default() },
     ] {
         assert!(OccupancyMap::new(bad).is_err());
     }
