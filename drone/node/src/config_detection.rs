@@ -89,6 +89,11 @@ impl DetectionConfig {
     pub fn side_of(&self, id: u32) -> f64 {
         self.marker_sizes.get(&id).copied().unwrap_or(self.marker_size_m)
     }
+
+    /// `params` for placing the viewpoints of marker `id` (its edges must stay in view).
+    pub fn viewpoints_for(&self, id: u32, params: ViewpointParams) -> ViewpointParams {
+        ViewpointParams { marker_side_m: self.side_of(id), ..params }
+    }
 }
 
 impl RawDetection {

@@ -78,8 +78,8 @@ pub struct Tracer {
     /// neighbour masks of the trace are built from them as bits).
     labels: Vec<u8>,
     offsets: [isize; 8],
-    /// Every run in raster order, and for each the run it was merged into (a smaller index: the
-    /// root of a region is its first run), then the region's pixel count at the root.
+    /// Every run in raster order; for each, the run it was merged into (a smaller index: the root
+    /// of a region is its first run) and, at a root, its region's figures.
     runs: Vec<Run>,
     parent: Vec<u32>,
     regions: Vec<Region>,
@@ -155,7 +155,8 @@ impl Tracer {
             if (region.pixels as usize) * 4 < min_len {
                 continue;
             }
-            let ragged = (max_box_ratio * region.box_perimeter() as f32).min(usize::MAX as f32) as usize;
+            // `as` saturates: an infinite ratio is no limit.
+            let ragged = (max_box_ratio * region.box_perimeter() as f32) as usize;
             let limit = max_len.min(ragged);
             points.clear();
             self.trace(self.runs[i].first as usize, limit, &mut points);
@@ -233,21 +234,12 @@ impl Tracer {
             return;
         };
         let second = at(start, first);
-        let stride = self.width + 2;
         let (mut here, mut back) = (start, first);
         loop {
             // 3.3: counter-clockwise from just after the previous pixel, the next non-zero one,
             // found in the bit mask of the eight neighbours (bit d for direction d) rather than
             // one branch per neighbour: in ragged outlines those branches are coin flips.
-            let (up, down) = (here - stride, here + stride);
-            let mask = labels[here + 1]
-                | labels[up + 1] << 1
-                | labels[up] << 2
-                | labels[up - 1] << 3
-                | labels[here - 1] << 4
-                | labels[down - 1] << 5
-                | labels[down] << 6
-                | labels[down + 1] << 7;
+            let mask = (0..8).fold(0u8, |m, d| m | labels[at(here, d)] << d);
             // `back` is non-zero (the pixel came from there), so some bit is set.
             let d = (back + 1 + mask.rotate_right(((back + 1) & 7) as u32).trailing_zeros() as usize) & 7;
             let next = at(here, d);

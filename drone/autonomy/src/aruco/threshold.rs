@@ -12,6 +12,19 @@ pub struct Integral {
     sum: Vec<u32>,
 }
 
+/// A window's sum from its table corners (below-right, below-left, above-right, above-left).
+#[inline]
+fn window_sum(b1: u32, b0: u32, t1: u32, t0: u32) -> u32 {
+    b1.wrapping_sub(b0).wrapping_sub(t1).wrapping_add(t0)
+}
+
+/// 1 when `pixel` is at or below its window's mean less `offset`, exactly, in integers:
+/// (p + offset) * area <= total.
+#[inline]
+fn dark(pixel: u8, offset: u32, area: u32, total: u32) -> u8 {
+    u8::from(u64::from(u32::from(pixel) + offset) * u64::from(area) <= u64::from(total))
+}
+
 impl Integral {
     /// Builds the table for `image` in place, keeping the memory for the next frame of its size
     /// (window sums are exact: the table wraps in u32, and so do their differences).
@@ -50,18 +63,12 @@ impl Integral {
             let rows = (y1 - y0) as u32;
             let pixels = &image.data[y * w..(y + 1) * w];
             let line = &mut out[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
-            let mut dark = |x: usize, x0: usize, x1: usize| {
-                let area = rows * (x1 - x0) as u32;
-                let total = bottom[x1].wrapping_sub(bottom[x0]).wrapping_sub(top[x1]).wrapping_add(top[x0]);
-                // p <= mean - offset, in integers: (p + offset) * area <= total.
-                line[x] =
-                    u8::from(u64::from(u32::from(pixels[x]) + offset) * u64::from(area) <= u64::from(total));
-            };
             let inner_from = r.min(w);
             let inner_to = w.saturating_sub(r).max(inner_from);
             for x in (0..inner_from).chain(inner_to..w) {
                 let (x0, x1) = bounds[x];
-                dark(x, x0, x1);
+                let total = window_sum(bottom[x1], bottom[x0], top[x1], top[x0]);
+                line[x] = dark(pixels[x], offset, rows * (x1 - x0) as u32, total);
             }
             // Away from the sides every window is whole: one area, shifted slices, vectorizable.
             if inner_to > inner_from {
@@ -77,15 +84,13 @@ impl Integral {
                 if u64::from(area) * 510 < 1 << 24 {
                     let (area, offset) = (area as f32, offset as f32);
                     for (i, o) in line.iter_mut().enumerate() {
-                        let total =
-                            b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]) as i32 as f32;
+                        let total = window_sum(b1[i], b0[i], t1[i], t0[i]) as i32 as f32;
                         *o = u8::from((f32::from(px[i]) + offset) * area <= total);
                     }
-                    continue;
-                }
-                for (i, o) in line.iter_mut().enumerate() {
-                    let total = b1[i].wrapping_sub(b0[i]).wrapping_sub(t1[i]).wrapping_add(t0[i]);
-                    *o = u8::from(u64::from(u32::from(px[i]) + offset) * u64::from(area) <= u64::from(total));
+                } else {
+                    for (i, o) in line.iter_mut().enumerate() {
+                        *o = dark(px[i], offset, area, window_sum(b1[i], b0[i], t1[i], t0[i]));
+                    }
                 }
             }
         }

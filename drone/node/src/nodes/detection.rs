@@ -19,7 +19,7 @@ use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
 };
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
-use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
 use uav_autonomy::inspection::world_from_marker;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::world::World;
@@ -261,7 +261,7 @@ pub async fn run(
                         continue;
                     }
                     published.insert(marker, f.world_from_marker);
-                    let params = ViewpointParams { marker_side_m: config.side_of(marker), ..config.viewpoints };
+                    let params = config.viewpoints_for(marker, config.viewpoints);
                     let (map, bounds, pose) = (mirror.map().clone(), world.bounds, f.world_from_marker);
                     // Tens of sight lines through the map: off the async runtime.
                     let placed = tokio::task::spawn_blocking(move || {

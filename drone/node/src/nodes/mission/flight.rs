@@ -10,7 +10,7 @@ use tokio::sync::watch;
 use uav_autonomy::executive::{
     Assignment, Behaviour, Context, Decision, Executive, Item, NodeState, Outcome,
 };
-use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
 use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::trajectory::Heading;
@@ -164,8 +164,7 @@ impl Mind {
     /// The viewpoints of marker `id` in the map as it is now.
     async fn place(&self, id: u32, map: &OccupancyMap) -> Result<(Target, TargetViewpoints), String> {
         let target = self.targets.get(&id).cloned().ok_or_else(|| format!("marker {id} is not a target"))?;
-        let params =
-            ViewpointParams { marker_side_m: self.ctx.detection.side_of(id), ..self.ctx.mission.viewpoints };
+        let params = self.ctx.detection.viewpoints_for(id, self.ctx.mission.viewpoints);
         let (map, bounds) = (map.clone(), self.ctx.world.bounds);
         let shape = DroneShape::Sphere { radius_m: self.ctx.nav.radius_m };
         let pose = target.world_from_marker;
