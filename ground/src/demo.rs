@@ -1,13 +1,15 @@
-//! `uav-ground demo`: simulator, drone and ground station as separate processes on loopback, in Zenoh
-//! peer mode with no router.
+//! `uav-ground demo`: simulator, drones and ground station as separate processes on loopback, in
+//! Zenoh peer mode with no router.
 //!
-//! It starts `uav-sim` and `uav-drone` (fc, health, mapping, planner and mission nodes) next to this
-//! binary (MAVLink between them on a free loopback UDP port), waits until the drone is alive, reports
-//! health and has its PX4 link, then sends `start` to the drone's mission: it takes off, explores the
-//! world's points in a map it builds from its depth camera (planning around what it sees) and lands,
-//! while the ground follows `mission/status` and the simulator's ground truth. It prints the status
-//! table, writes `status.json` (with the flight's figures) into the output folder and stops the drone,
-//! then the simulator, with SIGTERM. Detection and inspection of spots come with the executive.
+//! It starts `uav-sim` and one `uav-drone` per drone (fc, health, mapping, planner, detection and
+//! mission nodes) next to this binary (MAVLink between them on free loopback UDP ports, PX4's
+//! `PORT+i` per instance), waits until every drone is alive, reports health and has its PX4 link,
+//! then sends `start` to each drone's mission: it takes off, explores its points in a map it builds
+//! from its depth camera, inspects the markers it finds and lands, while the ground follows
+//! `mission/status` and the simulator's ground truth. With `--drones N` each drone flies its own
+//! area of the world (`uav_autonomy::fleet`), spawned below its first point. It prints the status
+//! table, writes `status.json`, `mission.json`, the recording, the `.rrd` and the report into the
+//! output folder and stops the drones, then the simulator, with SIGTERM.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -23,6 +25,8 @@ use uav_protocol::msg::{Collision, CommandKind, MissionPhase, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
+use uav_autonomy::fleet::Area;
+use uav_autonomy::world::World;
 use uav_drone::config_offload::OffloadPolicy;
 
 use crate::result::{MissionResult, Observer};
@@ -55,7 +59,12 @@ pub struct DemoOptions {
     pub offload_cpu_pct: Option<f64>,
     /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
     pub ground_planner_s: Option<f64>,
+    /// Drones in the world, each in its own area (`uav_autonomy::fleet`), ids 1..=N.
+    pub drones: usize,
 }
+
+/// Most drones one demo flies (each is a process with its own cameras: the machine sets the limit).
+pub const MAX_DRONES: usize = 4;
 
 /// What the demo saw.
 #[derive(Debug, Clone)]
@@ -64,15 +73,17 @@ pub struct DemoOutcome {
     pub drones: Vec<DroneStatus>,
     /// Simulation time seen by the ground, s.
     pub sim_time_s: f64,
-    /// The scripted flight.
-    pub flight: FlightSummary,
+    /// Each drone's flight, in id order.
+    pub flights: Vec<FlightSummary>,
     /// `mission.json`.
     pub result: MissionResult,
 }
 
-/// Figures of the scripted flight, from the simulator's ground truth.
+/// Figures of one drone's flight, from the simulator's ground truth.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct FlightSummary {
+    /// Drone id.
+    pub drone: String,
     /// Highest true altitude, m.
     pub max_altitude_m: f64,
     /// True position at the end, m.
@@ -137,10 +148,10 @@ async fn stop(child: &mut Child, grace: Duration) {
 /// Left out of the demo's recording (see `run`).
 pub const RECORD_EXCLUDE: [&str; 2] = ["uav/*/sensor/depth", "uav/*/sensor/rgb"];
 
-/// Runs the demo; `Ok` only if the drone came up, flew the mission and the mission succeeded
+/// Runs the demo; `Ok` only if every drone came up and flew its mission, and the mission succeeded
 /// (every exploration point reached, every marker inspected, no collision).
 pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
-    let world = uav_autonomy::world::World::load(&opts.world)?;
+    let world = World::load(&opts.world)?;
     let mission_text = match &opts.mission {
         Some(f) => std::fs::read_to_string(f)
             .with_context(|| format!("cannot read the mission file {}", f.display()))?,
@@ -150,6 +161,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         opts.mission.as_ref().map_or_else(|| "the built-in mission".to_string(), |f| f.display().to_string());
     let mission =
         uav_autonomy::executive::Mission::parse(&mission_text, &origin).map_err(|e| anyhow::anyhow!(e))?;
+    let fleet = fleet(&world, opts.drones)?;
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
     let endpoint = free_tcp_endpoint()?;
     let bus =
@@ -215,6 +227,8 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         opts.world.display().to_string(),
         "--speed".into(),
         opts.speed.to_string(),
+        "--vehicles".into(),
+        fleet.len().to_string(),
         "--mavlink-port".into(),
         mavlink_port.to_string(),
         "--no-gcs-link".into(),
@@ -225,41 +239,32 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "--rgb-rate".into(),
         "5".into(),
     ];
+    if fleet.len() > 1 {
+        // Each drone starts in its own area, below its first exploration point.
+        for d in &fleet {
+            let p = d.area.apply(&world).exploration_points[0];
+            sim_args.extend(["--spawn".to_string(), format!("{},{}", p[0], p[1])]);
+        }
+    }
     if let Some(f) = &opts.faults {
         sim_args.extend(["--faults".to_string(), f.display().to_string()]);
     }
     sim_args.extend(connect.iter().cloned());
     let mut sim = spawn(&sibling("uav-sim")?, &sim_args, &opts.out.join("uav-sim.log"))?;
-    let mut drone_args = vec![
-        "run".to_string(),
-        "--sim-time".into(),
-        "--id".into(),
-        "1".into(),
-        "--fc-url".into(),
-        format!("udpin://127.0.0.1:{mavlink_port}"),
-        "--world".into(),
-        opts.world.display().to_string(),
-        "--nodes".into(),
-        "fc,health,mapping,planner,detection,mission".into(),
-    ];
-    // The drone's configuration: the built-in one with the offload policy asked for.
-    let drone_config = opts.out.join("drone.toml");
+    // The drones' configuration: the built-in one with the offload policy asked for.
     let mut offload = format!("policy = \"{}\"\n", opts.offload.name());
     if let Some(pct) = opts.offload_cpu_pct {
         let _ = writeln!(offload, "cpu_threshold_pct = {pct:?}");
     }
-    std::fs::write(&drone_config, format!("# Written by uav-ground demo.\n[offload]\n{offload}"))
-        .with_context(|| format!("cannot write {}", drone_config.display()))?;
-    drone_args.extend(["--config".to_string(), drone_config.display().to_string()]);
-    drone_args.extend(connect.iter().cloned());
-    // The ground planner, unless offloading is off; it may be told to leave mid-mission.
+    // The ground planner, unless offloading is off; it may be told to leave mid-mission. It plans
+    // in the world's volume within each request's area.
     let (stop_planner, planner_stopped) = tokio::sync::watch::channel(false);
-    // The drone runs its built-in [mapping]: the mirror must use the same voxels.
+    // The drones run their built-in [mapping]: the mirror must use the same voxels.
     let drone_map =
         uav_protocol::config::load_validated::<uav_drone::config::RawDroneConfig>(None)?.mapping.map;
     let planner = (opts.offload != OffloadPolicy::Never).then(|| {
         let host = crate::plan_host::PlanHost {
-            drones: vec![Id::new("1").expect("a valid id")],
+            drones: fleet.iter().map(|d| d.id.clone()).collect(),
             ground_id: "ground".into(),
             bounds: world.bounds,
             map: drone_map.clone(),
@@ -276,14 +281,45 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             let _ = stop_planner.send(true);
         });
     }
-    let mut drone = spawn(&sibling("uav-drone")?, &drone_args, &opts.out.join("uav-drone.log"))?;
-    println!("demo: simulator and drone started; logs in {}", opts.out.display());
+    let mut children = Vec::new();
+    for (k, d) in fleet.iter().enumerate() {
+        // Its own file: PX4 SITL's instance k is MAVLink system k + 1.
+        let drone_config = opts.out.join(format!("{}.toml", d.stem));
+        let text =
+            format!("# Written by uav-ground demo.\n[fc]\nsystem_id = {}\n\n[offload]\n{offload}", k + 1);
+        std::fs::write(&drone_config, text)
+            .with_context(|| format!("cannot write {}", drone_config.display()))?;
+        let mut args = vec![
+            "run".to_string(),
+            "--sim-time".into(),
+            "--id".into(),
+            d.id.to_string(),
+            "--fc-url".into(),
+            format!("udpin://127.0.0.1:{}", mavlink_port + k as u16),
+            "--world".into(),
+            opts.world.display().to_string(),
+            "--nodes".into(),
+            "fc,health,mapping,planner,detection,mission".into(),
+            "--config".into(),
+            drone_config.display().to_string(),
+        ];
+        if !d.area.is_whole() {
+            let c = &d.area.claim;
+            args.extend([
+                "--area".to_string(),
+                format!("{},{},{},{}", c.min[0], c.min[1], c.max[0], c.max[1]),
+            ]);
+        }
+        args.extend(connect.iter().cloned());
+        children.push(spawn(&sibling("uav-drone")?, &args, &opts.out.join(format!("{}.log", d.stem)))?);
+    }
+    println!("demo: simulator and {} drone(s) started; logs in {}", fleet.len(), opts.out.display());
 
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(opts.timeout_s);
     let result = loop {
         if tokio::time::Instant::now() > deadline {
             break Err(anyhow::anyhow!(
-                "drone 1 did not come up within {} s; see the logs in {}",
+                "the drones did not come up within {} s; see the logs in {}",
                 opts.timeout_s,
                 opts.out.display()
             ));
@@ -294,32 +330,55 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
                 opts.out.join("uav-sim.log").display()
             ));
         }
-        if let Ok(Some(code)) = drone.try_wait() {
+        if let Some((d, code)) = fleet
+            .iter()
+            .zip(&mut children)
+            .find_map(|(d, c)| c.try_wait().ok().flatten().map(|code| (d, code)))
+        {
             break Err(anyhow::anyhow!(
-                "uav-drone exited early ({code}); see {}",
-                opts.out.join("uav-drone.log").display()
+                "uav-drone {} exited early ({code}); see {}",
+                d.id,
+                opts.out.join(format!("{}.log", d.stem)).display()
             ));
         }
         let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
-        let ready = drones
-            .iter()
-            .any(|d| d.id == "1" && d.alive && d.cpu_pct.is_some() && d.fc_connected == Some(true));
+        let ready = fleet.iter().all(|f| {
+            drones.iter().any(|d| {
+                d.id == f.id.as_str() && d.alive && d.cpu_pct.is_some() && d.fc_connected == Some(true)
+            })
+        });
         if ready && clock.now_ns() > 0 {
             break Ok(());
         }
     };
     let result = match result {
         Ok(()) => {
-            println!("demo: drone 1 is up with its PX4 link; flying");
+            println!("demo: {} drone(s) up with their PX4 links; flying", fleet.len());
             let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
-            match tokio::time::timeout(remaining, fly(&bus, &clock, &mission_text, drone.id())).await {
-                Ok(Ok((flight, seen))) => {
+            let flights = fleet.iter().zip(&children).map(|(d, child)| {
+                let (bus, clock, text, id, pid) =
+                    (bus.clone(), clock.clone(), mission_text.clone(), d.id.clone(), child.id());
+                tokio::spawn(async move { fly(&bus, &clock, &id, &text, pid).await })
+            });
+            let flights: Vec<_> = flights.collect();
+            match tokio::time::timeout(remaining, collect_flights(flights)).await {
+                Ok(Ok(flown)) => {
                     let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
+                    let parts = fleet
+                        .iter()
+                        .zip(&flown)
+                        .map(|(d, (_, seen))| {
+                            MissionResult::build(&world, &d.area, d.id.as_str(), &mission, opts.seed, seen)
+                        })
+                        .collect();
+                    let areas: Vec<_> = fleet.iter().map(|d| d.area).collect();
+                    let result =
+                        MissionResult::fleet(&world, &areas, &mission, parts).context("no drone flew")?;
                     Ok(DemoOutcome {
                         drones,
                         sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()),
-                        flight,
-                        result: MissionResult::build(&world, &mission, opts.seed, &seen),
+                        flights: flown.into_iter().map(|(f, _)| f).collect(),
+                        result,
                     })
                 }
                 Ok(Err(e)) => Err(e),
@@ -328,8 +387,10 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         }
         Err(e) => Err(e),
     };
-    // The drone first: stopped in flight it lands, which needs the simulator running.
-    stop(&mut drone, Duration::from_secs(5)).await;
+    // The drones first: stopped in flight they land, which needs the simulator running.
+    for child in &mut children {
+        stop(child, Duration::from_secs(5)).await;
+    }
     stop(&mut sim, Duration::from_secs(5)).await;
     let _ = stop_recording.send(true);
     let _ = stop_planner.send(true);
@@ -358,25 +419,28 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     );
     print!("{}", status::render_table(&outcome.drones));
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
-    println!(
-        "demo: explored {} of {} points, inspected {} of {} spots found ({} skipped) with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
-        outcome.flight.exploration_points_reached,
-        outcome.flight.exploration_points_total,
-        outcome.flight.spots_inspected,
-        outcome.flight.spots_found,
-        outcome.flight.spots_skipped,
-        outcome.flight.plans,
-        outcome.flight.max_altitude_m,
-        outcome.flight.final_position_m[0],
-        outcome.flight.final_position_m[1],
-        outcome.flight.final_position_m[2],
-        outcome.flight.flight_time_s,
-        outcome.flight.collisions
-    );
+    for f in &outcome.flights {
+        println!(
+            "demo: drone {} explored {} of {} points, inspected {} of {} spots found ({} skipped) with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+            f.drone,
+            f.exploration_points_reached,
+            f.exploration_points_total,
+            f.spots_inspected,
+            f.spots_found,
+            f.spots_skipped,
+            f.plans,
+            f.max_altitude_m,
+            f.final_position_m[0],
+            f.final_position_m[1],
+            f.final_position_m[2],
+            f.flight_time_s,
+            f.collisions
+        );
+    }
     let json = serde_json::json!({
         "world": opts.world.display().to_string(),
         "sim_time_s": outcome.sim_time_s,
-        "flight": outcome.flight,
+        "flights": outcome.flights,
         "drones": outcome.drones,
     });
     let path = opts.out.join("status.json");
@@ -385,7 +449,13 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     println!("demo: wrote {}", path.display());
     for m in &outcome.result.markers {
         let reason = if m.reason.is_empty() { String::new() } else { format!(": {}", m.reason) };
-        println!("demo: marker {} {} ({} captures){reason}", m.id, m.status, m.viewpoints.len());
+        println!(
+            "demo: marker {} {} by drone {} ({} captures){reason}",
+            m.id,
+            m.status,
+            m.drone,
+            m.viewpoints.len()
+        );
     }
     println!("demo: wrote {} (open it with `rerun {}`)", rrd_path.display(), rrd_path.display());
     let report = std::fs::File::open(&recording_path).map_err(anyhow::Error::from).and_then(|f| {
@@ -411,22 +481,57 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     Ok(outcome)
 }
 
-/// Starts the mission on drone 1 and follows its status until it completes (or fails).
+/// One drone of the demo.
+struct FleetDrone {
+    id: Id,
+    area: Area,
+    /// Its files' stem in the output folder (`.log`, `.toml`).
+    stem: String,
+}
+
+/// Drones 1..=n, each with its area of `world` and its files (`uav-drone.*` for a drone alone).
+fn fleet(world: &World, n: usize) -> anyhow::Result<Vec<FleetDrone>> {
+    if !(1..=MAX_DRONES).contains(&n) {
+        bail!("--drones {n}: must be within 1..={MAX_DRONES}");
+    }
+    let areas = uav_autonomy::fleet::split(world, n).map_err(|e| anyhow::anyhow!("--drones {n}: {e}"))?;
+    areas
+        .into_iter()
+        .enumerate()
+        .map(|(k, area)| {
+            let id = Id::new((k + 1).to_string())?;
+            let stem = if n == 1 { "uav-drone".to_string() } else { format!("uav-drone-{id}") };
+            Ok(FleetDrone { id, area, stem })
+        })
+        .collect()
+}
+
+/// Waits for every drone's flight, in order; the first failure ends the wait.
+async fn collect_flights(
+    flights: Vec<tokio::task::JoinHandle<anyhow::Result<(FlightSummary, Observer)>>>,
+) -> anyhow::Result<Vec<(FlightSummary, Observer)>> {
+    let mut flown = Vec::with_capacity(flights.len());
+    for f in flights {
+        flown.push(f.await.map_err(|e| anyhow::anyhow!("a flight task failed: {e}"))??);
+    }
+    Ok(flown)
+}
+
+/// Starts the mission on drone `id` and follows its status until it completes (or fails).
 async fn mission(
     bus: &Bus,
+    id: &Id,
     summary: &std::sync::Mutex<FlightSummary>,
     seen: &std::sync::Mutex<Observer>,
     text: &str,
 ) -> anyhow::Result<()> {
-    let id = Id::new("1")?;
-    let status = bus.subscriber(&keys::mission_status(&id)).await?;
-    let ack =
-        crate::control::send(bus, &id, CommandKind::Start, text.to_string(), 1, Duration::from_secs(30))
-            .await?;
+    let status = bus.subscriber(&keys::mission_status(id)).await?;
+    let ack = crate::control::send(bus, id, CommandKind::Start, text.to_string(), 1, Duration::from_secs(30))
+        .await?;
     if !ack.accepted {
-        bail!("the drone refused the mission: {}", ack.reason);
+        bail!("drone {id} refused the mission: {}", ack.reason);
     }
-    println!("demo: mission started: {}", ack.reason);
+    println!("demo: drone {id}: mission started: {}", ack.reason);
     loop {
         let s = status.recv().await?.msg;
         if let Ok(mut o) = seen.lock() {
@@ -451,21 +556,24 @@ async fn mission(
     }
 }
 
-/// The flight: the mission, watched on the simulator's ground truth.
+/// Drone `vehicle`'s flight: the mission, watched on the simulator's ground truth.
 async fn fly(
     bus: &Bus,
     clock: &Clock,
+    vehicle: &Id,
     mission_text: &str,
     drone_pid: Option<u32>,
 ) -> anyhow::Result<(FlightSummary, Observer)> {
-    let vehicle = Id::new("1")?;
-    let truth = bus.subscriber(&keys::truth_pose(&vehicle)).await?;
-    let collisions = bus.subscriber(&keys::truth_collision(&vehicle)).await?;
-    let captures = bus.subscriber(&keys::capture(&vehicle)).await?;
-    let targets = bus.subscriber(&keys::targets(&vehicle)).await?;
-    let executive = bus.subscriber(&keys::executive(&vehicle)).await?;
-    let detections = bus.subscriber(&keys::detections(&vehicle)).await?;
-    let summary = std::sync::Arc::new(std::sync::Mutex::new(FlightSummary::default()));
+    let truth = bus.subscriber(&keys::truth_pose(vehicle)).await?;
+    let collisions = bus.subscriber(&keys::truth_collision(vehicle)).await?;
+    let captures = bus.subscriber(&keys::capture(vehicle)).await?;
+    let targets = bus.subscriber(&keys::targets(vehicle)).await?;
+    let executive = bus.subscriber(&keys::executive(vehicle)).await?;
+    let detections = bus.subscriber(&keys::detections(vehicle)).await?;
+    let summary = std::sync::Arc::new(std::sync::Mutex::new(FlightSummary {
+        drone: vehicle.to_string(),
+        ..FlightSummary::default()
+    }));
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Observer::default()));
     let watcher = {
         let (summary, observer) = (summary.clone(), seen.clone());
@@ -516,7 +624,7 @@ async fn fly(
         o.started(t0);
     }
     let cpu0 = drone_pid.and_then(uav_protocol::proc_stats::process_cpu_s);
-    let flown = mission(bus, &summary, &seen, mission_text).await;
+    let flown = mission(bus, vehicle, &summary, &seen, mission_text).await;
     if let (Some(before), Some(after)) = (cpu0, drone_pid.and_then(uav_protocol::proc_stats::process_cpu_s))
         && let Ok(mut o) = seen.lock()
     {

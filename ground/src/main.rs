@@ -174,6 +174,10 @@ enum Command {
         /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
         #[arg(long, value_name = "S")]
         ground_planner_s: Option<f64>,
+        /// Drones to fly (ids 1..=N, at most 4): the world is cut into one area per drone, each
+        /// with its share of the exploration points, and each drone inspects the markers it owns.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        drones: usize,
     },
 }
 
@@ -412,6 +416,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             offload,
             offload_cpu_pct,
             ground_planner_s,
+            drones,
         } => {
             // clap has checked the name against the same three.
             let offload = uav_drone::config_offload::OffloadPolicy::from_name(&offload).unwrap_or_default();
@@ -427,6 +432,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 offload,
                 offload_cpu_pct,
                 ground_planner_s,
+                drones,
             };
             demo::run(&opts).await?;
         }

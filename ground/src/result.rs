@@ -9,6 +9,8 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion};
 use serde::Serialize;
 use uav_autonomy::executive::Mission;
 use uav_autonomy::executive::library::Source;
+use uav_autonomy::fleet::Area;
+use uav_autonomy::inspection::viewpoints::ideal;
 use uav_autonomy::world::{World, marker_frame};
 use uav_protocol::msg::{
     ExecutiveState, InspectionCapture, InspectionTarget, MarkerDetectionArray, MissionStatus, PoseStamped,
@@ -170,6 +172,8 @@ pub struct MarkerJson {
     pub first_seen_s: Option<f64>,
     /// Mission time of its last capture, s.
     pub inspected_s: Option<f64>,
+    /// The drone whose verdict this is.
+    pub drone: String,
 }
 
 /// Plans by where they were computed.
@@ -221,6 +225,39 @@ pub struct MissionResult {
     pub onboard_cpu_s: Option<f64>,
     /// Of it, per simulated second.
     pub onboard_cpu_s_per_sim_s: Option<f64>,
+    /// Each drone's share (one entry for a drone alone).
+    pub drones: Vec<DroneJson>,
+}
+
+/// One drone of the mission.
+#[derive(Debug, Clone, Serialize)]
+pub struct DroneJson {
+    /// Drone id.
+    pub id: String,
+    /// The strip of the world it owned (x, y), m.
+    pub area_min_xy: [f64; 2],
+    /// Its far corner, m.
+    pub area_max_xy: [f64; 2],
+    /// Its mission's final phase.
+    pub phase: String,
+    /// Its last error.
+    pub last_error: String,
+    /// Its mission time, s.
+    pub mission_time_s: f64,
+    /// Its true path, m.
+    pub distance_m: f64,
+    /// Points of its area reached.
+    pub exploration_points_reached: u32,
+    /// Points in its area.
+    pub exploration_points_total: u32,
+    /// Its collisions on the simulator's truth (with boxes, walls or other drones).
+    pub collisions: u64,
+    /// Markers it inspected.
+    pub markers_inspected: Vec<u32>,
+    /// Its plans by host.
+    pub planner: PlannerJson,
+    /// CPU time of its onboard process over the mission, s.
+    pub onboard_cpu_s: Option<f64>,
 }
 
 /// The executive's verdict on marker `id`: its instance node's state and reason.
@@ -241,8 +278,15 @@ fn verdict(state: Option<&ExecutiveState>, param: &str, id: u32) -> Option<(Task
 }
 
 impl MissionResult {
-    /// The result of `mission` in `world` from what `seen` saw.
-    pub fn build(world: &World, mission: &Mission, seed: u64, seen: &Observer) -> Self {
+    /// The result of `mission` flown by drone `drone_id` in `area` of `world`, from what `seen` saw.
+    pub fn build(
+        world: &World,
+        area: &Area,
+        drone_id: &str,
+        mission: &Mission,
+        seed: u64,
+        seen: &Observer,
+    ) -> Self {
         let param = mission
             .library
             .params
@@ -251,7 +295,7 @@ impl MissionResult {
             .map_or_else(|| "DMG".to_string(), |(p, _)| p.clone());
         let mut ids: Vec<u32> = world.markers.iter().map(|m| m.id).collect();
         ids.extend(seen.targets.keys().filter(|id| !ids.contains(id)).copied().collect::<Vec<_>>());
-        let markers = ids
+        let markers: Vec<MarkerJson> = ids
             .into_iter()
             .map(|id| {
                 let truth = world.markers.iter().find(|m| m.id == id).map(|m| {
@@ -304,10 +348,37 @@ impl MissionResult {
                     estimated_pose: estimated.as_ref().map(PoseJson::from),
                     true_pose: truth,
                     viewpoints,
+                    drone: drone_id.to_string(),
                 }
             })
             .collect();
         let status = seen.status.clone().unwrap_or_default();
+        let planner = PlannerJson {
+            onboard: status.plans_onboard,
+            ground: status.plans_ground,
+            fallbacks: status.plan_fallbacks,
+            ground_rtt_ms: status.ground_rtt_ms.is_finite().then_some(status.ground_rtt_ms),
+        };
+        let points_total = area.apply(world).exploration_points.len() as u32;
+        let drone = DroneJson {
+            id: drone_id.to_string(),
+            area_min_xy: [area.claim.min[0], area.claim.min[1]],
+            area_max_xy: [area.claim.max[0], area.claim.max[1]],
+            phase: format!("{:?}", status.phase),
+            last_error: status.last_error.clone(),
+            mission_time_s: status.elapsed_s,
+            distance_m: seen.path_m,
+            exploration_points_reached: status.exploration_points_reached,
+            exploration_points_total: points_total,
+            collisions: seen.collisions,
+            markers_inspected: markers
+                .iter()
+                .filter(|m: &&MarkerJson| m.status == "inspected")
+                .map(|m| m.id)
+                .collect(),
+            planner: planner.clone(),
+            onboard_cpu_s: seen.onboard_cpu_s,
+        };
         Self {
             world: world.name.clone(),
             seed,
@@ -317,23 +388,80 @@ impl MissionResult {
             mission_time_s: status.elapsed_s,
             distance_m: seen.path_m,
             exploration_points_reached: status.exploration_points_reached,
-            exploration_points_total: world.exploration_points.len() as u32,
+            exploration_points_total: points_total,
             collisions: seen.collisions,
             phase: format!("{:?}", status.phase),
             last_error: status.last_error,
             markers,
-            planner: PlannerJson {
-                onboard: status.plans_onboard,
-                ground: status.plans_ground,
-                fallbacks: status.plan_fallbacks,
-                ground_rtt_ms: status.ground_rtt_ms.is_finite().then_some(status.ground_rtt_ms),
-            },
+            planner,
             onboard_cpu_s: seen.onboard_cpu_s,
             onboard_cpu_s_per_sim_s: seen
                 .onboard_cpu_s
                 .filter(|_| status.elapsed_s > 0.0)
                 .map(|c| c / status.elapsed_s),
+            drones: vec![drone],
         }
+    }
+
+    /// One result for several drones, each part built for its own area (`build`): each marker
+    /// with the verdict of the drone that inspected it, else of its owner (the area holding its
+    /// true ideal approach), else of any drone that saw it; totals summed, time the longest.
+    pub fn fleet(world: &World, areas: &[Area], mission: &Mission, mut parts: Vec<Self>) -> Option<Self> {
+        if parts.len() <= 1 {
+            return parts.pop();
+        }
+        let owner = |id: u32| {
+            let m = world.markers.iter().find(|m| m.id == id)?;
+            let frame = marker_frame(nalgebra::Vector3::from(m.center), nalgebra::Vector3::from(m.normal));
+            let (approach, _) =
+                ideal(&frame, mission.viewpoints.standoff_m, mission.viewpoints.square_side_m);
+            areas.iter().position(|a| a.claims(&approach.position))
+        };
+        let mut ids: Vec<u32> = parts.iter().flat_map(|p| p.markers.iter().map(|m| m.id)).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let markers = ids
+            .into_iter()
+            .filter_map(|id| {
+                let entry = |k: usize| parts.get(k)?.markers.iter().find(|m| m.id == id);
+                let inspected = (0..parts.len()).find_map(|k| entry(k).filter(|m| m.status == "inspected"));
+                let seen = (0..parts.len()).find_map(|k| entry(k).filter(|m| m.status != "not_found"));
+                inspected.or_else(|| owner(id).and_then(entry)).or(seen).or_else(|| entry(0)).cloned()
+            })
+            .collect();
+        let failed = parts.iter().find(|p| p.phase != "Completed");
+        let (phase, last_error) = failed.map_or_else(
+            || ("Completed".to_string(), String::new()),
+            |p| (p.phase.clone(), format!("drone {}: {}", p.drones[0].id, p.last_error)),
+        );
+        let mission_time_s = parts.iter().map(|p| p.mission_time_s).fold(0.0, f64::max);
+        let cpu: Option<f64> = parts.iter().map(|p| p.onboard_cpu_s).sum();
+        let first = &parts[0];
+        Some(Self {
+            world: first.world.clone(),
+            seed: first.seed,
+            mission: first.mission.clone(),
+            standoff_m: first.standoff_m,
+            square_side_m: first.square_side_m,
+            mission_time_s,
+            distance_m: parts.iter().map(|p| p.distance_m).sum(),
+            exploration_points_reached: parts.iter().map(|p| p.exploration_points_reached).sum(),
+            exploration_points_total: world.exploration_points.len() as u32,
+            collisions: parts.iter().map(|p| p.collisions).sum(),
+            phase,
+            last_error,
+            markers,
+            planner: PlannerJson {
+                onboard: parts.iter().map(|p| p.planner.onboard).sum(),
+                ground: parts.iter().map(|p| p.planner.ground).sum(),
+                fallbacks: parts.iter().map(|p| p.planner.fallbacks).sum(),
+                ground_rtt_ms: parts.iter().filter_map(|p| p.planner.ground_rtt_ms).reduce(f64::max),
+            },
+            onboard_cpu_s: cpu,
+            // The fleet's onboard CPU per second of the mission.
+            onboard_cpu_s_per_sim_s: cpu.filter(|_| mission_time_s > 0.0).map(|c| c / mission_time_s),
+            drones: parts.into_iter().flat_map(|p| p.drones).collect(),
+        })
     }
 }
 
@@ -416,7 +544,8 @@ mod tests {
             ],
             ..ExecutiveState::default()
         });
-        let r = MissionResult::build(&world(), &mission, 7, &seen);
+        let w = world();
+        let r = MissionResult::build(&w, &Area::whole(&w.bounds), "1", &mission, 7, &seen);
         assert_eq!(r.seed, 7);
         assert!((r.distance_m - 9.0).abs() < 1e-9, "{}", r.distance_m);
         let m1 = r.markers.iter().find(|m| m.id == 1).unwrap();
@@ -427,5 +556,49 @@ mod tests {
         assert_eq!(v.position, Some([3.0, 0.0, 1.5]), "the true pose nearest the capture's stamp");
         assert_eq!(v.estimated_position, Some([3.1, 0.0, 1.5]));
         assert!(m2.true_pose.is_some() && m2.estimated_pose.is_some());
+    }
+
+    #[test]
+    fn a_fleet_takes_each_markers_verdict_from_the_drone_that_inspected_it() {
+        let w = world();
+        let mission = Mission::parse(uav_autonomy::executive::DEFAULT_MISSION, "built-in").unwrap();
+        let areas = uav_autonomy::fleet::split(&w, 2).unwrap();
+        let part = |k: usize, inspected: u32, unclaimed: Option<u32>| {
+            let mut seen = Observer::default();
+            let mut nodes = vec![node(0, -1, "mission", TaskState::Running, "")];
+            nodes.push(node(1, 0, &format!("inspect(DMG[{inspected}])"), TaskState::Accomplished, ""));
+            seen.executive(&ExecutiveState { nodes, ..ExecutiveState::default() });
+            for id in std::iter::once(inspected).chain(unclaimed) {
+                seen.target(&InspectionTarget {
+                    marker_id: id,
+                    world_from_marker: Pose::new(
+                        nalgebra::Vector3::new(2.0, 2.0, 1.0),
+                        UnitQuaternion::identity(),
+                    ),
+                    ..InspectionTarget::default()
+                });
+            }
+            seen.status(&MissionStatus {
+                phase: uav_protocol::msg::MissionPhase::Completed,
+                elapsed_s: 100.0 + k as f64,
+                exploration_points_reached: 2,
+                ..MissionStatus::default()
+            });
+            MissionResult::build(&w, &areas[k], &(k + 1).to_string(), &mission, 3, &seen)
+        };
+        // Drone 1 inspected marker 2 and saw marker 1 (another's); drone 2 inspected marker 1.
+        let parts = vec![part(0, 2, Some(1)), part(1, 1, None)];
+        assert_eq!(parts[0].exploration_points_total, 2, "its own area's points");
+        assert_eq!(parts[0].markers.iter().find(|m| m.id == 1).unwrap().status, "skipped");
+        let r = MissionResult::fleet(&w, &areas, &mission, parts).unwrap();
+        assert!(r.failures().is_empty(), "{:?}", r.failures());
+        for (id, drone) in [(1, "2"), (2, "1")] {
+            let m = r.markers.iter().find(|m| m.id == id).unwrap();
+            assert_eq!((m.status.as_str(), m.drone.as_str()), ("inspected", drone));
+        }
+        assert_eq!((r.exploration_points_reached, r.exploration_points_total), (4, 4));
+        assert_eq!(r.mission_time_s, 101.0, "the longest drone's");
+        assert_eq!(r.drones.len(), 2);
+        assert_eq!(r.drones[1].markers_inspected, vec![1]);
     }
 }

@@ -56,7 +56,7 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     assert_eq!(drone["armed"], false, "disarmed after landing");
     assert!(drone["cpu_pct"].as_f64().unwrap() > 0.0, "the drone measures its CPU");
     assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);
-    let flight = &status["flight"];
+    let flight = &status["flights"][0];
     // It took off to 1.5 m; paths may climb over the boxes (below the 3 m ceiling).
     let top = flight["max_altitude_m"].as_f64().unwrap();
     assert!((1.35..3.0).contains(&top), "{flight}");
@@ -304,6 +304,46 @@ fn the_plant_mission_explores_every_point_and_inspects_all_three_markers() {
         &format!("{root}/config/worlds/plant_20x10.json"),
         &format!("{root}/config/missions/explore_inspect.toml"),
     );
+}
+
+/// Two drones in the plant, each in its own area: every point and marker covered once, each drone
+/// kept to its area on the simulator's truth, no collision with anything or each other.
+#[test]
+fn two_drones_share_the_plant_each_in_its_own_area() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let world_file = format!("{root}/config/worlds/plant_20x10.json");
+    let (ok, stdout, result) =
+        demo("fleet", "plant_20x10.json", "explore_inspect.toml", 4.0, &["--drones", "2"]);
+    assert!(ok, "{stdout}");
+    assert_eq!(result["exploration_points_reached"], 10, "{result}");
+    check_inspections(&result, &world_file, &format!("{root}/config/missions/explore_inspect.toml"));
+    let world = uav_autonomy::world::World::load(std::path::Path::new(&world_file)).unwrap();
+    let areas = uav_autonomy::fleet::split(&world, 2).unwrap();
+    let drones = result["drones"].as_array().unwrap();
+    assert_eq!(drones.len(), 2, "{result}");
+    for (d, area) in drones.iter().zip(&areas) {
+        assert_eq!(d["area_max_xy"][0].as_f64().unwrap(), area.claim.max[0], "{d}");
+        assert_eq!(d["phase"], "Completed", "{d}");
+        assert_eq!(d["collisions"], 0, "{d}");
+        let total = area.apply(&world).exploration_points.len();
+        assert!(total >= 3, "a fair share: {d}");
+        assert_eq!(d["exploration_points_reached"], total, "{d}");
+    }
+    // Each marker inspected by its owner, every capture taken inside the owner's flight bounds.
+    let flight: Vec<_> = areas.iter().map(uav_autonomy::fleet::Area::flight_bounds).collect();
+    for m in result["markers"].as_array().unwrap() {
+        let owner = if m["id"] == 1 { "1" } else { "2" };
+        assert_eq!(m["drone"], owner, "{m}");
+        let bounds = flight[owner.parse::<usize>().unwrap() - 1];
+        for v in m["viewpoints"].as_array().unwrap() {
+            let p = nalgebra::Point3::new(
+                v["position"][0].as_f64().unwrap(),
+                v["position"][1].as_f64().unwrap(),
+                v["position"][2].as_f64().unwrap(),
+            );
+            assert!(bounds.contains(&p), "marker {} {}: {p} outside {bounds:?}", m["id"], v["name"]);
+        }
+    }
 }
 
 /// `auto` under forced saturation (a zero CPU threshold): the plans go to the ground while it is

@@ -7,6 +7,7 @@ pub mod aruco;
 pub mod camera;
 pub mod camera_mount;
 pub mod executive;
+pub mod fleet;
 pub mod inspection;
 pub mod map;
 pub mod plan;

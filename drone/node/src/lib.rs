@@ -15,7 +15,8 @@ pub mod nodes;
 pub mod plan_tool;
 
 use tokio::sync::watch;
-use uav_autonomy::world::Bounds;
+use uav_autonomy::fleet::Area;
+use uav_autonomy::world::{Bounds, World};
 use uav_protocol::host::ZenohHost;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::{Bus, BusError, Clock};
@@ -36,20 +37,43 @@ pub enum DroneError {
     Setup(String),
 }
 
+/// Where a drone works: the world file and its own area of it (`uav_autonomy::fleet`).
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    /// The world file.
+    pub world: World,
+    /// This drone's area: the whole world when it flies alone.
+    pub area: Area,
+}
+
+impl Workspace {
+    /// All of `world`, for a drone alone.
+    pub fn whole(world: World) -> Self {
+        Self { area: Area::whole(&world.bounds), world }
+    }
+
+    /// The world as this drone sees it: its flight bounds and the exploration points it owns.
+    pub fn local(&self) -> World {
+        self.area.apply(&self.world)
+    }
+}
+
 /// Runs the selected nodes for drone `id` on `bus` until `shutdown` turns true. The drone is visible
-/// as `uav/<id>/alive` for as long as this runs. `world` is the mission area: its bounds limit the
-/// setpoints the fc node forwards and the planner's volume; the mission explores its points.
+/// as `uav/<id>/alive` for as long as this runs. In the `workspace`, the drone's flight bounds limit
+/// the setpoints the fc node forwards and the planner's volume; the mission explores the points of
+/// its area and inspects the markers it owns.
 pub async fn run(
     id: Id,
     config: &DroneConfig,
     nodes: &[String],
-    world: Option<uav_autonomy::world::World>,
+    workspace: Option<Workspace>,
     bus: Bus,
     clock: Clock,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(), DroneError> {
     let token = bus.liveliness_token(&keys::drone_alive(&id)).await?;
     let mut host = ZenohHost::new(bus.clone(), clock.clone());
+    let world = workspace.as_ref().map(Workspace::local);
     let geofence: Option<Bounds> = world.as_ref().map(|w| w.bounds);
     let mut fc_task = None;
     let mut tasks = tokio::task::JoinSet::new();
@@ -101,8 +125,11 @@ pub async fn run(
                 ));
             }
             "mission" => {
+                let world = needs_world("mission")?;
+                let area = workspace.as_ref().map_or_else(|| Area::whole(&world.bounds), |w| w.area);
                 let setup = nodes::mission::MissionSetup {
-                    world: needs_world("mission")?,
+                    world,
+                    area,
                     map: config.mapping.map.clone(),
                     nav: nodes::navigator::NavConfig {
                         offload: config.offload,

@@ -36,6 +36,12 @@ enum Command {
         /// flight volume and the mission's exploration points.
         #[arg(long, value_name = "FILE")]
         world: Option<std::path::PathBuf>,
+        /// This drone's area of the world when several share it (`uav-ground demo --drones N`
+        /// gives each one): the strip it owns, its flight bounds that strip less a gap beside each
+        /// neighbour; it explores the points and inspects the markers in it.
+        #[arg(long, value_name = "XMIN,YMIN,XMAX,YMAX", value_parser = parse_area,
+              allow_negative_numbers = true, requires = "world")]
+        area: Option<[f64; 4]>,
     },
     /// Plan one path offline (RRT* under a time budget) in a world file or a .bt map.
     Plan(uav_drone::plan_tool::PlanArgs),
@@ -75,6 +81,19 @@ enum MapCommand {
     },
 }
 
+/// `XMIN,YMIN,XMAX,YMAX` as four finite numbers.
+fn parse_area(s: &str) -> Result<[f64; 4], String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{s}: {e}"))?;
+    match <[f64; 4]>::try_from(parts) {
+        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
+        _ => Err(format!("{s}: expected XMIN,YMIN,XMAX,YMAX (four finite numbers, metres)")),
+    }
+}
+
 #[tokio::main]
 async fn main() -> ExitCode {
     init_logging();
@@ -84,8 +103,8 @@ async fn main() -> ExitCode {
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawDroneConfig>(cli.common.config.as_deref())?;
-    let (nodes, sim_time, world, fc_url) = match cli.command {
-        Command::Run { nodes, sim_time, world, fc_url } => (nodes, sim_time, world, fc_url),
+    let (nodes, sim_time, world, area, fc_url) = match cli.command {
+        Command::Run { nodes, sim_time, world, area, fc_url } => (nodes, sim_time, world, area, fc_url),
         Command::Map(MapCommand::Build { resolution, max_range, every_ray, out, scans }) => {
             let params = uav_autonomy::map::MapParams {
                 resolution_m: resolution,
@@ -115,17 +134,32 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         uav_fc::link::to_mavlink_address(&url)?;
         config.fc.url = url;
     }
-    let world = match world {
-        Some(path) => Some(uav_autonomy::world::World::load(&path)?),
+    let workspace = match world {
+        Some(path) => {
+            let world = uav_autonomy::world::World::load(&path)?;
+            let area = match area {
+                Some([x0, y0, x1, y1]) => uav_autonomy::fleet::Area::new(&world.bounds, [x0, y0], [x1, y1])
+                    .map_err(|e| anyhow::anyhow!("--area: {e}"))?,
+                None => uav_autonomy::fleet::Area::whole(&world.bounds),
+            };
+            Some(uav_drone::Workspace { world, area })
+        }
         None => None,
     };
     let nodes =
         if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
     let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
-    let result =
-        uav_drone::run(cli.common.id.clone(), &config, &nodes, world, bus.clone(), clock, shutdown_signal())
-            .await;
+    let result = uav_drone::run(
+        cli.common.id.clone(),
+        &config,
+        &nodes,
+        workspace,
+        bus.clone(),
+        clock,
+        shutdown_signal(),
+    )
+    .await;
     bus.close().await?;
     Ok(result?)
 }

@@ -206,7 +206,16 @@ async fn the_mission_explores_the_arena_holds_and_resumes_on_command() {
         let drone = {
             let (bus, clock, world) = (drone_bus.clone(), clock.clone(), world.clone());
             tokio::spawn(async move {
-                uav_drone::run(Id::new("1").unwrap(), &config, &nodes, Some(world), bus, clock, stop_rx).await
+                uav_drone::run(
+                    Id::new("1").unwrap(),
+                    &config,
+                    &nodes,
+                    Some(uav_drone::Workspace::whole(world)),
+                    bus,
+                    clock,
+                    stop_rx,
+                )
+                .await
             })
         };
         let ground = sim_bus.clone();

@@ -298,6 +298,9 @@ pub struct SimConfig {
     pub spawn_xy: Option<[f64; 2]>,
     /// Spawn spacing, m.
     pub spacing_m: f64,
+    /// Spawns of the first vehicles, each one's own (`--spawn`; the rest follow vehicle 0's at
+    /// `spacing_m`).
+    pub spawns: Vec<[f64; 2]>,
     /// Battery capacity, mAh.
     pub battery_mah: f64,
     /// Hover current, A.
@@ -387,6 +390,7 @@ impl Validate for RawSimConfig {
                 physics_rate_hz,
             )?,
             spawn_xy,
+            spawns: Vec::new(),
             spacing_m: check_range(file, "vehicle.spacing_m", self.vehicle.spacing_m, 0.5, 100.0)?,
             battery_mah: check_range(
                 file,

@@ -122,6 +122,7 @@ impl Craft {
         dt_s: f64,
         world: &World,
         wind_m_s: &Vector3<f64>,
+        others: &[(u8, Vector3<f64>)],
     ) -> Vec<Contact> {
         let ceiling_m = world.bounds.max[2] - self.radius_m - 0.2;
         let (estimate, stamp) = self.estimator.latest();
@@ -157,7 +158,7 @@ impl Craft {
         }
         let fresh = self.estimator.update(now_ns, dt_s, &self.vehicle.state);
         self.emit(now_ns, fresh, ceiling_m);
-        self.contacts(world)
+        self.contacts(world, others)
     }
 
     fn emit(&mut self, now_ns: StampNs, fresh: bool, ceiling_m: f64) {
@@ -190,9 +191,10 @@ impl Craft {
         }
     }
 
-    /// Contacts of the vehicle's sphere with boxes, the bounds and (hard) with the floor; each
-    /// contact is reported once when it starts.
-    fn contacts(&mut self, world: &World) -> Vec<Contact> {
+    /// Contacts of the vehicle's sphere with boxes, the bounds, the other vehicles (`others`: index
+    /// and position, all of the same radius; named by their drone id, `uav/2`) and (hard) with the
+    /// floor; each contact is reported once when it starts.
+    fn contacts(&mut self, world: &World, others: &[(u8, Vector3<f64>)]) -> Vec<Contact> {
         let p = self.vehicle.state.position;
         let point = Point3::from(p);
         let mut now_touching = Vec::new();
@@ -202,6 +204,13 @@ impl Craft {
             if d < self.radius_m {
                 now_touching.push(b.name.clone());
                 depth.push(self.radius_m - d);
+            }
+        }
+        for (index, q) in others.iter().filter(|(i, _)| *i != self.index) {
+            let d = (q - p).norm();
+            if d < 2.0 * self.radius_m {
+                now_touching.push(format!("uav/{}", crate::vehicle_id(*index)));
+                depth.push(2.0 * self.radius_m - d);
             }
         }
         let lo = Vector3::from(world.bounds.min);

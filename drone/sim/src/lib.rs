@@ -144,7 +144,10 @@ impl Simulation {
         });
         for i in 0..config.vehicles {
             let index = i as u8;
-            let spawn = Vector3::new(spawn0[0] + config.spacing_m * f64::from(i), spawn0[1], 0.0);
+            let spawn = config.spawns.get(i as usize).map_or_else(
+                || Vector3::new(spawn0[0] + config.spacing_m * f64::from(i), spawn0[1], 0.0),
+                |s| Vector3::new(s[0], s[1], 0.0),
+            );
             check_spawn(&world, index, &spawn)?;
             let m = &config.mavlink;
             let offset = |port: u16| if port == 0 { 0 } else { port.saturating_add(u16::from(index)) };
@@ -317,8 +320,10 @@ impl Simulation {
         self.fire_faults();
         let dt_s = self.step_ns as f64 / NS_PER_S as f64;
         let mut contacts = Vec::new();
+        // Vehicles meet where they were at the start of the step: the same for both of a pair.
+        let positions: Vec<_> = self.crafts.iter().map(|c| (c.index, c.vehicle.state.position)).collect();
         for craft in &mut self.crafts {
-            for c in craft.step(self.now_ns, dt_s, &self.world, &self.wind_m_s) {
+            for c in craft.step(self.now_ns, dt_s, &self.world, &self.wind_m_s, &positions) {
                 tracing::warn!("vehicle {} collided with {} at {:?}", craft.index, c.obstacle, c.position);
                 contacts.push((craft.index, c));
             }

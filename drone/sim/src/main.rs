@@ -48,9 +48,27 @@ struct Cli {
     /// Fault schedule (TOML: [[fault]] at_s, kind, ...; see the uav-sim docs).
     #[arg(long, value_name = "FILE")]
     faults: Option<PathBuf>,
+    /// Spawn point (x,y on the floor, m) of each vehicle in order, repeatable: one per vehicle gives
+    /// each its own; vehicles without one follow vehicle 0 at vehicle.spacing_m (overrides
+    /// vehicle.spawn for vehicle 0).
+    #[arg(long, value_name = "X,Y", value_parser = parse_xy, allow_negative_numbers = true)]
+    spawn: Vec<[f64; 2]>,
     /// Seed of every random process (overrides physics.seed).
     #[arg(long, value_name = "N")]
     seed: Option<u64>,
+}
+
+/// `X,Y` as two finite numbers.
+fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{s}: {e}"))?;
+    match parts.as_slice() {
+        [x, y] if x.is_finite() && y.is_finite() => Ok([*x, *y]),
+        _ => Err(format!("{s}: expected X,Y (two finite numbers, metres)")),
+    }
 }
 
 #[tokio::main]
@@ -89,6 +107,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     if cli.no_gcs_link {
         config.mavlink.gcs_link = false;
     }
+    if cli.spawn.len() > config.vehicles as usize {
+        anyhow::bail!("--spawn: {} spawn points for {} vehicle(s)", cli.spawn.len(), config.vehicles);
+    }
+    config.spawns = cli.spawn;
     if let Some(seed) = cli.seed {
         config.seed = seed;
     }

@@ -48,3 +48,18 @@ fn the_same_seed_flies_the_same_flight() {
     // 10.7 s of flight; reported, not asserted (timing is not a test).
     eprintln!("lockstep: 10.7 simulated seconds in {elapsed_s:.2} s of wall time");
 }
+
+#[test]
+fn vehicles_spawned_too_close_collide_with_each_other() {
+    let mut config = super::flight::config(Profile::Gps);
+    config.vehicles = 3;
+    // Vehicles 0 and 1 half a metre apart (less than two radii), vehicle 2 well away.
+    config.spawns = vec![[2.0, 1.0], [2.5, 1.0], [3.5, 3.5]];
+    let mut sim = uav_sim::Simulation::in_memory(super::flight::arena(), &config).unwrap();
+    let contacts = sim.step();
+    let mut met: Vec<(u8, String)> = contacts.into_iter().map(|(i, c)| (i, c.obstacle)).collect();
+    met.sort();
+    assert_eq!(met, vec![(0, "uav/2".to_string()), (1, "uav/1".to_string())]);
+    assert!(sim.step().is_empty(), "a contact is reported once, when it starts");
+    assert_eq!(sim.crafts[2].collisions, 0);
+}

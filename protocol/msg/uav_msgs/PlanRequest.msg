@@ -14,3 +14,7 @@ uint32 budget_ms
 float64 radius_m
 float64 cruise_speed_m_s
 uint64 seed
+# The requester's flight volume (its geofence: a drone's own area when several share a world); the
+# planner keeps within both it and its own bounds. All zero: none given.
+geometry_msgs/Point bounds_min
+geometry_msgs/Point bounds_max

@@ -482,6 +482,10 @@ pub struct PlanRequest {
     pub cruise_speed_m_s: f64,
     /// Planner seed.
     pub seed: u64,
+    /// The requester's flight volume, minimum corner (all zero with `bounds_max`: none given).
+    pub bounds_min: Point,
+    /// Its maximum corner.
+    pub bounds_max: Point,
 }
 
 /// Planner outcome (`PlanReply.STATUS_*`), as OMPL's `PlannerStatus`.

@@ -290,6 +290,9 @@ impl Navigator {
             radius_m: self.config.radius_m,
             cruise_speed_m_s: self.config.cruise_m_s,
             seed: self.next_id,
+            // The ground's planner learns this drone's area from it.
+            bounds_min: point(&Point3::from(self.bounds.min)),
+            bounds_max: point(&Point3::from(self.bounds.max)),
             ..PlanRequest::default()
         };
         self.next_id += 1;

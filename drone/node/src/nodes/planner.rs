@@ -226,6 +226,28 @@ pub fn problem_of(request: &PlanRequest) -> Result<Problem, String> {
     Ok(Problem { start, goal, goal_tolerance_m: request.goal_tolerance_m.clamp(0.01, 5.0) })
 }
 
+/// The volume to plan in: the planner's `own` bounds within the requester's flight volume when it
+/// gave one (a ground planner serving several drones knows each one's area only from its requests).
+pub fn bounds_of(own: &Bounds, request: &PlanRequest) -> Result<Bounds, String> {
+    let (lo, hi) = (&request.bounds_min, &request.bounds_max);
+    let (lo, hi) = ([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]);
+    if lo.iter().chain(&hi).all(|&c| c == 0.0) {
+        return Ok(*own);
+    }
+    if !lo.iter().chain(&hi).all(|c| c.is_finite()) {
+        return Err("the flight volume is not finite".into());
+    }
+    let mut b = *own;
+    for i in 0..3 {
+        b.min[i] = b.min[i].max(lo[i]);
+        b.max[i] = b.max[i].min(hi[i]);
+        if b.max[i] <= b.min[i] {
+            return Err(format!("the flight volume {lo:?}..{hi:?} is outside this planner's {own:?}"));
+        }
+    }
+    Ok(b)
+}
+
 /// Runs the onboard planner service for drone `id` until `shutdown`: it mirrors the drone's map
 /// from `uav/<id>/map` (a snapshot first) and answers `plan/onboard` against it, unknown space as
 /// `unknown`, inside `bounds`.
@@ -253,8 +275,8 @@ pub async fn run(
             }
             request = service.recv() => {
                 let Ok((req, request)) = request else { break };
-                let answer = match problem_of(&req) {
-                    Ok(problem) => {
+                let answer = match problem_of(&req).and_then(|p| Ok((p, bounds_of(&bounds, &req)?))) {
+                    Ok((problem, bounds)) => {
                         let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05 };
                         let map = mirror.map().clone();
                         let version = map.version();
@@ -324,6 +346,20 @@ pub fn heading_vector(yaw_rad: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_request_narrows_the_volume_to_the_requesters_area() {
+        let own = Bounds { min: [0.0, 0.0, 0.0], max: [20.0, 10.0, 4.0] };
+        let at = |x: f64, y: f64, z: f64| Point { x, y, z };
+        let mut req = PlanRequest::default();
+        assert_eq!(bounds_of(&own, &req), Ok(own), "none given");
+        (req.bounds_min, req.bounds_max) = (at(8.9, -1.0, 0.0), at(20.0, 10.0, 9.0));
+        assert_eq!(bounds_of(&own, &req), Ok(Bounds { min: [8.9, 0.0, 0.0], max: [20.0, 10.0, 4.0] }));
+        (req.bounds_min, req.bounds_max) = (at(30.0, 0.0, 0.0), at(40.0, 10.0, 4.0));
+        assert!(bounds_of(&own, &req).unwrap_err().contains("outside"));
+        req.bounds_max.x = f64::NAN;
+        assert!(bounds_of(&own, &req).unwrap_err().contains("finite"));
+    }
 
     #[test]
     fn paths_stay_at_the_missions_heights_rather_than_dive_under_what_was_seen() {

@@ -2,7 +2,7 @@
 //! detection node allocate `inspect(DMG[id])` as they come; while the drone flies to an exploration
 //! point, a new target can preempt the flight (the executive's attentional regulation says when).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 
 use nalgebra::{Isometry3, Point3};
@@ -47,6 +47,8 @@ struct Mind {
     fc_state: Subscriber<FcState>,
     pose: Subscriber<PoseStamped>,
     targets: BTreeMap<u32, Target>,
+    /// Markers whose approach lies in another drone's area (their owner inspects them).
+    foreign: BTreeSet<u32>,
     position: Point3<f64>,
     battery: f64,
     started_ns: u64,
@@ -96,14 +98,22 @@ impl Mind {
     fn add_target(&mut self, t: &InspectionTarget) {
         let Some(world_from_marker) = t.world_from_marker.to_isometry() else { return };
         let id = t.marker_id;
-        let side_m = self.ctx.detection.side_of(id);
-        self.targets.insert(id, Target { world_from_marker, side_m });
-        // The anchor of its emphasis: the ideal approach viewpoint.
+        // The anchor of its emphasis and of its owner: the ideal approach viewpoint.
         let (approach, _) = viewpoints::ideal(
             &world_from_marker,
             self.ctx.mission.viewpoints.standoff_m,
             self.ctx.mission.viewpoints.square_side_m,
         );
+        if !self.ctx.area.claims(&approach.position) && !self.targets.contains_key(&id) {
+            if self.foreign.insert(id) {
+                tracing::info!(
+                    "mission: marker {id} is another drone's: its approach lies outside this area"
+                );
+            }
+            return;
+        }
+        let side_m = self.ctx.detection.side_of(id);
+        self.targets.insert(id, Target { world_from_marker, side_m });
         let priority = self.ctx.mission.priority.get(&id).copied().unwrap_or(0.0);
         let item = Item { param: TARGET_PARAM.into(), index: id, anchor: approach.position, priority };
         if self.exec.add_item(item).is_some() {
@@ -393,6 +403,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             fc_state: ctx.bus.subscriber(&keys::fc_state(&ctx.id)).await?,
             pose: ctx.bus.subscriber(&keys::pose(&ctx.id)).await?,
             targets: BTreeMap::new(),
+            foreign: BTreeSet::new(),
             position: Point3::origin(),
             battery: 1.0,
             started_ns: ctx.clock.now_ns(),

@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
 use tokio::sync::watch;
+use uav_autonomy::fleet::Area;
 use uav_autonomy::map::MapParams;
 use uav_autonomy::world::World;
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
@@ -125,6 +126,7 @@ struct Ctx {
     bus: Bus,
     clock: Clock,
     world: World,
+    area: Area,
     map: MapParams,
     nav: NavConfig,
     mission: Arc<Mission>,
@@ -137,6 +139,8 @@ struct Ctx {
 pub struct MissionSetup {
     /// The mission area: bounds and exploration points.
     pub world: World,
+    /// This drone's area: it inspects the markers whose approach lies in it.
+    pub area: Area,
     /// The map the navigator follows.
     pub map: MapParams,
     /// How it flies.
@@ -157,7 +161,7 @@ pub async fn run(
     clock: Clock,
     mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
-    let MissionSetup { world, map, nav, detection, body_from_rgb, config } = setup;
+    let MissionSetup { world, area, map, nav, detection, body_from_rgb, config } = setup;
     let grounds = bus.liveliness_events(&keys::Key::all(&keys::GROUND_ALIVE)).await?;
     let mut link = GroundLink::default();
     let commands = bus.queryable(&keys::cmd(&id)).await?;
@@ -202,7 +206,7 @@ pub async fn run(
                             pause.send_replace(false);
                             anchor = None;
                             mission_name = format!("{} in {}", mission.library.name, world.name);
-                            let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), map: map.clone(), nav: nav.clone(), mission: Arc::new(mission), detection: detection.clone(), body_from_rgb };
+                            let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), area, map: map.clone(), nav: nav.clone(), mission: Arc::new(mission), detection: detection.clone(), body_from_rgb };
                             flight = Some(tokio::spawn(flight::fly(ctx, progress.clone(), pause_rx.clone())));
                             (true, format!("running {mission_name}"))
                         }
