@@ -4,7 +4,8 @@
 //! `uav-ground start`, and once plans have gone to the ground the ground process gets SIGKILL.
 //! The drone must notice the lost link, plan onboard from then on (falling back within the
 //! deadline), finish the mission and land, without a collision on the simulator's truth; with
-//! `[mission] ground_lost = "land"` it must end the mission and land instead.
+//! `[mission] ground_lost = "land"` it must end the mission and land instead; with `"hold"` it
+//! must hover in place until a ground station is back (a second one is started), then finish.
 
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -16,6 +17,10 @@ use uav_protocol::{Bus, Id, keys};
 use crate::processes::{ONE_AT_A_TIME, bin};
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+fn s_args(v: &[&str]) -> Vec<String> {
+    v.iter().map(ToString::to_string).collect()
+}
 
 /// A child killed when dropped, whatever the test's outcome.
 struct Process(Child);
@@ -40,17 +45,34 @@ fn spawn(name: &str, args: &[String], log: &std::path::Path) -> Process {
     )
 }
 
+/// What a flight with a killed ground station came to.
+struct Flown {
+    /// The last mission status.
+    last: MissionStatus,
+    /// The simulator's collision count.
+    collisions: u64,
+    /// The folder with the logs.
+    out: std::path::PathBuf,
+    /// Simulated time the mission spent holding before a ground came back, s.
+    held_s: f64,
+    /// How far the true position wandered meanwhile, m.
+    hold_drift_m: f64,
+}
+
+/// Seconds of simulated holding after which a new ground station is started (`revive`).
+const HOLD_BEFORE_REVIVAL_S: f64 = 6.0;
+
 /// Flies the arena mission with `drone_toml` (forced offloading, and what else it says), kills
-/// the ground station after two ground plans, and returns the last mission status, the
-/// simulator's collision count and the folder with the logs.
-fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64, std::path::PathBuf) {
+/// the ground station after two ground plans and, with `revive`, starts another once the mission
+/// has held for [`HOLD_BEFORE_REVIVAL_S`].
+fn fly_and_kill_the_ground(name: &str, drone_toml: &str, revive: bool) -> Flown {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let out = std::env::temp_dir().join(format!("uav-e2e-ground-loss-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     let endpoint = free_tcp_endpoint().unwrap();
     let port = free_udp_port().unwrap();
     let world = format!("{ROOT}/config/worlds/arena_5x5.json");
-    let s = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
+    let s = s_args;
     // The drone offloads every plan it can (a zero CPU threshold: forced saturation).
     let config = out.join("drone.toml");
     std::fs::write(&config, format!("[offload]\npolicy = \"auto\"\ncpu_threshold_pct = 0.0\n{drone_toml}"))
@@ -88,11 +110,12 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64,
     );
 
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
-    let (result, collisions) = runtime.block_on(async {
+    let result = runtime.block_on(async {
         let bus = Bus::open(loopback_config(&[], std::slice::from_ref(&endpoint)).unwrap()).await.unwrap();
         let id = Id::new("1").unwrap();
         let status = bus.subscriber(&keys::mission_status(&id)).await.unwrap();
         let truth = bus.subscriber(&keys::truth_collision(&id)).await.unwrap();
+        let truth_pose = bus.subscriber(&keys::truth_pose(&id)).await.unwrap();
         let fc = bus.subscriber(&keys::fc_state(&id)).await.unwrap();
         // Up: the drone's PX4 link is up and its mission node sees the ground (bounded).
         let (mut linked, mut seen) = (false, false);
@@ -124,6 +147,11 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64,
         }
         assert!(started, "the mission started");
         let (mut killed, mut collisions) = (false, 0u64);
+        // The hold: its first status stamp, where the vehicle was then, how far it went, and
+        // whether the second ground station has been started.
+        let (mut hold_from_ns, mut hold_at, mut drift_m, mut revived): (Option<u64>, Option<nalgebra::Vector3<f64>>, f64, bool) =
+            (None, None, 0.0, false);
+        let mut held_s = 0.0;
         let deadline = tokio::time::Instant::now() + Duration::from_mins(5);
         while tokio::time::Instant::now() < deadline {
             tokio::select! {
@@ -135,6 +163,18 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64,
                         let _ = ground.0.wait();
                         killed = true;
                     }
+                    if killed && !revived && s.phase == MissionPhase::Holding {
+                        let from = *hold_from_ns.get_or_insert(s.header.stamp.as_ns());
+                        held_s = (s.header.stamp.as_ns() - from) as f64 * 1e-9;
+                        if revive && held_s >= HOLD_BEFORE_REVIVAL_S {
+                            ground = spawn(
+                                "uav-ground",
+                                &s_args(&["plan-host", "--world", &world, "--drone", "1", "--id", "station2", "--connect", &endpoint]),
+                                &out.join("plan-host-2.log"),
+                            );
+                            revived = true;
+                        }
+                    }
                     let ended = matches!(s.phase, MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed);
                     last = Some(s);
                     if ended {
@@ -145,18 +185,26 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str) -> (MissionStatus, u64,
                     let c: Collision = c.msg;
                     collisions = collisions.max(c.count);
                 },
+                p = truth_pose.recv() => if let Ok(p) = p && hold_from_ns.is_some() && !revived {
+                    let q = p.msg.pose.position;
+                    let here = nalgebra::Vector3::new(q.x, q.y, q.z);
+                    drift_m = drift_m.max((here - *hold_at.get_or_insert(here)).norm());
+                },
             }
         }
         assert!(killed, "plans went to the ground station before it was killed: {last:?}");
-        (last.unwrap(), collisions)
+        (last.unwrap(), collisions, held_s, drift_m)
     });
-    println!("after the ground station was killed: {result:?}");
-    (result, collisions, out)
+    let (last, collisions, held_s, hold_drift_m) = result;
+    println!(
+        "after the ground station was killed: {last:?}; held {held_s:.1} s, drifting {hold_drift_m:.3} m"
+    );
+    Flown { last, collisions, out, held_s, hold_drift_m }
 }
 
 #[test]
 fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onboard() {
-    let (result, collisions, out) = fly_and_kill_the_ground("continue", "");
+    let Flown { last: result, collisions, out, .. } = fly_and_kill_the_ground("continue", "", false);
     assert_eq!(result.phase, MissionPhase::Completed, "{result:?} (logs in {})", out.display());
     assert!(!result.ground_link_ok, "the drone saw the ground station go");
     assert!(result.plans_ground >= 2 && result.plans_onboard > 0, "{result:?}");
@@ -169,8 +217,11 @@ fn the_mission_goes_on_when_the_ground_station_is_killed_and_plans_fall_back_onb
 
 #[test]
 fn with_ground_lost_land_the_drone_lands_when_the_ground_station_is_killed() {
-    let (result, collisions, out) =
-        fly_and_kill_the_ground("land", "[mission]\nground_lost = \"land\"\nground_lost_after_s = 1.0\n");
+    let Flown { last: result, collisions, out, .. } = fly_and_kill_the_ground(
+        "land",
+        "[mission]\nground_lost = \"land\"\nground_lost_after_s = 1.0\n",
+        false,
+    );
     assert_eq!(result.phase, MissionPhase::Aborted, "{result:?} (logs in {})", out.display());
     assert!(result.last_error.contains("ground link lost: landed"), "{result:?}");
     assert!(
@@ -179,4 +230,32 @@ fn with_ground_lost_land_the_drone_lands_when_the_ground_station_is_killed() {
     );
     assert_eq!(collisions, 0);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn with_ground_lost_hold_the_drone_hovers_until_a_ground_station_is_back() {
+    let flown = fly_and_kill_the_ground(
+        "hold",
+        "[mission]\nground_lost = \"hold\"\nground_lost_after_s = 1.0\n",
+        true,
+    );
+    let (result, out) = (&flown.last, &flown.out);
+    assert!(
+        flown.held_s >= HOLD_BEFORE_REVIVAL_S,
+        "it held until the new ground came: {:.1} s",
+        flown.held_s
+    );
+    assert!(flown.hold_drift_m < 0.3, "it hovered in place: {:.3} m", flown.hold_drift_m);
+    assert_eq!(
+        result.phase,
+        MissionPhase::Completed,
+        "then went on and finished: {result:?} (logs in {})",
+        out.display()
+    );
+    assert!(result.ground_link_ok, "the second ground station is seen: {result:?}");
+    assert!(result.last_error.contains("held until a ground station came back"), "{result:?}");
+    assert_eq!(result.exploration_points_reached, result.exploration_points_total, "{result:?}");
+    assert!(result.spots_inspected >= 1 && result.spots_inspected == result.spots_found, "{result:?}");
+    assert_eq!(flown.collisions, 0);
+    let _ = std::fs::remove_dir_all(out);
 }

@@ -91,20 +91,21 @@ struct GroundLink {
 }
 
 impl GroundLink {
-    /// Takes in a liveliness change; true if this brought a ground back after a loss.
-    fn update(&mut self, event: uav_protocol::bus::Liveliness, now_ns: u64) -> bool {
+    /// Takes in a liveliness change; if this brought a ground back after a loss, how long it was
+    /// lost, s.
+    fn update(&mut self, event: uav_protocol::bus::Liveliness, now_ns: u64) -> Option<f64> {
         match event {
             uav_protocol::bus::Liveliness::Alive(g) => {
                 self.alive.insert(g);
                 self.handled = false;
-                self.lost_since_ns.take().is_some()
+                self.lost_since_ns.take().map(|t| now_ns.saturating_sub(t) as f64 / NS_PER_S as f64)
             }
             uav_protocol::bus::Liveliness::Gone(g) => {
                 self.alive.remove(&g);
                 if self.alive.is_empty() && self.lost_since_ns.is_none() {
                     self.lost_since_ns = Some(now_ns);
                 }
-                false
+                None
             }
         }
     }
@@ -183,13 +184,15 @@ pub async fn run(
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             event = grounds.recv() => {
                 let Ok(event) = event else { break };
-                if link.update(event, clock.now_ns()) && link.held {
+                if let Some(lost_s) = link.update(event, clock.now_ns()) && link.held {
                     // The ground is back: a hold for its sake ends.
                     link.held = false;
-                    if lock(&progress).phase == MissionPhase::Holding {
-                        lock(&progress).phase = MissionPhase::Exploring;
+                    let mut p = lock(&progress);
+                    if p.phase == MissionPhase::Holding {
+                        p.phase = MissionPhase::Exploring;
+                        p.last_error = format!("ground link lost for {lost_s:.1} s: held until a ground station came back");
                         pause.send_replace(false);
-                        tracing::info!("mission: a ground station is back; going on");
+                        tracing::info!("mission: a ground station is back after {lost_s:.1} s; going on");
                     }
                 }
             }
@@ -326,7 +329,7 @@ mod tests {
         let (a, b) = (Id::new("a").unwrap(), Id::new("b").unwrap());
         let mut link = GroundLink::default();
         assert!(!link.ok() && link.lost_for_s(5 * NS_PER_S).is_none(), "never seen is not lost");
-        assert!(!link.update(Liveliness::Alive(a.clone()), NS_PER_S));
+        assert_eq!(link.update(Liveliness::Alive(a.clone()), NS_PER_S), None);
         link.update(Liveliness::Alive(b.clone()), NS_PER_S);
         link.update(Liveliness::Gone(a.clone()), 2 * NS_PER_S);
         assert!(link.ok() && link.lost_for_s(3 * NS_PER_S).is_none(), "one station is enough");
@@ -334,7 +337,7 @@ mod tests {
         assert!(!link.ok());
         assert_eq!(link.lost_for_s(7 * NS_PER_S), Some(3.0));
         link.handled = true;
-        assert!(link.update(Liveliness::Alive(a), 8 * NS_PER_S), "back after a loss");
+        assert_eq!(link.update(Liveliness::Alive(a), 8 * NS_PER_S), Some(4.0), "back after 4 s lost");
         assert!(link.ok() && !link.handled && link.lost_for_s(9 * NS_PER_S).is_none());
     }
 }
