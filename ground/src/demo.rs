@@ -556,8 +556,10 @@ async fn mission(
     }
 }
 
-/// Drone `vehicle`'s flight: the mission, watched on the simulator's ground truth.
-async fn fly(
+/// Drone `vehicle`'s flight: the mission started and followed to its end, watched on the
+/// simulator's ground truth (the lockstep host flies with it too). `drone_pid` is the onboard
+/// process, for its CPU time.
+pub async fn fly(
     bus: &Bus,
     clock: &Clock,
     vehicle: &Id,

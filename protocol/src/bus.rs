@@ -13,6 +13,10 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, Query, QueryTarget};
 use zenoh::sample::{Sample, SampleKind};
 
+mod memory;
+
+use std::sync::Arc;
+
 use crate::codec::{self, CodecError};
 use crate::keys::{Alive, Id, Key, Qos};
 use crate::msg::Message;
@@ -132,27 +136,45 @@ impl Envelope {
     }
 }
 
-/// An open Zenoh session with typed helpers.
+/// An open Zenoh session with typed helpers, or the same bus in memory for one process.
 #[derive(Clone)]
 pub struct Bus {
-    session: Session,
+    inner: BusInner,
+}
+
+#[derive(Clone)]
+enum BusInner {
+    Zenoh(Session),
+    Memory(Arc<memory::Network>),
 }
 
 impl Bus {
     /// Opens a session with `config`.
     pub async fn open(config: zenoh::Config) -> Result<Self, BusError> {
         let session = zenoh::open(config).await.map_err(|e| zerr("open session", "", e))?;
-        Ok(Self { session })
+        Ok(Self { inner: BusInner::Zenoh(session) })
     }
 
-    /// The underlying session, for what the typed layer does not cover.
-    pub fn session(&self) -> &Session {
-        &self.session
+    /// A bus that lives in this process only (`bus/memory.rs`): every clone shares it. Delivery
+    /// order is fixed, so a single-threaded host on simulated time repeats exactly.
+    pub fn in_memory() -> Self {
+        Self { inner: BusInner::Memory(Arc::default()) }
+    }
+
+    /// The underlying Zenoh session, for what the typed layer does not cover (none in memory).
+    pub fn session(&self) -> Option<&Session> {
+        match &self.inner {
+            BusInner::Zenoh(s) => Some(s),
+            BusInner::Memory(_) => None,
+        }
     }
 
     /// Closes the session, undeclaring everything.
     pub async fn close(&self) -> Result<(), BusError> {
-        self.session.close().await.map_err(|e| zerr("close session", "", e))
+        match &self.inner {
+            BusInner::Zenoh(s) => s.close().await.map_err(|e| zerr("close session", "", e)),
+            BusInner::Memory(_) => Ok(()),
+        }
     }
 
     /// Declares a publisher with the key's QoS.
@@ -168,12 +190,18 @@ impl Bus {
         qos: Qos,
         type_name: &str,
     ) -> Result<RawPublisher, BusError> {
+        let session = match &self.inner {
+            BusInner::Zenoh(s) => s,
+            BusInner::Memory(net) => {
+                let inner = PublisherInner::Memory(net.clone(), type_name.to_string());
+                return Ok(RawPublisher { inner, key: key.to_string() });
+            }
+        };
         let (congestion, priority, express) = match qos {
             Qos::LatestWins => (CongestionControl::Drop, Priority::DataHigh, true),
             Qos::Reliable => (CongestionControl::Block, Priority::Data, false),
         };
-        let inner = self
-            .session
+        let inner = session
             .declare_publisher(key.to_string())
             .encoding(encoding_for(type_name))
             .congestion_control(congestion)
@@ -181,7 +209,7 @@ impl Bus {
             .express(express)
             .await
             .map_err(|e| zerr("declare publisher", key, e))?;
-        Ok(RawPublisher { inner, key: key.to_string() })
+        Ok(RawPublisher { inner: PublisherInner::Zenoh(inner), key: key.to_string() })
     }
 
     /// Declares a subscriber with the key's QoS: a short ring for latest-wins keys, a deep queue
@@ -193,7 +221,14 @@ impl Bus {
 
     /// Declares an untyped subscriber (used by node hosts and the recorder).
     pub async fn raw_subscriber(&self, key: &str, qos: Qos) -> Result<RawSubscriber, BusError> {
-        let builder = self.session.declare_subscriber(key.to_string());
+        let session = match &self.inner {
+            BusInner::Zenoh(s) => s,
+            BusInner::Memory(net) => {
+                let inner = RawSubscriberInner::Memory(net.subscribe(key, qos)?);
+                return Ok(RawSubscriber { inner, key: key.to_string() });
+            }
+        };
+        let builder = session.declare_subscriber(key.to_string());
         let inner = match qos {
             // Zenoh's ring keeps the newest samples and drops the oldest when the reader lags.
             Qos::LatestWins => RawSubscriberInner::Ring(
@@ -217,12 +252,16 @@ impl Bus {
 
     /// Declares an untyped queryable.
     pub async fn raw_queryable(&self, key: &str) -> Result<RawQueryable, BusError> {
-        let inner = self
-            .session
-            .declare_queryable(key.to_string())
-            .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
-            .await
-            .map_err(|e| zerr("declare queryable", key, e))?;
+        let inner = match &self.inner {
+            BusInner::Memory(net) => QueryableInner::Memory(net.serve(key)?),
+            BusInner::Zenoh(session) => QueryableInner::Zenoh(
+                session
+                    .declare_queryable(key.to_string())
+                    .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
+                    .await
+                    .map_err(|e| zerr("declare queryable", key, e))?,
+            ),
+        };
         Ok(RawQueryable { inner, key: key.to_string() })
     }
 
@@ -247,8 +286,14 @@ impl Bus {
         payload: Vec<u8>,
         timeout: Duration,
     ) -> Result<Envelope, BusError> {
-        let replies = self
-            .session
+        let session = match &self.inner {
+            BusInner::Zenoh(s) => s,
+            BusInner::Memory(net) => {
+                let envelope = Envelope { key: key.to_string(), type_name: type_name.to_string(), payload };
+                return net.query(envelope, timeout).await;
+            }
+        };
+        let replies = session
             .get(key.to_string())
             .payload(payload)
             .encoding(encoding_for(type_name))
@@ -288,21 +333,34 @@ impl Bus {
     }
 
     /// Declares a liveliness token (`uav/<id>/alive`, `ground/<gid>/alive`); dropped = gone.
-    pub async fn liveliness_token(
-        &self,
-        key: &Key<Alive>,
-    ) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
-        self.session
-            .liveliness()
-            .declare_token(key.as_str().to_string())
-            .await
-            .map_err(|e| zerr("declare liveliness token", key.as_str(), e))
+    pub async fn liveliness_token(&self, key: &Key<Alive>) -> Result<LivelinessToken, BusError> {
+        match &self.inner {
+            BusInner::Memory(net) => Ok(LivelinessToken(TokenInner::Memory(net.token(key.as_str())?))),
+            BusInner::Zenoh(session) => session
+                .liveliness()
+                .declare_token(key.as_str().to_string())
+                .await
+                .map(|t| LivelinessToken(TokenInner::Zenoh(t)))
+                .map_err(|e| zerr("declare liveliness token", key.as_str(), e)),
+        }
     }
 
     /// The ids whose liveliness tokens currently match `pattern` (for example every drone).
     pub async fn alive(&self, pattern: &Key<Alive>, timeout: Duration) -> Result<Vec<Id>, BusError> {
-        let replies = self
-            .session
+        let session = match &self.inner {
+            BusInner::Zenoh(s) => s,
+            BusInner::Memory(net) => {
+                let mut ids: Vec<Id> = net
+                    .tokens(pattern.as_str())?
+                    .iter()
+                    .filter_map(|k| crate::keys::parse(k).and_then(|(id, _)| id))
+                    .collect();
+                ids.sort();
+                ids.dedup();
+                return Ok(ids);
+            }
+        };
+        let replies = session
             .liveliness()
             .get(pattern.as_str().to_string())
             .timeout(timeout)
@@ -323,15 +381,41 @@ impl Bus {
 
     /// Follows liveliness changes on `pattern`, including those present at declaration.
     pub async fn liveliness_events(&self, pattern: &Key<Alive>) -> Result<LivelinessEvents, BusError> {
-        let inner = self
-            .session
-            .liveliness()
-            .declare_subscriber(pattern.as_str().to_string())
-            .history(true)
-            .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
-            .await
-            .map_err(|e| zerr("liveliness subscribe", pattern.as_str(), e))?;
+        let inner = match &self.inner {
+            BusInner::Memory(net) => LivelinessInner::Memory(net.watch(pattern.as_str())?),
+            BusInner::Zenoh(session) => LivelinessInner::Zenoh(
+                session
+                    .liveliness()
+                    .declare_subscriber(pattern.as_str().to_string())
+                    .history(true)
+                    .with(zenoh::handlers::FifoChannel::new(RELIABLE_DEPTH))
+                    .await
+                    .map_err(|e| zerr("liveliness subscribe", pattern.as_str(), e))?,
+            ),
+        };
         Ok(LivelinessEvents { inner, key: pattern.as_str().to_string() })
+    }
+}
+
+/// A liveliness token (`uav/<id>/alive`, ...): the holder is visible while it lives.
+pub struct LivelinessToken(TokenInner);
+
+// Each variant undeclares its token when dropped.
+enum TokenInner {
+    Zenoh(zenoh::liveliness::LivelinessToken),
+    Memory(memory::MemoryToken),
+}
+
+impl LivelinessToken {
+    /// Withdraws the token now (dropping it does too).
+    pub async fn undeclare(self) -> Result<(), BusError> {
+        match self.0 {
+            TokenInner::Zenoh(t) => t.undeclare().await.map_err(|e| zerr("undeclare token", "", e)),
+            TokenInner::Memory(t) => {
+                drop(t);
+                Ok(())
+            }
+        }
     }
 }
 
@@ -361,20 +445,32 @@ impl<T: Message> Publisher<T> {
 
 /// An untyped publisher of already-encoded payloads.
 pub struct RawPublisher {
-    inner: zenoh::pubsub::Publisher<'static>,
+    inner: PublisherInner,
     key: String,
+}
+
+enum PublisherInner {
+    Zenoh(zenoh::pubsub::Publisher<'static>),
+    /// The network and the type name samples carry.
+    Memory(Arc<memory::Network>, String),
 }
 
 impl RawPublisher {
     /// Publishes an encoded payload.
     pub async fn put(&self, payload: Vec<u8>) -> Result<(), BusError> {
-        self.inner.put(payload).await.map_err(|e| zerr("put", &self.key, e))
+        match &self.inner {
+            PublisherInner::Zenoh(p) => p.put(payload).await.map_err(|e| zerr("put", &self.key, e)),
+            PublisherInner::Memory(net, type_name) => {
+                net.publish(Envelope { key: self.key.clone(), type_name: type_name.clone(), payload }).await
+            }
+        }
     }
 }
 
 enum RawSubscriberInner {
     Ring(zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>),
     Fifo(zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>),
+    Memory(Arc<memory::Queue<Envelope>>),
 }
 
 /// An untyped subscriber yielding envelopes.
@@ -390,6 +486,7 @@ impl RawSubscriber {
             let sample = match &self.inner {
                 RawSubscriberInner::Ring(s) => s.recv_async().await,
                 RawSubscriberInner::Fifo(s) => s.recv_async().await,
+                RawSubscriberInner::Memory(q) => return Ok(q.pop().await),
             }
             .map_err(|_| BusError::Closed(self.key.clone()))?;
             if sample.kind() == SampleKind::Put {
@@ -404,6 +501,7 @@ impl RawSubscriber {
             let sample = match &self.inner {
                 RawSubscriberInner::Ring(s) => s.try_recv(),
                 RawSubscriberInner::Fifo(s) => s.try_recv(),
+                RawSubscriberInner::Memory(q) => return Ok(q.try_pop()),
             }
             .map_err(|_| BusError::Closed(self.key.clone()))?;
             match sample {
@@ -455,55 +553,87 @@ impl<T: Message> Subscriber<T> {
 
 /// An untyped queryable.
 pub struct RawQueryable {
-    inner: zenoh::query::Queryable<FifoChannelHandler<Query>>,
+    inner: QueryableInner,
     key: String,
+}
+
+enum QueryableInner {
+    Zenoh(zenoh::query::Queryable<FifoChannelHandler<Query>>),
+    Memory(Arc<memory::Queue<memory::MemoryQuery>>),
 }
 
 /// One incoming request.
 pub struct Request {
-    query: Query,
+    query: RequestInner,
     /// The request payload (may be empty for snapshot-style services).
     pub envelope: Envelope,
+}
+
+enum RequestInner {
+    Zenoh(Query),
+    Memory(memory::MemoryQuery),
 }
 
 impl Request {
     /// Answers with `msg` on the queried key.
     pub async fn reply<T: Message>(&self, msg: &T) -> Result<(), BusError> {
-        let key = self.query.key_expr().clone();
-        let payload =
-            codec::encode(msg).map_err(|source| BusError::Codec { key: key.to_string(), source })?;
+        let payload = codec::encode(msg)
+            .map_err(|source| BusError::Codec { key: self.envelope.key.clone(), source })?;
         self.reply_raw(T::TYPE_NAME, payload).await
     }
 
     /// Answers with an encoded payload.
     pub async fn reply_raw(&self, type_name: &str, payload: Vec<u8>) -> Result<(), BusError> {
-        let key = self.query.key_expr().clone();
-        self.query
-            .reply(key.clone(), payload)
-            .encoding(encoding_for(type_name))
-            .await
-            .map_err(|e| zerr("reply", key.as_str(), e))
+        match &self.query {
+            RequestInner::Zenoh(query) => {
+                let key = query.key_expr().clone();
+                query
+                    .reply(key.clone(), payload)
+                    .encoding(encoding_for(type_name))
+                    .await
+                    .map_err(|e| zerr("reply", key.as_str(), e))
+            }
+            RequestInner::Memory(query) => {
+                let key = self.envelope.key.clone();
+                query.answer(Ok(Envelope { key, type_name: type_name.to_string(), payload }));
+                Ok(())
+            }
+        }
     }
 
     /// Answers with an error text.
     pub async fn reply_err(&self, reason: &str) -> Result<(), BusError> {
-        self.query
-            .reply_err(reason.to_string())
-            .await
-            .map_err(|e| zerr("reply error", self.query.key_expr().as_str(), e))
+        match &self.query {
+            RequestInner::Zenoh(query) => query
+                .reply_err(reason.to_string())
+                .await
+                .map_err(|e| zerr("reply error", query.key_expr().as_str(), e)),
+            RequestInner::Memory(query) => {
+                query.answer(Err(reason.to_string()));
+                Ok(())
+            }
+        }
     }
 }
 
 impl RawQueryable {
     /// The next request.
     pub async fn recv(&self) -> Result<Request, BusError> {
-        let query = self.inner.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?;
+        let query = match &self.inner {
+            QueryableInner::Memory(q) => {
+                let query = q.pop().await;
+                return Ok(Request { envelope: query.envelope.clone(), query: RequestInner::Memory(query) });
+            }
+            QueryableInner::Zenoh(q) => {
+                q.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?
+            }
+        };
         let envelope = Envelope {
             key: query.key_expr().as_str().to_string(),
             type_name: query.encoding().map(type_name_of).unwrap_or_default(),
             payload: query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default(),
         };
-        Ok(Request { query, envelope })
+        Ok(Request { query: RequestInner::Zenoh(query), envelope })
     }
 }
 
@@ -539,15 +669,24 @@ pub enum Liveliness {
 
 /// A stream of liveliness changes.
 pub struct LivelinessEvents {
-    inner: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    inner: LivelinessInner,
     key: String,
+}
+
+enum LivelinessInner {
+    Zenoh(zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>),
+    Memory(Arc<memory::Queue<Liveliness>>),
 }
 
 impl LivelinessEvents {
     /// The next change.
     pub async fn recv(&self) -> Result<Liveliness, BusError> {
+        let inner = match &self.inner {
+            LivelinessInner::Zenoh(s) => s,
+            LivelinessInner::Memory(q) => return Ok(q.pop().await),
+        };
         loop {
-            let sample = self.inner.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?;
+            let sample = inner.recv_async().await.map_err(|_| BusError::Closed(self.key.clone()))?;
             if let Some((Some(id), _)) = crate::keys::parse(sample.key_expr().as_str()) {
                 return Ok(match sample.kind() {
                     SampleKind::Put => Liveliness::Alive(id),

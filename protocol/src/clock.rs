@@ -5,6 +5,11 @@
 //!   when the simulator pauses and runs `--speed` times faster when it is sped up.
 //! - [`Clock::mock`]: advanced by hand in tests.
 //!
+//! [`Clock::lockstep`] marks a simulated clock as run by a lockstep host, where every task shares
+//! one thread and the simulation steps only once all of them wait: there, [`Clock::compute`] runs
+//! heavy work at once instead of on a blocking thread (it takes no simulated time, in a fixed
+//! order), and budgets count work rather than wall time, so a run repeats exactly.
+//!
 //! This module is the one place allowed to read the operating system's clocks.
 
 use std::sync::Arc;
@@ -32,6 +37,7 @@ pub fn ns_to_secs(ns: u64) -> f64 {
 #[derive(Clone, Debug)]
 pub struct Clock {
     inner: Inner,
+    lockstep: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -62,24 +68,51 @@ impl ClockFeed {
 impl Clock {
     /// Real time.
     pub fn real() -> Self {
-        Self { inner: Inner::Real }
+        Self { inner: Inner::Real, lockstep: false }
     }
 
     /// A clock that follows times fed through the returned [`ClockFeed`].
     pub fn follower() -> (Self, ClockFeed) {
         let (tx, rx) = watch::channel(0);
-        (Self { inner: Inner::Follower(rx) }, ClockFeed(tx))
+        (Self { inner: Inner::Follower(rx), lockstep: false }, ClockFeed(tx))
     }
 
     /// A hand-driven clock starting at `start_ns`.
     pub fn mock(start_ns: StampNs) -> Self {
         let (tx, rx) = watch::channel(start_ns);
-        Self { inner: Inner::Mock(Arc::new(tx), rx) }
+        Self { inner: Inner::Mock(Arc::new(tx), rx), lockstep: false }
     }
 
     /// True for simulated (follower or mock) time.
     pub fn is_simulated(&self) -> bool {
         !matches!(self.inner, Inner::Real)
+    }
+
+    /// This simulated clock, run by a lockstep host (see the module docs); real time stays real.
+    #[must_use]
+    pub fn lockstep(self) -> Self {
+        let lockstep = self.is_simulated();
+        Self { lockstep, ..self }
+    }
+
+    /// True under a lockstep host.
+    pub fn is_lockstep(&self) -> bool {
+        self.lockstep
+    }
+
+    /// Runs CPU-heavy `work` off the async tasks: on a blocking thread, or under a lockstep host
+    /// at once on this one (deterministic: nothing else runs meanwhile). A panic in `work` is an
+    /// error, not a crash.
+    pub async fn compute<R: Send + 'static>(
+        &self,
+        work: impl FnOnce() -> R + Send + 'static,
+    ) -> Result<R, String> {
+        if self.lockstep {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(work))
+                .map_err(|_| "the work panicked".into())
+        } else {
+            tokio::task::spawn_blocking(work).await.map_err(|e| e.to_string())
+        }
     }
 
     /// Current time.

@@ -123,3 +123,86 @@ async fn liveliness_shows_drones_coming_and_going() {
     token.undeclare().await.unwrap();
     assert_eq!(timeout(TIMEOUT, events.recv()).await.unwrap().unwrap(), Liveliness::Gone(id("3")));
 }
+
+/// The in-memory bus keeps the Zenoh bus's contract: typed samples in order, latest-wins rings,
+/// services with replies, errors and timeouts, liveliness with history.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn the_memory_bus_behaves_as_the_zenoh_bus() {
+    let bus = uav_protocol::Bus::in_memory();
+    let other = bus.clone();
+    let (d1, d2) = (id("1"), id("2"));
+    // Reliable: every sample, in order; a wildcard subscriber sees both drones.
+    let status = other.subscriber(&keys::mission_status(&d1)).await.unwrap();
+    let all = other.raw_subscriber("uav/*/mission/status", keys::Qos::Reliable).await.unwrap();
+    let mut pub1 = bus.publisher(&keys::mission_status(&d1)).await.unwrap();
+    let mut pub2 = bus.publisher(&keys::mission_status(&d2)).await.unwrap();
+    for k in 0..10u32 {
+        let msg = uav_protocol::msg::MissionStatus { exploration_points_reached: k, ..Default::default() };
+        pub1.put(&msg).await.unwrap();
+    }
+    pub2.put(&uav_protocol::msg::MissionStatus::default()).await.unwrap();
+    for k in 0..10u32 {
+        assert_eq!(status.recv().await.unwrap().msg.exploration_points_reached, k);
+    }
+    assert_eq!(status.try_recv().unwrap(), None);
+    let keys_seen: Vec<String> = std::iter::from_fn(|| all.try_recv().unwrap()).map(|e| e.key).collect();
+    assert_eq!(keys_seen.len(), 11);
+    assert_eq!(keys_seen.last().unwrap(), "uav/2/mission/status");
+    // Latest-wins: a slow reader finds the newest few.
+    let poses = other.subscriber(&keys::pose(&d1)).await.unwrap();
+    let mut pose_pub = bus.publisher(&keys::pose(&d1)).await.unwrap();
+    for k in 0..20u64 {
+        let mut p = PoseStamped::default();
+        p.header.stamp = uav_protocol::msg::Time::from_ns(k);
+        pose_pub.put(&p).await.unwrap();
+    }
+    let stamps: Vec<u64> =
+        std::iter::from_fn(|| poses.try_recv().unwrap()).map(|r| r.msg.header.stamp.as_ns()).collect();
+    assert_eq!(stamps, vec![16, 17, 18, 19]);
+    // A service: a reply, an error, and a timeout when nobody answers.
+    let service = other.queryable(&keys::cmd(&d1)).await.unwrap();
+    let server = tokio::spawn(async move {
+        for accept in [true, false] {
+            let (cmd, request) = service.recv().await.unwrap();
+            if accept {
+                let ack = MissionCommandAck {
+                    header: Header::default(),
+                    sequence: cmd.sequence,
+                    command: cmd.command,
+                    accepted: true,
+                    reason: String::new(),
+                    phase: MissionPhase::Idle,
+                };
+                request.reply(&ack).await.unwrap();
+            } else {
+                request.reply_err("refused").await.unwrap();
+            }
+        }
+    });
+    let cmd = MissionCommand {
+        header: Header::default(),
+        command: CommandKind::Start,
+        mission: String::new(),
+        issuer: "g".into(),
+        sequence: 7,
+    };
+    let ack: MissionCommandAck = bus.query(&keys::cmd(&d1), &cmd, Duration::from_secs(1)).await.unwrap();
+    assert_eq!((ack.sequence, ack.accepted), (7, true));
+    let err = bus.query::<_, MissionCommandAck>(&keys::cmd(&d1), &cmd, Duration::from_secs(1)).await;
+    assert!(matches!(&err, Err(BusError::Remote { reason, .. }) if reason == "refused"), "{err:?}");
+    server.await.unwrap();
+    let err = bus.query::<_, MissionCommandAck>(&keys::cmd(&d2), &cmd, Duration::from_millis(300)).await;
+    assert!(matches!(err, Err(BusError::Timeout { .. })), "{err:?}");
+    // Liveliness: present tokens first, then changes.
+    let pattern = Key::all(&keys::DRONE_ALIVE);
+    let t1 = bus.liveliness_token(&keys::drone_alive(&d1)).await.unwrap();
+    let events = other.liveliness_events(&pattern).await.unwrap();
+    assert_eq!(events.recv().await.unwrap(), Liveliness::Alive(d1.clone()));
+    let t2 = bus.liveliness_token(&keys::drone_alive(&d2)).await.unwrap();
+    assert_eq!(events.recv().await.unwrap(), Liveliness::Alive(d2.clone()));
+    assert_eq!(other.alive(&pattern, Duration::from_secs(1)).await.unwrap(), vec![d1.clone(), d2]);
+    drop(t2);
+    assert_eq!(events.recv().await.unwrap(), Liveliness::Gone(id("2")));
+    t1.undeclare().await.unwrap();
+    assert_eq!(events.recv().await.unwrap(), Liveliness::Gone(d1));
+}

@@ -3,5 +3,6 @@
 
 mod configs;
 mod ground_loss;
+mod lockstep;
 mod map_accuracy;
 mod processes;

@@ -146,7 +146,7 @@ fn binaries_explain_bad_input() {
 /// within 0.2 m and 10 degrees of where the same placement puts them from the true marker pose in
 /// the true geometry (or, where that geometry needs them adjusted, at a place that is free and sees
 /// the marker), with the true marker entirely in the true camera's image.
-fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
+pub(crate) fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
     use nalgebra::{Point3, Vector3};
     use uav_autonomy::camera::CameraModel;
     use uav_autonomy::inspection::viewpoints::{Placement, Viewpoint, ViewpointParams, place, problem};

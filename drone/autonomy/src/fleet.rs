@@ -88,15 +88,13 @@ impl Area {
     }
 
     /// True if the strip owns the horizontal position of `p`: half-open at inner edges, so a
-    /// point on a cut has one owner.
+    /// point on a cut has one owner; unbounded where the strip meets the world's walls, so every
+    /// point (one outside the world too: the ideal approach of a marker facing a wall) has an
+    /// owner, and a drone alone owns everything.
     pub fn claims(&self, p: &Point3<f64>) -> bool {
         (0..2).all(|i| {
-            let above_min = p[i] >= self.claim.min[i] - 1e-9;
-            let below_max = if self.claim.max[i] >= self.world.max[i] - 1e-9 {
-                p[i] <= self.claim.max[i] + 1e-9
-            } else {
-                p[i] < self.claim.max[i]
-            };
+            let above_min = self.claim.min[i] <= self.world.min[i] + 1e-9 || p[i] >= self.claim.min[i];
+            let below_max = self.claim.max[i] >= self.world.max[i] - 1e-9 || p[i] < self.claim.max[i];
             above_min && below_max
         })
     }
@@ -211,6 +209,9 @@ mod tests {
         assert_eq!(two.iter().filter(|a| a.claims(&on_cut)).count(), 1);
         let far_edge = Point3::new(20.0, 10.0, 1.0);
         assert!(two[1].claims(&far_edge), "the world's own walls are inclusive");
+        let beyond = Point3::new(25.0, -3.0, 1.0);
+        assert!(two[1].claims(&beyond) && !two[0].claims(&beyond), "outside the world: the nearest strip");
+        assert!(Area::whole(&w.bounds).claims(&beyond), "a drone alone owns everything");
         assert!(split(&w, 0).is_err());
         assert!(split(&w, 11).unwrap_err().contains("10 exploration point"));
         assert!(Area::new(&w.bounds, [5.0, 0.0], [4.0, 10.0]).unwrap_err().contains("exceed"));

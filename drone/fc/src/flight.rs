@@ -109,6 +109,7 @@ impl Fc {
                 }
             }
             tokio::select! {
+                biased;
                 changed = rx.changed() => changed.map_err(|_| LinkError::Closed)?,
                 () = self.clock().sleep_until(deadline) => {
                     let t = rx.borrow();

@@ -1,7 +1,10 @@
 //! The MAVLink connection by URL and the task that runs an [`FcClient`] on it.
 //!
 //! URLs as MAVSDK and PX4 users write them: `udpin://0.0.0.0:14540` (listen; replies go to the last
-//! sender), `udpout://127.0.0.1:14580`, `tcp://127.0.0.1:5760`, `serial:///dev/ttyACM0:921600`.
+//! sender), `udpout://127.0.0.1:14580`, `tcp://127.0.0.1:5760`, `serial:///dev/ttyACM0:921600`;
+//! and `memory://NAME`, a link a lockstep host registered in this process ([`memory`]).
+
+pub mod memory;
 
 use std::sync::Arc;
 
@@ -20,7 +23,7 @@ use uav_protocol::msg::{Odometry, Setpoint};
 pub enum LinkError {
     /// The URL is not one of the supported forms.
     #[error(
-        "bad MAVLink URL {0:?}: expected udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT or serial://DEVICE:BAUD"
+        "bad MAVLink URL {0:?}: expected udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT, serial://DEVICE:BAUD or memory://NAME"
     )]
     BadUrl(String),
     /// The transport failed to open.
@@ -34,6 +37,15 @@ pub enum LinkError {
     /// The link task is gone (shut down).
     #[error("the MAVLink link task has stopped")]
     Closed,
+}
+
+/// Checks a link URL: one of the mavlink crate's (see [`to_mavlink_address`]) or `memory://NAME`.
+pub fn check_url(url: &str) -> Result<(), LinkError> {
+    match url.strip_prefix("memory://") {
+        Some(name) if !name.is_empty() => Ok(()),
+        Some(_) => Err(LinkError::BadUrl(url.to_string())),
+        None => to_mavlink_address(url).map(|_| ()),
+    }
 }
 
 /// The mavlink crate's address for one of our URLs.
@@ -55,10 +67,44 @@ pub fn to_mavlink_address(url: &str) -> Result<String, LinkError> {
     Ok(format!("{kind}:{host}:{port}"))
 }
 
-type Connection = mavlink::AsyncConnection<MavMessage>;
+/// An open MAVLink link: a transport of the mavlink crate, or one in memory.
+pub struct Connection(Transport);
 
-/// Opens `url`, optionally signing every frame with a 32-byte key (MAVLink 2 signing).
+enum Transport {
+    Mavlink(Box<mavlink::AsyncConnection<MavMessage>>),
+    Memory(memory::ClientEnd),
+}
+
+impl Connection {
+    async fn recv(&self) -> Result<(MavHeader, MavMessage), mavlink::error::MessageReadError> {
+        match &self.0 {
+            Transport::Mavlink(c) => c.recv().await,
+            Transport::Memory(c) => Ok(c.recv().await),
+        }
+    }
+
+    async fn send(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+    ) -> Result<usize, mavlink::error::MessageWriteError> {
+        match &self.0 {
+            Transport::Mavlink(c) => c.send(header, msg).await,
+            Transport::Memory(c) => Ok(c.send(*header, msg)),
+        }
+    }
+}
+
+/// Opens `url`, optionally signing every frame with a 32-byte key (MAVLink 2 signing; not on
+/// in-memory links, which never leave the process).
 pub async fn open(url: &str, signing_key: Option<[u8; 32]>) -> Result<Arc<Connection>, LinkError> {
+    if let Some(name) = url.strip_prefix("memory://") {
+        let end = memory::open(name).ok_or_else(|| LinkError::Open {
+            url: url.to_string(),
+            source: std::io::Error::other("no in-memory link of that name is registered"),
+        })?;
+        return Ok(Arc::new(Connection(Transport::Memory(end))));
+    }
     let address = to_mavlink_address(url)?;
     let mut conn = mavlink::connect_async::<MavMessage>(&address)
         .await
@@ -68,7 +114,7 @@ pub async fn open(url: &str, signing_key: Option<[u8; 32]>) -> Result<Arc<Connec
         // Link id 0; incoming unsigned frames are rejected, as PX4 does once signing is on.
         conn.setup_signing(Some(SigningConfig::new(key, 0, true, false)));
     }
-    Ok(Arc::new(conn))
+    Ok(Arc::new(Connection(Transport::Mavlink(Box::new(conn)))))
 }
 
 enum Request {
@@ -148,6 +194,7 @@ async fn run(
     let mut next_poll = clock.now_ns();
     loop {
         tokio::select! {
+            biased;
             frame = frames.recv(), if reader_open => match frame {
                 Some((header, msg)) => client.on_message(clock.now_ns(), &header, &msg),
                 // The reader stopped; polling goes on, so the loss is reported and commands fail

@@ -119,7 +119,7 @@ fn signing_key(file: &str, hex: &str) -> Result<Option<[u8; 32]>, ConfigError> {
 
 impl RawFc {
     fn validate(self, file: &str) -> Result<FcConfig, ConfigError> {
-        uav_fc::link::to_mavlink_address(&self.url)
+        uav_fc::link::check_url(&self.url)
             .map_err(|e| ConfigError::invalid(file, "fc.url", e.to_string()))?;
         Ok(FcConfig {
             system_id: check_range(file, "fc.system_id", f64::from(self.system_id), 1.0, 255.0)? as u8,

@@ -131,7 +131,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let mut config = config;
     if let Some(url) = fc_url {
-        uav_fc::link::to_mavlink_address(&url)?;
+        uav_fc::link::check_url(&url)?;
         config.fc.url = url;
     }
     let workspace = match world {

@@ -93,6 +93,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
         seed: args.seed,
         simplify: args.simplify,
         resolution_m: 0.05,
+        deterministic: false,
     };
     let out = plan(&env, &problem, &settings);
     let s = &out.solution;

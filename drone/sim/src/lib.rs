@@ -63,6 +63,9 @@ pub enum SimError {
     /// Zenoh failed.
     #[error(transparent)]
     Bus(#[from] BusError),
+    /// No vehicle has that index.
+    #[error("no vehicle {0}")]
+    NoVehicle(usize),
 }
 
 /// The drone id (`uav/<id>/...`) of vehicle `index`: PX4's system id, `index + 1`.
@@ -83,6 +86,8 @@ pub struct Simulation {
     faults: faults::Faults,
     next_fault: usize,
     cameras: Option<Cameras>,
+    /// Per vehicle: the client end of its in-memory onboard link, when attached.
+    attached: Vec<Option<uav_fc::link::memory::AutopilotEnd>>,
 }
 
 /// The cameras of every vehicle: configuration, the scene they see, and when each renders next.
@@ -186,6 +191,7 @@ impl Simulation {
         }
         let world_for_cameras = world.clone();
         Ok(Self {
+            attached: (0..crafts.len()).map(|_| None).collect(),
             world,
             crafts,
             wind_m_s: Vector3::from(config.wind_m_s),
@@ -316,6 +322,13 @@ impl Simulation {
 
     /// Advances one physics step; returns the contacts that started, with their vehicle index.
     pub fn step(&mut self) -> Vec<(u8, Contact)> {
+        for (craft, end) in self.crafts.iter_mut().zip(&self.attached) {
+            if let (Some(end), Some(link)) = (end, craft.links.first_mut()) {
+                for datagram in end.take_incoming() {
+                    link.push_incoming(datagram);
+                }
+            }
+        }
         self.now_ns += self.step_ns;
         self.fire_faults();
         let dt_s = self.step_ns as f64 / NS_PER_S as f64;
@@ -328,7 +341,23 @@ impl Simulation {
                 contacts.push((craft.index, c));
             }
         }
+        for (craft, end) in self.crafts.iter_mut().zip(&self.attached) {
+            if let (Some(end), Some(link)) = (end, craft.links.first_mut()) {
+                for datagram in link.take_outgoing() {
+                    end.send(datagram);
+                }
+            }
+        }
         contacts
+    }
+
+    /// Connects vehicle `index`'s onboard link (in memory: [`Simulation::in_memory`]) to the
+    /// `memory://NAME` MAVLink link registered as `name`, which a drone's fc node then opens; the
+    /// datagrams cross at every step.
+    pub fn attach(&mut self, index: usize, name: &str) -> Result<(), SimError> {
+        let slot = self.attached.get_mut(index).ok_or(SimError::NoVehicle(index))?;
+        *slot = Some(uav_fc::link::memory::register(name));
+        Ok(())
     }
 }
 
@@ -384,22 +413,32 @@ impl ImagePublishers {
 /// sharing its runtime thread (the drone's MAVLink client, in tests).
 pub const MAX_STEPS_PER_BATCH: u32 = 20;
 
-/// Paces simulated time against the wall clock.
+/// Paces simulated time against the wall clock, or against the async runtime's clock.
 #[derive(Debug, Clone, Copy)]
 pub struct Pacer {
     wall: Stopwatch,
     speed: f64,
+    /// The runtime's start (`Pacer::runtime`).
+    runtime: Option<tokio::time::Instant>,
 }
 
 impl Pacer {
     /// Starts now at `speed` simulated seconds per real second.
     pub fn new(speed: f64) -> Self {
-        Self { wall: Stopwatch::start(), speed }
+        Self { wall: Stopwatch::start(), speed, runtime: None }
     }
 
-    /// The simulated time the wall clock allows now.
+    /// Simulated time that follows the async runtime's clock, one to one. Under a lockstep host
+    /// that clock is paused and moves only when every task waits, so the simulation steps only
+    /// once the drone has done all it had to.
+    pub fn runtime() -> Self {
+        Self { wall: Stopwatch::start(), speed: 1.0, runtime: Some(tokio::time::Instant::now()) }
+    }
+
+    /// The simulated time the pacing clock allows now.
     pub fn allowed_ns(&self) -> StampNs {
-        (self.wall.elapsed().as_secs_f64() * self.speed * NS_PER_S as f64) as StampNs
+        let elapsed = self.runtime.map_or_else(|| self.wall.elapsed(), |start| start.elapsed());
+        (elapsed.as_secs_f64() * self.speed * NS_PER_S as f64) as StampNs
     }
 
     /// Real seconds since the start.
@@ -412,10 +451,21 @@ impl Pacer {
 /// `clock_rate_hz` and each vehicle's true pose and collisions on `sim/truth/<id>/...`. Returns the
 /// final simulation time.
 pub async fn run(
+    sim: Simulation,
+    config: &SimConfig,
+    bus: &Bus,
+    shutdown: watch::Receiver<bool>,
+) -> Result<StampNs, SimError> {
+    run_paced(sim, config, bus, shutdown, Pacer::new(config.speed)).await
+}
+
+/// [`run`] with its own pacing (a lockstep host passes [`Pacer::runtime`]).
+pub async fn run_paced(
     mut sim: Simulation,
     config: &SimConfig,
     bus: &Bus,
     mut shutdown: watch::Receiver<bool>,
+    pacer: Pacer,
 ) -> Result<StampNs, SimError> {
     let mut clock_pub = bus.publisher(&keys::sim_clock()).await?;
     let mut truth_pubs = Vec::new();
@@ -444,7 +494,6 @@ pub async fn run(
         config.profile,
         config.speed
     );
-    let pacer = Pacer::new(config.speed);
     loop {
         // Catch up with the simulated time the wall clock allows, in batches, yielding between them.
         let allowed_ns = pacer.allowed_ns();
@@ -484,6 +533,7 @@ pub async fn run(
             }
         }
         tokio::select! {
+            biased;
             _ = shutdown.changed() => break,
             () = tokio::time::sleep(Duration::from_millis(1)) => {}
         }

@@ -133,7 +133,7 @@ async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
             }
         }
         Mode::Bare => {
-            let session = bus.session();
+            let session = bus.session().ok_or_else(|| anyhow::anyhow!("not a Zenoh bus"))?;
             let sub = session.declare_subscriber(PING).await.map_err(|e| anyhow::anyhow!(e))?;
             let publisher = bare_publisher(session, PONG).await?;
             while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(10), sub.recv_async()).await {
@@ -153,7 +153,7 @@ async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Fig
         .stdin(Stdio::null())
         .kill_on_drop(true)
         .spawn()?;
-    let session = bus.session().clone();
+    let session = bus.session().ok_or_else(|| anyhow::anyhow!("not a Zenoh bus"))?.clone();
     let typed_sub = bus.subscriber(&keys::pose(&id("bench-echo"))).await?;
     let mut typed_pub = bus.publisher(&keys::pose(&id("bench"))).await?;
     let bare_sub = session.declare_subscriber(PONG).await.map_err(|e| anyhow::anyhow!(e))?;

@@ -96,6 +96,7 @@ fn main() -> anyhow::Result<()> {
                             seed,
                             simplify,
                             resolution_m: 0.05,
+                            deterministic: false,
                         },
                     );
                     let e = ours.entry((budget as u64, mode)).or_default();

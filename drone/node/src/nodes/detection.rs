@@ -235,7 +235,7 @@ pub async fn run(
                 next_frame_ns = stamp.saturating_add(period_ns);
                 let body = pose_buffer.at(stamp as i64).ok();
                 let p = perception.clone();
-                let done = tokio::task::spawn_blocking(move || lock(&p).process(&m.msg, &cam, body.as_ref())).await;
+                let done = clock.compute(move || lock(&p).process(&m.msg, &cam, body.as_ref())).await;
                 let (array, fused) = match done {
                     Ok(Ok(r)) => r,
                     Ok(Err(e)) => {
@@ -264,7 +264,7 @@ pub async fn run(
                     let params = config.viewpoints_for(marker, config.viewpoints);
                     let (map, bounds, pose) = (mirror.map().clone(), world.bounds, f.world_from_marker);
                     // Tens of sight lines through the map: off the async runtime.
-                    let placed = tokio::task::spawn_blocking(move || {
+                    let placed = clock.compute(move || {
                         let env = Environment::map(map, bounds, UnknownPolicy::Free);
                         viewpoints::place(&pose, &params, &Validity::new(&env, shape, VIEWPOINT_MARGIN_M, 0.1))
                     })

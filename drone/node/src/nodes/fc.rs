@@ -98,6 +98,7 @@ pub async fn run(
     let mut next_state = clock.now_ns();
     loop {
         tokio::select! {
+            biased;
             _ = shutdown.changed() => break,
             changed = telemetry.changed() => {
                 if changed.is_err() {
@@ -163,6 +164,7 @@ pub async fn run(
                         let task = tokio::spawn(async move {
                             // An interrupted operation still answers, with why it did not finish.
                             let ack = tokio::select! {
+                                biased;
                                 ack = execute(&fc, &cmd) => ack,
                                 why = interrupted => ack(&cmd, Err(format!("interrupted: {}", why.unwrap_or_default()))),
                             };

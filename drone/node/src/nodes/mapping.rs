@@ -9,7 +9,7 @@
 //! behind, the oldest is dropped and counted (health's `dropped_frames`), so memory and latency stay
 //! bounded. Integration runs on a blocking thread, off the async runtime.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -90,12 +90,12 @@ impl Integrator {
 }
 
 /// Deltas merged between publications: the first base version, the last version, the newest state
-/// per voxel.
+/// per voxel (in key order: a delta's bytes do not depend on a hasher's seed).
 #[derive(Debug, Default)]
 pub struct PendingDelta {
     from_version: Option<u64>,
     to_version: u64,
-    changes: HashMap<VoxelKey, Occupancy>,
+    changes: BTreeMap<VoxelKey, Occupancy>,
 }
 
 impl PendingDelta {
@@ -397,7 +397,7 @@ pub async fn run(
                 let Some(frame) = lock(&shared.frames).pop_front() else { continue };
                 let started = clock.now_ns();
                 let (integrator, shared) = (integrator.clone(), shared.clone());
-                let done = tokio::task::spawn_blocking(move || {
+                let done = clock.compute(move || {
                     let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
                     let poses = lock(&shared.poses).clone();
                     lock(&integrator).integrate(&frame, &k, &poses)

@@ -34,6 +34,41 @@ pub struct PlanSettings {
     pub simplify: bool,
     /// Motion check resolution, m.
     pub resolution_m: f64,
+    /// Count the budget in budget checks ([`MS_PER_CHECK`] each, about one search iteration)
+    /// instead of wall time: a lockstep host's plans then repeat exactly.
+    pub deterministic: bool,
+}
+
+/// What one budget check counts for in a deterministic plan, ms: about an iteration's cost on
+/// this project's two-core machine.
+pub const MS_PER_CHECK: f64 = 0.1;
+
+/// The budget spent so far: wall time, or a count of checks.
+struct Meter {
+    watch: Stopwatch,
+    checks: Option<std::sync::atomic::AtomicU64>,
+}
+
+impl Meter {
+    fn new(deterministic: bool) -> Self {
+        Self { watch: Stopwatch::start(), checks: deterministic.then(std::sync::atomic::AtomicU64::default) }
+    }
+
+    /// Spent, ms, counting this check.
+    fn check_ms(&self) -> f64 {
+        match &self.checks {
+            Some(c) => (c.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1) as f64 * MS_PER_CHECK,
+            None => self.watch.elapsed_ms(),
+        }
+    }
+
+    /// Spent, ms.
+    fn spent_ms(&self) -> f64 {
+        match &self.checks {
+            Some(c) => c.load(std::sync::atomic::Ordering::Relaxed) as f64 * MS_PER_CHECK,
+            None => self.watch.elapsed_ms(),
+        }
+    }
 }
 
 /// What a run produced.
@@ -43,13 +78,13 @@ pub struct PlanOutcome {
     pub solution: Solution,
     /// The path after simplification (the raw one when not simplified).
     pub path: Vec<Point3<f64>>,
-    /// Wall time spent, ms.
+    /// Budget spent, ms (wall time, or counted checks when deterministic).
     pub time_ms: f64,
 }
 
 /// Plans `problem` in `env` within the budget.
 pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> PlanOutcome {
-    let watch = Stopwatch::start();
+    let meter = Meter::new(settings.deterministic);
     let validity = Validity::new(
         env,
         DroneShape::Sphere { radius_m: settings.radius_m },
@@ -58,7 +93,7 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     );
     let budget_ms = settings.budget_ms.max(0.0);
     let search_ms = if settings.simplify { budget_ms * SEARCH_SHARE } else { budget_ms };
-    let search_stop = || watch.elapsed_ms() >= search_ms;
+    let search_stop = || meter.check_ms() >= search_ms;
     let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&search_stop) };
     let config = RrtStarConfig { seed: settings.seed, ..RrtStarConfig::default() };
     // A drone that drifted within its margin of an obstacle is not stuck: it plans from the
@@ -68,7 +103,7 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     let from = Problem { start: repaired.unwrap_or(problem.start), ..problem.clone() };
     let solution = rrt_star::solve(&from, &validity, &config, &stop);
     let mut path = if settings.simplify && solution.path.len() > 2 {
-        let total_stop = || watch.elapsed_ms() >= budget_ms;
+        let total_stop = || meter.check_ms() >= budget_ms;
         let stop = Termination { max_iterations: None, good_enough_m: None, stop: Some(&total_stop) };
         // Shortcuts keep more room than the search needs: pulled taut at the bare radius, a path
         // grazes every corner it passes once tracking errors count (a ground plan with four times
@@ -87,7 +122,7 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     if repaired.is_some() && !path.is_empty() {
         path.insert(0, problem.start);
     }
-    PlanOutcome { solution, path, time_ms: watch.elapsed_ms() }
+    PlanOutcome { solution, path, time_ms: meter.spent_ms() }
 }
 
 /// Room shortcuts keep beyond the radius and margin the search keeps, m.
@@ -123,7 +158,6 @@ pub fn plan_in_band(
     problem: &Problem,
     settings: &PlanSettings,
 ) -> PlanOutcome {
-    let watch = Stopwatch::start();
     let band = height_band(&bounds, problem, settings.radius_m);
     if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
         return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
@@ -131,12 +165,11 @@ pub fn plan_in_band(
     let first = PlanSettings { budget_ms: settings.budget_ms * BAND_SHARE, ..settings.clone() };
     let banded = plan(&Environment::map_with_field(map.clone(), band, unknown), problem, &first);
     if banded.solution.status == Status::Exact {
-        return PlanOutcome { time_ms: watch.elapsed_ms(), ..banded };
+        return banded;
     }
-    let rest =
-        PlanSettings { budget_ms: (settings.budget_ms - watch.elapsed_ms()).max(0.0), ..settings.clone() };
+    let rest = PlanSettings { budget_ms: (settings.budget_ms - banded.time_ms).max(0.0), ..settings.clone() };
     let whole = plan(&Environment::map_with_field(map, bounds, unknown), problem, &rest);
-    PlanOutcome { time_ms: watch.elapsed_ms(), ..whole }
+    PlanOutcome { time_ms: banded.time_ms + whole.time_ms, ..whole }
 }
 
 /// How far a start in collision may be moved to the nearest free point, m.
@@ -277,10 +310,10 @@ pub async fn run(
                 let Ok((req, request)) = request else { break };
                 let answer = match problem_of(&req).and_then(|p| Ok((p, bounds_of(&bounds, &req)?))) {
                     Ok((problem, bounds)) => {
-                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05 };
+                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05, deterministic: clock.is_lockstep() };
                         let map = mirror.map().clone();
                         let version = map.version();
-                        let outcome = tokio::task::spawn_blocking(move || {
+                        let outcome = clock.compute(move || {
                             plan_in_band(map, bounds, unknown, &problem, &settings)
                         }).await;
                         match outcome {
@@ -391,6 +424,7 @@ mod tests {
             seed: 3,
             simplify: true,
             resolution_m: 0.05,
+            deterministic: false,
         };
         let out = plan_in_band(std::sync::Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
         assert_eq!(out.solution.status, Status::Exact);
@@ -419,6 +453,7 @@ mod tests {
             seed: 1,
             simplify: true,
             resolution_m: 0.05,
+            deterministic: false,
         };
         let out = plan(&env, &problem, &settings);
         assert_eq!(out.solution.status, Status::Exact);

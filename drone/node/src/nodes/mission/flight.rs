@@ -163,12 +163,14 @@ impl Mind {
     async fn unseen_beside(&self, vps: &TargetViewpoints, map: &OccupancyMap) -> Option<(&'static str, f64)> {
         let (map, bounds, vps, radius_m) =
             (map.clone(), self.ctx.world.bounds, vps.clone(), self.ctx.nav.radius_m);
-        tokio::task::spawn_blocking(move || {
-            viewpoints::unseen_beside(&vps, radius_m, &Environment::map(map, bounds, UnknownPolicy::Free))
-        })
-        .await
-        .ok()
-        .flatten()
+        self.ctx
+            .clock
+            .compute(move || {
+                viewpoints::unseen_beside(&vps, radius_m, &Environment::map(map, bounds, UnknownPolicy::Free))
+            })
+            .await
+            .ok()
+            .flatten()
     }
 
     /// The viewpoints of marker `id` in the map as it is now.
@@ -179,12 +181,15 @@ impl Mind {
         let shape = DroneShape::Sphere { radius_m: self.ctx.nav.radius_m };
         let pose = target.world_from_marker;
         // Tens of sight lines through the map: off the async runtime.
-        let placed = tokio::task::spawn_blocking(move || {
-            let env = Environment::map(map, bounds, UnknownPolicy::Free);
-            viewpoints::place(&pose, &params, &Validity::new(&env, shape, VIEWPOINT_MARGIN_M, 0.1))
-        })
-        .await
-        .map_err(|e| format!("viewpoint placement failed: {e}"))?;
+        let placed = self
+            .ctx
+            .clock
+            .compute(move || {
+                let env = Environment::map(map, bounds, UnknownPolicy::Free);
+                viewpoints::place(&pose, &params, &Validity::new(&env, shape, VIEWPOINT_MARGIN_M, 0.1))
+            })
+            .await
+            .map_err(|e| format!("viewpoint placement failed: {e}"))?;
         if placed.placement == Placement::Infeasible {
             return Err(format!("no feasible viewpoints: {}", placed.reason));
         }
@@ -300,6 +305,7 @@ async fn preemptible(
     tokio::pin!(behaviour);
     loop {
         tokio::select! {
+            biased;
             r = &mut behaviour => return Ok(r.into()),
             t = mind.targets_in.recv() => {
                 let Ok(t) = t else { continue };
@@ -461,6 +467,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
         }
         tracing::info!("mission: {} ({})", mind.exec.nodes()[a.node].name, a.behaviour.name());
         let ended = tokio::select! {
+            biased;
             ended = run(&mut nav, &mut camera, &mut mind, &a) => ended,
             why = taken_over(&safety) => {
                 // The fc node's safety action (a stale pose: hold or land) owns the vehicle now.

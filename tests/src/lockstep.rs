@@ -1,0 +1,137 @@
+//! The whole mission in one process, deterministically: the simulator, the drone's nodes and the
+//! ground's observer on one thread, on an in-memory bus ([`uav_protocol::Bus::in_memory`]) and an
+//! in-memory MAVLink link (`memory://`), with the async runtime's clock paused.
+//!
+//! The runtime's clock moves only when every task waits, and the simulation steps by that clock
+//! ([`uav_sim::Pacer::runtime`]): each step waits until the drone has handled everything the last
+//! one produced. The drone's clock is marked lockstep, so its heavy work (mapping, detection,
+//! planning, viewpoint placement) runs at once in a fixed order instead of on threads, and its
+//! planning budgets count iterations instead of wall time. The same nodes as in deployment run
+//! unchanged otherwise. With the same seed two runs give the same `mission.json`, byte for byte,
+//! and nothing sleeps: the run takes as long as its computing.
+
+use std::time::Duration;
+
+use anyhow::Context;
+use uav_autonomy::executive::Mission;
+use uav_autonomy::fleet::Area;
+use uav_autonomy::world::World;
+use uav_drone::config::RawDroneConfig;
+use uav_drone::config_offload::OffloadPolicy;
+use uav_ground::result::MissionResult;
+use uav_protocol::clock::Stopwatch;
+use uav_protocol::config::load_validated;
+use uav_protocol::{Bus, Id, keys};
+use uav_sim::config::RawSimConfig;
+
+/// What to fly.
+#[derive(Debug, Clone)]
+pub struct LockstepMission {
+    /// The world.
+    pub world: World,
+    /// The mission file's text.
+    pub mission: String,
+    /// The simulator's seed.
+    pub seed: u64,
+    /// Fault schedule for the simulator.
+    pub faults: Option<Vec<uav_sim::faults::Fault>>,
+    /// Give up after this much simulated time, s.
+    pub limit_s: f64,
+}
+
+/// What a run came to.
+#[derive(Debug, Clone)]
+pub struct LockstepRun {
+    /// `mission.json`.
+    pub result: MissionResult,
+    /// Simulated time at the end, s.
+    pub sim_s: f64,
+    /// Wall time the run took, s.
+    pub wall_s: f64,
+}
+
+/// Counts runs in this process, so each registers its own MAVLink link name.
+static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Flies `m` in lockstep (see the module docs).
+pub fn fly(m: &LockstepMission) -> anyhow::Result<LockstepRun> {
+    let wall = Stopwatch::start();
+    // The runtime's own random choices (a watch channel's waiters, an unbiased select!) from a
+    // fixed seed: with them, the order tasks run in is the same every run.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(true)
+        .rng_seed(tokio::runtime::RngSeed::from_bytes(&m.seed.to_le_bytes()))
+        .build()?;
+    let (result, sim_ns) = runtime.block_on(run(m.clone()))?;
+    Ok(LockstepRun {
+        result,
+        sim_s: uav_protocol::clock::ns_to_secs(sim_ns),
+        wall_s: wall.elapsed().as_secs_f64(),
+    })
+}
+
+async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
+    let mission = Mission::parse(&m.mission, "the lockstep mission").map_err(|e| anyhow::anyhow!(e))?;
+    let bus = Bus::in_memory();
+    let id = Id::new("1")?;
+    // The simulator as the demo runs it: colour frames at 5 Hz for the detection.
+    let mut sim_config = load_validated::<RawSimConfig>(None)?;
+    sim_config.seed = m.seed;
+    sim_config.vehicles = 1;
+    if let Some(c) = sim_config.cameras.as_mut() {
+        c.rgb.rate_hz = 5.0;
+    }
+    let mut sim = uav_sim::Simulation::in_memory(m.world.clone(), &sim_config)?;
+    if let Some(f) = m.faults.clone() {
+        sim.set_faults(f);
+    }
+    let link = format!("lockstep-{}", RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
+    sim.attach(0, &link)?;
+    // The drone stops first (landing, if it is still flying, needs the simulator) and the
+    // simulator after it.
+    let (stop_sim, sim_stopped) = tokio::sync::watch::channel(false);
+    let (stop_drone, drone_stopped) = tokio::sync::watch::channel(false);
+    let sim_task = {
+        let bus = bus.clone();
+        tokio::spawn(async move {
+            uav_sim::run_paced(sim, &sim_config, &bus, sim_stopped, uav_sim::Pacer::runtime()).await
+        })
+    };
+    // The drone: its built-in configuration on the in-memory link, planning onboard only (the
+    // offload policy reads the machine's CPU load, which no run repeats).
+    let mut config = load_validated::<RawDroneConfig>(None)?;
+    config.fc.url = format!("memory://{link}");
+    config.offload.policy = OffloadPolicy::Never;
+    let clock = bus.sim_clock().await?.lockstep();
+    let drone_task = {
+        let (bus, clock, id, world) = (bus.clone(), clock.clone(), id.clone(), m.world.clone());
+        tokio::spawn(async move {
+            let nodes: Vec<String> =
+                ["fc", "health", "mapping", "planner", "detection", "mission"].map(String::from).into();
+            let workspace = uav_drone::Workspace::whole(world);
+            uav_drone::run(id, &config, &nodes, Some(workspace), bus, clock, drone_stopped).await
+        })
+    };
+    // The ground: present (its liveliness token), waiting for the drone's PX4 link, then flying.
+    let _ground = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
+    let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
+    tokio::time::timeout(Duration::from_mins(1), async {
+        while !fc_state.recv().await.is_ok_and(|s| s.msg.connected) {}
+    })
+    .await
+    .context("the drone's PX4 link did not come up within 60 simulated seconds")?;
+    let limit = Duration::from_secs_f64(m.limit_s);
+    let flown = tokio::time::timeout(limit, uav_ground::demo::fly(&bus, &clock, &id, &m.mission, None)).await;
+    let end_ns = clock.now_ns();
+    let _ = stop_drone.send(true);
+    let drone = tokio::time::timeout(Duration::from_mins(2), drone_task).await;
+    let _ = stop_sim.send(true);
+    let sim = sim_task.await;
+    let (_, seen) =
+        flown.map_err(|_| anyhow::anyhow!("the mission did not end within {} simulated s", m.limit_s))??;
+    drone.context("the drone did not stop within 120 simulated s")?.context("the drone task")??;
+    sim.context("the simulator task")??;
+    let area = Area::whole(&m.world.bounds);
+    Ok((MissionResult::build(&m.world, &area, id.as_str(), &mission, m.seed, &seen), end_ns))
+}

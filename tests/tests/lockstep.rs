@@ -1,0 +1,31 @@
+//! The arena mission in the lockstep host (`uav_e2e::lockstep`): simulator, drone nodes and ground
+//! observer in one process on simulated time. It succeeds as the process test does, and two runs
+//! with the same seed give the same `mission.json`.
+
+use uav_e2e::lockstep::{LockstepMission, fly};
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+#[test]
+fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
+    let world_file = format!("{ROOT}/config/worlds/arena_5x5.json");
+    let mission_file = format!("{ROOT}/config/missions/arena.toml");
+    let m = LockstepMission {
+        world: uav_autonomy::world::World::load(std::path::Path::new(&world_file)).unwrap(),
+        mission: std::fs::read_to_string(&mission_file).unwrap(),
+        seed: 1,
+        faults: None,
+        limit_s: 900.0,
+    };
+    let first = fly(&m).unwrap();
+    println!("lockstep: {:.1} s simulated in {:.1} s", first.sim_s, first.wall_s);
+    assert!(first.result.failures().is_empty(), "{:?}", first.result.failures());
+    let json = serde_json::to_value(&first.result).unwrap();
+    crate::processes::check_inspections(&json, &world_file, &mission_file);
+    let second = fly(&m).unwrap();
+    assert_eq!(
+        serde_json::to_string(&first.result).unwrap(),
+        serde_json::to_string(&second.result).unwrap(),
+        "the same seed, the same mission"
+    );
+}
