@@ -1,6 +1,6 @@
-//! The arena mission in the lockstep host (`uav_e2e::lockstep`): simulator, drone nodes and ground
-//! observer in one process on simulated time. It succeeds as the process test does, and two runs
-//! with the same seed give the same `mission.json`.
+//! The paper's two scenarios in the lockstep host (`uav_e2e::lockstep`): simulator, drone nodes
+//! and ground observer in one process on simulated time. They succeed under the process tests'
+//! checks, and two arena runs with the same seed give the same `mission.json`.
 
 use uav_e2e::lockstep::{LockstepMission, fly};
 
@@ -28,4 +28,23 @@ fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
         serde_json::to_string(&second.result).unwrap(),
         "the same seed, the same mission"
     );
+}
+
+#[test]
+fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_markers() {
+    let world_file = format!("{ROOT}/config/worlds/plant_20x10.json");
+    let mission_file = format!("{ROOT}/config/missions/explore_inspect.toml");
+    let m = LockstepMission {
+        world: uav_autonomy::world::World::load(std::path::Path::new(&world_file)).unwrap(),
+        mission: std::fs::read_to_string(&mission_file).unwrap(),
+        seed: 1,
+        faults: None,
+        limit_s: 1500.0,
+    };
+    let run = fly(&m).unwrap();
+    println!("lockstep: {:.1} s simulated in {:.1} s", run.sim_s, run.wall_s);
+    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+    assert_eq!(run.result.exploration_points_reached, 10);
+    let json = serde_json::to_value(&run.result).unwrap();
+    crate::processes::check_inspections(&json, &world_file, &mission_file);
 }
