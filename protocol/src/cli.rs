@@ -84,3 +84,17 @@ pub fn exit_code(program: &str, result: anyhow::Result<()>) -> std::process::Exi
         }
     }
 }
+
+/// `N` comma-separated finite numbers (`X,Y`, `XMIN,YMIN,XMAX,YMAX`), for clap's `value_parser`;
+/// `shape` names them in the error (for example "XMIN,YMIN,XMAX,YMAX").
+pub fn parse_numbers<const N: usize>(s: &str, shape: &str) -> Result<[f64; N], String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{s}: {e}"))?;
+    match <[f64; N]>::try_from(parts) {
+        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
+        _ => Err(format!("{s}: expected {shape} ({N} finite numbers, metres)")),
+    }
+}

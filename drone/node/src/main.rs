@@ -39,7 +39,7 @@ enum Command {
         /// This drone's area of the world when several share it (`uav-ground demo --drones N`
         /// gives each one): the strip it owns, its flight bounds that strip less a gap beside each
         /// neighbour; it explores the points and inspects the markers in it.
-        #[arg(long, value_name = "XMIN,YMIN,XMAX,YMAX", value_parser = parse_area,
+        #[arg(long, value_name = "XMIN,YMIN,XMAX,YMAX", value_parser = |s: &str| uav_protocol::cli::parse_numbers::<4>(s, "XMIN,YMIN,XMAX,YMAX"),
               allow_negative_numbers = true, requires = "world")]
         area: Option<[f64; 4]>,
     },
@@ -79,19 +79,6 @@ enum MapCommand {
         /// The map.
         map: std::path::PathBuf,
     },
-}
-
-/// `XMIN,YMIN,XMAX,YMAX` as four finite numbers.
-fn parse_area(s: &str) -> Result<[f64; 4], String> {
-    let parts: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("{s}: {e}"))?;
-    match <[f64; 4]>::try_from(parts) {
-        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
-        _ => Err(format!("{s}: expected XMIN,YMIN,XMAX,YMAX (four finite numbers, metres)")),
-    }
 }
 
 #[tokio::main]

@@ -51,24 +51,11 @@ struct Cli {
     /// Spawn point (x,y on the floor, m) of each vehicle in order, repeatable: one per vehicle gives
     /// each its own; vehicles without one follow vehicle 0 at vehicle.spacing_m (overrides
     /// vehicle.spawn for vehicle 0).
-    #[arg(long, value_name = "X,Y", value_parser = parse_xy, allow_negative_numbers = true)]
+    #[arg(long, value_name = "X,Y", value_parser = |s: &str| uav_protocol::cli::parse_numbers::<2>(s, "X,Y"), allow_negative_numbers = true)]
     spawn: Vec<[f64; 2]>,
     /// Seed of every random process (overrides physics.seed).
     #[arg(long, value_name = "N")]
     seed: Option<u64>,
-}
-
-/// `X,Y` as two finite numbers.
-fn parse_xy(s: &str) -> Result<[f64; 2], String> {
-    let parts: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("{s}: {e}"))?;
-    match parts.as_slice() {
-        [x, y] if x.is_finite() && y.is_finite() => Ok([*x, *y]),
-        _ => Err(format!("{s}: expected X,Y (two finite numbers, metres)")),
-    }
 }
 
 #[tokio::main]

@@ -40,20 +40,26 @@ impl<T> Queue<T> {
         })
     }
 
-    async fn push(&self, item: T) {
-        let mut item = Some(item);
+    /// Queues `item` if there is room (a dropping queue always has room); else gives it back.
+    fn offer(&self, item: T) -> Result<(), T> {
+        let mut items = lock(&self.items);
+        if items.len() >= self.capacity && self.drop_oldest {
+            items.pop_front();
+        }
+        if items.len() >= self.capacity {
+            return Err(item);
+        }
+        items.push_back(item);
+        self.arrived.notify_one();
+        Ok(())
+    }
+
+    async fn push(&self, mut item: T) {
         loop {
             let room = self.taken.notified();
-            {
-                let mut items = lock(&self.items);
-                if items.len() >= self.capacity && self.drop_oldest {
-                    items.pop_front();
-                }
-                if items.len() < self.capacity {
-                    items.extend(item.take());
-                    self.arrived.notify_one();
-                    return;
-                }
+            match self.offer(item) {
+                Ok(()) => return,
+                Err(back) => item = back,
             }
             room.await;
         }
@@ -206,13 +212,9 @@ impl Network {
         let queues = matching(&mut lock(&self.state).watchers, &k);
         for q in queues {
             let event = if alive { Liveliness::Alive(id.clone()) } else { Liveliness::Gone(id.clone()) };
-            // Watchers' queues are deep; a full one drops its oldest event rather than block a drop.
-            let mut items = lock(&q.items);
-            if items.len() >= q.capacity {
-                items.pop_front();
-            }
-            items.push_back(event);
-            q.arrived.notify_one();
+            // Watchers' queues drop their oldest event when full, so this never waits (it runs in
+            // a token's drop).
+            let _ = q.offer(event);
         }
     }
 
@@ -226,13 +228,9 @@ impl Network {
     /// Liveliness changes on `pattern`, starting with the tokens alive now.
     pub(crate) fn watch(&self, pattern: &str) -> Result<Arc<Queue<Liveliness>>, BusError> {
         let queue = Queue::new(RELIABLE_DEPTH, true);
-        let present = self.tokens(pattern)?;
-        {
-            let mut items = lock(&queue.items);
-            for key in present {
-                if let Some((Some(id), _)) = crate::keys::parse(&key) {
-                    items.push_back(Liveliness::Alive(id));
-                }
+        for key in self.tokens(pattern)? {
+            if let Some((Some(id), _)) = crate::keys::parse(&key) {
+                let _ = queue.offer(Liveliness::Alive(id));
             }
         }
         let route = Route { key: keyexpr(pattern)?, queue: Arc::downgrade(&queue) };
