@@ -420,22 +420,26 @@ pub fn render_depth(
     let camera_from_world = world_from_camera.inverse();
     let g = raster::rasterize(&scene.faces, camera, &camera_from_world);
     let mut table = NoiseTable::new(rng);
+    // Per face its normal in the camera frame, per column and row the ray's x and y (z = 1): the
+    // pixel loop is then a few multiply-adds, with no rotation and no square root.
+    let normals: Vec<Vector3<f64>> =
+        scene.faces.iter().map(|f| camera_from_world.rotation * f.normal).collect();
+    let ray_x: Vec<f64> = (0..w).map(|u| (u as f64 + 0.5 - camera.cx) / camera.fx).collect();
+    let grazing_cos2 = model.grazing_cos.max(0.0).powi(2);
     for v in 0..h {
-        for u in 0..w {
+        let ray_y = (v as f64 + 0.5 - camera.cy) / camera.fy;
+        for (u, &x) in ray_x.iter().enumerate() {
             let i = v * w + u;
-            if g.face[i] == NO_FACE {
+            let face = g.face[i];
+            if face == NO_FACE {
                 continue;
             }
             let z = g.z(i);
-            // The ray to this pixel and the face's normal, both in the camera frame.
-            let ray = Vector3::new(
-                (u as f64 + 0.5 - camera.cx) / camera.fx,
-                (v as f64 + 0.5 - camera.cy) / camera.fy,
-                1.0,
-            );
-            let normal = camera_from_world.rotation * scene.faces[g.face[i] as usize].normal;
-            let cos = normal.dot(&ray.normalize()).abs();
-            if z < model.min_m || z > model.max_m || cos < model.grazing_cos {
+            // |cos| of the angle between the ray and the face's normal, compared squared.
+            let n = &normals[face as usize];
+            let dot = n.x * x + n.y * ray_y + n.z;
+            let len2 = x * x + ray_y * ray_y + 1.0;
+            if z < model.min_m || z > model.max_m || dot * dot < grazing_cos2 * len2 {
                 continue;
             }
             let noisy = z + table.next() * model.noise_per_m * z * z;
