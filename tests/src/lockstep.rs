@@ -13,14 +13,20 @@
 use std::time::Duration;
 
 use anyhow::Context;
+use nalgebra::Vector3;
+use tokio::sync::watch;
 use uav_autonomy::executive::Mission;
 use uav_autonomy::fleet::Area;
 use uav_autonomy::world::World;
 use uav_drone::config::RawDroneConfig;
+use uav_drone::config_mission::MissionConfig;
 use uav_drone::config_offload::OffloadPolicy;
 use uav_ground::result::MissionResult;
-use uav_protocol::clock::Stopwatch;
+use uav_protocol::bus::LivelinessToken;
+use uav_protocol::bus::Subscriber;
+use uav_protocol::clock::{Clock, Stopwatch, ns_to_secs, secs_to_ns};
 use uav_protocol::config::load_validated;
+use uav_protocol::msg::{MissionPhase, MissionStatus};
 use uav_protocol::{Bus, Id, keys};
 use uav_sim::config::RawSimConfig;
 
@@ -37,6 +43,37 @@ pub struct LockstepMission {
     pub faults: Option<Vec<uav_sim::faults::Fault>>,
     /// Give up after this much simulated time, s.
     pub limit_s: f64,
+    /// The drone's `[mission]`: what it does when the ground station goes.
+    pub drone_mission: MissionConfig,
+    /// The ground station leaves mid-mission (and perhaps comes back).
+    pub ground_away: Option<GroundAway>,
+}
+
+/// When the ground station is away: its liveliness token is undeclared at `from_s` and a new
+/// station's declared at `back_s` (never, if `None`), s of simulated time. The host keeps
+/// observing throughout, as a recorder would.
+#[derive(Debug, Clone, Copy)]
+pub struct GroundAway {
+    /// Leaves at, s.
+    pub from_s: f64,
+    /// Back at, s.
+    pub back_s: Option<f64>,
+}
+
+impl LockstepMission {
+    /// `mission` (the mission file's text) on `world` with `seed`, no faults, the drone's
+    /// default `[mission]` and the ground present throughout.
+    pub fn new(world: World, mission: String, seed: u64, limit_s: f64) -> Self {
+        Self {
+            world,
+            mission,
+            seed,
+            faults: None,
+            limit_s,
+            drone_mission: MissionConfig::default(),
+            ground_away: None,
+        }
+    }
 }
 
 /// What a run came to.
@@ -48,6 +85,12 @@ pub struct LockstepRun {
     pub sim_s: f64,
     /// Wall time the run took, s.
     pub wall_s: f64,
+    /// With the ground away: how long the mission said `Holding` in that time, s, and the
+    /// farthest the vehicle (its true position) moved from where the hold began, m.
+    pub away_hold: Option<(f64, f64)>,
+    /// Every distinct `last_error` the mission's status said, in order (mission.json keeps the
+    /// last only).
+    pub notes: Vec<String>,
 }
 
 /// Counts runs in this process, so each registers its own MAVLink link name.
@@ -63,15 +106,12 @@ pub fn fly(m: &LockstepMission) -> anyhow::Result<LockstepRun> {
         .start_paused(true)
         .rng_seed(tokio::runtime::RngSeed::from_bytes(&m.seed.to_le_bytes()))
         .build()?;
-    let (result, sim_ns) = runtime.block_on(run(m.clone()))?;
-    Ok(LockstepRun {
-        result,
-        sim_s: uav_protocol::clock::ns_to_secs(sim_ns),
-        wall_s: wall.elapsed().as_secs_f64(),
-    })
+    let run = runtime.block_on(run(m.clone()))?;
+    Ok(LockstepRun { wall_s: wall.elapsed().as_secs_f64(), ..run })
 }
 
-async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
+/// The run (all but its wall time).
+async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     let mission = Mission::parse(&m.mission, "the lockstep mission").map_err(|e| anyhow::anyhow!(e))?;
     let bus = Bus::in_memory();
     let id = Id::new("1")?;
@@ -90,8 +130,8 @@ async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
     sim.attach(0, &link)?;
     // The drone stops first (landing, if it is still flying, needs the simulator) and the
     // simulator after it.
-    let (stop_sim, sim_stopped) = tokio::sync::watch::channel(false);
-    let (stop_drone, drone_stopped) = tokio::sync::watch::channel(false);
+    let (stop_sim, sim_stopped) = watch::channel(false);
+    let (stop_drone, drone_stopped) = watch::channel(false);
     let sim_task = {
         let bus = bus.clone();
         tokio::spawn(async move {
@@ -103,6 +143,7 @@ async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
     let mut config = load_validated::<RawDroneConfig>(None)?;
     config.fc.url = format!("memory://{link}");
     config.offload.policy = OffloadPolicy::Never;
+    config.mission = m.drone_mission;
     let clock = bus.sim_clock().await?.lockstep();
     let drone_task = {
         let (bus, clock, id, world) = (bus.clone(), clock.clone(), id.clone(), m.world.clone());
@@ -114,7 +155,12 @@ async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
         })
     };
     // The ground: present (its liveliness token), waiting for the drone's PX4 link, then flying.
-    let _ground = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
+    let ground = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
+    let (held_tx, held) = watch::channel(None);
+    let presence =
+        tokio::spawn(ground_presence(bus.clone(), clock.clone(), id.clone(), ground, m.ground_away, held_tx));
+    let (notes_tx, notes) = watch::channel(Vec::new());
+    let noting = tokio::spawn(notes_of(bus.subscriber(&keys::mission_status(&id)).await?, notes_tx));
     let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
     tokio::time::timeout(Duration::from_mins(1), async {
         while !fc_state.recv().await.is_ok_and(|s| s.msg.connected) {}
@@ -128,10 +174,89 @@ async fn run(m: LockstepMission) -> anyhow::Result<(MissionResult, u64)> {
     let drone = tokio::time::timeout(Duration::from_mins(2), drone_task).await;
     let _ = stop_sim.send(true);
     let sim = sim_task.await;
+    presence.abort();
+    if let Ok(Err(e)) = presence.await {
+        return Err(e.context("the ground's presence"));
+    }
+    let away_hold = *held.borrow();
+    noting.abort();
+    let notes = notes.borrow().clone();
     let (_, seen) =
         flown.map_err(|_| anyhow::anyhow!("the mission did not end within {} simulated s", m.limit_s))??;
     drone.context("the drone did not stop within 120 simulated s")?.context("the drone task")??;
     sim.context("the simulator task")??;
     let area = Area::whole(&m.world.bounds);
-    Ok((MissionResult::build(&m.world, &area, id.as_str(), &mission, m.seed, &seen), end_ns))
+    Ok(LockstepRun {
+        result: MissionResult::build(&m.world, &area, id.as_str(), &mission, m.seed, &seen),
+        sim_s: ns_to_secs(end_ns),
+        wall_s: 0.0,
+        away_hold,
+        notes,
+    })
+}
+
+/// Keeps in `notes` every distinct `last_error` on `status`, in order.
+async fn notes_of(status: Subscriber<MissionStatus>, notes: watch::Sender<Vec<String>>) {
+    while let Ok(s) = status.recv().await {
+        let e = s.msg.last_error;
+        notes.send_if_modified(|n| {
+            let new = !e.is_empty() && n.last() != Some(&e);
+            if new {
+                n.push(e);
+            }
+            new
+        });
+    }
+}
+
+/// Holds the ground's liveliness `token` and, with `away`, undeclares it for that time, then
+/// declares a second station's. Meanwhile it keeps in `held` how long the mission said `Holding`
+/// and how far the vehicle (its true position) moved from where the hold began.
+async fn ground_presence(
+    bus: Bus,
+    clock: Clock,
+    id: Id,
+    token: LivelinessToken,
+    away: Option<GroundAway>,
+    held: watch::Sender<Option<(f64, f64)>>,
+) -> anyhow::Result<()> {
+    let Some(away) = away else {
+        let _token = token;
+        return std::future::pending().await;
+    };
+    clock.sleep_until(secs_to_ns(away.from_s)).await;
+    // Subscribed only now: a reliable queue nobody reads would in the end hold its publisher.
+    let status = bus.subscriber(&keys::mission_status(&id)).await?;
+    let truth = bus.subscriber(&keys::truth_pose(&id)).await?;
+    token.undeclare().await?;
+    let back = async {
+        match away.back_s {
+            Some(s) => clock.sleep_until(secs_to_ns(s)).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(back);
+    let (mut hold_from_ns, mut at, mut moved_m) = (None, None, 0.0_f64);
+    loop {
+        tokio::select! {
+            biased;
+            () = &mut back => break,
+            s = status.recv() => {
+                let s = s?.msg;
+                if s.phase == MissionPhase::Holding {
+                    let now = s.header.stamp.as_ns();
+                    let from = *hold_from_ns.get_or_insert(now);
+                    held.send_replace(Some((ns_to_secs(now - from), moved_m)));
+                }
+            }
+            p = truth.recv() => if hold_from_ns.is_some() {
+                let q = p?.msg.pose.position;
+                let here = Vector3::new(q.x, q.y, q.z);
+                moved_m = moved_m.max((here - *at.get_or_insert(here)).norm());
+                held.send_modify(|h| if let Some(h) = h { h.1 = moved_m });
+            },
+        }
+    }
+    let _back = bus.liveliness_token(&keys::ground_alive(&Id::new("ground2")?)).await?;
+    std::future::pending().await
 }

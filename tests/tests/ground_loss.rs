@@ -14,7 +14,7 @@ use uav_protocol::msg::{Collision, MissionPhase, MissionStatus};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port, loopback_config};
 use uav_protocol::{Bus, Id, keys};
 
-use crate::processes::{ONE_AT_A_TIME, bin};
+use crate::processes::{alone, bin};
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
@@ -66,7 +66,7 @@ const HOLD_BEFORE_REVIVAL_S: f64 = 6.0;
 /// the ground station after two ground plans and, with `revive`, starts another once the mission
 /// has held for [`HOLD_BEFORE_REVIVAL_S`].
 fn fly_and_kill_the_ground(name: &str, drone_toml: &str, revive: bool) -> Flown {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _alone = alone();
     let out = std::env::temp_dir().join(format!("uav-e2e-ground-loss-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     let endpoint = free_tcp_endpoint().unwrap();

@@ -1,23 +1,51 @@
 //! The paper's two scenarios in the lockstep host (`uav_e2e::lockstep`): simulator, drone nodes
 //! and ground observer in one process on simulated time. They succeed under the process tests'
-//! checks, and two arena runs with the same seed give the same `mission.json`.
+//! checks, and two arena runs with the same seed give the same `mission.json`; the arena's faults
+//! (an estimate freeze, an obstacle appearing, the ground station leaving) end as designed.
 
-use uav_e2e::lockstep::{LockstepMission, fly};
+use uav_drone::config_mission::{GroundLost, MissionConfig};
+use uav_e2e::lockstep::{GroundAway, LockstepMission, LockstepRun};
+use uav_protocol::config::load_validated;
+use uav_sim::faults::RawFaults;
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// Flies `m` in lockstep, beside other lockstep runs but not beside a demo of processes.
+fn fly(m: &LockstepMission) -> anyhow::Result<LockstepRun> {
+    let _shared = crate::processes::beside_lockstep_runs();
+    uav_e2e::lockstep::fly(m)
+}
 
 /// The shipped `world` and `mission` files (in config/), their paths, and the mission with seed 1.
 fn mission(world: &str, mission: &str, limit_s: f64) -> (String, String, LockstepMission) {
     let world_file = format!("{ROOT}/config/worlds/{world}");
     let mission_file = format!("{ROOT}/config/missions/{mission}");
-    let m = LockstepMission {
-        world: uav_autonomy::world::World::load(std::path::Path::new(&world_file)).unwrap(),
-        mission: std::fs::read_to_string(&mission_file).unwrap(),
-        seed: 1,
-        faults: None,
+    let m = LockstepMission::new(
+        uav_autonomy::world::World::load(std::path::Path::new(&world_file)).unwrap(),
+        std::fs::read_to_string(&mission_file).unwrap(),
+        1,
         limit_s,
-    };
+    );
     (world_file, mission_file, m)
+}
+
+/// The arena mission with the fault schedule `faults` (a file in config/faults/).
+fn arena_with_faults(faults: &str) -> (String, String, LockstepMission) {
+    let (world_file, mission_file, mut m) = mission("arena_5x5.json", "arena.toml", 900.0);
+    let path = format!("{ROOT}/config/faults/{faults}");
+    m.faults = Some(load_validated::<RawFaults>(Some(std::path::Path::new(&path))).unwrap());
+    (world_file, mission_file, m)
+}
+
+/// The arena mission with the ground station away from `from_s` (until `back_s`) and the
+/// drone's `[mission] ground_lost` set to `action`, after a one-second grace.
+fn arena_with_the_ground_away(action: GroundLost, from_s: f64, back_s: Option<f64>) -> LockstepRun {
+    let (_, _, mut m) = mission("arena_5x5.json", "arena.toml", 900.0);
+    m.drone_mission = MissionConfig { ground_lost: action, ground_lost_after_s: 1.0 };
+    m.ground_away = Some(GroundAway { from_s, back_s });
+    let run = fly(&m).unwrap();
+    println!("{action:?}: {:?}, hold {:?}", run.result.failures(), run.away_hold);
+    run
 }
 
 #[test]
@@ -45,4 +73,70 @@ fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_mar
     assert_eq!(run.result.exploration_points_reached, 10);
     let json = serde_json::to_value(&run.result).unwrap();
     crate::processes::check_inspections(&json, &world_file, &mission_file);
+}
+
+#[test]
+fn an_estimate_freeze_in_lockstep_hands_the_drone_to_the_safety_action() {
+    let (_, _, m) = arena_with_faults("arena_estimate_freeze.toml");
+    let r = fly(&m).unwrap().result;
+    assert_eq!(r.phase, "Aborted", "{:?}", r.failures());
+    assert!(r.last_error.contains("pose stale") && r.last_error.contains("took over"), "{}", r.last_error);
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn an_obstacle_appearing_in_lockstep_is_flown_around() {
+    let (world_file, mission_file, m) = arena_with_faults("arena_obstacle.toml");
+    let r = fly(&m).unwrap().result;
+    assert!(r.failures().is_empty(), "{:?}", r.failures());
+    crate::processes::check_inspections(&serde_json::to_value(&r).unwrap(), &world_file, &mission_file);
+}
+
+/// The ground leaves 60 s into the simulation: the drone is exploring then (takeoff at about 5 s).
+const GROUND_LEAVES_S: f64 = 60.0;
+
+#[test]
+fn with_the_ground_gone_in_lockstep_the_mission_goes_on() {
+    let r = arena_with_the_ground_away(GroundLost::Continue, GROUND_LEAVES_S, None).result;
+    assert!(r.failures().is_empty(), "{:?}", r.failures());
+}
+
+#[test]
+fn with_the_ground_gone_and_ground_lost_land_in_lockstep_the_drone_lands() {
+    let r = arena_with_the_ground_away(GroundLost::Land, GROUND_LEAVES_S, None).result;
+    assert_eq!(r.phase, "Aborted", "{:?}", r.failures());
+    assert!(r.last_error.contains("ground link lost: landed"), "{}", r.last_error);
+    assert!(r.exploration_points_reached < r.exploration_points_total, "it ended early");
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn with_ground_lost_hold_in_lockstep_the_drone_hovers_until_a_ground_station_is_back() {
+    let away_s = 10.0;
+    let run = arena_with_the_ground_away(GroundLost::Hold, GROUND_LEAVES_S, Some(GROUND_LEAVES_S + away_s));
+    let (held_s, moved_m) = run.away_hold.expect("the mission held");
+    // The hold starts after the one-second grace and the status's own period.
+    assert!(held_s > away_s - 2.5, "it held while the ground was away: {held_s:.1} s");
+    assert!(moved_m < 0.1, "in place: {moved_m:.3} m");
+    let r = &run.result;
+    assert!(r.failures().is_empty(), "then went on and finished: {:?}", r.failures());
+    assert!(r.last_error.contains("held until a ground station came back"), "{}", r.last_error);
+}
+
+#[test]
+fn when_the_depth_camera_stops_in_lockstep_the_drone_hovers_until_the_map_follows_again() {
+    let (world_file, mission_file, m) = arena_with_faults("arena_depth_dropout.toml");
+    let run = fly(&m).unwrap();
+    println!("notes: {:?}", run.notes);
+    let r = &run.result;
+    assert!(r.failures().is_empty(), "{:?}", r.failures());
+    crate::processes::check_inspections(&serde_json::to_value(r).unwrap(), &world_file, &mission_file);
+    // An 8 s dropout: the map is stale 2 s after the last frame, so about 6 s of hovering.
+    let waited: Vec<f64> = run
+        .notes
+        .iter()
+        .filter_map(|n| n.strip_prefix("the map stopped following the drone: hovered "))
+        .filter_map(|n| n.split(' ').next()?.parse().ok())
+        .collect();
+    assert!(waited.iter().any(|&s| s > 4.0), "it hovered for the map: {:?}", run.notes);
 }

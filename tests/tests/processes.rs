@@ -20,7 +20,7 @@ pub(crate) fn bin(name: &str) -> PathBuf {
 
 #[test]
 fn demo_runs_sim_drone_and_ground_as_processes() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _alone = alone();
     let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/missions/arena.toml");
@@ -228,8 +228,19 @@ pub(crate) fn check_inspections(result: &serde_json::Value, world: &str, mission
     }
 }
 
-/// The demo tests fly one at a time: three simulations on two cores would each fall behind.
-pub(crate) static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// The demo tests fly alone: three simulations on two cores would each fall behind. Lockstep runs
+/// do not mind the load and share the machine with each other, but not with a demo.
+static HEAVY: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// Held while a demo flies as processes: nothing else heavy runs meanwhile.
+pub(crate) fn alone() -> std::sync::RwLockWriteGuard<'static, ()> {
+    HEAVY.write().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Held while a lockstep run flies: other lockstep runs may, a demo may not.
+pub(crate) fn beside_lockstep_runs() -> std::sync::RwLockReadGuard<'static, ()> {
+    HEAVY.read().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
 
 /// Runs the arena demo with `extra` arguments; its success, its output and its mission.json.
 fn arena_demo(name: &str, extra: &[&str]) -> (bool, String, serde_json::Value) {
@@ -245,7 +256,7 @@ fn demo(
     speed: f64,
     extra: &[&str],
 ) -> (bool, String, serde_json::Value) {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _alone = alone();
     let out = std::env::temp_dir().join(format!("uav-e2e-{name}-{}", std::process::id()));
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let output = Command::new(bin("uav-ground"))

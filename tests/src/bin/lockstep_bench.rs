@@ -26,14 +26,12 @@ fn main() -> anyhow::Result<()> {
             other => bail!("unknown flag {other} (known: --world --mission --seed --runs)"),
         }
     }
-    let m = LockstepMission {
-        world: uav_autonomy::world::World::load(&world)?,
-        mission: std::fs::read_to_string(&mission)
-            .with_context(|| format!("cannot read {}", mission.display()))?,
+    let m = LockstepMission::new(
+        uav_autonomy::world::World::load(&world)?,
+        std::fs::read_to_string(&mission).with_context(|| format!("cannot read {}", mission.display()))?,
         seed,
-        faults: None,
-        limit_s: 1800.0,
-    };
+        1800.0,
+    );
     let mut results = Vec::new();
     for k in 1..=runs.max(1) {
         let run = fly(&m)?;

@@ -3,7 +3,9 @@
 //!
 //! Each depth frame is placed with the body pose interpolated at the image's own stamp and the depth
 //! camera's extrinsics, back-projected and inserted (`uav_autonomy::map`). The changes are merged
-//! and published as versioned deltas (reliable) at most `delta_rate_hz`; the full map is served as a
+//! and published as versioned deltas (reliable) at most `delta_rate_hz`, stamped with the newest frame
+//! in them; a frame that changed nothing still sends an empty delta (a heartbeat: followers tell a
+//! map that has stopped following the drone from one with nothing new to say); the full map is served as a
 //! snapshot on `map/snapshot` for late joiners; occupied voxel centres go out as a point cloud for
 //! viewers at `cloud_rate_hz`. Frames wait in a queue of `queue_frames`: when integration falls
 //! behind, the oldest is dropped and counted (health's `dropped_frames`), so memory and latency stay
@@ -90,34 +92,47 @@ impl Integrator {
 }
 
 /// Deltas merged between publications: the first base version, the last version, the newest state
-/// per voxel (in key order: a delta's bytes do not depend on a hasher's seed).
+/// per voxel (in key order: a delta's bytes do not depend on a hasher's seed), and the stamp of the
+/// newest frame integrated.
 #[derive(Debug, Default)]
 pub struct PendingDelta {
     from_version: Option<u64>,
     to_version: u64,
     changes: BTreeMap<VoxelKey, Occupancy>,
+    newest_frame_ns: Option<StampNs>,
 }
 
 impl PendingDelta {
-    /// Adds a delta (empty ones change nothing).
-    pub fn merge(&mut self, delta: MapDelta) {
+    /// Adds the delta of the frame stamped `frame_ns` (an empty one changes no voxel, but it
+    /// still says the map has followed the drone up to that stamp).
+    pub fn merge(&mut self, delta: MapDelta, frame_ns: StampNs) {
+        self.newest_frame_ns = Some(self.newest_frame_ns.map_or(frame_ns, |n| n.max(frame_ns)));
+        self.to_version = delta.to_version;
         if delta.changes.is_empty() {
             return;
         }
         self.from_version.get_or_insert(delta.from_version);
-        self.to_version = delta.to_version;
         self.changes.extend(delta.changes);
     }
 
-    /// The merged delta, if any, leaving this empty.
-    pub fn take(&mut self, resolution_m: f64) -> Option<MapDelta> {
-        let from_version = self.from_version.take()?;
-        Some(MapDelta {
-            from_version,
-            to_version: self.to_version,
-            resolution_m,
-            changes: std::mem::take(&mut self.changes).into_iter().collect(),
-        })
+    /// True if a frame was integrated since the last [`Self::take`].
+    pub fn is_due(&self) -> bool {
+        self.newest_frame_ns.is_some()
+    }
+
+    /// The merged delta and the newest frame's stamp, if a frame was integrated since the last
+    /// take, leaving this empty. Without changes it is a heartbeat: from and to the map's version.
+    pub fn take(&mut self, resolution_m: f64) -> Option<(MapDelta, StampNs)> {
+        let stamp = self.newest_frame_ns.take()?;
+        Some((
+            MapDelta {
+                from_version: self.from_version.take().unwrap_or(self.to_version),
+                to_version: self.to_version,
+                resolution_m,
+                changes: std::mem::take(&mut self.changes).into_iter().collect(),
+            },
+            stamp,
+        ))
     }
 }
 
@@ -360,8 +375,7 @@ pub async fn run(
     let resolution_m = config.map.resolution_m;
     let mut warned = false;
     loop {
-        let next_publish =
-            if pending.from_version.is_some() { next_delta.min(next_cloud) } else { next_cloud };
+        let next_publish = if pending.is_due() { next_delta.min(next_cloud) } else { next_cloud };
         let has_frame = !lock(&shared.frames).is_empty();
         let integrate_at = async {
             if has_frame { clock.sleep_until(next_integrate).await } else { std::future::pending().await }
@@ -374,8 +388,8 @@ pub async fn run(
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             () = clock.sleep_until(next_publish) => {
                 let now = clock.now_ns();
-                if now >= next_delta && let Some(delta) = pending.take(resolution_m) {
-                    delta_pub.put(&delta_to_msg(&delta, now)).await?;
+                if now >= next_delta && let Some((delta, stamp)) = pending.take(resolution_m) {
+                    delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
                     next_delta = now.saturating_add(delta_period);
                 }
                 if now >= next_cloud {
@@ -395,7 +409,7 @@ pub async fn run(
             }
             () = integrate_at => {
                 let Some(frame) = lock(&shared.frames).pop_front() else { continue };
-                let started = clock.now_ns();
+                let (started, frame_ns) = (clock.now_ns(), frame.header.stamp.as_ns());
                 let (integrator, shared) = (integrator.clone(), shared.clone());
                 let done = clock.compute(move || {
                     let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
@@ -408,7 +422,7 @@ pub async fn run(
                         // Only an integrated frame uses up the rate.
                         next_integrate = started.saturating_add(integrate_period);
                         stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
-                        pending.merge(delta);
+                        pending.merge(delta, frame_ns);
                     }
                     Ok(Err(e)) => {
                         stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
@@ -423,9 +437,49 @@ pub async fn run(
         }
     }
     // What was integrated is not lost: the last changes go out before the node stops.
-    if let Some(delta) = pending.take(resolution_m) {
-        delta_pub.put(&delta_to_msg(&delta, clock.now_ns())).await?;
+    if let Some((delta, stamp)) = pending.take(resolution_m) {
+        delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
     }
     tasks.abort_all();
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn delta(from: u64, to: u64, changes: Vec<(VoxelKey, Occupancy)>) -> MapDelta {
+        MapDelta { from_version: from, to_version: to, resolution_m: 0.1, changes }
+    }
+
+    #[test]
+    fn pending_deltas_merge_and_stamp_with_the_newest_frame() {
+        let mut p = PendingDelta::default();
+        assert!(p.take(0.1).is_none(), "nothing integrated, nothing to say");
+        p.merge(delta(3, 4, vec![([1, 2, 3], Occupancy::Occupied)]), 100);
+        p.merge(delta(4, 4, vec![]), 300);
+        p.merge(delta(4, 5, vec![([1, 2, 3], Occupancy::Free), ([0, 0, 0], Occupancy::Free)]), 200);
+        let (d, stamp) = p.take(0.1).unwrap();
+        assert_eq!((d.from_version, d.to_version, stamp), (3, 5, 300));
+        assert_eq!(d.changes, vec![([0, 0, 0], Occupancy::Free), ([1, 2, 3], Occupancy::Free)]);
+        assert!(p.take(0.1).is_none());
+    }
+
+    #[test]
+    fn a_frame_that_changed_nothing_still_sends_a_heartbeat_a_mirror_takes_as_nothing_new() {
+        let mut source = OccupancyMap::new(uav_autonomy::map::MapParams::default()).unwrap();
+        let mut p = PendingDelta::default();
+        p.merge(source.insert_scan(&[0.0, 0.0, 1.0].into(), &[[1.0, 0.0, 1.0].into()]), 10);
+        let (first, _) = p.take(0.1).unwrap();
+        let mut mirror = OccupancyMap::new(uav_autonomy::map::MapParams::default()).unwrap();
+        mirror.apply_delta(&first).unwrap();
+        // The same scan again changes no classification.
+        p.merge(source.insert_scan(&[0.0, 0.0, 1.0].into(), &[[1.0, 0.0, 1.0].into()]), 20);
+        let (beat, stamp) = p.take(0.1).unwrap();
+        assert!(beat.changes.is_empty());
+        assert_eq!((beat.from_version, beat.to_version, stamp), (source.version(), source.version(), 20));
+        mirror.apply_delta(&beat).unwrap();
+        assert_eq!(mirror.version(), source.version());
+        assert_eq!(mirror.checksum(), source.checksum());
+    }
 }

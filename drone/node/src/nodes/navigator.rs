@@ -2,7 +2,9 @@
 //! service, or whichever the request is sent to), flies the trajectory by streaming its setpoints
 //! to the fc node, and re-validates the part still ahead against its own mirror of the map at every
 //! delta. When the map shows the way blocked it requests a replan from where it is with the shorter
-//! budget; if none arrives in time it stops and holds, and reports it.
+//! budget; if none arrives in time it stops and holds, and reports it. It does not plan or fly on a
+//! map that has stopped following the drone (its newest depth frame too old: a camera or mapping
+//! node that stopped): it hovers until the map follows again, then replans from there.
 
 use std::time::Duration;
 
@@ -31,6 +33,8 @@ const YAW_RATE_RAD_S: f64 = 0.6;
 const YAW_TOLERANCE_RAD: f64 = 0.052;
 /// How long beyond its own time a turn may take, s.
 const TURN_PATIENCE_S: f64 = 8.0;
+/// How long it hovers for a map that has stopped following the drone before the flight fails, s.
+const MAP_PATIENCE_S: f64 = 20.0;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,6 +53,9 @@ pub struct NavConfig {
     pub arrive_m: f64,
     /// The trajectory ahead is re-checked this far at each map delta, s (infinite: all that remains).
     pub lookahead_s: f64,
+    /// The map is stale when its newest integrated depth frame is older than this, s: the drone
+    /// does not fly on it (it hovers until the map follows again, at most [`MAP_PATIENCE_S`]).
+    pub map_stale_s: f64,
     /// When plans are computed on the ground.
     pub offload: OffloadConfig,
 }
@@ -65,6 +72,10 @@ impl Default for NavConfig {
             rate_hz: 30.0,
             arrive_m: 0.25,
             lookahead_s: 6.0,
+            // Integration lags by its queue (two frames) and deltas go out at 5 Hz: well under a
+            // second on a loaded CPU. A depth camera that stops, or a mapping node that dies or
+            // starves, passes this within two seconds.
+            map_stale_s: 2.0,
             offload: OffloadConfig::default(),
         }
     }
@@ -88,6 +99,9 @@ pub enum NavError {
     /// The flight took far longer than planned.
     #[error("not at the goal {0:.1} s after the trajectory ended")]
     Late(f64),
+    /// The map stopped following the drone (no depth frame integrated for this long, s).
+    #[error("the map has not followed the drone for {0:.1} s (no depth frame integrated)")]
+    MapStale(f64),
 }
 
 /// Flights made, for reports.
@@ -106,6 +120,10 @@ pub struct NavReport {
     pub fallbacks: u32,
     /// The ground's last measured round trip (reply time less its compute time), ms.
     pub ground_rtt_ms: Option<f64>,
+    /// Times it hovered because the map had stopped following the drone, and the last such wait, s.
+    pub map_waits: u32,
+    /// The last such wait, s.
+    pub last_map_wait_s: f64,
 }
 
 /// The navigator of one drone.
@@ -119,6 +137,8 @@ pub struct Navigator {
     pose: Subscriber<PoseStamped>,
     deltas: Subscriber<msg::MapDelta>,
     mirror: MapMirror,
+    /// The stamp of the newest depth frame in the map (the deltas' stamps), ns.
+    map_stamp_ns: Option<u64>,
     last: Option<(Point3<f64>, f64)>,
     /// The last setpoint sent (position, yaw): where a hover holds.
     last_setpoint: Option<(Point3<f64>, f64)>,
@@ -207,6 +227,7 @@ impl Navigator {
             pose: bus.subscriber(&keys::pose(&id)).await?,
             deltas: bus.subscriber(&keys::map_delta(&id)).await?,
             mirror: MapMirror::new(map_params),
+            map_stamp_ns: None,
             last: None,
             last_setpoint: None,
             next_id: 1,
@@ -243,6 +264,38 @@ impl Navigator {
         Ok(true)
     }
 
+    /// How old the map is: since the newest depth frame in it (or, with none yet, forever), s.
+    fn map_age_s(&self) -> f64 {
+        self.map_stamp_ns
+            .map_or(f64::INFINITY, |s| self.clock.now_ns().saturating_sub(s) as f64 / NS_PER_S as f64)
+    }
+
+    /// If the map is stale: hovers at `at` until it follows the drone again (true), or fails after
+    /// [`MAP_PATIENCE_S`]; else false at once.
+    async fn map_waited(&mut self, at: &Point3<f64>, yaw: f64) -> Result<bool, NavError> {
+        if self.map_age_s() <= self.config.map_stale_s {
+            return Ok(false);
+        }
+        let period = secs_to_ns(1.0 / self.config.rate_hz);
+        let from = self.clock.now_ns();
+        tracing::warn!(
+            "navigator: the map is {:.1} s old: hovering until it follows again",
+            self.map_age_s()
+        );
+        self.report.map_waits += 1;
+        while self.map_age_s() > self.config.map_stale_s {
+            let waited_s = (self.clock.now_ns() - from) as f64 / NS_PER_S as f64;
+            self.report.last_map_wait_s = waited_s;
+            if waited_s > MAP_PATIENCE_S {
+                return Err(NavError::MapStale(self.map_age_s()));
+            }
+            self.hold(at, yaw).await?;
+            self.clock.sleep(period).await;
+            self.drain().await;
+        }
+        Ok(true)
+    }
+
     /// Takes in the pose and map deltas waiting; true if the map changed.
     async fn drain(&mut self) -> bool {
         while let Ok(Some(p)) = self.pose.try_recv() {
@@ -253,7 +306,9 @@ impl Navigator {
         let mut changed = false;
         while let Ok(Some(d)) = self.deltas.try_recv() {
             self.mirror.apply(&d.msg);
-            changed = true;
+            let stamp = d.msg.header.stamp.as_ns();
+            self.map_stamp_ns = Some(self.map_stamp_ns.map_or(stamp, |s| s.max(stamp)));
+            changed |= !d.msg.states.is_empty();
         }
         changed | self.mirror.catch_up(&self.bus, &self.id, self.clock.now_ns()).await
     }
@@ -431,6 +486,9 @@ impl Navigator {
         let mut budget = self.config.budget_ms;
         let mut late = 0;
         loop {
+            // No plan on a map that has stopped following the drone.
+            self.drain().await;
+            self.map_waited(&from, yaw).await?;
             // A planner that found no way in its budget gets one more try with twice the time.
             let first = self.request_plan(&from, yaw, goal, budget).await;
             let attempt = match first {
@@ -459,6 +517,10 @@ impl Navigator {
                 let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
                 if self.drain().await && !self.ahead_is_free(&trajectory, t) {
                     blocked = true;
+                    break;
+                }
+                // Nor flying on one: hover, and once it follows again, replan from there.
+                if self.map_waited(&from, yaw).await? {
                     break;
                 }
                 let Some(s) = trajectory.sample(t) else { break };

@@ -428,6 +428,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
     };
     let mut next: Option<Assignment> = None;
     let mut idle_s = 0.0;
+    let mut map_waits = 0;
     loop {
         let a = match next.take() {
             Some(a) => a,
@@ -509,6 +510,13 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             p.plans_ground = nav.report.plans_ground;
             p.fallbacks = nav.report.fallbacks;
             p.ground_rtt_ms = nav.report.ground_rtt_ms;
+            if nav.report.map_waits > map_waits {
+                map_waits = nav.report.map_waits;
+                p.last_error = format!(
+                    "the map stopped following the drone: hovered {:.1} s until it did again",
+                    nav.report.last_map_wait_s
+                );
+            }
         }
     }
     mind.publish();
