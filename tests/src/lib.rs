@@ -2,5 +2,6 @@
 //! processes over Zenoh on loopback or in the deterministic lockstep host, and assert on the
 //! simulator's ground truth.
 
+pub mod inspection;
 pub mod lockstep;
 pub mod plant_scans;

@@ -142,90 +142,13 @@ fn binaries_explain_bad_input() {
     }
 }
 
-/// Every marker of the world inspected: the approach and the four square viewpoints captured, each
-/// within 0.2 m and 10 degrees of where the same placement puts them from the true marker pose in
-/// the true geometry (or, where that geometry needs them adjusted, at a place that is free and sees
-/// the marker), with the true marker entirely in the true camera's image.
+/// Asserts the acceptance of the inspections in `result` (`uav_e2e::inspection`).
 pub(crate) fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
-    use nalgebra::{Point3, Vector3};
-    use uav_autonomy::camera::CameraModel;
-    use uav_autonomy::inspection::viewpoints::{Placement, Viewpoint, ViewpointParams, place, problem};
-    use uav_autonomy::plan::env::{DroneShape, Environment, Validity};
     let world = uav_autonomy::world::World::load(std::path::Path::new(world)).unwrap();
     let mission =
         uav_autonomy::executive::Mission::parse(&std::fs::read_to_string(mission).unwrap(), "m").unwrap();
-    assert_eq!(result["world"], world.name.as_str());
-    assert_eq!(result["collisions"], 0, "{result}");
-    assert_eq!(result["standoff_m"], mission.viewpoints.standoff_m);
-    let env = Environment::world(&world);
-    let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.35 }, 0.1, 0.1);
-    // The simulator's colour camera (config/sim.toml: 640x480, 69 deg across) on its default mount.
-    let f = 320.0 / (69.0f64.to_radians() / 2.0).tan();
-    let camera = CameraModel::pinhole(640, 480, f, f, 319.5, 239.5);
-    let mount = uav_autonomy::camera_mount::forward_camera(Vector3::new(0.1, 0.0, 0.0), 0.0);
-    let markers = result["markers"].as_array().unwrap();
-    assert_eq!(markers.len(), world.markers.len(), "{result}");
-    for truth in &world.markers {
-        let m = markers.iter().find(|m| m["id"] == truth.id).unwrap();
-        assert_eq!(m["status"], "inspected", "{m}");
-        let frame =
-            uav_autonomy::world::marker_frame(Vector3::from(truth.center), Vector3::from(truth.normal));
-        let params = ViewpointParams { marker_side_m: truth.side_m, ..mission.viewpoints };
-        let expected = place(&frame, &params, &validity);
-        let (marker, normal) = (Point3::from(truth.center), Vector3::from(truth.normal));
-        assert_ne!(expected.placement, Placement::Infeasible, "{}", expected.reason);
-        let names: Vec<&str> =
-            m["viewpoints"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
-        assert_eq!(names, ["approach", "TL", "TR", "BR", "BL"], "marker {}", truth.id);
-        for (v, want) in m["viewpoints"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(std::iter::once(&expected.approach).chain(&expected.square))
-        {
-            let at = |key: &str| {
-                Point3::new(
-                    v[key][0].as_f64().unwrap(),
-                    v[key][1].as_f64().unwrap(),
-                    v[key][2].as_f64().unwrap(),
-                )
-            };
-            let position = at("position");
-            let yaw = v["yaw_rad"].as_f64().unwrap();
-            let off = (position - want.position).norm();
-            let turned = uav_fc::frames::wrap_pi(yaw - want.yaw_rad).abs().to_degrees();
-            // Where the true geometry needs no adjustment, the viewpoint is where eqs. 3-4 put
-            // it; where it does, the drone's map may adjust differently, and any place that is
-            // free and sees the marker (checked below) will do.
-            let flown = Viewpoint { position, ..*want };
-            let feasible = problem(&flown, &marker, &normal, &validity, &params);
-            assert!(
-                (off <= 0.2 && turned <= 10.0)
-                    || (expected.placement != Placement::Ideal && feasible.is_none()),
-                "marker {} {}: {off:.2} m, {turned:.1} deg off {want:?} ({:?}: {feasible:?}): {v}",
-                truth.id,
-                want.name,
-                expected.placement
-            );
-            assert_eq!(v["captured"], true);
-            // The true marker in the true camera at the true pose.
-            let body = nalgebra::Isometry3::from_parts(
-                position.coords.into(),
-                nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
-            );
-            let camera_from_marker = (body * mount).inverse() * frame;
-            let half = truth.side_m / 2.0;
-            for c in [[-half, half], [half, half], [half, -half], [-half, -half]] {
-                let px = camera.project(&(camera_from_marker * Point3::new(c[0], c[1], 0.0)));
-                assert!(
-                    px.is_some_and(|[x, y]| (0.0..640.0).contains(&x) && (0.0..480.0).contains(&y)),
-                    "marker {} out of view at {}: {px:?}",
-                    truth.id,
-                    want.name
-                );
-            }
-        }
-    }
+    let problems = uav_e2e::inspection::inspection_problems(result, &world, &mission);
+    assert!(problems.is_empty(), "{problems:#?}\n{result}");
 }
 
 /// The demo tests fly alone: three simulations on two cores would each fall behind. Lockstep runs

@@ -1,6 +1,7 @@
 //! `lockstep-bench`: the whole mission in the lockstep host (`uav_e2e::lockstep`), run twice with
 //! the same seed. Prints each run's simulated and wall time, how much faster than real time it went,
-//! the mission's figures, and whether the two `mission.json` are identical.
+//! the mission's figures, what the acceptance check finds wrong with the inspections
+//! (`uav_e2e::inspection`), and whether the two `mission.json` are identical.
 //!
 //! Usage: `lockstep-bench [--world FILE] [--mission FILE] [--seed N] [--runs N]` (default: the
 //! plant, `explore_inspect.toml`, seed 1, 2 runs). Build it in release for the figure.
@@ -8,6 +9,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use uav_autonomy::executive::Mission;
+use uav_e2e::inspection::inspection_problems;
 use uav_e2e::lockstep::{LockstepMission, fly};
 
 fn main() -> anyhow::Result<()> {
@@ -26,12 +29,12 @@ fn main() -> anyhow::Result<()> {
             other => bail!("unknown flag {other} (known: --world --mission --seed --runs)"),
         }
     }
-    let m = LockstepMission::new(
-        uav_autonomy::world::World::load(&world)?,
-        std::fs::read_to_string(&mission).with_context(|| format!("cannot read {}", mission.display()))?,
-        seed,
-        1800.0,
-    );
+    let mission_text =
+        std::fs::read_to_string(&mission).with_context(|| format!("cannot read {}", mission.display()))?;
+    let m =
+        LockstepMission::new(uav_autonomy::world::World::load(&world)?, mission_text.clone(), seed, 1800.0);
+    let parsed =
+        Mission::parse(&mission_text, &mission.display().to_string()).map_err(|e| anyhow::anyhow!(e))?;
     let mut results = Vec::new();
     for k in 1..=runs.max(1) {
         let run = fly(&m)?;
@@ -51,7 +54,11 @@ fn main() -> anyhow::Result<()> {
             r.phase,
             if r.failures().is_empty() { String::new() } else { format!(" ({})", r.failures().join("; ")) },
         );
-        results.push(serde_json::to_string(r)?);
+        let json = serde_json::to_value(r)?;
+        for p in inspection_problems(&json, &m.world, &parsed) {
+            println!("  inspection: {p}");
+        }
+        results.push(json.to_string());
     }
     if results.len() > 1 {
         let same = results.windows(2).all(|w| w[0] == w[1]);
