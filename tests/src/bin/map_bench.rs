@@ -9,7 +9,7 @@
 //! instructions per point, a figure that does not move with machine load.
 //!
 //! Usage: `cargo run --release -p uav-e2e --bin map-bench -- [--frames 200] [--res 0.1]...
-//! [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
+//! [--max-range 8] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -27,11 +27,16 @@ use uav_protocol::clock::Stopwatch;
 /// A scan placed in the world: the sensor origin and the points.
 type WorldScan = (Point3<f32>, Vec<Point3<f32>>);
 
+const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--octomap BIN] \
+                     [--callgrind] [--dir out/map-bench]";
+
 struct Args {
     frames: usize,
     resolutions: Vec<f64>,
     octomap: Option<PathBuf>,
     callgrind: bool,
+    /// Rays longer than this insert no hit, m (both maps).
+    max_range_m: f64,
     dir: PathBuf,
     /// Internal: only insert (the callgrind run).
     insert_only: bool,
@@ -43,6 +48,7 @@ fn args() -> anyhow::Result<Args> {
         resolutions: Vec::new(),
         octomap: None,
         callgrind: false,
+        max_range_m: 8.0,
         dir: "out/map-bench".into(),
         insert_only: false,
     };
@@ -53,10 +59,15 @@ fn args() -> anyhow::Result<Args> {
             "--frames" => a.frames = value()?.parse().context("--frames")?,
             "--res" => a.resolutions.push(value()?.parse().context("--res")?),
             "--octomap" => a.octomap = Some(value()?.into()),
+            "--max-range" => a.max_range_m = value()?.parse().context("--max-range")?,
+            "--help" | "-h" => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
             "--dir" => a.dir = value()?.into(),
             "--callgrind" => a.callgrind = true,
             "--insert-only" => a.insert_only = true,
-            other => bail!("unknown argument {other}; see the file's doc comment"),
+            other => bail!("unknown argument {other}\n{USAGE}"),
         }
     }
     if a.resolutions.is_empty() {
@@ -90,10 +101,10 @@ fn load(files: &[PathBuf]) -> anyhow::Result<Vec<WorldScan>> {
         .collect()
 }
 
-fn params(res: f64) -> MapParams {
+fn params(res: f64, max_range_m: f64) -> MapParams {
     MapParams {
         resolution_m: res,
-        max_range_m: 8.0,
+        max_range_m,
         every_ray: std::env::var_os("MAP_BENCH_EVERY_RAY").is_some(),
         ..MapParams::default()
     }
@@ -134,7 +145,7 @@ fn main() -> anyhow::Result<()> {
     let points: usize = scans.iter().map(|s| s.1.len()).sum();
     if a.insert_only {
         for &res in &a.resolutions {
-            let mut map = OccupancyMap::new(params(res))?;
+            let mut map = OccupancyMap::new(params(res, a.max_range_m))?;
             for (origin, pts) in &scans {
                 map.insert_scan(origin, pts);
             }
@@ -142,9 +153,9 @@ fn main() -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    println!("{} frames of 424x240 depth, {points} points, max range 8 m", scans.len());
+    println!("{} frames of 424x240 depth, {points} points, max range {} m", scans.len(), a.max_range_m);
     for &res in &a.resolutions {
-        let mut map = OccupancyMap::new(params(res))?;
+        let mut map = OccupancyMap::new(params(res, a.max_range_m))?;
         let mut frame_ms = Vec::with_capacity(scans.len());
         let start = Stopwatch::start();
         for (origin, pts) in &scans {
@@ -184,7 +195,7 @@ fn main() -> anyhow::Result<()> {
         );
         let Some(octomap) = &a.octomap else { continue };
         let out = Command::new(octomap)
-            .args(["--res", &res.to_string(), "--max-range", "8", "--ours"])
+            .args(["--res", &res.to_string(), "--max-range", &a.max_range_m.to_string(), "--ours"])
             .arg(&bt_path)
             .args(&files)
             .output()
@@ -227,6 +238,8 @@ fn main() -> anyhow::Result<()> {
                 &cg_frames.to_string(),
                 "--res",
                 &res.to_string(),
+                "--max-range",
+                &a.max_range_m.to_string(),
                 "--dir",
             ])
             .arg(&a.dir);
@@ -235,7 +248,16 @@ fn main() -> anyhow::Result<()> {
                 &["--collect-atstart=no", "--toggle-collect=uav_autonomy::map::OccupancyMap::insert_scan*"],
             )?;
             let mut theirs = Command::new(octomap);
-            theirs.args(["--res", &res.to_string(), "--max-range", "8", "--lookups", "0"]).args(cg_files);
+            theirs
+                .args([
+                    "--res",
+                    &res.to_string(),
+                    "--max-range",
+                    &a.max_range_m.to_string(),
+                    "--lookups",
+                    "0",
+                ])
+                .args(cg_files);
             let theirs_ir = callgrind(&theirs, &["--instr-atstart=no"])?;
             println!(
                 "callgrind ({cg_frames} frames): ours {:.0} instructions/point, OctoMap {:.0}: {:.1}x fewer",

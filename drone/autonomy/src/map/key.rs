@@ -16,6 +16,7 @@ pub type VoxelKey = [i32; 3];
 /// Cells per side of a voxel face across a ray, for the one-ray-per-sub-voxel insertion (3 main
 /// axes x 4 cells: 12 flags, they fit a 16-bit mark beside its 2 state bits).
 pub const SUBVOXELS_ACROSS: u8 = 2;
+const _: () = assert!(SUBVOXELS_ACROSS == 2, "subvoxel() splits each axis in halves");
 
 /// A voxel key packed in one word, 21 bits per axis (x lowest), each offset to be non-negative:
 /// the ray walk steps, compares and splits it with single integer operations.
@@ -54,6 +55,46 @@ fn floor(x: f64) -> f64 {
     if t > x { t - 1.0 } else { t }
 }
 
+/// The axis a direction moves along most (x on ties, then y).
+#[inline]
+pub fn main_axis(d: &nalgebra::Vector3<f32>) -> usize {
+    let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
+    if ax >= ay && ax >= az {
+        0
+    } else if ay >= az {
+        1
+    } else {
+        2
+    }
+}
+
+/// Which part of its voxel a point (in voxel units) lies in across a ray along `main`: the voxel's
+/// face across the main axis cut into `SUBVOXELS_ACROSS`^2 cells, numbered per main axis (12 in
+/// all, they fit a 16-bit mark beside its 2 state bits).
+#[inline]
+fn subvoxel(main: usize, scaled: &[f64; 3]) -> u8 {
+    let upper = |x: f64| u8::from(x - floor(x) >= 0.5);
+    SUBVOXEL_OF[main][usize::from(upper(scaled[0]) | (upper(scaled[1]) << 1) | (upper(scaled[2]) << 2))]
+}
+
+/// `subvoxel` by main axis and which half of the voxel the point is in along x, y, z (bits 0-2):
+/// the halves of the two other axes, the first after the main axis in x-y-z order counting double.
+const SUBVOXEL_OF: [[u8; 8]; 3] = {
+    let mut table = [[0; 8]; 3];
+    let mut main = 0;
+    while main < 3 {
+        let mut halves = 0;
+        while halves < 8 {
+            let (a, b) = ((main + 1) % 3, (main + 2) % 3);
+            let (half_a, half_b) = (((halves >> a) & 1) as u8, ((halves >> b) & 1) as u8);
+            table[main][halves] = main as u8 * 4 + half_a * 2 + half_b;
+            halves += 1;
+        }
+        main += 1;
+    }
+    table
+};
+
 /// Key arithmetic for one resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
@@ -88,27 +129,15 @@ impl Grid {
     }
 
     /// The key of a point seen from `origin`, and which part of its voxel it lies in across the
-    /// ray: the voxel's face across the ray's main axis cut into `SUBVOXELS_ACROSS`^2 cells (points
-    /// along the ray share their path; points beside each other do not quite).
+    /// ray (`subvoxel`): points along the ray share their path; points beside each other do not
+    /// quite.
     #[inline]
     pub fn key_and_subvoxel(&self, origin: &Point3<f32>, p: &Point3<f32>) -> Option<(VoxelKey, u8)> {
         let key = self.key(p)?;
-        let d = p - origin;
-        let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
-        let main = if ax >= ay && ax >= az {
-            0
-        } else if ay >= az {
-            1
-        } else {
-            2
-        };
-        let cell = |i: usize| {
-            let frac = self.factor * f64::from(p[i]) - f64::from(key[i]);
-            ((frac * f64::from(SUBVOXELS_ACROSS)) as u8).min(SUBVOXELS_ACROSS - 1)
-        };
-        let (a, b) = ((main + 1) % 3, (main + 2) % 3);
-        let across = SUBVOXELS_ACROSS * SUBVOXELS_ACROSS;
-        Some((key, main as u8 * across + cell(a) * SUBVOXELS_ACROSS + cell(b)))
+        let main = main_axis(&(p - origin));
+        let scaled =
+            [self.factor * f64::from(p.x), self.factor * f64::from(p.y), self.factor * f64::from(p.z)];
+        Some((key, subvoxel(main, &scaled)))
     }
 
     /// The key of a point given in `f64` (queries; rounded to `f32` first, as OctoMap's API does).
@@ -192,10 +221,76 @@ impl Grid {
             visit(key);
         }
     }
+
+    /// The voxels of `ray_walk(origin, end)` from the end back towards the origin, until `visit`
+    /// says stop (returns true): the insertion's walk of a ray whose near part other rays of the
+    /// scan have already walked. The crossing times are computed in closed form from the origin's
+    /// borders, so the voxels are OctoMap's but where its accumulated rounding breaks a tie the
+    /// other way. Returns false (visiting nothing) when an end is outside the key range.
+    #[inline]
+    pub fn ray_walk_back(
+        &self,
+        origin: &Point3<f32>,
+        end: &Point3<f32>,
+        mut visit: impl FnMut(PackedKey) -> bool,
+    ) -> bool {
+        let (Some(key_origin), Some(key_end)) = (self.key(origin), self.key(end)) else { return false };
+        let direction = end - origin;
+        let length = direction.norm();
+        let mut key = pack(&key_end);
+        // Per axis: the step back, the steps left to the origin's voxel, the distance (along the
+        // ray, m) at which the forward walk entered the current voxel's slab of that axis, and the
+        // slab thickness along the ray.
+        let mut step = [0u64; 3];
+        let mut left = [0i32; 3];
+        let mut entry = [f64::MIN; 3];
+        let mut spacing = [0.0f64; 3];
+        for i in 0..3 {
+            let d = f64::from(direction[i] / length);
+            left[i] = (key_end[i] - key_origin[i]).abs();
+            if d != 0.0 && left[i] > 0 {
+                let sign = if d > 0.0 { 1 } else { -1 };
+                step[i] = packed_step(i, -sign);
+                // As `ray_walk`: the half voxel rounded to f32 added to a border in f64.
+                let border = self.centre_coord(key_origin[i])
+                    + f64::from((f64::from(sign) * self.resolution_m * 0.5) as f32);
+                spacing[i] = self.resolution_m / d.abs();
+                entry[i] = (border - f64::from(origin[i])) / d + f64::from(left[i] - 1) * spacing[i];
+            } else {
+                left[i] = 0;
+            }
+        }
+        let ([sx, sy, sz], [dx, dy, dz]) = (step, spacing);
+        let [mut ex, mut ey, mut ez] = entry;
+        let [mut nx, mut ny, mut nz] = left;
+        while nx + ny + nz > 0 {
+            // Back across the border crossed last going forward (on a tie OctoMap steps y before
+            // x and z before both, so back along x first, then y).
+            if ex >= ey && ex >= ez {
+                key = key.wrapping_add(sx);
+                nx -= 1;
+                ex = if nx > 0 { ex - dx } else { f64::MIN };
+            } else if ey >= ez {
+                key = key.wrapping_add(sy);
+                ny -= 1;
+                ey = if ny > 0 { ey - dy } else { f64::MIN };
+            } else {
+                key = key.wrapping_add(sz);
+                nz -= 1;
+                ez = if nz > 0 { ez - dz } else { f64::MIN };
+            }
+            if visit(key) {
+                break;
+            }
+        }
+        true
+    }
 }
 
 #[cfg(test)]
 mod tests {
+    use rand::{Rng, SeedableRng};
+
     use super::*;
 
     fn keys(g: &Grid, a: [f32; 3], b: [f32; 3]) -> Vec<VoxelKey> {
@@ -249,5 +344,37 @@ mod tests {
         // Next to the end, or one short where rounding put the end on a border (OctoMap stops there).
         assert!((0..3).map(|i| (last[i] - end[i]).abs()).sum::<i32>() <= 2, "{last:?} {end:?}");
         assert!(!ray.contains(&end));
+    }
+
+    #[test]
+    fn the_backward_walk_visits_the_forward_walk_reversed() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut differ = 0;
+        for n in 0..2000 {
+            let g = Grid::new(if n % 2 == 0 { 0.1 } else { 0.05 });
+            let mut point = || {
+                Point3::new(
+                    rng.random_range(-4.0..4.0f32),
+                    rng.random_range(-4.0..4.0),
+                    rng.random_range(-1.0..3.0),
+                )
+            };
+            let (a, b) = (point(), point());
+            let forward = keys(&g, a.into(), b.into());
+            let mut back = Vec::new();
+            assert!(g.ray_walk_back(&a, &b, |k| {
+                back.push(unpack(k));
+                false
+            }));
+            back.reverse();
+            if back != forward {
+                differ += 1;
+            }
+            let mut first = None;
+            g.ray_walk_back(&a, &b, |k| first.replace(k).is_none());
+            assert_eq!(first.map(unpack), forward.last().copied(), "stops when told");
+        }
+        // Only where the forward walk's accumulated rounding breaks a near-tie differently.
+        assert!(differ <= 2, "{differ} of 2000 rays differ");
     }
 }

@@ -12,8 +12,11 @@
 //! By default only one ray is walked per endpoint sub-voxel (a quarter of the voxel's face across
 //! the ray): a depth image puts dozens of points into each voxel near the camera, and rays from one
 //! origin to points that close pass through the same voxels, so walking them all only repeats work.
-//! Labels then agree with OctoMap's on 99.95% of voxels at 0.1 m and 99.99% at 0.05 m (map-bench),
-//! the misses being voxels a neighbouring ray would have grazed at the end of its path.
+//! And each ray is walked from its end back towards the origin, stopping once it has run through
+//! 16 voxels in a row that other rays of the scan already freed: near the origin the fan of rays
+//! marks every voxel many times over. Labels then agree with OctoMap's on 99.93% of voxels at
+//! 0.1 m and 99.96% at 0.05 m (map-bench), the misses being voxels a neighbouring ray would have
+//! grazed; `every_ray` walks every point's ray to the origin, OctoMap's way.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
@@ -70,7 +73,8 @@ pub struct MapParams {
     pub clamp_max: f64,
     /// Occupied at or above this probability.
     pub occupied_threshold: f64,
-    /// Walk the ray of every point, as OctoMap does, instead of one per endpoint sub-voxel.
+    /// Walk the ray of every point to the origin, as OctoMap does, instead of one per endpoint
+    /// sub-voxel until it joins the rays walked before it.
     pub every_ray: bool,
 }
 
@@ -188,8 +192,8 @@ impl Rule {
     }
 }
 
-/// Marks of one scan, per voxel of a touched block: the state in the low bits, and which eighths
-/// (sub-voxels) of the voxel already hold an endpoint whose ray was walked.
+/// Marks of one scan, per voxel of a touched block: the state in the low bits, and which
+/// sub-voxels (`key::Grid::key_and_subvoxel`) of the voxel already hold the end of a walked ray.
 type Mark = u16;
 const MARK_NONE: Mark = 0;
 const MARK_FREE: Mark = 1;
@@ -312,29 +316,50 @@ impl OccupancyMap {
         self.touched.clear();
         let max_range = self.params.max_range_m;
         let every_ray = self.params.every_ray;
-        let in_range = |p: &Point3<f32>| max_range < 0.0 || f64::from((p - origin).norm()) <= max_range;
+        // OctoMap's `norm() <= maxrange`: the square summed in f32, its root taken in f64.
+        let range_sq = max_range * max_range;
+        let in_range = |p: &Point3<f32>| {
+            let d = p - origin;
+            max_range < 0.0 || f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq
+        };
         let mut walk = std::mem::take(&mut self.walk);
         let mut marker = Marker::new(self);
         // Hits first (a hit wins over free in the same scan), noting which points are the first
-        // of their endpoint sub-voxel.
+        // of their endpoint sub-voxel. Neighbouring pixels often share one: the last is kept. (Rays
+        // beyond the range are all walked: deduplicated like hits, the free space near the range,
+        // which few rays reach, loses voxels.)
         walk.clear();
+        let mut last = None;
         walk.extend(points.iter().map(|p| {
             if !in_range(p) {
                 return true;
             }
-            match marker.grid.key_and_subvoxel(origin, p) {
-                Some((key, sub)) => marker.mark_hit(key::pack(&key), sub) || every_ray,
-                None => true,
+            let Some((key, sub)) = marker.grid.key_and_subvoxel(origin, p) else { return true };
+            let key = key::pack(&key);
+            if last.replace((key, sub)) == Some((key, sub)) {
+                return every_ray;
             }
+            marker.mark_hit(key, sub) || every_ray
         }));
         // One ray per endpoint sub-voxel: rays from one origin to points in the same quarter of a
-        // voxel across the ray pass through the same voxels but for rare ones at an edge, so the
-        // rest add nothing but time (labels stay OctoMap's on 99.9% of voxels and more, measured
-        // by map-bench; `every_ray` walks them all).
+        // voxel across the ray pass through the same voxels but for rare ones at an edge. And a ray
+        // walked back from its end stops once it has run through `MERGED_RUN_VOXELS` voxels in a
+        // row that other rays of the scan freed: it has joined the fan of rays converging on the
+        // origin, whose voxels they mark. The rest would add nothing but time (labels stay
+        // OctoMap's on 99.9% of voxels and more, measured by map-bench; `every_ray` walks every
+        // ray to the origin).
         for (p, _) in points.iter().zip(&walk).filter(|(_, w)| **w) {
             let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
             let grid = marker.grid;
-            grid.ray_walk(origin, &end, |key| marker.mark_free(key));
+            if every_ray {
+                grid.ray_walk(origin, &end, |key| marker.mark_free(key));
+            } else {
+                let mut run = 0;
+                grid.ray_walk_back(origin, &end, |key| {
+                    run = if marker.mark_free_seen(key) { run + 1 } else { 0 };
+                    run >= MERGED_RUN_VOXELS
+                });
+            }
         }
         self.walk = walk;
         self.apply_marks()
@@ -459,6 +484,11 @@ struct Marker<'a> {
     recent: Box<[(blocks::BlockId, u32); RECENT_BLOCKS]>,
 }
 
+/// A ray walked back from its end stops after this many voxels in a row that other rays of its scan
+/// already freed (map-bench on the plant: 16 keeps 99.93% of the labels at 0.1 m and 99.96% at
+/// 0.05 m, and walks a third of the voxels of full rays; 4 keeps 99.2%, 12 99.91%).
+const MERGED_RUN_VOXELS: u32 = 16;
+
 /// Entries of `Marker::recent` (a power of two).
 const RECENT_BLOCKS: usize = 1024;
 
@@ -494,7 +524,7 @@ impl<'a> Marker<'a> {
         slab
     }
 
-    /// Marks an endpoint; true if it is the first in its sub-voxel (`sub`, 0..8) this scan.
+    /// Marks an endpoint; true if it is the first in its sub-voxel (`sub`, 0..12) this scan.
     #[inline]
     fn mark_hit(&mut self, key: key::PackedKey, sub: u8) -> bool {
         let (block, i) = blocks::split_packed(key);
@@ -514,6 +544,21 @@ impl<'a> Marker<'a> {
         let m = &mut self.marks[slab][i];
         if *m & MARK_STATE == MARK_NONE {
             *m |= MARK_FREE;
+        }
+    }
+
+    /// Marks a voxel on a ray (a hit stays a hit); true if a ray of this scan already freed it.
+    #[inline]
+    fn mark_free_seen(&mut self, key: key::PackedKey) -> bool {
+        let (block, i) = blocks::split_packed(key);
+        let slab = self.slab_of(block);
+        let m = &mut self.marks[slab][i];
+        match *m & MARK_STATE {
+            MARK_NONE => {
+                *m |= MARK_FREE;
+                false
+            }
+            state => state == MARK_FREE,
         }
     }
 
