@@ -83,6 +83,8 @@ pub struct RawMapping {
     pub occupied_threshold: f64,
     /// Walk every point's ray (OctoMap's exact labels) instead of one per endpoint sub-voxel.
     pub every_ray: bool,
+    /// Stop a ray walked back from its end after this many voxels other rays freed (0: never).
+    pub merge_run_voxels: u32,
     /// Depth readings nearer than this are skipped, m.
     pub depth_min_m: f64,
     /// Depth readings farther than this are skipped, m.
@@ -111,6 +113,7 @@ impl Default for RawMapping {
             clamp_max: m.clamp_max,
             occupied_threshold: m.occupied_threshold,
             every_ray: m.every_ray,
+            merge_run_voxels: m.merge_run_voxels,
             depth_min_m: 0.3,
             depth_max_m: 10.0,
             pixel_stride: 1,
@@ -151,6 +154,7 @@ impl RawMapping {
             clamp_max: self.clamp_max,
             occupied_threshold: self.occupied_threshold,
             every_ray: self.every_ray,
+            merge_run_voxels: self.merge_run_voxels,
         };
         map.validate().map_err(|e| ConfigError::invalid(file, "mapping", e.to_string()))?;
         let depth_min_m = check_range(file, "mapping.depth_min_m", self.depth_min_m, 0.0, 10.0)?;

@@ -9,7 +9,7 @@
 //! instructions per point, a figure that does not move with machine load.
 //!
 //! Usage: `cargo run --release -p uav-e2e --bin map-bench -- [--frames 200] [--res 0.1]...
-//! [--max-range 8] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
+//! [--max-range 8] [--merge-run 0] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -27,8 +27,8 @@ use uav_protocol::clock::Stopwatch;
 /// A scan placed in the world: the sensor origin and the points.
 type WorldScan = (Point3<f32>, Vec<Point3<f32>>);
 
-const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--octomap BIN] \
-                     [--callgrind] [--dir out/map-bench]";
+const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 0] \
+                     [--octomap BIN] [--callgrind] [--dir out/map-bench]";
 
 struct Args {
     frames: usize,
@@ -37,6 +37,8 @@ struct Args {
     callgrind: bool,
     /// Rays longer than this insert no hit, m (both maps).
     max_range_m: f64,
+    /// `MapParams::merge_run_voxels`.
+    merge_run_voxels: u32,
     dir: PathBuf,
     /// Internal: only insert (the callgrind run).
     insert_only: bool,
@@ -49,6 +51,7 @@ fn args() -> anyhow::Result<Args> {
         octomap: None,
         callgrind: false,
         max_range_m: 8.0,
+        merge_run_voxels: 0,
         dir: "out/map-bench".into(),
         insert_only: false,
     };
@@ -60,6 +63,7 @@ fn args() -> anyhow::Result<Args> {
             "--res" => a.resolutions.push(value()?.parse().context("--res")?),
             "--octomap" => a.octomap = Some(value()?.into()),
             "--max-range" => a.max_range_m = value()?.parse().context("--max-range")?,
+            "--merge-run" => a.merge_run_voxels = value()?.parse().context("--merge-run")?,
             "--help" | "-h" => {
                 println!("{USAGE}");
                 std::process::exit(0);
@@ -101,11 +105,12 @@ fn load(files: &[PathBuf]) -> anyhow::Result<Vec<WorldScan>> {
         .collect()
 }
 
-fn params(res: f64, max_range_m: f64) -> MapParams {
+fn params(res: f64, max_range_m: f64, merge_run_voxels: u32) -> MapParams {
     MapParams {
         resolution_m: res,
         max_range_m,
         every_ray: std::env::var_os("MAP_BENCH_EVERY_RAY").is_some(),
+        merge_run_voxels,
         ..MapParams::default()
     }
 }
@@ -145,7 +150,7 @@ fn main() -> anyhow::Result<()> {
     let points: usize = scans.iter().map(|s| s.1.len()).sum();
     if a.insert_only {
         for &res in &a.resolutions {
-            let mut map = OccupancyMap::new(params(res, a.max_range_m))?;
+            let mut map = OccupancyMap::new(params(res, a.max_range_m, a.merge_run_voxels))?;
             for (origin, pts) in &scans {
                 map.insert_scan(origin, pts);
             }
@@ -155,7 +160,7 @@ fn main() -> anyhow::Result<()> {
     }
     println!("{} frames of 424x240 depth, {points} points, max range {} m", scans.len(), a.max_range_m);
     for &res in &a.resolutions {
-        let mut map = OccupancyMap::new(params(res, a.max_range_m))?;
+        let mut map = OccupancyMap::new(params(res, a.max_range_m, a.merge_run_voxels))?;
         let mut frame_ms = Vec::with_capacity(scans.len());
         let start = Stopwatch::start();
         for (origin, pts) in &scans {
@@ -240,6 +245,8 @@ fn main() -> anyhow::Result<()> {
                 &res.to_string(),
                 "--max-range",
                 &a.max_range_m.to_string(),
+                "--merge-run",
+                &a.merge_run_voxels.to_string(),
                 "--dir",
             ])
             .arg(&a.dir);

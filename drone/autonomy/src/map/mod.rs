@@ -12,11 +12,11 @@
 //! By default only one ray is walked per endpoint sub-voxel (a quarter of the voxel's face across
 //! the ray): a depth image puts dozens of points into each voxel near the camera, and rays from one
 //! origin to points that close pass through the same voxels, so walking them all only repeats work.
-//! And each ray is walked from its end back towards the origin, stopping once it has run through
-//! 16 voxels in a row that other rays of the scan already freed: near the origin the fan of rays
-//! marks every voxel many times over. Labels then agree with OctoMap's on 99.93% of voxels at
-//! 0.1 m and 99.96% at 0.05 m (map-bench), the misses being voxels a neighbouring ray would have
-//! grazed; `every_ray` walks every point's ray to the origin, OctoMap's way.
+//! Labels then agree with OctoMap's on 99.95% of voxels at 0.1 m and 99.99% at 0.05 m (map-bench),
+//! the misses being voxels a neighbouring ray would have grazed at the end of its path. With
+//! `merge_run_voxels` (16), each ray is walked from its end back towards the origin and stops once
+//! it has run that many voxels through space other rays of the scan freed: 14x OctoMap's
+//! throughput at 0.1 m, labels 99.93% alike, but the unknown voxels it leaves are near the camera.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
@@ -74,8 +74,14 @@ pub struct MapParams {
     /// Occupied at or above this probability.
     pub occupied_threshold: f64,
     /// Walk the ray of every point to the origin, as OctoMap does, instead of one per endpoint
-    /// sub-voxel until it joins the rays walked before it.
+    /// sub-voxel.
     pub every_ray: bool,
+    /// Without `every_ray`: walk each ray back from its end and stop after this many voxels in a
+    /// row that other rays of the scan already freed; 0 walks it to the origin. (16: 1.7x faster
+    /// at 0.1 m, labels 99.93% alike instead of 99.955%; but the voxels it leaves unknown lie
+    /// near the camera, where the drone flies next, and the arena's process missions then found
+    /// a viewpoint blocked that the full walk leaves free, so 0 is the default.)
+    pub merge_run_voxels: u32,
 }
 
 impl Default for MapParams {
@@ -89,6 +95,7 @@ impl Default for MapParams {
             clamp_max: 0.97,
             occupied_threshold: 0.5,
             every_ray: false,
+            merge_run_voxels: 0,
         }
     }
 }
@@ -128,6 +135,12 @@ impl MapParams {
         }
         if !(self.clamp_min < self.occupied_threshold && self.occupied_threshold < self.clamp_max) {
             return Err(ParamsError("need clamp_min < occupied_threshold < clamp_max".into()));
+        }
+        if self.merge_run_voxels > 1000 {
+            return Err(ParamsError(format!(
+                "merge_run_voxels = {} must be at most 1000",
+                self.merge_run_voxels
+            )));
         }
         if self.max_range_m.is_nan() {
             return Err(ParamsError("max_range_m is NaN".into()));
@@ -316,6 +329,7 @@ impl OccupancyMap {
         self.touched.clear();
         let max_range = self.params.max_range_m;
         let every_ray = self.params.every_ray;
+        let merge = self.params.merge_run_voxels;
         // OctoMap's `norm() <= maxrange`: the square summed in f32, its root taken in f64.
         let range_sq = max_range * max_range;
         let in_range = |p: &Point3<f32>| {
@@ -342,22 +356,21 @@ impl OccupancyMap {
             marker.mark_hit(key, sub) || every_ray
         }));
         // One ray per endpoint sub-voxel: rays from one origin to points in the same quarter of a
-        // voxel across the ray pass through the same voxels but for rare ones at an edge. And a ray
-        // walked back from its end stops once it has run through `MERGED_RUN_VOXELS` voxels in a
-        // row that other rays of the scan freed: it has joined the fan of rays converging on the
-        // origin, whose voxels they mark. The rest would add nothing but time (labels stay
-        // OctoMap's on 99.9% of voxels and more, measured by map-bench; `every_ray` walks every
-        // ray to the origin).
+        // voxel across the ray pass through the same voxels but for rare ones at an edge, so the
+        // rest add nothing but time (labels stay OctoMap's on 99.9% of voxels and more, measured
+        // by map-bench; `every_ray` walks them all). With `merge_run_voxels`, a ray walked back
+        // from its end stops once it has run that far through voxels other rays of the scan freed:
+        // it has joined the fan of rays converging on the origin, which marks them.
         for (p, _) in points.iter().zip(&walk).filter(|(_, w)| **w) {
             let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
             let grid = marker.grid;
-            if every_ray {
+            if every_ray || merge == 0 {
                 grid.ray_walk(origin, &end, |key| marker.mark_free(key));
             } else {
                 let mut run = 0;
                 grid.ray_walk_back(origin, &end, |key| {
                     run = if marker.mark_free_seen(key) { run + 1 } else { 0 };
-                    run >= MERGED_RUN_VOXELS
+                    run >= merge
                 });
             }
         }
@@ -483,11 +496,6 @@ struct Marker<'a> {
     /// scan starts at the same origin, so the blocks near it are crossed by nearly all of them.
     recent: Box<[(blocks::BlockId, u32); RECENT_BLOCKS]>,
 }
-
-/// A ray walked back from its end stops after this many voxels in a row that other rays of its scan
-/// already freed (map-bench on the plant: 16 keeps 99.93% of the labels at 0.1 m and 99.96% at
-/// 0.05 m, and walks a third of the voxels of full rays; 4 keeps 99.2%, 12 99.91%).
-const MERGED_RUN_VOXELS: u32 = 16;
 
 /// Entries of `Marker::recent` (a power of two).
 const RECENT_BLOCKS: usize = 1024;

@@ -295,11 +295,12 @@ fn one_ray_per_subvoxel_labels_like_every_ray_on_nearly_all_voxels() {
         }
         out
     };
-    let build = |every_ray| {
+    let build = |every_ray, merge_run_voxels| {
         let mut m = OccupancyMap::new(MapParams {
             resolution_m: 0.1,
             max_range_m: 8.0,
             every_ray,
+            merge_run_voxels,
             ..MapParams::default()
         })
         .unwrap();
@@ -308,14 +309,17 @@ fn one_ray_per_subvoxel_labels_like_every_ray_on_nearly_all_voxels() {
         }
         m
     };
-    let (fast, exact) = (build(false), build(true));
-    let (mut known, mut alike) = (0, 0);
-    for (key, state) in exact.known() {
-        known += 1;
-        alike += usize::from(fast.state(&key) == state);
+    let exact = build(true, 0);
+    for (merge, at_least) in [(0, 0.999), (16, 0.998)] {
+        let fast = build(false, merge);
+        let (mut known, mut alike) = (0, 0);
+        for (key, state) in exact.known() {
+            known += 1;
+            alike += usize::from(fast.state(&key) == state);
+        }
+        assert!(known > 10_000, "{known}");
+        assert!(alike as f64 / known as f64 >= at_least, "merge {merge}: {alike} of {known}");
     }
-    assert!(known > 10_000, "{known}");
-    assert!(alike as f64 / known as f64 >= 0.999, "{alike} of {known}");
 }
 
 proptest::proptest! {
