@@ -105,12 +105,12 @@ fn load(files: &[PathBuf]) -> anyhow::Result<Vec<WorldScan>> {
         .collect()
 }
 
-fn params(res: f64, max_range_m: f64, merge_run_voxels: u32) -> MapParams {
+fn params(a: &Args, res: f64) -> MapParams {
     MapParams {
         resolution_m: res,
-        max_range_m,
+        max_range_m: a.max_range_m,
         every_ray: std::env::var_os("MAP_BENCH_EVERY_RAY").is_some(),
-        merge_run_voxels,
+        merge_run_voxels: a.merge_run_voxels,
         ..MapParams::default()
     }
 }
@@ -150,7 +150,7 @@ fn main() -> anyhow::Result<()> {
     let points: usize = scans.iter().map(|s| s.1.len()).sum();
     if a.insert_only {
         for &res in &a.resolutions {
-            let mut map = OccupancyMap::new(params(res, a.max_range_m, a.merge_run_voxels))?;
+            let mut map = OccupancyMap::new(params(&a, res))?;
             for (origin, pts) in &scans {
                 map.insert_scan(origin, pts);
             }
@@ -160,7 +160,7 @@ fn main() -> anyhow::Result<()> {
     }
     println!("{} frames of 424x240 depth, {points} points, max range {} m", scans.len(), a.max_range_m);
     for &res in &a.resolutions {
-        let mut map = OccupancyMap::new(params(res, a.max_range_m, a.merge_run_voxels))?;
+        let mut map = OccupancyMap::new(params(&a, res))?;
         let mut frame_ms = Vec::with_capacity(scans.len());
         let start = Stopwatch::start();
         for (origin, pts) in &scans {

@@ -57,7 +57,7 @@ fn floor(x: f64) -> f64 {
 
 /// The axis a direction moves along most (x on ties, then y).
 #[inline]
-pub fn main_axis(d: &nalgebra::Vector3<f32>) -> usize {
+fn main_axis(d: &nalgebra::Vector3<f32>) -> usize {
     let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
     if ax >= ay && ax >= az {
         0
