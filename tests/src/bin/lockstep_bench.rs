@@ -4,7 +4,8 @@
 //! (`uav_e2e::inspection`), and whether the two `mission.json` are identical.
 //!
 //! Usage: `lockstep-bench [--world FILE] [--mission FILE] [--seed N] [--runs N]` (default: the
-//! plant, `explore_inspect.toml`, seed 1, 2 runs). Build it in release for the figure.
+//! plant, `explore_inspect.toml`, seed 1, 2 runs). Build it in release for the figure. With
+//! `RUST_LOG` set, the drone's and the simulator's log goes to stderr (off otherwise: it costs time).
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +15,9 @@ use uav_e2e::inspection::inspection_problems;
 use uav_e2e::lockstep::{LockstepMission, fly};
 
 fn main() -> anyhow::Result<()> {
+    if std::env::var_os("RUST_LOG").is_some() {
+        uav_protocol::cli::init_logging();
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let mut world: PathBuf = root.join("config/worlds/plant_20x10.json");
     let mut mission: PathBuf = root.join("config/missions/explore_inspect.toml");

@@ -203,15 +203,17 @@ pub fn place(
     let sides: Vec<f64> =
         (0..=steps).map(|k| between(params.square_side_m, params.min_square_side_m, k)).collect();
     let mut first_problem = None;
+    // The sizes with the fewest viewpoints in trouble (the larger among equals), for the fallback.
+    let mut fewest = (usize::MAX, params.standoff_m, params.square_side_m);
     // Prefer the configured standoff, shrinking the square first (it keeps the approach where the
     // paper puts it), then come closer.
     for &standoff in &standoffs {
         for &side in &sides {
             let (approach, square) = ideal(world_from_marker, standoff, side);
-            let trouble = std::iter::once(&approach)
+            let mut troubles = std::iter::once(&approach)
                 .chain(&square)
-                .find_map(|vp| problem(vp, &marker, &normal, validity, params));
-            match trouble {
+                .filter_map(|vp| problem(vp, &marker, &normal, validity, params));
+            match troubles.next() {
                 None => {
                     let ideal_sizes = standoff == params.standoff_m && side == params.square_side_m;
                     return TargetViewpoints {
@@ -229,13 +231,21 @@ pub fn place(
                     };
                 }
                 Some(why) => {
+                    let count = 1 + troubles.count();
+                    if count < fewest.0 {
+                        fewest = (count, standoff, side);
+                    }
                     first_problem.get_or_insert(why);
                 }
             }
         }
     }
-    // No square fits whole: move each troubled viewpoint of the configured set on its own.
-    place_each(world_from_marker, params, validity, first_problem.unwrap_or_default())
+    // No square fits whole: move each troubled viewpoint of the set that needs the fewest moves on
+    // its own. (In the arena, the gap beside marker 2 fits the drone only where the map's floor
+    // keeps the smallest square's lower corner out: moving that one beats moving three of the
+    // configured set across the gap.)
+    let (_, standoff, side) = fewest;
+    place_each(world_from_marker, params, (standoff, side), validity, first_problem.unwrap_or_default())
 }
 
 /// The first of `placed`'s viewpoints with space the map has not observed within `radius_m` beside
@@ -280,24 +290,25 @@ const SEARCH_STEP_M: f64 = 0.1;
 /// A moved viewpoint still sees the marker's face within this of its normal, rad (60 deg).
 const MAX_VIEW_ANGLE_RAD: f64 = 1.047;
 
-/// The configured set with every viewpoint that does not work moved to the nearest place (on a
-/// grid, within `SEARCH_RADIUS_M`) that is free, inside the bounds, sees the marker within
-/// `MAX_VIEW_ANGLE_RAD` of its normal and no closer than the smallest standoff; infeasible if one
-/// has no such place.
+/// The set of `(standoff_m, side_m)` with every viewpoint that does not work moved to the nearest
+/// place (on a grid, within `SEARCH_RADIUS_M`) that is free, inside the bounds, sees the marker
+/// within `MAX_VIEW_ANGLE_RAD` of its normal and no closer than the smallest standoff; infeasible
+/// if one has no such place.
 fn place_each(
     world_from_marker: &Isometry3<f64>,
     params: &ViewpointParams,
+    (standoff_m, side_m): (f64, f64),
     validity: &Validity<'_>,
     why: String,
 ) -> TargetViewpoints {
     let marker = Point3::from(world_from_marker.translation.vector);
     let normal = world_from_marker.rotation * Vector3::z();
-    let (approach, square) = ideal(world_from_marker, params.standoff_m, params.square_side_m);
+    let (approach, square) = ideal(world_from_marker, standoff_m, side_m);
     let mut placed = TargetViewpoints {
         approach,
         square,
-        standoff_m: params.standoff_m,
-        square_side_m: params.square_side_m,
+        standoff_m,
+        square_side_m: side_m,
         placement: Placement::Adjusted,
         reason: String::new(),
     };
@@ -462,6 +473,38 @@ mod tests {
             );
         }
     }
+    #[test]
+    fn the_fallback_moves_the_fewest_viewpoints() {
+        let shape = DroneShape::Sphere { radius_m: 0.3 };
+        let (marker, normal) = (Point3::new(5.0, 8.8, 1.5), Vector3::new(0.0, -1.0, 0.0));
+        let m = marker_frame(marker.coords, normal);
+        // A wall 1.35 m in front of the marker leaves room for the smallest standoff only, and a
+        // low slab under the right half of the square is too close to its lower right corner at
+        // every size: no set fits whole. The smallest standoff with one corner moved is better
+        // than the configured set moved across the wall (farther than a move may go).
+        let gap = world(
+            r#", {"name": "front", "center": [5, 6.95, 2], "size": [10, 1.0, 4]},
+            {"name": "slab", "center": [6.06, 8.1, 0.5], "size": [1.88, 1.0, 1.0]}"#,
+        );
+        let env = Environment::world(&gap);
+        let validity = Validity::new(&env, shape, 0.1, 0.1);
+        let params = ViewpointParams::default();
+        let v = place(&m, &params, &validity);
+        assert_eq!(v.placement, Placement::Adjusted, "{}", v.reason);
+        assert_eq!(v.standoff_m, params.min_standoff_m);
+        let (approach, square) = ideal(&m, v.standoff_m, v.square_side_m);
+        assert!(close(&v.approach.position, approach.position.into()), "the approach stays");
+        for k in [0, 1, 3] {
+            assert!(close(&v.square[k].position, square[k].position.into()), "{} stays", SQUARE_NAMES[k]);
+        }
+        let d = (v.square[2].position - square[2].position).norm();
+        assert!(d > 0.05 && d <= 0.2, "BR moved {d}");
+        assert!(v.reason.starts_with("BR moved"), "{}", v.reason);
+        for vp in std::iter::once(&v.approach).chain(&v.square) {
+            assert!(problem(vp, &marker, &normal, &validity, &params).is_none(), "{}", vp.name);
+        }
+    }
+
     #[test]
     fn unseen_space_beside_a_viewpoint_is_found_but_not_below_it() {
         use crate::map::{MapParams, OccupancyMap};
