@@ -9,7 +9,7 @@
 //! instructions per point, a figure that does not move with machine load.
 //!
 //! Usage: `cargo run --release -p uav-e2e --bin map-bench -- [--frames 200] [--res 0.1]...
-//! [--max-range 8] [--merge-run 0] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
+//! [--max-range 8] [--merge-run 16] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -27,7 +27,7 @@ use uav_protocol::clock::Stopwatch;
 /// A scan placed in the world: the sensor origin and the points.
 type WorldScan = (Point3<f32>, Vec<Point3<f32>>);
 
-const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 0] \
+const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 16] \
                      [--octomap BIN] [--callgrind] [--dir out/map-bench]";
 
 struct Args {
@@ -51,7 +51,7 @@ fn args() -> anyhow::Result<Args> {
         octomap: None,
         callgrind: false,
         max_range_m: 8.0,
-        merge_run_voxels: 0,
+        merge_run_voxels: 16,
         dir: "out/map-bench".into(),
         insert_only: false,
     };
