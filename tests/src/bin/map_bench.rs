@@ -51,7 +51,7 @@ fn args() -> anyhow::Result<Args> {
         octomap: None,
         callgrind: false,
         max_range_m: 8.0,
-        merge_run_voxels: 16,
+        merge_run_voxels: MapParams::default().merge_run_voxels,
         dir: "out/map-bench".into(),
         insert_only: false,
     };

@@ -231,7 +231,8 @@ pub fn place(
                     };
                 }
                 Some(why) => {
-                    let count = 1 + troubles.count();
+                    // Counted only as far as it could beat the fewest so far.
+                    let count = 1 + troubles.take(fewest.0 - 1).count();
                     if count < fewest.0 {
                         fewest = (count, standoff, side);
                     }
@@ -473,6 +474,7 @@ mod tests {
             );
         }
     }
+
     #[test]
     fn the_fallback_moves_the_fewest_viewpoints() {
         let shape = DroneShape::Sphere { radius_m: 0.3 };
