@@ -16,7 +16,7 @@ pub type VoxelKey = [i32; 3];
 /// Cells per side of a voxel face across a ray, for the one-ray-per-sub-voxel insertion (3 main
 /// axes x 4 cells: 12 flags, they fit a 16-bit mark beside its 2 state bits).
 pub const SUBVOXELS_ACROSS: u8 = 2;
-const _: () = assert!(SUBVOXELS_ACROSS == 2, "subvoxel() splits each axis in halves");
+const _: () = assert!(SUBVOXELS_ACROSS == 2, "key_and_subvoxel splits each axis in halves");
 
 /// A voxel key packed in one word, 21 bits per axis (x lowest), each offset to be non-negative:
 /// the ray walk steps, compares and splits it with single integer operations.
@@ -47,14 +47,6 @@ fn packed_step(axis: usize, sign: i32) -> u64 {
     if sign >= 0 { unit } else { unit.wrapping_neg() }
 }
 
-/// `x.floor()` without the library call baseline x86-64 makes of it (no SSE4.1 `roundsd`); exact
-/// for |x| < 2^62, and keys are far smaller.
-#[inline]
-fn floor(x: f64) -> f64 {
-    let t = x as i64 as f64;
-    if t > x { t - 1.0 } else { t }
-}
-
 /// The axis a direction moves along most (x on ties, then y).
 #[inline]
 fn main_axis(d: &nalgebra::Vector3<f32>) -> usize {
@@ -68,17 +60,11 @@ fn main_axis(d: &nalgebra::Vector3<f32>) -> usize {
     }
 }
 
-/// Which part of its voxel a point (in voxel units) lies in across a ray along `main`: the voxel's
-/// face across the main axis cut into `SUBVOXELS_ACROSS`^2 cells, numbered per main axis (12 in
-/// all, they fit a 16-bit mark beside its 2 state bits).
-#[inline]
-fn subvoxel(main: usize, scaled: &[f64; 3]) -> u8 {
-    let upper = |x: f64| u8::from(x - floor(x) >= 0.5);
-    SUBVOXEL_OF[main][usize::from(upper(scaled[0]) | (upper(scaled[1]) << 1) | (upper(scaled[2]) << 2))]
-}
-
-/// `subvoxel` by main axis and which half of the voxel the point is in along x, y, z (bits 0-2):
-/// the halves of the two other axes, the first after the main axis in x-y-z order counting double.
+/// Which part of its voxel a point lies in across a ray along `main`: the voxel's face across the
+/// main axis cut into `SUBVOXELS_ACROSS`^2 cells, numbered per main axis (12 in all, they fit a
+/// 16-bit mark beside its 2 state bits). By main axis and which half of the voxel the point is in
+/// along x, y, z (bits 0-2): the halves of the two other axes, the first after the main axis in
+/// x-y-z order counting double.
 const SUBVOXEL_OF: [[u8; 8]; 3] = {
     let mut table = [[0; 8]; 3];
     let mut main = 0;
@@ -110,12 +96,27 @@ impl Grid {
         Self { resolution_m, factor: 1.0 / resolution_m }
     }
 
-    /// The key of a coordinate, or `None` outside OctoMap's key range (the tree could not hold it).
+    /// The key of a coordinate, or `None` outside OctoMap's key range (the tree could not hold it)
+    /// or for NaN.
     #[inline]
     pub fn key_of_coord(&self, coord: f64) -> Option<i32> {
-        let scaled = floor(self.factor * coord);
-        (scaled >= -f64::from(OCTOMAP_KEY_OFFSET) && scaled < f64::from(OCTOMAP_KEY_OFFSET))
-            .then_some(scaled as i32)
+        self.half_key(coord).map(|h| h >> 1)
+    }
+
+    /// `floor(2 * coord / resolution)`: the key in all bits but the lowest, which says which half
+    /// of its voxel the coordinate lies in. One floor gives both, exactly (doubling is exact, and
+    /// `floor(2s) >> 1 == floor(s)`). `None` outside the key range or for NaN.
+    #[inline]
+    fn half_key(&self, coord: f64) -> Option<i32> {
+        let scaled = self.factor * coord;
+        // `floor(scaled)` is in the range exactly when `scaled` is; NaN fails both tests.
+        let limit = f64::from(OCTOMAP_KEY_OFFSET);
+        if !(scaled >= -limit && scaled < limit) {
+            return None;
+        }
+        let twice = 2.0 * scaled;
+        let t = twice as i32;
+        Some(t - i32::from(f64::from(t) > twice))
     }
 
     /// The key of a point (`f32`, as OctoMap's `point3d`).
@@ -128,16 +129,16 @@ impl Grid {
         ])
     }
 
-    /// The key of a point seen from `origin`, and which part of its voxel it lies in across the
-    /// ray (`subvoxel`): points along the ray share their path; points beside each other do not
-    /// quite.
+    /// The packed key of a point seen from `origin`, and which part of its voxel it lies in across
+    /// the ray (`SUBVOXEL_OF`): points along the ray share their path; points beside each other do
+    /// not quite.
     #[inline]
-    pub fn key_and_subvoxel(&self, origin: &Point3<f32>, p: &Point3<f32>) -> Option<(VoxelKey, u8)> {
-        let key = self.key(p)?;
-        let main = main_axis(&(p - origin));
-        let scaled =
-            [self.factor * f64::from(p.x), self.factor * f64::from(p.y), self.factor * f64::from(p.z)];
-        Some((key, subvoxel(main, &scaled)))
+    pub fn key_and_subvoxel(&self, origin: &Point3<f32>, p: &Point3<f32>) -> Option<(PackedKey, u8)> {
+        let h =
+            [self.half_key(f64::from(p.x))?, self.half_key(f64::from(p.y))?, self.half_key(f64::from(p.z))?];
+        let halves = (h[0] & 1) | ((h[1] & 1) << 1) | ((h[2] & 1) << 2);
+        let sub = SUBVOXEL_OF[main_axis(&(p - origin))][halves as usize];
+        Some((pack(&[h[0] >> 1, h[1] >> 1, h[2] >> 1]), sub))
     }
 
     /// The key of a point given in `f64` (queries; rounded to `f32` first, as OctoMap's API does).
@@ -223,19 +224,56 @@ impl Grid {
     }
 
     /// The voxels of `ray_walk(origin, end)` from the end back towards the origin, until `visit`
-    /// says stop (returns true): the insertion's walk of a ray whose near part other rays of the
-    /// scan have already walked. The crossing times are computed in closed form from the origin's
-    /// borders, so the voxels are OctoMap's but where its accumulated rounding breaks a tie the
-    /// other way. Returns false (visiting nothing) when an end is outside the key range.
-    #[inline]
+    /// says stop (returns true); see `RaysFrom::walk_back`. Returns false (visiting nothing) when
+    /// an end is outside the key range.
     pub fn ray_walk_back(
         &self,
         origin: &Point3<f32>,
         end: &Point3<f32>,
-        mut visit: impl FnMut(PackedKey) -> bool,
+        visit: impl FnMut(PackedKey) -> bool,
     ) -> bool {
-        let (Some(key_origin), Some(key_end)) = (self.key(origin), self.key(end)) else { return false };
-        let direction = end - origin;
+        self.rays_from(origin).is_some_and(|rays| rays.walk_back(end, visit))
+    }
+
+    /// Backward ray walks from `origin`, what depends on it alone computed once; `None` when it is
+    /// outside the key range.
+    pub fn rays_from(&self, origin: &Point3<f32>) -> Option<RaysFrom> {
+        let key = self.key(origin)?;
+        let mut border = [[0.0; 2]; 3];
+        for (i, b) in border.iter_mut().enumerate() {
+            for (s, sign) in [-1.0, 1.0].into_iter().enumerate() {
+                // As `ray_walk`: the half voxel rounded to f32 added to a border in f64.
+                b[s] = self.centre_coord(key[i]) + f64::from((sign * self.resolution_m * 0.5) as f32)
+                    - f64::from(origin[i]);
+            }
+        }
+        Some(RaysFrom { grid: *self, origin: *origin, key, border })
+    }
+}
+
+/// Rays from one origin walked back from their ends: the insertion's hot loop (every ray of a scan
+/// starts at the sensor).
+#[derive(Debug, Clone, Copy)]
+pub struct RaysFrom {
+    grid: Grid,
+    origin: Point3<f32>,
+    /// The origin's key.
+    key: VoxelKey,
+    /// Per axis, per direction (decreasing, increasing): from the origin to the border of its
+    /// voxel the ray crosses first, m.
+    border: [[f64; 2]; 3],
+}
+
+impl RaysFrom {
+    /// The voxels of `ray_walk(origin, end)` from the end back towards the origin, until `visit`
+    /// says stop (returns true): the walk of a ray whose near part other rays of the scan have
+    /// already walked. The crossing times are computed in closed form from the origin's borders,
+    /// so the voxels are OctoMap's but where its accumulated rounding breaks a tie the other way.
+    /// Returns false (visiting nothing) when `end` is outside the key range.
+    #[inline]
+    pub fn walk_back(&self, end: &Point3<f32>, mut visit: impl FnMut(PackedKey) -> bool) -> bool {
+        let Some(key_end) = self.grid.key(end) else { return false };
+        let direction = end - self.origin;
         let length = direction.norm();
         let mut key = pack(&key_end);
         // Per axis: the step back, the steps left to the origin's voxel, the distance (along the
@@ -247,15 +285,12 @@ impl Grid {
         let mut spacing = [0.0f64; 3];
         for i in 0..3 {
             let d = f64::from(direction[i] / length);
-            left[i] = (key_end[i] - key_origin[i]).abs();
+            left[i] = (key_end[i] - self.key[i]).abs();
             if d != 0.0 && left[i] > 0 {
                 let sign = if d > 0.0 { 1 } else { -1 };
                 step[i] = packed_step(i, -sign);
-                // As `ray_walk`: the half voxel rounded to f32 added to a border in f64.
-                let border = self.centre_coord(key_origin[i])
-                    + f64::from((f64::from(sign) * self.resolution_m * 0.5) as f32);
-                spacing[i] = self.resolution_m / d.abs();
-                entry[i] = (border - f64::from(origin[i])) / d + f64::from(left[i] - 1) * spacing[i];
+                spacing[i] = self.grid.resolution_m / d.abs();
+                entry[i] = self.border[i][usize::from(d > 0.0)] / d + f64::from(left[i] - 1) * spacing[i];
             } else {
                 left[i] = 0;
             }
@@ -263,7 +298,7 @@ impl Grid {
         let ([sx, sy, sz], [dx, dy, dz]) = (step, spacing);
         let [mut ex, mut ey, mut ez] = entry;
         let [mut nx, mut ny, mut nz] = left;
-        while nx + ny + nz > 0 {
+        for _ in 0..nx + ny + nz {
             // Back across the border crossed last going forward (on a tie OctoMap steps y before
             // x and z before both, so back along x first, then y).
             if ex >= ey && ex >= ez {
@@ -316,6 +351,9 @@ mod tests {
         // f32 first, as OctoMap: -0.1 is -0.100000001, in voxel -2.
         assert_eq!(g.key(&Point3::new(-0.1, 0.0, 0.0)), Some([-2, 0, 0]));
         assert_eq!(g.key(&Point3::new(0.0, 0.0, 3276.9)), None, "outside the tree");
+        assert_eq!(g.key_of_coord(-3276.8), Some(-32_768), "the lowest key");
+        assert_eq!(g.key_of_coord(f64::NAN), None, "NaN has no voxel");
+        assert_eq!(g.key_and_subvoxel(&Point3::origin(), &Point3::new(f32::NAN, 0.0, 0.0)), None);
         assert!((g.centre_coord(-1) + 0.05).abs() < 1e-12);
     }
 

@@ -228,8 +228,8 @@ pub struct OccupancyMap {
     /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
     touched: Vec<u32>,
     marks: Vec<[Mark; BLOCK_VOXELS]>,
-    /// Per point of a scan: walk its ray (scratch kept between scans).
-    walk: Vec<bool>,
+    /// Per scan: the ends of the rays to walk (scratch kept between scans).
+    ray_ends: Vec<Point3<f32>>,
     /// Key bounds of the known voxels (inclusive), if any.
     known_keys: Option<(VoxelKey, VoxelKey)>,
 }
@@ -254,7 +254,7 @@ impl OccupancyMap {
             scan: 0,
             touched: Vec::new(),
             marks: Vec::new(),
-            walk: Vec::new(),
+            ray_ends: Vec::new(),
             known_keys: None,
         })
     }
@@ -336,45 +336,49 @@ impl OccupancyMap {
             let d = p - origin;
             max_range < 0.0 || f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq
         };
-        let mut walk = std::mem::take(&mut self.walk);
+        let mut ends = std::mem::take(&mut self.ray_ends);
+        ends.clear();
         let mut marker = Marker::new(self);
-        // Hits first (a hit wins over free in the same scan), noting which points are the first
-        // of their endpoint sub-voxel. Neighbouring pixels often share one: the last is kept. (Rays
-        // beyond the range are all walked: deduplicated like hits, the free space near the range,
-        // which few rays reach, loses voxels.)
-        walk.clear();
+        // Hits first (a hit wins over free in the same scan), keeping the ray of the first point
+        // in each endpoint sub-voxel. Neighbouring pixels often share one: the last is kept.
+        // (Rays beyond the range are all walked: deduplicated like hits, the free space near the
+        // range, which few rays reach, loses voxels.)
         let mut last = None;
-        walk.extend(points.iter().map(|p| {
+        for p in points {
             if !in_range(p) {
-                return true;
+                ends.push(origin + (p - origin).normalize() * max_range as f32);
+                continue;
             }
-            let Some((key, sub)) = marker.grid.key_and_subvoxel(origin, p) else { return true };
-            let key = key::pack(&key);
-            if last.replace((key, sub)) == Some((key, sub)) {
-                return every_ray;
+            let walk = match marker.grid.key_and_subvoxel(origin, p) {
+                Some(hit) if last.replace(hit) == Some(hit) => every_ray,
+                Some((key, sub)) => marker.mark_hit(key, sub) || every_ray,
+                None => true,
+            };
+            if walk {
+                ends.push(*p);
             }
-            marker.mark_hit(key, sub) || every_ray
-        }));
+        }
         // One ray per endpoint sub-voxel: rays from one origin to points in the same quarter of a
         // voxel across the ray pass through the same voxels but for rare ones at an edge, so the
         // rest add nothing but time (labels stay OctoMap's on 99.9% of voxels and more, measured
         // by map-bench; `every_ray` walks them all). With `merge_run_voxels`, a ray walked back
         // from its end stops once it has run that far through voxels other rays of the scan freed:
         // it has joined the fan of rays converging on the origin, which marks them.
-        for (p, _) in points.iter().zip(&walk).filter(|(_, w)| **w) {
-            let end = if in_range(p) { *p } else { origin + (p - origin).normalize() * max_range as f32 };
-            let grid = marker.grid;
-            if every_ray || merge == 0 {
-                grid.ray_walk(origin, &end, |key| marker.mark_free(key));
-            } else {
+        let grid = marker.grid;
+        if every_ray || merge == 0 {
+            for end in &ends {
+                grid.ray_walk(origin, end, |key| marker.mark_free(key));
+            }
+        } else if let Some(rays) = grid.rays_from(origin) {
+            for end in &ends {
                 let mut run = 0;
-                grid.ray_walk_back(origin, &end, |key| {
+                rays.walk_back(end, |key| {
                     run = if marker.mark_free_seen(key) { run + 1 } else { 0 };
                     run >= merge
                 });
             }
         }
-        self.walk = walk;
+        self.ray_ends = ends;
         self.apply_marks()
     }
 
