@@ -81,6 +81,17 @@ const SUBVOXEL_OF: [[u8; 8]; 3] = {
     table
 };
 
+/// `floor(x)` for `|x| < 2^31`, without the range checks of a saturating `as i32` (the caller
+/// has made them): adding 1.5 * 2^52 leaves `x` rounded to the nearest integer in the low bits of
+/// the sum, and subtracting it back says whether that rounded up.
+#[inline]
+fn floor_small(x: f64) -> i32 {
+    const ROUNDER: f64 = 6_755_399_441_055_744.0;
+    let sum = x + ROUNDER;
+    let nearest = sum.to_bits() as i32;
+    nearest - i32::from(sum - ROUNDER > x)
+}
+
 /// Key arithmetic for one resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
@@ -114,9 +125,7 @@ impl Grid {
         if !(scaled >= -limit && scaled < limit) {
             return None;
         }
-        let twice = 2.0 * scaled;
-        let t = twice as i32;
-        Some(t - i32::from(f64::from(t) > twice))
+        Some(floor_small(2.0 * scaled))
     }
 
     /// The key of a point (`f32`, as OctoMap's `point3d`).
@@ -271,54 +280,96 @@ impl RaysFrom {
     /// so the voxels are OctoMap's but where its accumulated rounding breaks a tie the other way.
     /// Returns false (visiting nothing) when `end` is outside the key range.
     #[inline]
-    pub fn walk_back(&self, end: &Point3<f32>, mut visit: impl FnMut(PackedKey) -> bool) -> bool {
+    pub fn walk_back(&self, end: &Point3<f32>, visit: impl FnMut(PackedKey) -> bool) -> bool {
+        self.walk_back_with(end, &mut VisitKeys(visit))
+    }
+
+    /// `walk_back` telling `visit` which axis each step is along.
+    #[inline]
+    pub fn walk_back_with(&self, end: &Point3<f32>, visit: &mut impl BackWalk) -> bool {
         let Some(key_end) = self.grid.key(end) else { return false };
         let direction = end - self.origin;
         let length = direction.norm();
         let mut key = pack(&key_end);
-        // Per axis: the step back, the steps left to the origin's voxel, the distance (along the
-        // ray, m) at which the forward walk entered the current voxel's slab of that axis, and the
-        // slab thickness along the ray.
-        let mut step = [0u64; 3];
-        let mut left = [0i32; 3];
+        // Per axis: the step back, the distance (along the ray, m) at which the forward walk
+        // entered the current voxel's slab of that axis, the slab thickness along the ray, and a
+        // distance below which the entry means the walk is back in the origin's slab (half a slab
+        // short of its first border: far from the rounding of the repeated subtractions).
+        let mut sign = [0i32; 3];
         let mut entry = [f64::MIN; 3];
         let mut spacing = [0.0f64; 3];
+        let mut last = [0.0f64; 3];
+        let mut steps = 0;
         for i in 0..3 {
             let d = f64::from(direction[i] / length);
-            left[i] = (key_end[i] - self.key[i]).abs();
-            if d != 0.0 && left[i] > 0 {
-                let sign = if d > 0.0 { 1 } else { -1 };
-                step[i] = packed_step(i, -sign);
+            let left = (key_end[i] - self.key[i]).abs();
+            if d != 0.0 && left > 0 {
+                sign[i] = if d > 0.0 { -1 } else { 1 };
                 spacing[i] = self.grid.resolution_m / d.abs();
-                entry[i] = self.border[i][usize::from(d > 0.0)] / d + f64::from(left[i] - 1) * spacing[i];
-            } else {
-                left[i] = 0;
+                let first = self.border[i][usize::from(d > 0.0)] / d;
+                entry[i] = first + f64::from(left - 1) * spacing[i];
+                last[i] = first - 0.5 * spacing[i];
+                steps += left;
             }
         }
-        let ([sx, sy, sz], [dx, dy, dz]) = (step, spacing);
+        visit.start(key, sign);
+        let [sx, sy, sz] = [0, 1, 2].map(|i| packed_step(i, sign[i]));
+        let [dx, dy, dz] = spacing;
+        let [lx, ly, lz] = last;
         let [mut ex, mut ey, mut ez] = entry;
-        let [mut nx, mut ny, mut nz] = left;
-        for _ in 0..nx + ny + nz {
+        for _ in 0..steps {
             // Back across the border crossed last going forward (on a tie OctoMap steps y before
-            // x and z before both, so back along x first, then y).
-            if ex >= ey && ex >= ez {
+            // x and z before both, so back along x first, then y). An axis back in the origin's
+            // slab is out of the race.
+            let stop = if ex >= ey && ex >= ez {
                 key = key.wrapping_add(sx);
-                nx -= 1;
-                ex = if nx > 0 { ex - dx } else { f64::MIN };
+                ex -= dx;
+                if ex < lx {
+                    ex = f64::MIN;
+                }
+                visit.step::<0>(key)
             } else if ey >= ez {
                 key = key.wrapping_add(sy);
-                ny -= 1;
-                ey = if ny > 0 { ey - dy } else { f64::MIN };
+                ey -= dy;
+                if ey < ly {
+                    ey = f64::MIN;
+                }
+                visit.step::<1>(key)
             } else {
                 key = key.wrapping_add(sz);
-                nz -= 1;
-                ez = if nz > 0 { ez - dz } else { f64::MIN };
-            }
-            if visit(key) {
+                ez -= dz;
+                if ez < lz {
+                    ez = f64::MIN;
+                }
+                visit.step::<2>(key)
+            };
+            if stop {
                 break;
             }
         }
         true
+    }
+}
+
+/// What a backward walk (`RaysFrom::walk_back_with`) tells as it goes: a visitor that follows the
+/// axis of each step can keep its own position (a voxel's index in its block) by steps too.
+pub trait BackWalk {
+    /// The walk starts in the voxel of the ray's end (not visited: the forward walk excludes it)
+    /// and steps along each axis by `sign` (-1, 1, or 0 where it does not move along the axis).
+    fn start(&mut self, end: PackedKey, sign: [i32; 3]);
+    /// The walk stepped along `AXIS` into `key`; true stops it.
+    fn step<const AXIS: usize>(&mut self, key: PackedKey) -> bool;
+}
+
+/// A backward walk's keys to a closure.
+struct VisitKeys<F>(F);
+
+impl<F: FnMut(PackedKey) -> bool> BackWalk for VisitKeys<F> {
+    fn start(&mut self, _: PackedKey, _: [i32; 3]) {}
+
+    #[inline]
+    fn step<const AXIS: usize>(&mut self, key: PackedKey) -> bool {
+        (self.0)(key)
     }
 }
 
@@ -355,6 +406,18 @@ mod tests {
         assert_eq!(g.key_of_coord(f64::NAN), None, "NaN has no voxel");
         assert_eq!(g.key_and_subvoxel(&Point3::origin(), &Point3::new(f32::NAN, 0.0, 0.0)), None);
         assert!((g.centre_coord(-1) + 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn floor_small_is_floor() {
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 65_535.999, -65_536.0, 1e-300, -1e-300] {
+            assert_eq!(floor_small(x), x.floor() as i32, "{x}");
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..100_000 {
+            let x = rng.random_range(-70_000.0..70_000.0f64);
+            assert_eq!(floor_small(x), x.floor() as i32, "{x}");
+        }
     }
 
     #[test]

@@ -35,6 +35,7 @@ pub mod bt;
 pub mod delta;
 pub mod depth;
 pub mod key;
+mod marks;
 pub mod pcd;
 pub mod query;
 
@@ -44,6 +45,7 @@ use serde::Deserialize;
 use blocks::{BLOCK_VOXELS, Blocks, LOG_ODDS_STEPS, LogOdds, UNKNOWN, join, split};
 pub use delta::MapDelta;
 pub use key::{Grid, VoxelKey};
+use marks::{MARK_HIT, MARK_NONE, MARK_STATE, Mark, Marker, walk_back_merging};
 
 /// Classification of a voxel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -205,15 +207,6 @@ impl Rule {
     }
 }
 
-/// Marks of one scan, per voxel of a touched block: the state in the low bits, and which
-/// sub-voxels (`key::Grid::key_and_subvoxel`) of the voxel already hold the end of a walked ray.
-type Mark = u16;
-const MARK_NONE: Mark = 0;
-const MARK_FREE: Mark = 1;
-const MARK_HIT: Mark = 2;
-const MARK_STATE: Mark = 3;
-const MARK_SUBVOXEL: Mark = 1 << 2;
-
 /// The occupancy map.
 #[derive(Debug, Clone)]
 pub struct OccupancyMap {
@@ -227,7 +220,7 @@ pub struct OccupancyMap {
     scan: u32,
     /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
     touched: Vec<u32>,
-    marks: Vec<[Mark; BLOCK_VOXELS]>,
+    marks: Vec<Mark>,
     /// Per scan: the ends of the rays to walk (scratch kept between scans).
     ray_ends: Vec<Point3<f32>>,
     /// Key bounds of the known voxels (inclusive), if any.
@@ -299,9 +292,7 @@ impl OccupancyMap {
 
     /// Heap bytes held by the map (scratch of insertion included).
     pub fn memory_bytes(&self) -> usize {
-        self.blocks.memory_bytes()
-            + self.marks.capacity() * BLOCK_VOXELS * size_of::<Mark>()
-            + self.touched.capacity() * 4
+        self.blocks.memory_bytes() + self.marks.capacity() * size_of::<Mark>() + self.touched.capacity() * 4
     }
 
     /// Every known voxel with its classification, in no particular order.
@@ -370,13 +361,7 @@ impl OccupancyMap {
                 grid.ray_walk(origin, end, |key| marker.mark_free(key));
             }
         } else if let Some(rays) = grid.rays_from(origin) {
-            for end in &ends {
-                let mut run = 0;
-                rays.walk_back(end, |key| {
-                    run = if marker.mark_free_seen(key) { run + 1 } else { 0 };
-                    run >= merge
-                });
-            }
+            walk_back_merging(&rays, &ends, &mut marker, merge);
         }
         self.ray_ends = ends;
         self.apply_marks()
@@ -388,7 +373,7 @@ impl OccupancyMap {
         let rule = self.rule;
         for (n, &slot) in self.touched.iter().enumerate() {
             let coord = *self.blocks.coord(slot);
-            let marks = &self.marks[n];
+            let marks = &self.marks[n * BLOCK_VOXELS..][..BLOCK_VOXELS];
             let block = self.blocks.block_mut(slot);
             for (i, &mark) in marks.iter().enumerate() {
                 let mark = mark & MARK_STATE;
@@ -483,114 +468,6 @@ impl OccupancyMap {
         if state != Occupancy::Unknown {
             self.extend_known(key);
         }
-    }
-}
-
-/// Marks voxels of one scan, caching the block of the last voxel (a ray's next voxel is nearly
-/// always in it).
-struct Marker<'a> {
-    grid: Grid,
-    scan: u32,
-    blocks: &'a mut Blocks,
-    touched: &'a mut Vec<u32>,
-    marks: &'a mut Vec<[Mark; BLOCK_VOXELS]>,
-    /// The last block's id and its marks slab (`u64::MAX`: none yet).
-    cached: (blocks::BlockId, usize),
-    /// A direct-mapped cache of recent blocks' slabs in front of the hash map: every ray of a
-    /// scan starts at the same origin, so the blocks near it are crossed by nearly all of them.
-    recent: Box<[(blocks::BlockId, u32); RECENT_BLOCKS]>,
-}
-
-/// Entries of `Marker::recent` (a power of two).
-const RECENT_BLOCKS: usize = 1024;
-
-impl<'a> Marker<'a> {
-    fn new(map: &'a mut OccupancyMap) -> Self {
-        Self {
-            grid: map.grid,
-            scan: map.scan,
-            blocks: &mut map.blocks,
-            touched: &mut map.touched,
-            marks: &mut map.marks,
-            cached: (u64::MAX, 0),
-            recent: Box::new([(u64::MAX, 0); RECENT_BLOCKS]),
-        }
-    }
-
-    /// This scan's marks slab of a block (cached: a ray's next voxel is nearly always in the last
-    /// block, and the blocks near the origin are crossed by nearly every ray).
-    #[inline]
-    fn slab_of(&mut self, block: blocks::BlockId) -> usize {
-        if self.cached.0 == block {
-            return self.cached.1;
-        }
-        let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
-        let slab = if self.recent[h].0 == block {
-            self.recent[h].1 as usize
-        } else {
-            let slab = self.slab(block);
-            self.recent[h] = (block, slab as u32);
-            slab
-        };
-        self.cached = (block, slab);
-        slab
-    }
-
-    /// Marks an endpoint; true if it is the first in its sub-voxel (`sub`, 0..12) this scan.
-    #[inline]
-    fn mark_hit(&mut self, key: key::PackedKey, sub: u8) -> bool {
-        let (block, i) = blocks::split_packed(key);
-        let slab = self.slab_of(block);
-        let m = &mut self.marks[slab][i];
-        let bit = MARK_SUBVOXEL << sub;
-        let first = *m & bit == 0;
-        *m = (*m & !MARK_STATE) | MARK_HIT | bit;
-        first
-    }
-
-    /// Marks a voxel on a ray (a hit stays a hit).
-    #[inline]
-    fn mark_free(&mut self, key: key::PackedKey) {
-        let (block, i) = blocks::split_packed(key);
-        let slab = self.slab_of(block);
-        let m = &mut self.marks[slab][i];
-        if *m & MARK_STATE == MARK_NONE {
-            *m |= MARK_FREE;
-        }
-    }
-
-    /// Marks a voxel on a ray (a hit stays a hit); true if a ray of this scan already freed it.
-    #[inline]
-    fn mark_free_seen(&mut self, key: key::PackedKey) -> bool {
-        let (block, i) = blocks::split_packed(key);
-        let slab = self.slab_of(block);
-        let m = &mut self.marks[slab][i];
-        match *m & MARK_STATE {
-            MARK_NONE => {
-                *m |= MARK_FREE;
-                false
-            }
-            state => state == MARK_FREE,
-        }
-    }
-
-    /// The marks slab of a block for this scan, taken (and cleared) on its first touch.
-    #[inline(never)]
-    fn slab(&mut self, block: blocks::BlockId) -> usize {
-        let slot = self.blocks.find_or_insert_id(block);
-        let block = self.blocks.block_mut(slot);
-        if block.scan != self.scan {
-            block.scan = self.scan;
-            block.marks = self.touched.len() as u32;
-            self.touched.push(slot);
-            let n = block.marks as usize;
-            if n < self.marks.len() {
-                self.marks[n] = [MARK_NONE; BLOCK_VOXELS];
-            } else {
-                self.marks.push([MARK_NONE; BLOCK_VOXELS]);
-            }
-        }
-        block.marks as usize
     }
 }
 

@@ -1,0 +1,197 @@
+//! Marking one scan's voxels before they are updated: each voxel changes at most once per scan,
+//! a hit wins over free, and the walks of the rays stop where they join space other rays freed.
+
+use nalgebra::Point3;
+
+use super::OccupancyMap;
+use super::blocks::{self, BLOCK_BITS, BLOCK_VOXELS, Blocks};
+use super::key::{self, BackWalk, Grid, RaysFrom};
+
+/// Marks of one scan, per voxel of a touched block: the state in the low bits, and which
+/// sub-voxels (`key::Grid::key_and_subvoxel`) of the voxel already hold the end of a walked ray.
+pub type Mark = u16;
+pub const MARK_NONE: Mark = 0;
+pub const MARK_FREE: Mark = 1;
+pub const MARK_HIT: Mark = 2;
+pub const MARK_STATE: Mark = 3;
+const MARK_SUBVOXEL: Mark = 1 << 2;
+
+/// Marks voxels of one scan, caching the block of the last voxel (a ray's next voxel is nearly
+/// always in it).
+pub struct Marker<'a> {
+    pub grid: Grid,
+    scan: u32,
+    blocks: &'a mut Blocks,
+    touched: &'a mut Vec<u32>,
+    /// A slab of `BLOCK_VOXELS` marks per touched block, in `touched`'s order.
+    marks: &'a mut Vec<Mark>,
+    /// The last block's id and its marks slab (`u64::MAX`: none yet).
+    cached: (blocks::BlockId, usize),
+    /// A direct-mapped cache of recent blocks' slabs in front of the hash map: every ray of a
+    /// scan starts at the same origin, so the blocks near it are crossed by nearly all of them.
+    recent: Box<[(blocks::BlockId, u32); RECENT_BLOCKS]>,
+}
+
+/// Entries of `Marker::recent` (a power of two).
+const RECENT_BLOCKS: usize = 1024;
+
+impl<'a> Marker<'a> {
+    pub fn new(map: &'a mut OccupancyMap) -> Self {
+        Self {
+            grid: map.grid,
+            scan: map.scan,
+            blocks: &mut map.blocks,
+            touched: &mut map.touched,
+            marks: &mut map.marks,
+            cached: (u64::MAX, 0),
+            recent: Box::new([(u64::MAX, 0); RECENT_BLOCKS]),
+        }
+    }
+
+    /// This scan's marks slab of a block (cached: a ray's next voxel is nearly always in the last
+    /// block, and the blocks near the origin are crossed by nearly every ray).
+    #[inline]
+    fn slab_of(&mut self, block: blocks::BlockId) -> usize {
+        if self.cached.0 == block {
+            return self.cached.1;
+        }
+        let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
+        let slab = if self.recent[h].0 == block {
+            self.recent[h].1 as usize
+        } else {
+            let slab = self.slab(block);
+            self.recent[h] = (block, slab as u32);
+            slab
+        };
+        self.cached = (block, slab);
+        slab
+    }
+
+    /// Marks an endpoint; true if it is the first in its sub-voxel (`sub`, 0..12) this scan.
+    #[inline]
+    pub fn mark_hit(&mut self, key: key::PackedKey, sub: u8) -> bool {
+        let (block, i) = blocks::split_packed(key);
+        let slab = self.slab_of(block);
+        let m = &mut self.marks[slab + i];
+        let bit = MARK_SUBVOXEL << sub;
+        let first = *m & bit == 0;
+        *m = (*m & !MARK_STATE) | MARK_HIT | bit;
+        first
+    }
+
+    /// Marks a voxel on a ray (a hit stays a hit).
+    #[inline]
+    pub fn mark_free(&mut self, key: key::PackedKey) {
+        let (block, i) = blocks::split_packed(key);
+        let slab = self.slab_of(block);
+        let m = &mut self.marks[slab + i];
+        if *m & MARK_STATE == MARK_NONE {
+            *m |= MARK_FREE;
+        }
+    }
+
+    /// The marks slab of a block for this scan, taken (and cleared) on its first touch.
+    #[inline(never)]
+    fn slab(&mut self, block: blocks::BlockId) -> usize {
+        let slot = self.blocks.find_or_insert_id(block);
+        let block = self.blocks.block_mut(slot);
+        if block.scan != self.scan {
+            block.scan = self.scan;
+            block.marks = self.touched.len() as u32;
+            self.touched.push(slot);
+            let start = block.marks as usize * BLOCK_VOXELS;
+            if start < self.marks.len() {
+                self.marks[start..][..BLOCK_VOXELS].fill(MARK_NONE);
+            } else {
+                self.marks.resize(start + BLOCK_VOXELS, MARK_NONE);
+            }
+        }
+        block.marks as usize * BLOCK_VOXELS
+    }
+}
+
+/// Marks the voxels of backward walks free (`key::RaysFrom::walk_back_with`), stopping a walk once
+/// it has run `merge_run_voxels` voxels through space other rays of the scan freed. It follows the
+/// walk's place in the marks step by step and looks a block up only on crossing into it: the
+/// insertion's hot loop.
+struct MergingWalk<'m, 'a> {
+    marker: &'m mut Marker<'a>,
+    merge_run_voxels: u32,
+    /// Voxels in a row the walk found freed by other rays.
+    run: u32,
+    /// The walk's voxel in `Marker::marks`: its block's slab plus its index in the block (whose
+    /// bits per axis, `AXIS_BITS`, the slab's start leaves alone).
+    at: usize,
+    /// Per axis: the index bits of that axis where the next step along it leaves the block (the
+    /// current bits at the start, so that the first step looks its block up), and what a step
+    /// adds to `at`.
+    exit: [usize; 3],
+    delta: [usize; 3],
+    /// `exit` once the walk is in a block.
+    exit_inside: [usize; 3],
+}
+
+/// The index bits of each axis (`blocks::split_packed`).
+const AXIS_BITS: [usize; 3] = [0o7, 0o70, 0o700];
+const _: () = assert!(BLOCK_BITS == 3, "AXIS_BITS is written for 8^3 blocks");
+
+impl BackWalk for MergingWalk<'_, '_> {
+    #[inline]
+    fn start(&mut self, end: key::PackedKey, sign: [i32; 3]) {
+        self.run = 0;
+        // The end's block is not looked up (a ray beyond the range does not touch its end).
+        self.at = blocks::split_packed(end).1;
+        for axis in 0..3 {
+            let unit = 1usize << (BLOCK_BITS as usize * axis);
+            self.exit[axis] = self.at & AXIS_BITS[axis];
+            self.exit_inside[axis] = if sign[axis] > 0 { AXIS_BITS[axis] } else { 0 };
+            self.delta[axis] = if sign[axis] > 0 { unit } else { unit.wrapping_neg() };
+        }
+    }
+
+    #[inline]
+    fn step<const AXIS: usize>(&mut self, key: key::PackedKey) -> bool {
+        if self.at & AXIS_BITS[AXIS] == self.exit[AXIS] {
+            let (block, index) = blocks::split_packed(key);
+            self.at = self.marker.slab_of(block) + index;
+            self.exit = self.exit_inside;
+        } else {
+            self.at = self.at.wrapping_add(self.delta[AXIS]);
+        }
+        let m = &mut self.marker.marks[self.at];
+        match *m & MARK_STATE {
+            MARK_NONE => {
+                *m |= MARK_FREE;
+                self.run = 0;
+                false
+            }
+            MARK_FREE => {
+                self.run += 1;
+                self.run >= self.merge_run_voxels
+            }
+            _ => {
+                self.run = 0;
+                false
+            }
+        }
+    }
+}
+
+/// Marks the rays to `ends` free, each walked back from its end until it has run
+/// `merge_run_voxels` through space other rays freed (`MergingWalk`): a function of its own, so
+/// that the hot loop has the registers to itself.
+#[inline(never)]
+pub fn walk_back_merging(rays: &RaysFrom, ends: &[Point3<f32>], marker: &mut Marker, merge_run_voxels: u32) {
+    let mut walk = MergingWalk {
+        marker,
+        merge_run_voxels,
+        run: 0,
+        at: 0,
+        exit: [0; 3],
+        delta: [0; 3],
+        exit_inside: [0; 3],
+    };
+    for end in ends {
+        rays.walk_back_with(end, &mut walk);
+    }
+}
