@@ -320,11 +320,12 @@ impl RaysFrom {
         for _ in 0..steps {
             // Back across the border crossed last going forward (on a tie OctoMap steps y before
             // x and z before both, so back along x first, then y). An axis back in the origin's
-            // slab is out of the race.
+            // slab is out of the race (once per axis and ray: a branch, cheaper than a select).
             let stop = if ex >= ey && ex >= ez {
                 key = key.wrapping_add(sx);
                 ex -= dx;
                 if ex < lx {
+                    std::hint::cold_path();
                     ex = f64::MIN;
                 }
                 visit.step::<0>(key)
@@ -332,6 +333,7 @@ impl RaysFrom {
                 key = key.wrapping_add(sy);
                 ey -= dy;
                 if ey < ly {
+                    std::hint::cold_path();
                     ey = f64::MIN;
                 }
                 visit.step::<1>(key)
@@ -339,6 +341,7 @@ impl RaysFrom {
                 key = key.wrapping_add(sz);
                 ez -= dz;
                 if ez < lz {
+                    std::hint::cold_path();
                     ez = f64::MIN;
                 }
                 visit.step::<2>(key)
