@@ -42,7 +42,7 @@ pub fn unpack(p: PackedKey) -> VoxelKey {
 
 /// What adding one step along `axis` in direction `sign` adds to a packed key (wrapping).
 #[inline]
-fn packed_step(axis: usize, sign: i32) -> u64 {
+pub fn packed_step(axis: usize, sign: i32) -> u64 {
     let unit = 1u64 << (FIELD_BITS * axis as u32);
     if sign >= 0 { unit } else { unit.wrapping_neg() }
 }

@@ -48,22 +48,28 @@ impl<'a> Marker<'a> {
         }
     }
 
-    /// This scan's marks slab of a block (cached: a ray's next voxel is nearly always in the last
-    /// block, and the blocks near the origin are crossed by nearly every ray).
+    /// This scan's marks slab of a block (cached: neighbouring pixels' endpoints are nearly always
+    /// in one block).
     #[inline]
     fn slab_of(&mut self, block: blocks::BlockId) -> usize {
         if self.cached.0 == block {
             return self.cached.1;
         }
-        let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
-        let slab = if self.recent[h].0 == block {
-            self.recent[h].1 as usize
-        } else {
-            let slab = self.slab(block);
-            self.recent[h] = (block, slab as u32);
-            slab
-        };
+        let slab = self.slab_of_recent(block);
         self.cached = (block, slab);
+        slab
+    }
+
+    /// This scan's marks slab of a block, from `recent` where it can (the blocks near the origin
+    /// are crossed by nearly every ray).
+    #[inline]
+    fn slab_of_recent(&mut self, block: blocks::BlockId) -> usize {
+        let h = (block.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (RECENT_BLOCKS - 1);
+        if self.recent[h].0 == block {
+            return self.recent[h].1 as usize;
+        }
+        let slab = self.slab(block);
+        self.recent[h] = (block, slab as u32);
         slab
     }
 
@@ -119,8 +125,9 @@ struct MergingWalk<'m, 'a> {
     merge_run_voxels: u32,
     /// Voxels in a row the walk found freed by other rays.
     run: u32,
-    /// The walk's voxel in `Marker::marks`: its block's slab plus its index in the block (whose
-    /// bits per axis, `AXIS_BITS`, the slab's start leaves alone).
+    /// The walk's block, and its voxel in `Marker::marks`: the block's slab plus the voxel's index
+    /// in the block (whose bits per axis, `AXIS_BITS`, the slab's start leaves alone).
+    block: blocks::BlockId,
     at: usize,
     /// Per axis: the index bits of that axis where the next step along it leaves the block (the
     /// current bits at the start, so that the first step looks its block up), and what a step
@@ -129,32 +136,51 @@ struct MergingWalk<'m, 'a> {
     delta: [usize; 3],
     /// `exit` once the walk is in a block.
     exit_inside: [usize; 3],
+    /// Per axis: what a step to the next block adds to `block`.
+    block_step: [u64; 3],
 }
 
 /// The index bits of each axis (`blocks::split_packed`).
 const AXIS_BITS: [usize; 3] = [0o7, 0o70, 0o700];
 const _: () = assert!(BLOCK_BITS == 3, "AXIS_BITS is written for 8^3 blocks");
 
+impl MergingWalk<'_, '_> {
+    /// Takes a step along `AXIS` that leaves the block, or the walk's first step (`start` left
+    /// the end's block unlooked-up: a ray beyond the range does not touch its end).
+    #[inline]
+    fn enter<const AXIS: usize>(&mut self) {
+        let index = self.at % BLOCK_VOXELS;
+        let index = if index & AXIS_BITS[AXIS] == self.exit_inside[AXIS] {
+            self.block = self.block.wrapping_add(self.block_step[AXIS]);
+            // From one face of the block to the opposite one of the next.
+            index ^ AXIS_BITS[AXIS]
+        } else {
+            index.wrapping_add(self.delta[AXIS])
+        };
+        self.at = self.marker.slab_of_recent(self.block) + index;
+        self.exit = self.exit_inside;
+    }
+}
+
 impl BackWalk for MergingWalk<'_, '_> {
     #[inline]
     fn start(&mut self, end: key::PackedKey, sign: [i32; 3]) {
         self.run = 0;
-        // The end's block is not looked up (a ray beyond the range does not touch its end).
-        self.at = blocks::split_packed(end).1;
+        (self.block, self.at) = blocks::split_packed(end);
         for axis in 0..3 {
             let unit = 1usize << (BLOCK_BITS as usize * axis);
+            // The current bits: the first step looks its block up.
             self.exit[axis] = self.at & AXIS_BITS[axis];
             self.exit_inside[axis] = if sign[axis] > 0 { AXIS_BITS[axis] } else { 0 };
             self.delta[axis] = if sign[axis] > 0 { unit } else { unit.wrapping_neg() };
+            self.block_step[axis] = key::packed_step(axis, sign[axis]) << BLOCK_BITS;
         }
     }
 
     #[inline]
-    fn step<const AXIS: usize>(&mut self, key: key::PackedKey) -> bool {
+    fn step<const AXIS: usize>(&mut self, _key: key::PackedKey) -> bool {
         if self.at & AXIS_BITS[AXIS] == self.exit[AXIS] {
-            let (block, index) = blocks::split_packed(key);
-            self.at = self.marker.slab_of(block) + index;
-            self.exit = self.exit_inside;
+            self.enter::<AXIS>();
         } else {
             self.at = self.at.wrapping_add(self.delta[AXIS]);
         }
@@ -186,10 +212,12 @@ pub fn walk_back_merging(rays: &RaysFrom, ends: &[Point3<f32>], marker: &mut Mar
         marker,
         merge_run_voxels,
         run: 0,
+        block: 0,
         at: 0,
         exit: [0; 3],
         delta: [0; 3],
         exit_inside: [0; 3],
+        block_step: [0; 3],
     };
     for end in ends {
         rays.walk_back_with(end, &mut walk);
