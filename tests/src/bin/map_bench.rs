@@ -40,8 +40,9 @@ struct Args {
     /// `MapParams::merge_run_voxels`.
     merge_run_voxels: u32,
     dir: PathBuf,
-    /// Internal: only insert (the callgrind run).
-    insert_only: bool,
+    /// Internal: only insert the first this many frames (the callgrind run, on the files OctoMap
+    /// is given).
+    insert_only: Option<usize>,
 }
 
 fn args() -> anyhow::Result<Args> {
@@ -53,7 +54,7 @@ fn args() -> anyhow::Result<Args> {
         max_range_m: 8.0,
         merge_run_voxels: MapParams::default().merge_run_voxels,
         dir: "out/map-bench".into(),
-        insert_only: false,
+        insert_only: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -70,7 +71,7 @@ fn args() -> anyhow::Result<Args> {
             }
             "--dir" => a.dir = value()?.into(),
             "--callgrind" => a.callgrind = true,
-            "--insert-only" => a.insert_only = true,
+            "--insert-only" => a.insert_only = Some(value()?.parse().context("--insert-only")?),
             other => bail!("unknown argument {other}\n{USAGE}"),
         }
     }
@@ -146,9 +147,9 @@ fn callgrind(cmd: &Command, extra: &[&str]) -> anyhow::Result<u64> {
 fn main() -> anyhow::Result<()> {
     let a = args()?;
     let files = scan_files(&a.dir, a.frames)?;
-    let scans = load(&files)?;
+    let scans = load(&files[..a.insert_only.unwrap_or(files.len()).min(files.len())])?;
     let points: usize = scans.iter().map(|s| s.1.len()).sum();
-    if a.insert_only {
+    if a.insert_only.is_some() {
         for &res in &a.resolutions {
             let mut map = OccupancyMap::new(params(&a, res))?;
             for (origin, pts) in &scans {
@@ -239,8 +240,9 @@ fn main() -> anyhow::Result<()> {
             let mut ours = Command::new(std::env::current_exe()?);
             ours.args([
                 "--insert-only",
-                "--frames",
                 &cg_frames.to_string(),
+                "--frames",
+                &a.frames.to_string(),
                 "--res",
                 &res.to_string(),
                 "--max-range",

@@ -424,6 +424,26 @@ mod tests {
     }
 
     #[test]
+    fn point_keys_are_floors_of_the_scaled_coordinates() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for resolution_m in [0.05, 0.1, 0.2] {
+            let g = Grid::new(resolution_m);
+            let origin = Point3::new(0.3f32, -0.2, 1.1);
+            for _ in 0..200_000 {
+                let p = Point3::new(
+                    rng.random_range(-30.0..30.0f32),
+                    rng.random_range(-30.0..30.0f32),
+                    rng.random_range(-5.0..10.0f32),
+                );
+                let floor = |c: f32| (g.factor * f64::from(c)).floor() as i32;
+                let want = [floor(p.x), floor(p.y), floor(p.z)];
+                assert_eq!(g.key(&p), Some(want), "{p}");
+                assert_eq!(g.key_and_subvoxel(&origin, &p).map(|(k, _)| unpack(k)), Some(want), "{p}");
+            }
+        }
+    }
+
+    #[test]
     fn an_axis_ray_visits_the_voxels_before_its_end() {
         let g = Grid::new(0.1);
         let ray = keys(&g, [0.05, 0.05, 0.05], [0.55, 0.05, 0.05]);

@@ -223,3 +223,75 @@ pub fn walk_back_merging(rays: &RaysFrom, ends: &[Point3<f32>], marker: &mut Mar
         rays.walk_back_with(end, &mut walk);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+    use crate::map::MapParams;
+
+    /// Records where the merging walk is after each step.
+    struct Recording<'w, 'm, 'a>(&'w mut MergingWalk<'m, 'a>, Vec<usize>);
+
+    impl BackWalk for Recording<'_, '_, '_> {
+        fn start(&mut self, end: key::PackedKey, sign: [i32; 3]) {
+            self.0.start(end, sign);
+        }
+
+        fn step<const AXIS: usize>(&mut self, key: key::PackedKey) -> bool {
+            self.0.step::<AXIS>(key);
+            self.1.push(self.0.at);
+            false
+        }
+    }
+
+    #[test]
+    fn the_merging_walk_is_where_the_keys_of_the_walk_are() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for resolution_m in [0.05, 0.1, 0.2] {
+            let mut map = OccupancyMap::new(MapParams { resolution_m, ..MapParams::default() }).unwrap();
+            map.scan = 1; // as `insert_scan` does: scan 0 is "never"
+            let mut marker = Marker::new(&mut map);
+            let grid = marker.grid;
+            for _ in 0..300 {
+                let mut point = || {
+                    Point3::new(
+                        rng.random_range(-6.0..6.0f32),
+                        rng.random_range(-6.0..6.0),
+                        rng.random_range(-2.0..4.0),
+                    )
+                };
+                let (origin, end) = (point(), point());
+                let rays = grid.rays_from(&origin).unwrap();
+                let mut keys = Vec::new();
+                rays.walk_back(&end, |k| {
+                    keys.push(k);
+                    false
+                });
+                let mut walk = MergingWalk {
+                    marker: &mut marker,
+                    merge_run_voxels: u32::MAX,
+                    run: 0,
+                    block: 0,
+                    at: 0,
+                    exit: [0; 3],
+                    delta: [0; 3],
+                    exit_inside: [0; 3],
+                    block_step: [0; 3],
+                };
+                let mut recording = Recording(&mut walk, Vec::new());
+                rays.walk_back_with(&end, &mut recording);
+                let places = recording.1;
+                let expected: Vec<usize> = keys
+                    .iter()
+                    .map(|&k| {
+                        let (block, index) = blocks::split_packed(k);
+                        marker.slab_of(block) + index
+                    })
+                    .collect();
+                assert_eq!(places, expected, "{resolution_m} m, {origin} -> {end}");
+            }
+        }
+    }
+}
