@@ -40,8 +40,8 @@ struct Args {
     /// `MapParams::merge_run_voxels`.
     merge_run_voxels: u32,
     dir: PathBuf,
-    /// Internal: only insert the first this many frames (the callgrind run, on the files OctoMap
-    /// is given).
+    /// Internal: only insert every this many-th frame (the callgrind run, on the files OctoMap is
+    /// given).
     insert_only: Option<usize>,
 }
 
@@ -147,7 +147,8 @@ fn callgrind(cmd: &Command, extra: &[&str]) -> anyhow::Result<u64> {
 fn main() -> anyhow::Result<()> {
     let a = args()?;
     let files = scan_files(&a.dir, a.frames)?;
-    let scans = load(&files[..a.insert_only.unwrap_or(files.len()).min(files.len())])?;
+    let files: Vec<PathBuf> = files.into_iter().step_by(a.insert_only.unwrap_or(1).max(1)).collect();
+    let scans = load(&files)?;
     let points: usize = scans.iter().map(|s| s.1.len()).sum();
     if a.insert_only.is_some() {
         for &res in &a.resolutions {
@@ -234,13 +235,16 @@ fn main() -> anyhow::Result<()> {
             kv.get("voxels_flipped").map_or("?", String::as_str),
         );
         if a.callgrind {
-            let cg_frames = 20.min(scans.len());
-            let cg_files = &files[..cg_frames];
-            let cg_points: usize = scans[..cg_frames].iter().map(|s| s.1.len()).sum();
+            // 20 frames spread over the route: valgrind is slow, and the route's start alone is
+            // not typical of it.
+            let stride = (scans.len() / 20).max(1);
+            let cg_files: Vec<&PathBuf> = files.iter().step_by(stride).collect();
+            let cg_frames = cg_files.len();
+            let cg_points: usize = scans.iter().step_by(stride).map(|s| s.1.len()).sum();
             let mut ours = Command::new(std::env::current_exe()?);
             ours.args([
                 "--insert-only",
-                &cg_frames.to_string(),
+                &stride.to_string(),
                 "--frames",
                 &a.frames.to_string(),
                 "--res",
