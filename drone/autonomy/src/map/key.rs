@@ -232,18 +232,6 @@ impl Grid {
         }
     }
 
-    /// The voxels of `ray_walk(origin, end)` from the end back towards the origin, until `visit`
-    /// says stop (returns true); see `RaysFrom::walk_back`. Returns false (visiting nothing) when
-    /// an end is outside the key range.
-    pub fn ray_walk_back(
-        &self,
-        origin: &Point3<f32>,
-        end: &Point3<f32>,
-        visit: impl FnMut(PackedKey) -> bool,
-    ) -> bool {
-        self.rays_from(origin).is_some_and(|rays| rays.walk_back(end, visit))
-    }
-
     /// Backward ray walks from `origin`, what depends on it alone computed once; `None` when it is
     /// outside the key range.
     pub fn rays_from(&self, origin: &Point3<f32>) -> Option<RaysFrom> {
@@ -486,7 +474,8 @@ mod tests {
             let (a, b) = (point(), point());
             let forward = keys(&g, a.into(), b.into());
             let mut back = Vec::new();
-            assert!(g.ray_walk_back(&a, &b, |k| {
+            let rays = g.rays_from(&a).unwrap();
+            assert!(rays.walk_back(&b, |k| {
                 back.push(unpack(k));
                 false
             }));
@@ -495,7 +484,7 @@ mod tests {
                 differ += 1;
             }
             let mut first = None;
-            g.ray_walk_back(&a, &b, |k| first.replace(k).is_none());
+            rays.walk_back(&b, |k| first.replace(k).is_none());
             assert_eq!(first.map(unpack), forward.last().copied(), "stops when told");
         }
         // Only where the forward walk's accumulated rounding breaks a near-tie differently.

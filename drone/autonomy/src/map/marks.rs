@@ -11,7 +11,7 @@ use super::key::{self, BackWalk, Grid, RaysFrom};
 /// sub-voxels (`key::Grid::key_and_subvoxel`) of the voxel already hold the end of a walked ray.
 pub type Mark = u16;
 pub const MARK_NONE: Mark = 0;
-pub const MARK_FREE: Mark = 1;
+const MARK_FREE: Mark = 1;
 pub const MARK_HIT: Mark = 2;
 pub const MARK_STATE: Mark = 3;
 const MARK_SUBVOXEL: Mark = 1 << 2;
@@ -144,7 +144,22 @@ struct MergingWalk<'m, 'a> {
 const AXIS_BITS: [usize; 3] = [0o7, 0o70, 0o700];
 const _: () = assert!(BLOCK_BITS == 3, "AXIS_BITS is written for 8^3 blocks");
 
-impl MergingWalk<'_, '_> {
+impl<'m, 'a> MergingWalk<'m, 'a> {
+    /// A walk marking with `marker`; `start` sets the rest for each ray.
+    fn new(marker: &'m mut Marker<'a>, merge_run_voxels: u32) -> Self {
+        Self {
+            marker,
+            merge_run_voxels,
+            run: 0,
+            block: 0,
+            at: 0,
+            exit: [0; 3],
+            delta: [0; 3],
+            exit_inside: [0; 3],
+            block_step: [0; 3],
+        }
+    }
+
     /// Takes a step along `AXIS` that leaves the block, or the walk's first step (`start` left
     /// the end's block unlooked-up: a ray beyond the range does not touch its end).
     #[inline]
@@ -208,17 +223,7 @@ impl BackWalk for MergingWalk<'_, '_> {
 /// that the hot loop has the registers to itself.
 #[inline(never)]
 pub fn walk_back_merging(rays: &RaysFrom, ends: &[Point3<f32>], marker: &mut Marker, merge_run_voxels: u32) {
-    let mut walk = MergingWalk {
-        marker,
-        merge_run_voxels,
-        run: 0,
-        block: 0,
-        at: 0,
-        exit: [0; 3],
-        delta: [0; 3],
-        exit_inside: [0; 3],
-        block_step: [0; 3],
-    };
+    let mut walk = MergingWalk::new(marker, merge_run_voxels);
     for end in ends {
         rays.walk_back_with(end, &mut walk);
     }
@@ -269,17 +274,7 @@ mod tests {
                     keys.push(k);
                     false
                 });
-                let mut walk = MergingWalk {
-                    marker: &mut marker,
-                    merge_run_voxels: u32::MAX,
-                    run: 0,
-                    block: 0,
-                    at: 0,
-                    exit: [0; 3],
-                    delta: [0; 3],
-                    exit_inside: [0; 3],
-                    block_step: [0; 3],
-                };
+                let mut walk = MergingWalk::new(&mut marker, u32::MAX);
                 let mut recording = Recording(&mut walk, Vec::new());
                 rays.walk_back_with(&end, &mut recording);
                 let places = recording.1;

@@ -25,10 +25,10 @@
 //! almost always in the same block, so the walk adds to an index per voxel and looks a block up
 //! only when it crosses into one (`marks.rs`), where an octree descends 16 levels per voxel and
 //! OctoMap adds two hash sets per scan. The per-scan "at most once" rule is kept with a 16-bit
-//! mark per voxel in a scratch slab per touched block (reused from scan to scan), not with sets. Log-odds are kept in 16-bit
-//! fixed point (`blocks::LogOdds`, steps of 1/2048, clamps and threshold rounded to steps), not
-//! OctoMap's `f32`: memory is 2 bytes per voxel of a touched block plus the block overhead, about
-//! half OctoMap's footprint, with the same labels.
+//! mark per voxel in a scratch slab per touched block (reused from scan to scan), not with sets.
+//! Log-odds are kept in 16-bit fixed point (`blocks::LogOdds`, steps of 1/2048, clamps and
+//! threshold rounded to steps), not OctoMap's `f32`: memory is 2 bytes per voxel of a touched
+//! block plus the block overhead, about half OctoMap's footprint, with the same labels.
 
 mod blocks;
 pub mod bt;
