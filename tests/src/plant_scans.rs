@@ -49,6 +49,11 @@ pub fn route(world: &World, n: usize) -> Vec<Isometry3<f64>> {
 /// `n` scans of the plant: depth frames rendered along `route`, back-projected in the camera frame,
 /// with the camera's world pose as the viewpoint (as a PCD file carries it).
 pub fn scans(n: usize, seed: u64) -> Vec<Scan> {
+    scans_with(n, seed, &DepthModel::default())
+}
+
+/// [`scans`] through the depth model `depth`: with zero noise, the surface points the camera sees.
+pub fn scans_with(n: usize, seed: u64, depth: &DepthModel) -> Vec<Scan> {
     let world = plant();
     let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
     let cam = Pinhole::from_hfov(424, 240, 87.0);
@@ -60,14 +65,7 @@ pub fn scans(n: usize, seed: u64) -> Vec<Scan> {
         .into_iter()
         .map(|body| {
             let world_from_camera = body * mount;
-            let image = render_depth(
-                &scene,
-                &cam,
-                &world_from_camera,
-                &DepthModel::default(),
-                &mut rng,
-                &Header::default(),
-            );
+            let image = render_depth(&scene, &cam, &world_from_camera, depth, &mut rng, &Header::default());
             let pixels = DepthPixels::from_encoding(&image.encoding, &image.data).expect("16UC1");
             world_points(pixels, &k, &Isometry3::identity(), &DepthFilter::default(), &mut points)
                 .expect("frame");
