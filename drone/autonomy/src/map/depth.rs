@@ -76,16 +76,6 @@ impl<'a> DepthPixels<'a> {
             Self::Millimetres(d) | Self::Metres(d) => d,
         }
     }
-
-    #[inline]
-    fn depth_m(&self, i: usize) -> f64 {
-        match self {
-            Self::Millimetres(d) => f64::from(u16::from_le_bytes([d[2 * i], d[2 * i + 1]])) / 1000.0,
-            Self::Metres(d) => {
-                f64::from(f32::from_le_bytes([d[4 * i], d[4 * i + 1], d[4 * i + 2], d[4 * i + 3]]))
-            }
-        }
-    }
 }
 
 /// Back-projects the valid pixels into world points (appended to `out`, which is cleared first).
@@ -107,22 +97,55 @@ pub fn world_points(
         return Err(DepthError::Intrinsics);
     }
     let stride = filter.stride.max(1) as usize;
+    // Monomorphised per encoding, and each column's ray slope divided once per image, not per
+    // pixel: the back-projection stays bit for bit the same.
+    match pixels {
+        DepthPixels::Millimetres(d) => back_project(
+            |i| f64::from(u16::from_le_bytes([d[2 * i], d[2 * i + 1]])) / 1000.0,
+            k,
+            world_from_camera,
+            filter,
+            stride,
+            out,
+        ),
+        DepthPixels::Metres(d) => back_project(
+            |i| f64::from(f32::from_le_bytes([d[4 * i], d[4 * i + 1], d[4 * i + 2], d[4 * i + 3]])),
+            k,
+            world_from_camera,
+            filter,
+            stride,
+            out,
+        ),
+    }
+    Ok(())
+}
+
+/// The points of the pixels whose depth (`depth_m(index)`, m) the filter keeps.
+#[inline]
+fn back_project(
+    depth_m: impl Fn(usize) -> f64,
+    k: &CameraModel,
+    world_from_camera: &Isometry3<f64>,
+    filter: &DepthFilter,
+    stride: usize,
+    out: &mut Vec<Point3<f32>>,
+) {
+    let (w, h) = (k.width as usize, k.height as usize);
     let rot = world_from_camera.rotation.to_rotation_matrix().into_inner();
     let t = world_from_camera.translation.vector;
+    let columns: Vec<(usize, f64)> = (0..w).step_by(stride).map(|u| (u, (u as f64 - k.cx) / k.fx)).collect();
     for v in (0..h).step_by(stride) {
         let y = (v as f64 - k.cy) / k.fy;
-        for u in (0..w).step_by(stride) {
-            let z = pixels.depth_m(v * w + u);
+        for &(u, x) in &columns {
+            let z = depth_m(v * w + u);
             // NaN fails both comparisons.
             if !(z >= filter.min_m && z <= filter.max_m) {
                 continue;
             }
-            let x = (u as f64 - k.cx) / k.fx;
             let p = rot * nalgebra::Vector3::new(x * z, y * z, z) + t;
             out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
         }
     }
-    Ok(())
 }
 
 #[cfg(test)]
