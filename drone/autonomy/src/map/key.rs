@@ -150,6 +150,15 @@ impl Grid {
         Some((pack(&[h[0] >> 1, h[1] >> 1, h[2] >> 1]), sub))
     }
 
+    /// Keys of the points within `range_m` of `origin`, or `None` when some such point could be
+    /// too large for the fast floor (or `origin` or the range is not finite).
+    pub fn near(&self, origin: &Point3<f32>, range_m: f64) -> Option<NearKeys> {
+        // Far below 2^51, where `floor_small` stops being exact; NaN fails the test.
+        let fits = |c: f32| (f64::from(c).abs() + range_m) * self.factor < (1u64 << 40) as f64;
+        (range_m >= 0.0 && fits(origin.x) && fits(origin.y) && fits(origin.z))
+            .then_some(NearKeys { twice_factor: 2.0 * self.factor })
+    }
+
     /// The key of a point given in `f64` (queries; rounded to `f32` first, as OctoMap's API does).
     pub fn key_f64(&self, p: &Point3<f64>) -> Option<VoxelKey> {
         self.key(&p.cast::<f32>())
@@ -352,6 +361,49 @@ pub trait BackWalk {
     fn step<const AXIS: usize>(&mut self, key: PackedKey) -> bool;
 }
 
+/// `Grid::key_and_subvoxel` for points within a range of one origin (`Grid::near`): no such
+/// point is NaN or too large to floor, so the key range is checked once, on the integers, and the
+/// packed key is built without masks. The insertion's hit pass.
+#[derive(Debug, Clone, Copy)]
+pub struct NearKeys {
+    /// `2 / resolution` (doubling is exact: `floor` of it is `Grid::half_key`'s).
+    twice_factor: f64,
+}
+
+/// `NearKeys` offsets each half key by this, to be non-negative inside the key range.
+const HALF_KEY_OFFSET: i32 = 2 * OCTOMAP_KEY_OFFSET;
+/// ... and below this.
+const HALF_KEY_LIMIT: u32 = 2 * HALF_KEY_OFFSET as u32;
+/// What turns a key plus `OCTOMAP_KEY_OFFSET` into its packed field, on all three fields at once.
+const PACKED_FROM_OCTOMAP: u64 = {
+    let field = (FIELD_OFFSET - OCTOMAP_KEY_OFFSET as i64) as u64;
+    field | (field << FIELD_BITS) | (field << (2 * FIELD_BITS))
+};
+
+impl NearKeys {
+    /// The packed key and sub-voxel of `p`, `offset` (`p - origin`) away from the origin, or
+    /// `None` outside the key range: equal to `Grid::key_and_subvoxel(origin, p)`.
+    #[inline]
+    pub fn key_and_subvoxel(
+        &self,
+        offset: &nalgebra::Vector3<f32>,
+        p: &Point3<f32>,
+    ) -> Option<(PackedKey, u8)> {
+        let h = |c: f32| floor_small(self.twice_factor * f64::from(c)).wrapping_add(HALF_KEY_OFFSET);
+        let (x, y, z) = (h(p.x), h(p.y), h(p.z));
+        // One test for the three: a negative one sets the top bit.
+        if (x | y | z) as u32 >= HALF_KEY_LIMIT {
+            return None;
+        }
+        let halves = (x & 1) | ((y & 1) << 1) | ((z & 1) << 2);
+        let sub = SUBVOXEL_OF[main_axis(offset)][halves as usize];
+        let field = |h: i32| (h >> 1) as u64;
+        let packed =
+            (field(x) | (field(y) << FIELD_BITS) | (field(z) << (2 * FIELD_BITS))) + PACKED_FROM_OCTOMAP;
+        Some((packed, sub))
+    }
+}
+
 /// A backward walk's keys to a closure.
 struct VisitKeys<F>(F);
 
@@ -429,6 +481,31 @@ mod tests {
                 assert_eq!(g.key_and_subvoxel(&origin, &p).map(|(k, _)| unpack(k)), Some(want), "{p}");
             }
         }
+    }
+
+    #[test]
+    fn near_keys_are_the_checked_keys() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for resolution_m in [0.05, 0.1, 0.2] {
+            let g = Grid::new(resolution_m);
+            // Near the top and the bottom of the key range, so some points fall outside it.
+            let top = f32::from(i16::MAX) * resolution_m as f32;
+            for origin in [Point3::new(0.3f32, -0.2, 1.1), Point3::new(top - 2.0, 1.0, -top + 2.0)] {
+                let near = g.near(&origin, 8.0).unwrap();
+                for _ in 0..100_000 {
+                    let p = origin + nalgebra::Vector3::from_fn(|_, _| rng.random_range(-8.0..8.0f32));
+                    assert_eq!(
+                        near.key_and_subvoxel(&(p - origin), &p),
+                        g.key_and_subvoxel(&origin, &p),
+                        "{p}"
+                    );
+                }
+            }
+        }
+        let g = Grid::new(0.1);
+        assert!(g.near(&Point3::new(f32::NAN, 0.0, 0.0), 8.0).is_none());
+        assert!(g.near(&Point3::origin(), f64::INFINITY).is_none());
+        assert!(g.near(&Point3::origin(), -1.0).is_none(), "no range: points may be anywhere");
     }
 
     #[test]

@@ -323,8 +323,7 @@ impl OccupancyMap {
         let merge = self.params.merge_run_voxels;
         // OctoMap's `norm() <= maxrange`: the square summed in f32, its root taken in f64.
         let range_sq = max_range * max_range;
-        let in_range = |p: &Point3<f32>| {
-            let d = p - origin;
+        let in_range = |d: &nalgebra::Vector3<f32>| {
             max_range < 0.0 || f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq
         };
         let mut ends = std::mem::take(&mut self.ray_ends);
@@ -335,12 +334,18 @@ impl OccupancyMap {
         // (Rays beyond the range are all walked: deduplicated like hits, the free space near the
         // range, which few rays reach, loses voxels.)
         let mut last = None;
+        let near = marker.grid.near(origin, max_range);
         for p in points {
-            if !in_range(p) {
-                ends.push(origin + (p - origin).normalize() * max_range as f32);
+            let offset = p - origin;
+            if !in_range(&offset) {
+                ends.push(origin + offset.normalize() * max_range as f32);
                 continue;
             }
-            let walk = match marker.grid.key_and_subvoxel(origin, p) {
+            let hit = match &near {
+                Some(near) => near.key_and_subvoxel(&offset, p),
+                None => marker.grid.key_and_subvoxel(origin, p),
+            };
+            let walk = match hit {
                 Some(hit) if last.replace(hit) == Some(hit) => every_ray,
                 Some((key, sub)) => marker.mark_hit(key, sub) || every_ray,
                 None => true,
