@@ -17,8 +17,12 @@
 //! ray is walked from its end back towards the origin, stopping once it has run
 //! `merge_run_voxels` (16) voxels through space other rays of the scan freed: near the camera the
 //! rays of a frame all cross the same few voxels, so the rest of the walk would repeat what is
-//! done. 17x OctoMap's throughput at 0.1 m (a sixteenth of its instructions per point), labels
-//! 99.93% alike (0: every walk reaches the origin, 99.955%).
+//! done. 17-19x OctoMap's throughput at 0.1 m (an eighteenth of its instructions per point),
+//! labels 99.93% alike (0: every walk reaches the origin, 99.955%). What the stop loses lies at
+//! the edges of the fan: the image's border and occluding silhouettes, where a joined ray is the
+//! only one through the voxels beside it. Walking such rays on past their neighbours' range (tried
+//! on organized scans) cut the voxels a scan loses 45-fold, but cost more time than the shorter
+//! runs it allowed saved, so it was not kept.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
