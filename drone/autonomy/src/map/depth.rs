@@ -96,7 +96,6 @@ pub fn world_points(
     if !(k.fx.is_finite() && k.fy.is_finite() && k.fx != 0.0 && k.fy != 0.0) {
         return Err(DepthError::Intrinsics);
     }
-    let stride = filter.stride.max(1) as usize;
     // Monomorphised per encoding, and each column's ray slope divided once per image, not per
     // pixel: the back-projection stays bit for bit the same.
     match pixels {
@@ -105,7 +104,6 @@ pub fn world_points(
             k,
             world_from_camera,
             filter,
-            stride,
             out,
         ),
         DepthPixels::Metres(d) => back_project(
@@ -113,7 +111,6 @@ pub fn world_points(
             k,
             world_from_camera,
             filter,
-            stride,
             out,
         ),
     }
@@ -127,10 +124,10 @@ fn back_project(
     k: &CameraModel,
     world_from_camera: &Isometry3<f64>,
     filter: &DepthFilter,
-    stride: usize,
     out: &mut Vec<Point3<f32>>,
 ) {
     let (w, h) = (k.width as usize, k.height as usize);
+    let stride = filter.stride.max(1) as usize;
     let rot = world_from_camera.rotation.to_rotation_matrix().into_inner();
     let t = world_from_camera.translation.vector;
     let columns: Vec<(usize, f64)> = (0..w).step_by(stride).map(|u| (u, (u as f64 - k.cx) / k.fx)).collect();
