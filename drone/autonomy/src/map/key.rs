@@ -318,6 +318,12 @@ impl RaysFrom {
             // Back across the border crossed last going forward (on a tie OctoMap steps y before
             // x and z before both, so back along x first, then y). An axis back in the origin's
             // slab is out of the race (once per axis and ray: a branch, cheaper than a select).
+            // The axis is a branch too, though it is the walk's most mispredicted one: a race
+            // chosen with selects (crossings in 2^-40 m fixed point, the same voxels) cut
+            // callgrind's mispredicts from 9.5 M to 2.7-4.1 M per 20 frames but took 1.24-1.29 G
+            // instructions against 0.84 G (dynamic axis: per-axis state no longer in registers,
+            // and a block lookup on every step or a crossing branch as hard to predict), and was
+            // no faster.
             let stop = if ex >= ey && ex >= ez {
                 key = key.wrapping_add(sx);
                 ex -= dx;
