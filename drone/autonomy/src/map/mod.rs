@@ -22,7 +22,10 @@
 //! the edges of the fan: the image's border and occluding silhouettes, where a joined ray is the
 //! only one through the voxels beside it. Walking such rays on past their neighbours' range (tried
 //! on organized scans) cut the voxels a scan loses 45-fold, but cost more time than the shorter
-//! runs it allowed saved, so it was not kept.
+//! runs it allowed saved, so it was not kept. The best trade measured so far, also not kept: the
+//! rays to a voxel's second to fourth sub-voxels walked after all others with a run of 6 took
+//! 12.6% fewer instructions, but left labels 99.912% alike (99.910% at 5 m, 99.951% at 0.05 m),
+//! a hair over the 99.9% the map is held to.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
