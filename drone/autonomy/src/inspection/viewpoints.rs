@@ -2,8 +2,9 @@
 //! at it, and four viewpoints on a square of side `square_side` around the approach point in the
 //! plane parallel to the marker (top-left, top-right, bottom-right, bottom-left as the drone sees
 //! them), heading locked on the marker. Where a viewpoint is in collision, out of the flight
-//! volume, or cannot see the marker past an obstacle, the standoff and then the square shrink
-//! until every viewpoint works; failing that, the target is flagged with the reason.
+//! volume, or cannot see the marker past an obstacle, the standoff and the square shrink, the
+//! least that makes every viewpoint work; failing that, the viewpoints in trouble move one by one
+//! to the nearest place that works, and failing that the target is flagged with the reason.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -202,42 +203,62 @@ pub fn place(
         (0..=steps).map(|k| between(params.standoff_m, params.min_standoff_m, k)).collect();
     let sides: Vec<f64> =
         (0..=steps).map(|k| between(params.square_side_m, params.min_square_side_m, k)).collect();
-    let mut first_problem = None;
-    // The sizes with the fewest viewpoints in trouble (the larger among equals), for the fallback.
+    // Every pair of sizes, the nearest to eqs. 3-4 first: by how far the farthest-moved viewpoint
+    // (a corner, unless the square keeps its size) is from where the configured sizes put it, the
+    // larger standoff first among equals. Nearness, not an order of shrinking, is what keeps one
+    // stray voxel from costing much: in the plant, one beside the 1 m square at a 1.66 m standoff
+    // shrank it to 0.3 m (corners 0.6 m from their ideal) where a 1.49 m standoff kept it whole
+    // (0.51 m).
+    let mut sizes: Vec<(f64, f64, f64)> = standoffs
+        .iter()
+        .flat_map(|&standoff| sides.iter().map(move |&side| (standoff, side)))
+        .map(|(standoff, side)| {
+            let closer = params.standoff_m - standoff;
+            let corner_in = (params.square_side_m - side) / 2.0;
+            // A corner moves in along both square axes and along the normal.
+            let moved = (closer * closer + 2.0 * corner_in * corner_in).sqrt();
+            (moved, standoff, side)
+        })
+        .collect();
+    sizes.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
+    let mut first_problem: Option<String> = None;
+    // Why the candidate tried just before failed: what kept the chosen set from being nearer.
+    let mut last_problem: Option<String> = None;
+    // The sizes with the fewest viewpoints in trouble (the nearest among equals), for the fallback.
     let mut fewest = (usize::MAX, params.standoff_m, params.square_side_m);
-    // Prefer the configured standoff, shrinking the square first (it keeps the approach where the
-    // paper puts it), then come closer.
-    for &standoff in &standoffs {
-        for &side in &sides {
-            let (approach, square) = ideal(world_from_marker, standoff, side);
-            let mut troubles = std::iter::once(&approach)
-                .chain(&square)
-                .filter_map(|vp| problem(vp, &marker, &normal, validity, params));
-            match troubles.next() {
-                None => {
-                    let ideal_sizes = standoff == params.standoff_m && side == params.square_side_m;
-                    return TargetViewpoints {
-                        approach,
-                        square,
-                        standoff_m: standoff,
-                        square_side_m: side,
-                        placement: if ideal_sizes { Placement::Ideal } else { Placement::Adjusted },
-                        reason: match first_problem {
-                            Some(why) if !ideal_sizes => {
-                                format!("standoff {standoff:.2} m, square {side:.2} m: {why}")
-                            }
-                            _ => String::new(),
-                        },
-                    };
-                }
-                Some(why) => {
-                    // Counted only as far as it could beat the fewest so far.
-                    let count = 1 + troubles.take(fewest.0 - 1).count();
-                    if count < fewest.0 {
-                        fewest = (count, standoff, side);
+    for &(_, standoff, side) in &sizes {
+        let (approach, square) = ideal(world_from_marker, standoff, side);
+        let mut troubles = std::iter::once(&approach)
+            .chain(&square)
+            .filter_map(|vp| problem(vp, &marker, &normal, validity, params));
+        match troubles.next() {
+            None => {
+                // The configured sizes come first: only they have no problem before them.
+                let ideal_sizes = first_problem.is_none();
+                let reason = match (first_problem, last_problem) {
+                    (Some(why), Some(last)) if !last.ends_with(why.as_str()) => {
+                        format!("standoff {standoff:.2} m, square {side:.2} m: {why}; {last}")
                     }
-                    first_problem.get_or_insert(why);
+                    (Some(why), _) => format!("standoff {standoff:.2} m, square {side:.2} m: {why}"),
+                    (None, _) => String::new(),
+                };
+                return TargetViewpoints {
+                    approach,
+                    square,
+                    standoff_m: standoff,
+                    square_side_m: side,
+                    placement: if ideal_sizes { Placement::Ideal } else { Placement::Adjusted },
+                    reason,
+                };
+            }
+            Some(why) => {
+                // Counted only as far as it could beat the fewest so far.
+                let count = 1 + troubles.take(fewest.0 - 1).count();
+                if count < fewest.0 {
+                    fewest = (count, standoff, side);
                 }
+                last_problem = Some(format!("at {standoff:.2} m and {side:.2} m, {why}"));
+                first_problem.get_or_insert(why);
             }
         }
     }
@@ -427,6 +448,52 @@ mod tests {
         let v = place(&m, &ViewpointParams::default(), &Validity::new(&screen, shape, 0.1, 0.1));
         assert_eq!(v.placement, Placement::Infeasible);
         assert!(v.reason.contains("hidden") || v.reason.contains("collision"), "{}", v.reason);
+    }
+
+    #[test]
+    fn the_working_sizes_nearest_the_ideal_win_over_shrinking_the_square_first() {
+        let shape = DroneShape::Sphere { radius_m: 0.3 };
+        let (marker, normal) = (Point3::new(5.0, 8.8, 1.5), Vector3::new(0.0, -1.0, 0.0));
+        let m = marker_frame(marker.coords, normal);
+        // A thin slab 2.1 m up, in the plane of the configured square: at the configured standoff
+        // only the 0.3 m square clears it (its corners 0.49 m from their ideal), at 1.66 m a
+        // 0.6 m square does (0.44 m).
+        let slab = world(r#", {"name": "slab", "center": [5, 6.8, 2.6], "size": [10, 0.1, 1.0]}"#);
+        let env = Environment::world(&slab);
+        let validity = Validity::new(&env, shape, 0.1, 0.1);
+        let params = ViewpointParams::default();
+        let v = place(&m, &params, &validity);
+        assert_eq!(v.placement, Placement::Adjusted, "{}", v.reason);
+        let (_, ideal_square) = ideal(&m, params.standoff_m, params.square_side_m);
+        let farthest = |square: &[Viewpoint; 4]| {
+            square
+                .iter()
+                .zip(&ideal_square)
+                .map(|(a, b)| (a.position - b.position).norm())
+                .fold(0.0, f64::max)
+        };
+        let chosen = farthest(&v.square);
+        assert!(chosen < 0.45 && v.standoff_m < params.standoff_m, "{chosen} m: {}", v.reason);
+        assert!(v.reason.contains("in collision"), "{}", v.reason);
+        // No working set of the grid is nearer.
+        let steps = params.steps as f64;
+        for i in 0..=params.steps {
+            for j in 0..=params.steps {
+                let standoff =
+                    params.standoff_m - (params.standoff_m - params.min_standoff_m) * i as f64 / steps;
+                let side = params.square_side_m
+                    - (params.square_side_m - params.min_square_side_m) * j as f64 / steps;
+                let (approach, square) = ideal(&m, standoff, side);
+                if farthest(&square) < chosen - 1e-9 {
+                    assert!(
+                        std::iter::once(&approach)
+                            .chain(&square)
+                            .any(|vp| problem(vp, &marker, &normal, &validity, &params).is_some()),
+                        "{standoff} m, {side} m works and is nearer"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
