@@ -45,6 +45,7 @@ pub mod key;
 mod marks;
 pub mod pcd;
 pub mod query;
+mod unseen;
 
 use nalgebra::Point3;
 use serde::Deserialize;

@@ -131,8 +131,6 @@ pub const SHORTCUT_MARGIN_M: f64 = 0.1;
 /// How far a path's centre may leave the heights between its start and goal before the planner
 /// looks beyond them, m.
 pub const VERTICAL_SLACK_M: f64 = 0.5;
-/// The share of the budget the height band gets first.
-const BAND_SHARE: f64 = 0.7;
 
 /// The flight volume cut to the heights of `problem`'s start and goal, widened by the drone's
 /// `radius_m` (the bounds count as walls) and [`VERTICAL_SLACK_M`].
@@ -146,12 +144,16 @@ pub fn height_band(bounds: &Bounds, problem: &Problem, radius_m: f64) -> Bounds 
     band
 }
 
-/// Plans in the height band first, then, if that found no exact path, in the whole volume with
-/// the budget left. With unknown space free, a path that dives under what the depth camera has
-/// seen goes where it has not: a plant run planned under the mapped upper part of a wall's end,
-/// at 0.6 m, and clipped its unseen lower corner. Paths at the mission's heights stay where the
-/// drone has been looking.
-pub fn plan_in_band(
+/// Plans in the height band first, then, if that found no exact path, in the whole volume; in
+/// each, with the unseen backs of seen surfaces solid first
+/// ([`OccupancyMap::with_unseen_backs`](uav_autonomy::map::OccupancyMap::with_unseen_backs), where
+/// unknown space is free), then in the map as it is (a goal beside such a back, a gap it closes).
+/// Each try but the last gets [`TRY_SHARE`] of the budget left.
+///
+/// With unknown space free, a path that dives under what the depth camera has seen goes where it
+/// has not: a plant run planned under the mapped upper part of a wall's end, at 0.6 m, and clipped
+/// its unseen lower corner. Paths at the mission's heights stay where the drone has been looking.
+pub fn plan_in_map(
     map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
     bounds: Bounds,
     unknown: UnknownPolicy,
@@ -159,18 +161,38 @@ pub fn plan_in_band(
     settings: &PlanSettings,
 ) -> PlanOutcome {
     let band = height_band(&bounds, problem, settings.radius_m);
-    if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
-        return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
+    let volumes: &[Bounds] = if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
+        &[bounds][..]
+    } else {
+        &[band, bounds]
+    };
+    let solid = (unknown == UnknownPolicy::Free).then(|| std::sync::Arc::new(map.with_unseen_backs()));
+    let maps: Vec<_> = solid.into_iter().chain([map]).collect();
+    let tries: Vec<(&Bounds, &std::sync::Arc<_>)> =
+        volumes.iter().flat_map(|v| maps.iter().map(move |m| (v, m))).collect();
+    let mut spent_ms = 0.0;
+    let mut last = None;
+    for (i, (volume, map)) in tries.iter().enumerate() {
+        let left_ms = (settings.budget_ms - spent_ms).max(0.0);
+        let share = if i + 1 == tries.len() { 1.0 } else { TRY_SHARE };
+        let these = PlanSettings { budget_ms: left_ms * share, ..settings.clone() };
+        let outcome = plan(
+            &Environment::map_with_field(std::sync::Arc::clone(map), **volume, unknown),
+            problem,
+            &these,
+        );
+        spent_ms += outcome.time_ms;
+        if outcome.solution.status == Status::Exact {
+            return PlanOutcome { time_ms: spent_ms, ..outcome };
+        }
+        last = Some(outcome);
     }
-    let first = PlanSettings { budget_ms: settings.budget_ms * BAND_SHARE, ..settings.clone() };
-    let banded = plan(&Environment::map_with_field(map.clone(), band, unknown), problem, &first);
-    if banded.solution.status == Status::Exact {
-        return banded;
-    }
-    let rest = PlanSettings { budget_ms: (settings.budget_ms - banded.time_ms).max(0.0), ..settings.clone() };
-    let whole = plan(&Environment::map_with_field(map, bounds, unknown), problem, &rest);
-    PlanOutcome { time_ms: banded.time_ms + whole.time_ms, ..whole }
+    let last = last.expect("one try at least");
+    PlanOutcome { time_ms: spent_ms, ..last }
 }
+
+/// The share of the budget left each try of [`plan_in_map`] but the last gets.
+const TRY_SHARE: f64 = 0.6;
 
 /// How far a start in collision may be moved to the nearest free point, m.
 const START_REPAIR_M: f64 = 0.3;
@@ -314,7 +336,7 @@ pub async fn run(
                         let map = mirror.map().clone();
                         let version = map.version();
                         let outcome = clock.compute(move || {
-                            plan_in_band(map, bounds, unknown, &problem, &settings)
+                            plan_in_map(map, bounds, unknown, &problem, &settings)
                         }).await;
                         match outcome {
                             Ok(o) => Ok(reply(&req, &o, version, &host, clock.now_ns())),
@@ -426,11 +448,55 @@ mod tests {
             resolution_m: 0.05,
             deterministic: false,
         };
-        let out = plan_in_band(std::sync::Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
+        let out = plan_in_map(std::sync::Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
         assert_eq!(out.solution.status, Status::Exact);
         let lowest = out.path.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
         assert!(lowest >= 1.5 - VERTICAL_SLACK_M - 1e-6, "the path dived to {lowest:.2} m: {:?}", out.path);
         assert!(out.path.iter().any(|p| p.y > 4.9), "it went round the wall's end: {:?}", out.path);
+    }
+
+    #[test]
+    fn paths_keep_clear_of_a_surfaces_unseen_back_yet_reach_a_goal_beside_it() {
+        use uav_autonomy::map::{MapParams, OccupancyMap};
+        // A wall along y at x = 3.05 seen from its west side up to its end at y = 4: the voxels
+        // behind its face are unknown, free to an open-minded planner.
+        let mut map = OccupancyMap::new(MapParams { resolution_m: 0.1, ..MapParams::default() }).unwrap();
+        for i in 0..40 {
+            for k in 0..20 {
+                let (y, z) = (0.05 + 0.1 * i as f32, 0.55 + 0.1 * k as f32);
+                map.insert_scan(&Point3::new(0.05, y, z), &[Point3::new(3.05, y, z)]);
+            }
+        }
+        let bounds = Bounds { min: [0.0, 0.0, 0.0], max: [6.0, 6.0, 3.0] };
+        let settings = PlanSettings {
+            radius_m: 0.45,
+            margin_m: 0.0,
+            budget_ms: 400.0,
+            seed: 5,
+            simplify: true,
+            resolution_m: 0.05,
+            deterministic: true,
+        };
+        let map = std::sync::Arc::new(map);
+        let solid = Environment::map(map.with_unseen_backs(), bounds, UnknownPolicy::Free);
+        let backs_kept = Validity::new(&solid, DroneShape::Sphere { radius_m: 0.45 }, 0.0, 0.05);
+        let plan_to = |goal: Point3<f64>| {
+            let problem = Problem { start: Point3::new(2.0, 2.0, 1.5), goal, goal_tolerance_m: 0.05 };
+            plan_in_map(map.clone(), bounds, UnknownPolicy::Free, &problem, &settings)
+        };
+        // Round the wall's end to its east side: every segment clear of the solid back.
+        let out = plan_to(Point3::new(4.0, 2.0, 1.5));
+        assert_eq!(out.solution.status, Status::Exact);
+        assert!(
+            out.path.windows(2).all(|w| backs_kept.motion_valid(&w[0], &w[1])),
+            "the path grazes the wall's unseen back: {:?}",
+            out.path
+        );
+        // A goal 0.4 m from the back (0.5 m from what was seen) is still reached.
+        let beside = Point3::new(3.6, 2.0, 1.5);
+        assert!(!backs_kept.is_valid(&beside));
+        let out = plan_to(beside);
+        assert_eq!(out.solution.status, Status::Exact, "{:?}", out.path);
     }
 
     #[test]
