@@ -144,15 +144,13 @@ pub fn height_band(bounds: &Bounds, problem: &Problem, radius_m: f64) -> Bounds 
     band
 }
 
-/// Plans in the height band first, then, if that found no exact path, in the whole volume; in
-/// each, with the unseen backs of seen surfaces solid first
+/// Plans with the unseen backs of seen surfaces solid
 /// ([`OccupancyMap::with_unseen_backs`](uav_autonomy::map::OccupancyMap::with_unseen_backs), where
-/// unknown space is free), then in the map as it is (a goal beside such a back, a gap it closes).
-/// Each try but the last gets [`TRY_SHARE`] of the budget left.
-///
-/// With unknown space free, a path that dives under what the depth camera has seen goes where it
-/// has not: a plant run planned under the mapped upper part of a wall's end, at 0.6 m, and clipped
-/// its unseen lower corner. Paths at the mission's heights stay where the drone has been looking.
+/// unknown space is free), or in the map as it is where that leaves no valid start or goal (one
+/// beside such a back); in the height band first ([`plan_banded`]). A gap the backs close is not
+/// tried again without them: the share of the budget that would take starves the long plans (the
+/// plant's longest standard problem failed within 300 ms when each of four tries, band or whole,
+/// backs or not, got 60% of what was left).
 pub fn plan_in_map(
     map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
     bounds: Bounds,
@@ -160,39 +158,54 @@ pub fn plan_in_map(
     problem: &Problem,
     settings: &PlanSettings,
 ) -> PlanOutcome {
-    let band = height_band(&bounds, problem, settings.radius_m);
-    let volumes: &[Bounds] = if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
-        &[bounds][..]
-    } else {
-        &[band, bounds]
-    };
-    let solid = (unknown == UnknownPolicy::Free).then(|| std::sync::Arc::new(map.with_unseen_backs()));
-    let maps: Vec<_> = solid.into_iter().chain([map]).collect();
-    let tries: Vec<(&Bounds, &std::sync::Arc<_>)> =
-        volumes.iter().flat_map(|v| maps.iter().map(move |m| (v, m))).collect();
-    let mut spent_ms = 0.0;
-    let mut last = None;
-    for (i, (volume, map)) in tries.iter().enumerate() {
-        let left_ms = (settings.budget_ms - spent_ms).max(0.0);
-        let share = if i + 1 == tries.len() { 1.0 } else { TRY_SHARE };
-        let these = PlanSettings { budget_ms: left_ms * share, ..settings.clone() };
-        let outcome = plan(
-            &Environment::map_with_field(std::sync::Arc::clone(map), **volume, unknown),
-            problem,
-            &these,
-        );
-        spent_ms += outcome.time_ms;
-        if outcome.solution.status == Status::Exact {
-            return PlanOutcome { time_ms: spent_ms, ..outcome };
-        }
-        last = Some(outcome);
+    if unknown != UnknownPolicy::Free {
+        return plan_banded(map, bounds, unknown, problem, settings);
     }
-    let last = last.expect("one try at least");
-    PlanOutcome { time_ms: spent_ms, ..last }
+    // The copy and the checks count in the budget (wall time: a few milliseconds over the plant).
+    let meter = Meter::new(settings.deterministic);
+    let solid = std::sync::Arc::new(map.with_unseen_backs());
+    // Two clearance scans, without the distance field a plan builds.
+    let ends_free = {
+        let env = Environment::map(std::sync::Arc::clone(&solid), bounds, unknown);
+        let shape = DroneShape::Sphere { radius_m: settings.radius_m };
+        let validity = Validity::new(&env, shape, settings.margin_m, settings.resolution_m);
+        validity.is_valid(&problem.goal)
+            && (validity.is_valid(&problem.start) || nearest_free(&validity, &problem.start).is_some())
+    };
+    let prepared_ms = meter.spent_ms();
+    let rest = PlanSettings { budget_ms: (settings.budget_ms - prepared_ms).max(0.0), ..settings.clone() };
+    let outcome = plan_banded(if ends_free { solid } else { map }, bounds, unknown, problem, &rest);
+    PlanOutcome { time_ms: prepared_ms + outcome.time_ms, ..outcome }
 }
 
-/// The share of the budget left each try of [`plan_in_map`] but the last gets.
-const TRY_SHARE: f64 = 0.6;
+/// Plans in the height band first, then, if that found no exact path, in the whole volume with
+/// the budget left. With unknown space free, a path that dives under what the depth camera has
+/// seen goes where it has not: a plant run planned under the mapped upper part of a wall's end,
+/// at 0.6 m, and clipped its unseen lower corner. Paths at the mission's heights stay where the
+/// drone has been looking.
+fn plan_banded(
+    map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
+    bounds: Bounds,
+    unknown: UnknownPolicy,
+    problem: &Problem,
+    settings: &PlanSettings,
+) -> PlanOutcome {
+    let band = height_band(&bounds, problem, settings.radius_m);
+    if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
+        return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
+    }
+    let first = PlanSettings { budget_ms: settings.budget_ms * BAND_SHARE, ..settings.clone() };
+    let banded = plan(&Environment::map_with_field(map.clone(), band, unknown), problem, &first);
+    if banded.solution.status == Status::Exact {
+        return banded;
+    }
+    let rest = PlanSettings { budget_ms: (settings.budget_ms - banded.time_ms).max(0.0), ..settings.clone() };
+    let whole = plan(&Environment::map_with_field(map, bounds, unknown), problem, &rest);
+    PlanOutcome { time_ms: banded.time_ms + whole.time_ms, ..whole }
+}
+
+/// The share of the budget the height band gets first.
+const BAND_SHARE: f64 = 0.7;
 
 /// How far a start in collision may be moved to the nearest free point, m.
 const START_REPAIR_M: f64 = 0.3;
@@ -428,8 +441,16 @@ mod tests {
             })
             .filter(|p| p.y < 5.0)
             .collect();
+        // And the gap seen through to the far side of the room, along its edge (unseen, the voxels
+        // beside the wall's end would count solid, and the 1 m gap would not fit the drone).
+        let through: Vec<Point3<f32>> = (0..10)
+            .flat_map(|j| {
+                (0..20).map(move |k| Point3::new(5.95, 5.05 + 0.1 * j as f32, 1.05 + 0.1 * k as f32))
+            })
+            .collect();
         for _ in 0..3 {
             map.insert_scan(&Point3::new(1.0, 3.0, 2.0), &hits);
+            map.insert_scan(&Point3::new(1.0, 5.05, 2.0), &through);
         }
         let bounds = Bounds { min: [0.0, 0.0, 0.0], max: [6.0, 6.0, 3.0] };
         let problem = Problem {
