@@ -4,8 +4,11 @@
 //! environment is the drone's map, mirrored from its deltas like any other follower, or, offline,
 //! the exact world geometry.
 
+use std::sync::Arc;
+
 use nalgebra::{Point3, Vector3};
 use tokio::sync::watch;
+use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::rrt_star::{self, RrtStarConfig};
 use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
@@ -152,21 +155,21 @@ pub fn height_band(bounds: &Bounds, problem: &Problem, radius_m: f64) -> Bounds 
 /// plant's longest standard problem failed within 300 ms when each of four tries, band or whole,
 /// backs or not, got 60% of what was left).
 pub fn plan_in_map(
-    map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
+    map: Arc<OccupancyMap>,
     bounds: Bounds,
     unknown: UnknownPolicy,
     problem: &Problem,
     settings: &PlanSettings,
 ) -> PlanOutcome {
     if unknown != UnknownPolicy::Free {
-        return plan_banded(map, bounds, unknown, problem, settings);
+        return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
     }
     // The copy and the checks count in the budget (wall time: a few milliseconds over the plant).
     let meter = Meter::new(settings.deterministic);
-    let solid = std::sync::Arc::new(map.with_unseen_backs());
+    let solid = Arc::new(map.with_unseen_backs());
     // Two clearance scans, without the distance field a plan builds.
     let ends_free = {
-        let env = Environment::map(std::sync::Arc::clone(&solid), bounds, unknown);
+        let env = Environment::map(Arc::clone(&solid), bounds, unknown);
         let shape = DroneShape::Sphere { radius_m: settings.radius_m };
         let validity = Validity::new(&env, shape, settings.margin_m, settings.resolution_m);
         validity.is_valid(&problem.goal)
@@ -174,7 +177,7 @@ pub fn plan_in_map(
     };
     let prepared_ms = meter.spent_ms();
     let rest = PlanSettings { budget_ms: (settings.budget_ms - prepared_ms).max(0.0), ..settings.clone() };
-    let outcome = plan_banded(if ends_free { solid } else { map }, bounds, unknown, problem, &rest);
+    let outcome = plan_banded(if ends_free { solid } else { map }, bounds, problem, &rest);
     PlanOutcome { time_ms: prepared_ms + outcome.time_ms, ..outcome }
 }
 
@@ -184,12 +187,12 @@ pub fn plan_in_map(
 /// at 0.6 m, and clipped its unseen lower corner. Paths at the mission's heights stay where the
 /// drone has been looking.
 fn plan_banded(
-    map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
+    map: Arc<OccupancyMap>,
     bounds: Bounds,
-    unknown: UnknownPolicy,
     problem: &Problem,
     settings: &PlanSettings,
 ) -> PlanOutcome {
+    let unknown = UnknownPolicy::Free;
     let band = height_band(&bounds, problem, settings.radius_m);
     if band.min[2] <= bounds.min[2] && band.max[2] >= bounds.max[2] {
         return plan(&Environment::map_with_field(map, bounds, unknown), problem, settings);
@@ -469,7 +472,7 @@ mod tests {
             resolution_m: 0.05,
             deterministic: false,
         };
-        let out = plan_in_map(std::sync::Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
+        let out = plan_in_map(Arc::new(map), bounds, UnknownPolicy::Free, &problem, &settings);
         assert_eq!(out.solution.status, Status::Exact);
         let lowest = out.path.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
         assert!(lowest >= 1.5 - VERTICAL_SLACK_M - 1e-6, "the path dived to {lowest:.2} m: {:?}", out.path);
@@ -498,7 +501,7 @@ mod tests {
             resolution_m: 0.05,
             deterministic: true,
         };
-        let map = std::sync::Arc::new(map);
+        let map = Arc::new(map);
         let solid = Environment::map(map.with_unseen_backs(), bounds, UnknownPolicy::Free);
         let backs_kept = Validity::new(&solid, DroneShape::Sphere { radius_m: 0.45 }, 0.0, 0.05);
         let plan_to = |goal: Point3<f64>| {
