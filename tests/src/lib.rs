@@ -2,6 +2,7 @@
 //! processes over Zenoh on loopback or in the deterministic lockstep host, and assert on the
 //! simulator's ground truth.
 
+pub mod bench_args;
 pub mod inspection;
 pub mod lockstep;
 pub mod plant_scans;

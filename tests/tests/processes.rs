@@ -142,6 +142,29 @@ fn binaries_explain_bad_input() {
     }
 }
 
+#[test]
+fn bench_binaries_answer_help_and_name_an_unknown_flag() {
+    let benches = [
+        env!("CARGO_BIN_EXE_aruco-bench"),
+        env!("CARGO_BIN_EXE_lockstep-bench"),
+        env!("CARGO_BIN_EXE_map-bench"),
+        env!("CARGO_BIN_EXE_mission-bench"),
+        env!("CARGO_BIN_EXE_offload-bench"),
+        env!("CARGO_BIN_EXE_plan-bench"),
+    ];
+    for b in benches {
+        let out = Command::new(b).arg("--help").output().unwrap();
+        let help = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success() && help.starts_with("usage: "), "{b}: {help}");
+        let out = Command::new(b).arg("--bogus").env_remove("RUST_BACKTRACE").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("unknown flag --bogus") && err.contains("usage: "),
+            "{b}: {err}"
+        );
+    }
+}
+
 /// Asserts the acceptance of the inspections in `result` (`uav_e2e::inspection`).
 pub(crate) fn check_inspections(result: &serde_json::Value, world: &str, mission: &str) {
     let world = uav_autonomy::world::World::load(std::path::Path::new(world)).unwrap();

@@ -70,13 +70,7 @@ fn args() -> anyhow::Result<Args> {
                     value()?.split(',').map(str::parse).collect::<Result<_, _>>().context("--windows")?;
                 a.windows = Some(v.try_into().map_err(|_| anyhow::anyhow!("--windows takes MIN,MAX,STEP"))?);
             }
-            "-h" | "--help" => {
-                println!(
-                    "aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K [--only CATEGORY]] [--windows MIN,MAX,STEP]"
-                );
-                std::process::exit(0);
-            }
-            other => anyhow::bail!("unknown argument {other}"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     Ok(a)
@@ -247,6 +241,8 @@ fn json_pose(p: &Isometry3<f64>) -> String {
     let t = p.translation.vector;
     format!("\"rvec\":[{:.8},{:.8},{:.8}],\"tvec\":[{:.8},{:.8},{:.8}]", r.x, r.y, r.z, t.x, t.y, t.z)
 }
+
+const USAGE: &str = "usage: aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K [--only CATEGORY]] [--windows MIN,MAX,STEP]";
 
 fn main() -> anyhow::Result<()> {
     let args = args()?;

@@ -9,10 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use uav_autonomy::executive::Mission;
 use uav_e2e::inspection::inspection_problems;
 use uav_e2e::lockstep::{LockstepMission, fly};
+
+const USAGE: &str = "usage: lockstep-bench [--world FILE] [--mission FILE] [--seed N] [--runs N]";
 
 fn main() -> anyhow::Result<()> {
     if std::env::var_os("RUST_LOG").is_some() {
@@ -30,7 +32,7 @@ fn main() -> anyhow::Result<()> {
             "--mission" => mission = value()?.into(),
             "--seed" => seed = value()?.parse().context("--seed")?,
             "--runs" => runs = value()?.parse().context("--runs")?,
-            other => bail!("unknown flag {other} (known: --world --mission --seed --runs)"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     let mission_text =

@@ -65,14 +65,10 @@ fn args() -> anyhow::Result<Args> {
             "--octomap" => a.octomap = Some(value()?.into()),
             "--max-range" => a.max_range_m = value()?.parse().context("--max-range")?,
             "--merge-run" => a.merge_run_voxels = value()?.parse().context("--merge-run")?,
-            "--help" | "-h" => {
-                println!("{USAGE}");
-                std::process::exit(0);
-            }
             "--dir" => a.dir = value()?.into(),
             "--callgrind" => a.callgrind = true,
             "--insert-only" => a.insert_only = Some(value()?.parse().context("--insert-only")?),
-            other => bail!("unknown argument {other}\n{USAGE}"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     if a.resolutions.is_empty() {

@@ -50,7 +50,7 @@ fn args() -> anyhow::Result<Args> {
                 "offload" => a.offload = true,
                 other => bail!("--compare {other}: policy or offload"),
             },
-            other => bail!("unknown flag {other} (known: --world --speed --seed --out --compare)"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     Ok(a)
@@ -89,6 +89,9 @@ fn run(a: &Args, name: &str, mission: &Path, extra: &[&str]) -> anyhow::Result<(
         .with_context(|| format!("{name}: no mission.json (the demo exited {status})"))?;
     Ok((serde_json::from_str(&text)?, wall_s))
 }
+
+const USAGE: &str =
+    "usage: mission-bench [--world FILE] [--speed X] [--seed N] [--out DIR] [--compare policy|offload]";
 
 fn main() -> anyhow::Result<()> {
     let a = args()?;

@@ -45,7 +45,7 @@ fn args() -> anyhow::Result<Args> {
             "--seeds" => a.seeds = value()?.parse().context("--seeds")?,
             "--budget-ms" => a.budget_ms = value()?.parse().context("--budget-ms")?,
             "--frames" => a.frames = value()?.parse().context("--frames")?,
-            other => bail!("unknown flag {other} (known: --seeds --budget-ms --frames)"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     Ok(a)
@@ -86,6 +86,8 @@ async fn ask(
     let reply: PlanReply = bus.query(key, request, Duration::from_secs(30)).await?;
     Ok((watch.elapsed_ms(), reply))
 }
+
+const USAGE: &str = "usage: offload-bench [--seeds 5] [--budget-ms 300] [--frames 120]";
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {

@@ -51,6 +51,8 @@ fn rate(validity: &Validity<'_>, bounds: &uav_autonomy::world::Bounds) -> f64 {
     states.len() as f64 / watch.elapsed().as_secs_f64()
 }
 
+const USAGE: &str = "usage: plan-bench [--seeds 10] [--ompl BIN]";
+
 fn main() -> anyhow::Result<()> {
     let mut seeds = 10u64;
     let mut ompl = None;
@@ -59,7 +61,7 @@ fn main() -> anyhow::Result<()> {
         match a.as_str() {
             "--seeds" => seeds = args.next().context("--seeds N")?.parse()?,
             "--ompl" => ompl = Some(args.next().context("--ompl BIN")?),
-            other => bail!("unknown argument {other}"),
+            other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
         }
     }
     let world = uav_e2e::plant_scans::plant();
