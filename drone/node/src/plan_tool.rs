@@ -10,7 +10,7 @@ use uav_autonomy::plan::env::{Environment, UnknownPolicy};
 use uav_autonomy::plan::{Problem, path_length};
 use uav_autonomy::world::{Bounds, World};
 
-use crate::nodes::planner::{PlanSettings, plan};
+use crate::nodes::planner::{PlanSettings, plan, plan_in_map};
 
 /// Arguments of `uav-drone plan`.
 #[derive(Debug, Clone, clap::Args)]
@@ -68,7 +68,17 @@ pub fn parse_point(s: &str) -> Result<Point3<f64>, String> {
 /// Runs the command and returns what it prints.
 pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
     let world = args.world.as_ref().map(|w| World::load(w)).transpose()?;
-    let env = match (&args.map, &world) {
+    let problem = Problem { start: args.start, goal: args.goal, goal_tolerance_m: args.goal_tolerance };
+    let settings = PlanSettings {
+        radius_m: args.radius,
+        margin_m: args.margin,
+        budget_ms: args.budget_ms,
+        seed: args.seed,
+        simplify: args.simplify,
+        resolution_m: 0.05,
+        deterministic: false,
+    };
+    let out = match (&args.map, &world) {
         (Some(path), _) => {
             let map = crate::map_tool::read(path)?;
             let bounds = if let Some(w) = &world {
@@ -80,22 +90,12 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
             };
             let unknown =
                 if args.unknown == "occupied" { UnknownPolicy::Occupied } else { UnknownPolicy::Free };
-            Environment::map_with_field(map, bounds, unknown)
+            // As the drone plans: the height band, the unseen backs of seen surfaces.
+            plan_in_map(std::sync::Arc::new(map), bounds, unknown, &problem, &settings)
         }
-        (None, Some(w)) => Environment::world(w),
+        (None, Some(w)) => plan(&Environment::world(w), &problem, &settings),
         (None, None) => anyhow::bail!("give --world WORLD.json or --map MAP.bt to plan in"),
     };
-    let problem = Problem { start: args.start, goal: args.goal, goal_tolerance_m: args.goal_tolerance };
-    let settings = PlanSettings {
-        radius_m: args.radius,
-        margin_m: args.margin,
-        budget_ms: args.budget_ms,
-        seed: args.seed,
-        simplify: args.simplify,
-        resolution_m: 0.05,
-        deterministic: false,
-    };
-    let out = plan(&env, &problem, &settings);
     let s = &out.solution;
     let length = if out.path.is_empty() { None } else { Some(path_length(&out.path)) };
     if args.json {
@@ -127,4 +127,67 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
         }
     }
     Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use uav_autonomy::map::{MapParams, OccupancyMap, bt};
+
+    use super::*;
+
+    const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+
+    fn args(start: [f64; 3], goal: [f64; 3]) -> PlanArgs {
+        PlanArgs {
+            world: None,
+            map: None,
+            start: Point3::from(start),
+            goal: Point3::from(goal),
+            radius: 0.45,
+            margin: 0.0,
+            goal_tolerance: 0.05,
+            budget_ms: 300.0,
+            seed: 1,
+            simplify: true,
+            unknown: "free".into(),
+            json: true,
+        }
+    }
+
+    fn status(out: &str) -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(out).unwrap()["status"].clone()
+    }
+
+    #[test]
+    fn plans_in_a_world_and_in_a_bt_map_as_the_drone_does() {
+        let mut a = args([1.2, 5.0, 1.5], [10.5, 6.0, 1.5]);
+        a.world = Some(format!("{ROOT}/config/worlds/plant_20x10.json").into());
+        assert_eq!(status(&run(&a).unwrap()), "exact", "round the plant's wall W1");
+        // A wall at x = 3.05 seen from its west side, written as .bt: a goal 0.4 m from its unseen
+        // back (0.5 m from the face seen) is still reached, as the drone's planner reaches it.
+        let mut map = OccupancyMap::new(MapParams::default()).unwrap();
+        for i in 0..40 {
+            for k in 0..20 {
+                let (y, z) = (0.05 + 0.1 * i as f32, 0.55 + 0.1 * k as f32);
+                map.insert_scan(&Point3::new(0.05, y, z), &[Point3::new(3.05, y, z)]);
+            }
+        }
+        let path = std::env::temp_dir().join(format!("uav-plan-tool-{}.bt", std::process::id()));
+        bt::write(&map, &mut std::fs::File::create(&path).unwrap()).unwrap();
+        let mut a = args([2.0, 2.0, 1.5], [3.6, 2.0, 1.5]);
+        a.map = Some(path.clone());
+        a.world = Some(format!("{ROOT}/config/worlds/arena_5x5.json").into());
+        let out = run(&a).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(status(&out), "exact", "{out}");
+    }
+
+    #[test]
+    fn nothing_to_plan_in_and_a_goal_in_a_box_are_answered() {
+        let e = run(&args([1.0, 1.0, 1.5], [2.0, 2.0, 1.5])).unwrap_err().to_string();
+        assert!(e.contains("--world") && e.contains("--map"), "{e}");
+        let mut a = args([1.2, 5.0, 1.5], [4.0, 7.5, 1.5]);
+        a.world = Some(format!("{ROOT}/config/worlds/plant_20x10.json").into());
+        assert_eq!(status(&run(&a).unwrap()), "invalid_goal", "inside tank A");
+    }
 }
