@@ -131,7 +131,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
 
 #[cfg(test)]
 mod tests {
-    use uav_autonomy::map::{MapParams, OccupancyMap, bt};
+    use uav_autonomy::map::bt;
 
     use super::*;
 
@@ -165,13 +165,7 @@ mod tests {
         assert_eq!(status(&run(&a).unwrap()), "exact", "round the plant's wall W1");
         // A wall at x = 3.05 seen from its west side, written as .bt: a goal 0.4 m from its unseen
         // back (0.5 m from the face seen) is still reached, as the drone's planner reaches it.
-        let mut map = OccupancyMap::new(MapParams::default()).unwrap();
-        for i in 0..40 {
-            for k in 0..20 {
-                let (y, z) = (0.05 + 0.1 * i as f32, 0.55 + 0.1 * k as f32);
-                map.insert_scan(&Point3::new(0.05, y, z), &[Point3::new(3.05, y, z)]);
-            }
-        }
+        let map = crate::nodes::planner::wall_seen_from_its_west_side();
         let path = std::env::temp_dir().join(format!("uav-plan-tool-{}.bt", std::process::id()));
         bt::write(&map, &mut std::fs::File::create(&path).unwrap()).unwrap();
         let mut a = args([2.0, 2.0, 1.5], [3.6, 2.0, 1.5]);

@@ -26,6 +26,9 @@ use uav_autonomy::aruco::{
 use uav_drone::image_io;
 use uav_protocol::clock::Stopwatch;
 
+/// Printed for `--help` and with an unknown flag.
+const USAGE: &str = "usage: aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K [--only CATEGORY]] [--windows MIN,MAX,STEP]";
+
 const CATEGORIES: [&str; 8] = ["easy", "far", "tilt", "blur", "noise", "dark", "occluded", "negative"];
 
 struct Args {
@@ -241,8 +244,6 @@ fn json_pose(p: &Isometry3<f64>) -> String {
     let t = p.translation.vector;
     format!("\"rvec\":[{:.8},{:.8},{:.8}],\"tvec\":[{:.8},{:.8},{:.8}]", r.x, r.y, r.z, t.x, t.y, t.z)
 }
-
-const USAGE: &str = "usage: aruco-bench [--images N] [--seed S] [--dir DIR] [--repeat K [--only CATEGORY]] [--windows MIN,MAX,STEP]";
 
 fn main() -> anyhow::Result<()> {
     let args = args()?;

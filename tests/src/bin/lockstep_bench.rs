@@ -14,6 +14,7 @@ use uav_autonomy::executive::Mission;
 use uav_e2e::inspection::inspection_problems;
 use uav_e2e::lockstep::{LockstepMission, fly};
 
+/// Printed for `--help` and with an unknown flag.
 const USAGE: &str = "usage: lockstep-bench [--world FILE] [--mission FILE] [--seed N] [--runs N]";
 
 fn main() -> anyhow::Result<()> {

@@ -20,6 +20,10 @@ use std::process::Command;
 use anyhow::{Context, bail};
 use uav_protocol::clock::Stopwatch;
 
+/// Printed for `--help` and with an unknown flag.
+const USAGE: &str =
+    "usage: mission-bench [--world FILE] [--speed X] [--seed N] [--out DIR] [--compare policy|offload]";
+
 struct Args {
     world: PathBuf,
     speed: f64,
@@ -89,9 +93,6 @@ fn run(a: &Args, name: &str, mission: &Path, extra: &[&str]) -> anyhow::Result<(
         .with_context(|| format!("{name}: no mission.json (the demo exited {status})"))?;
     Ok((serde_json::from_str(&text)?, wall_s))
 }
-
-const USAGE: &str =
-    "usage: mission-bench [--world FILE] [--speed X] [--seed N] [--out DIR] [--compare policy|offload]";
 
 fn main() -> anyhow::Result<()> {
     let a = args()?;

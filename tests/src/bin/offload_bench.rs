@@ -30,6 +30,9 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus};
 use uav_protocol::{Bus, Clock};
 
+/// Printed for `--help` and with an unknown flag.
+const USAGE: &str = "usage: offload-bench [--seeds 5] [--budget-ms 300] [--frames 120]";
+
 struct Args {
     seeds: u64,
     budget_ms: u32,
@@ -86,8 +89,6 @@ async fn ask(
     let reply: PlanReply = bus.query(key, request, Duration::from_secs(30)).await?;
     Ok((watch.elapsed_ms(), reply))
 }
-
-const USAGE: &str = "usage: offload-bench [--seeds 5] [--budget-ms 300] [--frames 120]";
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {

@@ -23,6 +23,9 @@ use uav_autonomy::plan::{Status, Termination, path_length, simplify, standard_pr
 use uav_drone::nodes::planner::{PlanSettings, plan};
 use uav_protocol::clock::Stopwatch;
 
+/// Printed for `--help` and with an unknown flag.
+const USAGE: &str = "usage: plan-bench [--seeds 10] [--ompl BIN]";
+
 const RADIUS_M: f64 = 0.35;
 const BUDGETS_MS: [f64; 3] = [50.0, 200.0, 1000.0];
 
@@ -50,8 +53,6 @@ fn rate(validity: &Validity<'_>, bounds: &uav_autonomy::world::Bounds) -> f64 {
     std::hint::black_box(valid);
     states.len() as f64 / watch.elapsed().as_secs_f64()
 }
-
-const USAGE: &str = "usage: plan-bench [--seeds 10] [--ompl BIN]";
 
 fn main() -> anyhow::Result<()> {
     let mut seeds = 10u64;

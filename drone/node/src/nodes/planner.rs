@@ -414,6 +414,20 @@ pub fn heading_vector(yaw_rad: f64) -> Vector3<f64> {
     Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0)
 }
 
+/// A wall at x = 3.05 (y 0-4, z 0.5-2.5) seen from its west side only: the voxels behind its face
+/// are unknown (for the tests of planning past unseen backs, here and in `plan_tool`).
+#[cfg(test)]
+pub(crate) fn wall_seen_from_its_west_side() -> OccupancyMap {
+    let mut map = OccupancyMap::new(uav_autonomy::map::MapParams::default()).expect("default parameters");
+    for i in 0..40 {
+        for k in 0..20 {
+            let (y, z) = (0.05 + 0.1 * i as f32, 0.55 + 0.1 * k as f32);
+            map.insert_scan(&Point3::new(0.05, y, z), &[Point3::new(3.05, y, z)]);
+        }
+    }
+    map
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -481,16 +495,8 @@ mod tests {
 
     #[test]
     fn paths_keep_clear_of_a_surfaces_unseen_back_yet_reach_a_goal_beside_it() {
-        use uav_autonomy::map::{MapParams, OccupancyMap};
-        // A wall along y at x = 3.05 seen from its west side up to its end at y = 4: the voxels
-        // behind its face are unknown, free to an open-minded planner.
-        let mut map = OccupancyMap::new(MapParams { resolution_m: 0.1, ..MapParams::default() }).unwrap();
-        for i in 0..40 {
-            for k in 0..20 {
-                let (y, z) = (0.05 + 0.1 * i as f32, 0.55 + 0.1 * k as f32);
-                map.insert_scan(&Point3::new(0.05, y, z), &[Point3::new(3.05, y, z)]);
-            }
-        }
+        // The voxels behind the wall's face are unknown, free to an open-minded planner.
+        let map = wall_seen_from_its_west_side();
         let bounds = Bounds { min: [0.0, 0.0, 0.0], max: [6.0, 6.0, 3.0] };
         let settings = PlanSettings {
             radius_m: 0.45,
