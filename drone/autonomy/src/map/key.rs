@@ -89,7 +89,8 @@ fn floor_small(x: f64) -> i32 {
     const ROUNDER: f64 = 6_755_399_441_055_744.0;
     let sum = x + ROUNDER;
     let nearest = sum.to_bits() as i32;
-    nearest - i32::from(sum - ROUNDER > x)
+    // Wrapping: callers may floor what they then ignore (`NearKeys::batch`: points beyond range).
+    nearest.wrapping_sub(i32::from(sum - ROUNDER > x))
 }
 
 /// Key arithmetic for one resolution.
@@ -386,6 +387,34 @@ const PACKED_FROM_OCTOMAP: u64 = {
     field | (field << FIELD_BITS) | (field << (2 * FIELD_BITS))
 };
 
+/// Points per `PointKeys` batch.
+pub const BATCH_POINTS: usize = 256;
+
+/// What the hit pass needs of a batch of points: per point, where it lies (`HIT`, `BEYOND`,
+/// `OFF_GRID`), and for a hit its packed key and sub-voxel. Structure of arrays, so that
+/// `NearKeys::batch` fills it without branches (vectorised).
+pub struct PointKeys {
+    /// `HIT`, `BEYOND` or `OFF_GRID`.
+    pub kind: [u8; BATCH_POINTS],
+    /// The packed key of a hit.
+    pub packed: [PackedKey; BATCH_POINTS],
+    /// The sub-voxel of a hit (`Grid::key_and_subvoxel`).
+    pub sub: [u8; BATCH_POINTS],
+}
+
+/// Within the range, with a key.
+pub const HIT: u8 = 0;
+/// Beyond the range (or NaN).
+pub const BEYOND: u8 = 1;
+/// Within the range but outside OctoMap's key range.
+pub const OFF_GRID: u8 = 2;
+
+impl Default for PointKeys {
+    fn default() -> Self {
+        Self { kind: [HIT; BATCH_POINTS], packed: [0; BATCH_POINTS], sub: [0; BATCH_POINTS] }
+    }
+}
+
 impl NearKeys {
     /// The packed key and sub-voxel of `p`, `offset` (`p - origin`) away from the origin, or
     /// `None` outside the key range: equal to `Grid::key_and_subvoxel(origin, p)`.
@@ -395,18 +424,52 @@ impl NearKeys {
         offset: &nalgebra::Vector3<f32>,
         p: &Point3<f32>,
     ) -> Option<(PackedKey, u8)> {
+        let (packed, sub, on_grid) = self.key_parts(offset, p);
+        on_grid.then_some((packed, sub))
+    }
+
+    /// `key_and_subvoxel` without a branch: the key and sub-voxel (meaningless off the grid), and
+    /// whether the point is on it.
+    #[inline]
+    fn key_parts(self, offset: &nalgebra::Vector3<f32>, p: &Point3<f32>) -> (PackedKey, u8, bool) {
         let h = |c: f32| floor_small(self.twice_factor * f64::from(c)).wrapping_add(HALF_KEY_OFFSET);
         let (x, y, z) = (h(p.x), h(p.y), h(p.z));
         // One test for the three: a negative one sets the top bit.
-        if (x | y | z) as u32 >= HALF_KEY_LIMIT {
-            return None;
+        let on_grid = ((x | y | z) as u32) < HALF_KEY_LIMIT;
+        let (hx, hy, hz) = ((x & 1) as u8, (y & 1) as u8, (z & 1) as u8);
+        // `SUBVOXEL_OF` in arithmetic and selects (a table lookup does not vectorise).
+        let (ax, ay, az) = (offset.x.abs(), offset.y.abs(), offset.z.abs());
+        let sub = if ax >= ay && ax >= az {
+            hy * 2 + hz
+        } else if ay >= az {
+            4 + hz * 2 + hx
+        } else {
+            8 + hx * 2 + hy
+        };
+        let field = |h: i32| ((h >> 1) as u32) as u64;
+        let packed = (field(x) | (field(y) << FIELD_BITS) | (field(z) << (2 * FIELD_BITS)))
+            .wrapping_add(PACKED_FROM_OCTOMAP);
+        (packed, sub, on_grid)
+    }
+
+    /// Fills `out` for `points` (at most `BATCH_POINTS`) seen from `origin`: within range when
+    /// the squared distance, summed in `f32` and compared in `f64` as OctoMap does, is at most
+    /// `range_sq`.
+    pub fn batch(&self, origin: &Point3<f32>, range_sq: f64, points: &[Point3<f32>], out: &mut PointKeys) {
+        for (i, p) in points.iter().enumerate().take(BATCH_POINTS) {
+            let d = p - origin;
+            let within = f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq;
+            let (packed, sub, on_grid) = self.key_parts(&d, p);
+            out.kind[i] = if !within {
+                BEYOND
+            } else if on_grid {
+                HIT
+            } else {
+                OFF_GRID
+            };
+            out.packed[i] = packed;
+            out.sub[i] = sub;
         }
-        let halves = (x & 1) | ((y & 1) << 1) | ((z & 1) << 2);
-        let sub = SUBVOXEL_OF[main_axis(offset)][halves as usize];
-        let field = |h: i32| (h >> 1) as u64;
-        let packed =
-            (field(x) | (field(y) << FIELD_BITS) | (field(z) << (2 * FIELD_BITS))) + PACKED_FROM_OCTOMAP;
-        Some((packed, sub))
     }
 }
 
@@ -505,6 +568,26 @@ mod tests {
                         g.key_and_subvoxel(&origin, &p),
                         "{p}"
                     );
+                }
+                // A batch: the same keys, and where each point lies.
+                let mut points: Vec<Point3<f32>> = (0..BATCH_POINTS - 3)
+                    .map(|_| origin + nalgebra::Vector3::from_fn(|_, _| rng.random_range(-6.0..6.0f32)))
+                    .collect();
+                points.extend([Point3::new(f32::NAN, 0.0, 0.0), Point3::new(1e30, 0.0, 0.0), origin]);
+                let mut keys = PointKeys::default();
+                near.batch(&origin, 25.0, &points, &mut keys);
+                for (i, p) in points.iter().enumerate() {
+                    let d = p - origin;
+                    let within = f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= 25.0;
+                    let kind = match g.key_and_subvoxel(&origin, p) {
+                        _ if !within => BEYOND,
+                        None => OFF_GRID,
+                        Some(hit) => {
+                            assert_eq!((keys.packed[i], keys.sub[i]), hit, "{p}");
+                            HIT
+                        }
+                    };
+                    assert_eq!(keys.kind[i], kind, "{p}");
                 }
             }
         }

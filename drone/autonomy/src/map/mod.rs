@@ -52,6 +52,7 @@ use serde::Deserialize;
 
 use blocks::{BLOCK_VOXELS, Blocks, LOG_ODDS_STEPS, LogOdds, UNKNOWN, join, split};
 pub use delta::MapDelta;
+use key::{BATCH_POINTS, BEYOND, HIT, PointKeys};
 pub use key::{Grid, VoxelKey};
 use marks::{MARK_HIT, MARK_NONE, MARK_STATE, Mark, Marker, walk_back_merging};
 
@@ -338,28 +339,40 @@ impl OccupancyMap {
         ends.clear();
         let mut marker = Marker::new(self);
         // Hits first (a hit wins over free in the same scan), keeping the ray of the first point
-        // in each endpoint sub-voxel. Neighbouring pixels often share one: the last is kept.
-        // (Rays beyond the range are all walked: deduplicated like hits, the free space near the
-        // range, which few rays reach, loses voxels.)
-        let mut last = None;
-        let near = marker.grid.near(origin, max_range);
-        for p in points {
-            let offset = p - origin;
-            if !in_range(&offset) {
-                ends.push(origin + offset.normalize() * max_range as f32);
-                continue;
+        // in each endpoint sub-voxel: keys a batch at a time without branches (`NearKeys::batch`),
+        // then the marks. (Rays beyond the range are all walked: deduplicated like hits, the free
+        // space near the range, which few rays reach, loses voxels.)
+        let beyond = |p: &Point3<f32>| origin + (p - origin).normalize() * max_range as f32;
+        if let Some(near) = marker.grid.near(origin, max_range) {
+            let mut keys = PointKeys::default();
+            // The batch's rays to walk, written whether kept or not and counted only if kept:
+            // whether a point's sub-voxel is new follows no pattern a branch could predict.
+            let mut kept = [Point3::origin(); BATCH_POINTS];
+            for batch in points.chunks(BATCH_POINTS) {
+                near.batch(origin, range_sq, batch, &mut keys);
+                let mut n = 0;
+                for (i, p) in batch.iter().enumerate() {
+                    if keys.kind[i] == HIT {
+                        kept[n] = *p;
+                        n += usize::from(marker.mark_hit(keys.packed[i], keys.sub[i]) || every_ray);
+                    } else {
+                        kept[n] = if keys.kind[i] == BEYOND { beyond(p) } else { *p };
+                        n += 1;
+                    }
+                }
+                ends.extend_from_slice(&kept[..n]);
             }
-            let hit = match &near {
-                Some(near) => near.key_and_subvoxel(&offset, p),
-                None => marker.grid.key_and_subvoxel(origin, p),
-            };
-            let walk = match hit {
-                Some(hit) if last.replace(hit) == Some(hit) => every_ray,
-                Some((key, sub)) => marker.mark_hit(key, sub) || every_ray,
-                None => true,
-            };
-            if walk {
-                ends.push(*p);
+        } else {
+            for p in points {
+                if !in_range(&(p - origin)) {
+                    ends.push(beyond(p));
+                } else if marker
+                    .grid
+                    .key_and_subvoxel(origin, p)
+                    .is_none_or(|(key, sub)| marker.mark_hit(key, sub) || every_ray)
+                {
+                    ends.push(*p);
+                }
             }
         }
         // One ray per endpoint sub-voxel: rays from one origin to points in the same quarter of a
