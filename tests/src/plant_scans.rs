@@ -67,9 +67,10 @@ pub fn scans_with(n: usize, seed: u64, depth: &DepthModel) -> Vec<Scan> {
             let world_from_camera = body * mount;
             let image = render_depth(&scene, &cam, &world_from_camera, depth, &mut rng, &Header::default());
             let pixels = DepthPixels::from_encoding(&image.encoding, &image.data).expect("16UC1");
-            world_points(pixels, &k, &Isometry3::identity(), &DepthFilter::default(), &mut points)
-                .expect("frame");
-            Scan { world_from_sensor: world_from_camera, points: points.clone() }
+            let width =
+                world_points(pixels, &k, &Isometry3::identity(), &DepthFilter::default(), &mut points)
+                    .expect("frame");
+            Scan { world_from_sensor: world_from_camera, points: points.clone(), width: Some(width) }
         })
         .collect()
 }

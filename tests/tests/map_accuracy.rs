@@ -16,8 +16,7 @@ fn the_plant_route_maps_seen_surfaces_occupied_and_free_space_free() {
         OccupancyMap::new(MapParams { resolution_m: res, max_range_m: range_m, ..MapParams::default() })
             .unwrap();
     for scan in scans(100, 3) {
-        let (origin, points) = scan.in_world();
-        map.insert_scan(&origin, &points);
+        scan.insert_into(&mut map);
     }
     // The camera's observed surface: the voxels its noise-free depth lands in along the same route,
     // within the map's range. Being known is not enough: a tank top above the 1.5 m camera, or a
@@ -67,4 +66,32 @@ fn the_plant_route_maps_seen_surfaces_occupied_and_free_space_free() {
     assert!(box_seen >= 0.95, "{:.2}% of the seen box-surface voxels occupied", box_seen * 100.0);
     assert!(hall_seen >= 0.95, "{:.2}% of the seen hall-surface voxels occupied", hall_seen * 100.0);
     assert!(wrong < 0.005, "{:.3}% of known free space occupied", wrong * 100.0);
+}
+
+/// The guard of organized scans (`OccupancyMap::insert_image`): the rays beside silhouettes, holes
+/// and the image's border walk on until their neighbours surround them, so on the same short run
+/// the map loses fewer of the voxels that walking every ray to the origin frees.
+#[test]
+fn image_scans_lose_fewer_voxels_than_the_same_points_unorganized() {
+    let params =
+        MapParams { merge_run_voxels: MapParams::default().merge_run_voxels, ..MapParams::default() };
+    let full = MapParams { merge_run_voxels: 0, ..params.clone() };
+    let (mut exact, mut image, mut unorganized) = (
+        OccupancyMap::new(full).unwrap(),
+        OccupancyMap::new(params.clone()).unwrap(),
+        OccupancyMap::new(params).unwrap(),
+    );
+    for scan in scans(40, 5) {
+        let (origin, points) = scan.in_world();
+        exact.insert_scan(&origin, &points);
+        image.insert_image(&origin, &points, scan.width.expect("rendered scans are images"));
+        let valid: Vec<_> = points.iter().copied().filter(|p| !p.x.is_nan()).collect();
+        unorganized.insert_scan(&origin, &valid);
+    }
+    let lost = |map: &OccupancyMap| exact.known().filter(|(k, _)| map.state(k) == Occupancy::Unknown).count();
+    let (lost_image, lost_unorganized) = (lost(&image), lost(&unorganized));
+    let known = exact.known().count();
+    eprintln!("of {known} voxels: {lost_image} lost as images, {lost_unorganized} unorganized");
+    assert!(known > 100_000, "{known}");
+    assert!(lost_image * 4 < lost_unorganized, "{lost_image} lost as images, {lost_unorganized} unorganized");
 }

@@ -16,8 +16,7 @@ pub fn build(params: MapParams, scans: &[PathBuf], out: &Path) -> anyhow::Result
     for path in scans {
         let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
         let scan = pcd::read(&mut BufReader::new(file)).with_context(|| format!("{}", path.display()))?;
-        let (origin, points) = scan.in_world();
-        map.insert_scan(&origin, &points);
+        scan.insert_into(&mut map);
     }
     let file = File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let mut w = BufWriter::new(file);

@@ -25,7 +25,15 @@ use uav_autonomy::map::{MapParams, OccupancyMap, bt, pcd};
 use uav_protocol::clock::Stopwatch;
 
 /// A scan placed in the world: the sensor origin and the points.
-type WorldScan = (Point3<f32>, Vec<Point3<f32>>);
+/// A scan's origin and points in the world, and its image width (the scans are organized).
+type WorldScan = (Point3<f32>, Vec<Point3<f32>>, Option<usize>);
+
+fn insert(map: &mut OccupancyMap, (origin, points, width): &WorldScan) {
+    match width {
+        Some(width) => map.insert_image(origin, points, *width),
+        None => map.insert_scan(origin, points),
+    };
+}
 
 const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 16] \
                      [--octomap BIN] [--callgrind] [--dir out/map-bench]";
@@ -78,7 +86,9 @@ fn args() -> anyhow::Result<Args> {
 }
 
 fn scan_files(dir: &Path, frames: usize) -> anyhow::Result<Vec<PathBuf>> {
-    let scans_dir = dir.join(format!("scans-{frames}"));
+    // Organized scans (`images-`): the `scans-` of earlier versions dropped the pixels without
+    // a reading.
+    let scans_dir = dir.join(format!("images-{frames}"));
     let files: Vec<PathBuf> = (0..frames).map(|i| scans_dir.join(format!("{i:04}.pcd"))).collect();
     if files.iter().all(|f| f.exists()) {
         return Ok(files);
@@ -95,9 +105,10 @@ fn load(files: &[PathBuf]) -> anyhow::Result<Vec<WorldScan>> {
     files
         .iter()
         .map(|f| {
-            Ok(pcd::read(&mut BufReader::new(File::open(f)?))
-                .with_context(|| f.display().to_string())?
-                .in_world())
+            let scan =
+                pcd::read(&mut BufReader::new(File::open(f)?)).with_context(|| f.display().to_string())?;
+            let (origin, points) = scan.in_world();
+            Ok((origin, points, scan.width))
         })
         .collect()
 }
@@ -145,12 +156,13 @@ fn main() -> anyhow::Result<()> {
     let files = scan_files(&a.dir, a.frames)?;
     let files: Vec<PathBuf> = files.into_iter().step_by(a.insert_only.unwrap_or(1).max(1)).collect();
     let scans = load(&files)?;
-    let points: usize = scans.iter().map(|s| s.1.len()).sum();
+    // Pixels without a reading are no points (OctoMap's reader skips them too).
+    let points: usize = scans.iter().map(|s| s.1.iter().filter(|p| !p.x.is_nan()).count()).sum();
     if a.insert_only.is_some() {
         for &res in &a.resolutions {
             let mut map = OccupancyMap::new(params(&a, res))?;
-            for (origin, pts) in &scans {
-                map.insert_scan(origin, pts);
+            for scan in &scans {
+                insert(&mut map, scan);
             }
             println!("points={points} known={}", map.counts().0 + map.counts().1);
         }
@@ -161,9 +173,9 @@ fn main() -> anyhow::Result<()> {
         let mut map = OccupancyMap::new(params(&a, res))?;
         let mut frame_ms = Vec::with_capacity(scans.len());
         let start = Stopwatch::start();
-        for (origin, pts) in &scans {
+        for scan in &scans {
             let t = Stopwatch::start();
-            map.insert_scan(origin, pts);
+            insert(&mut map, scan);
             frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
         }
         let secs = start.elapsed().as_secs_f64();
@@ -254,7 +266,7 @@ fn main() -> anyhow::Result<()> {
             .arg(&a.dir);
             let ours_ir = callgrind(
                 &ours,
-                &["--collect-atstart=no", "--toggle-collect=uav_autonomy::map::OccupancyMap::insert_scan*"],
+                &["--collect-atstart=no", "--toggle-collect=uav_autonomy::map::OccupancyMap::insert_image"],
             )?;
             let mut theirs = Command::new(octomap);
             theirs

@@ -78,15 +78,16 @@ impl<'a> DepthPixels<'a> {
     }
 }
 
-/// Back-projects the valid pixels into world points (appended to `out`, which is cleared first).
-/// Depth streams are rectified: `k`'s distortion is not applied.
+/// Back-projects the pixels (every `filter.stride`-th) into world points in `out` (cleared first),
+/// row by row, NaN where the filter drops a pixel: an organized cloud, whose width this returns
+/// (`OccupancyMap::insert_image`). Depth streams are rectified: `k`'s distortion is not applied.
 pub fn world_points(
     pixels: DepthPixels<'_>,
     k: &CameraModel,
     world_from_camera: &Isometry3<f64>,
     filter: &DepthFilter,
     out: &mut Vec<Point3<f32>>,
-) -> Result<(), DepthError> {
+) -> Result<usize, DepthError> {
     out.clear();
     let (w, h) = (k.width as usize, k.height as usize);
     let need = w * h * pixels.bytes_per_pixel();
@@ -114,7 +115,7 @@ pub fn world_points(
             out,
         ),
     }
-    Ok(())
+    Ok((k.width as usize).div_ceil(filter.stride.max(1) as usize))
 }
 
 /// The points of the pixels whose depth (`depth_m(index)`, m) the filter keeps.
@@ -137,6 +138,7 @@ fn back_project(
             let z = depth_m(v * w + u);
             // NaN fails both comparisons.
             if !(z >= filter.min_m && z <= filter.max_m) {
+                out.push(Point3::new(f32::NAN, f32::NAN, f32::NAN));
                 continue;
             }
             let p = rot * nalgebra::Vector3::new(x * z, y * z, z) + t;
@@ -160,8 +162,12 @@ mod tests {
         let optical = UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
         let pose = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), optical);
         let mut out = Vec::new();
-        world_points(DepthPixels::Millimetres(&data), &k, &pose, &DepthFilter::default(), &mut out).unwrap();
-        assert_eq!(out, vec![Point3::new(2.0, 0.0, 1.0)]);
+        let width =
+            world_points(DepthPixels::Millimetres(&data), &k, &pose, &DepthFilter::default(), &mut out);
+        assert_eq!(width, Ok(3));
+        assert_eq!(out.len(), 9, "organized: one point per pixel");
+        assert_eq!(out[4], Point3::new(2.0, 0.0, 1.0));
+        assert_eq!(out.iter().filter(|p| p.x.is_nan()).count(), 8, "no reading, too near: NaN");
         assert!(matches!(
             world_points(DepthPixels::Millimetres(&data[1..]), &k, &pose, &DepthFilter::default(), &mut out),
             Err(DepthError::Size { .. })
@@ -171,7 +177,10 @@ mod tests {
             .flat_map(|v| v.to_le_bytes())
             .collect::<Vec<_>>();
         world_points(DepthPixels::Metres(&f), &k, &pose, &DepthFilter::default(), &mut out).unwrap();
-        assert_eq!(out.len(), 1, "NaN and zero skipped");
+        assert_eq!(out.iter().filter(|p| !p.x.is_nan()).count(), 1, "NaN and zero skipped");
+        let every_other = DepthFilter { stride: 2, ..DepthFilter::default() };
+        assert_eq!(world_points(DepthPixels::Metres(&f), &k, &pose, &every_other, &mut out), Ok(2));
+        assert_eq!(out.len(), 4, "pixels (0, 0), (2, 0), (0, 2), (2, 2)");
         assert!(DepthPixels::from_encoding("rgb8", &f).is_err());
     }
 }

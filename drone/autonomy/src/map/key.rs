@@ -394,12 +394,14 @@ pub const BATCH_POINTS: usize = 256;
 /// `OFF_GRID`), and for a hit its packed key and sub-voxel. Structure of arrays, so that
 /// `NearKeys::batch` fills it without branches (vectorised).
 pub struct PointKeys {
-    /// `HIT`, `BEYOND` or `OFF_GRID`.
+    /// `HIT`, `BEYOND`, `OFF_GRID` or `NO_POINT`.
     pub kind: [u8; BATCH_POINTS],
     /// The packed key of a hit.
     pub packed: [PackedKey; BATCH_POINTS],
     /// The sub-voxel of a hit (`Grid::key_and_subvoxel`).
     pub sub: [u8; BATCH_POINTS],
+    /// The squared distance from the origin, summed in `f32` (NaN for no point).
+    pub d_sq: [f32; BATCH_POINTS],
 }
 
 /// Within the range, with a key.
@@ -408,10 +410,17 @@ pub const HIT: u8 = 0;
 pub const BEYOND: u8 = 1;
 /// Within the range but outside OctoMap's key range.
 pub const OFF_GRID: u8 = 2;
+/// No point: a coordinate is NaN (an organized scan's pixel without a reading).
+pub const NO_POINT: u8 = 3;
 
 impl Default for PointKeys {
     fn default() -> Self {
-        Self { kind: [HIT; BATCH_POINTS], packed: [0; BATCH_POINTS], sub: [0; BATCH_POINTS] }
+        Self {
+            kind: [HIT; BATCH_POINTS],
+            packed: [0; BATCH_POINTS],
+            sub: [0; BATCH_POINTS],
+            d_sq: [0.0; BATCH_POINTS],
+        }
     }
 }
 
@@ -458,9 +467,12 @@ impl NearKeys {
     pub fn batch(&self, origin: &Point3<f32>, range_sq: f64, points: &[Point3<f32>], out: &mut PointKeys) {
         for (i, p) in points.iter().enumerate().take(BATCH_POINTS) {
             let d = p - origin;
-            let within = f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq;
+            let d_sq = d.x * d.x + d.y * d.y + d.z * d.z;
+            let within = f64::from(d_sq) <= range_sq;
             let (packed, sub, on_grid) = self.key_parts(&d, p);
-            out.kind[i] = if !within {
+            out.kind[i] = if d_sq.is_nan() {
+                NO_POINT
+            } else if !within {
                 BEYOND
             } else if on_grid {
                 HIT
@@ -469,6 +481,7 @@ impl NearKeys {
             };
             out.packed[i] = packed;
             out.sub[i] = sub;
+            out.d_sq[i] = d_sq;
         }
     }
 }
@@ -580,6 +593,7 @@ mod tests {
                     let d = p - origin;
                     let within = f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= 25.0;
                     let kind = match g.key_and_subvoxel(&origin, p) {
+                        _ if d.x.is_nan() => NO_POINT,
                         _ if !within => BEYOND,
                         None => OFF_GRID,
                         Some(hit) => {

@@ -125,6 +125,8 @@ struct MergingWalk<'m, 'a> {
     merge_run_voxels: u32,
     /// Voxels in a row the walk found freed by other rays.
     run: u32,
+    /// Steps the walk takes before it may stop (`image::guards`).
+    guard: u32,
     /// The walk's block, and its voxel in `Marker::marks`: the block's slab plus the voxel's index
     /// in the block (whose bits per axis, `AXIS_BITS`, the slab's start leaves alone).
     block: blocks::BlockId,
@@ -151,6 +153,7 @@ impl<'m, 'a> MergingWalk<'m, 'a> {
             marker,
             merge_run_voxels,
             run: 0,
+            guard: 0,
             block: 0,
             at: 0,
             exit: [0; 3],
@@ -199,6 +202,7 @@ impl BackWalk for MergingWalk<'_, '_> {
         } else {
             self.at = self.at.wrapping_add(self.delta[AXIS]);
         }
+        self.guard = self.guard.saturating_sub(1);
         let m = &mut self.marker.marks[self.at];
         match *m & MARK_STATE {
             MARK_NONE => {
@@ -208,7 +212,7 @@ impl BackWalk for MergingWalk<'_, '_> {
             }
             MARK_FREE => {
                 self.run += 1;
-                self.run >= self.merge_run_voxels
+                self.run >= self.merge_run_voxels && self.guard == 0
             }
             _ => {
                 self.run = 0;
@@ -219,12 +223,20 @@ impl BackWalk for MergingWalk<'_, '_> {
 }
 
 /// Marks the rays to `ends` free, each walked back from its end until it has run
-/// `merge_run_voxels` through space other rays freed (`MergingWalk`): a function of its own, so
-/// that the hot loop has the registers to itself.
+/// `merge_run_voxels` through space other rays freed (`MergingWalk`), and not before it has taken
+/// the steps of its guard (`guards`, per ray; none if empty): a function of its own, so that the
+/// hot loop has the registers to itself.
 #[inline(never)]
-pub fn walk_back_merging(rays: &RaysFrom, ends: &[Point3<f32>], marker: &mut Marker, merge_run_voxels: u32) {
+pub fn walk_back_merging(
+    rays: &RaysFrom,
+    ends: &[Point3<f32>],
+    guards: &[u32],
+    marker: &mut Marker,
+    merge_run_voxels: u32,
+) {
     let mut walk = MergingWalk::new(marker, merge_run_voxels);
-    for end in ends {
+    for (i, end) in ends.iter().enumerate() {
+        walk.guard = guards.get(i).copied().unwrap_or(0);
         rays.walk_back_with(end, &mut walk);
     }
 }

@@ -41,6 +41,7 @@ mod blocks;
 pub mod bt;
 pub mod delta;
 pub mod depth;
+mod image;
 pub mod key;
 mod marks;
 pub mod pcd;
@@ -52,7 +53,7 @@ use serde::Deserialize;
 
 use blocks::{BLOCK_VOXELS, Blocks, LOG_ODDS_STEPS, LogOdds, UNKNOWN, join, split};
 pub use delta::MapDelta;
-use key::{BATCH_POINTS, BEYOND, HIT, PointKeys};
+use key::{BATCH_POINTS, BEYOND, HIT, NO_POINT, PointKeys};
 pub use key::{Grid, VoxelKey};
 use marks::{MARK_HIT, MARK_NONE, MARK_STATE, Mark, Marker, walk_back_merging};
 
@@ -106,7 +107,7 @@ impl Default for MapParams {
             clamp_max: 0.97,
             occupied_threshold: 0.5,
             every_ray: false,
-            merge_run_voxels: 16,
+            merge_run_voxels: 7,
         }
     }
 }
@@ -230,8 +231,12 @@ pub struct OccupancyMap {
     /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
     touched: Vec<u32>,
     marks: Vec<Mark>,
-    /// Per scan: the ends of the rays to walk (scratch kept between scans).
+    /// Per scan: the ends of the rays to walk, and for an image (`insert_image`) their pixels,
+    /// guards and the squared ranges of all pixels (scratch kept between scans).
     ray_ends: Vec<Point3<f32>>,
+    ray_pixels: Vec<u32>,
+    ray_guards: Vec<u32>,
+    ranges_sq: Vec<f32>,
     /// Key bounds of the known voxels (inclusive), if any.
     known_keys: Option<(VoxelKey, VoxelKey)>,
 }
@@ -257,6 +262,9 @@ impl OccupancyMap {
             touched: Vec::new(),
             marks: Vec::new(),
             ray_ends: Vec::new(),
+            ray_pixels: Vec::new(),
+            ray_guards: Vec::new(),
+            ranges_sq: Vec::new(),
             known_keys: None,
         })
     }
@@ -325,6 +333,20 @@ impl OccupancyMap {
     /// Inserts one scan: `points` in the world frame seen from the sensor at `origin`. Returns the
     /// voxels whose classification changed (empty, and the version unchanged, when none did).
     pub fn insert_scan(&mut self, origin: &Point3<f32>, points: &[Point3<f32>]) -> MapDelta {
+        self.insert(origin, points, None)
+    }
+
+    /// Inserts one scan that keeps its depth image's layout: `points` row by row, `width` per row,
+    /// NaN where a pixel has no reading (PCL's organized clouds). The same update as
+    /// `insert_scan`, but each ray's image neighbours tell how far it must walk before it may stop
+    /// on joining other rays (`image.rs`): as faithful to OctoMap on a shorter `merge_run_voxels`.
+    /// A `width` that does not divide the points into rows inserts them as `insert_scan` does.
+    pub fn insert_image(&mut self, origin: &Point3<f32>, points: &[Point3<f32>], width: usize) -> MapDelta {
+        let rows = width > 0 && points.len().is_multiple_of(width);
+        self.insert(origin, points, rows.then_some(width))
+    }
+
+    fn insert(&mut self, origin: &Point3<f32>, points: &[Point3<f32>], width: Option<usize>) -> MapDelta {
         self.scan = self.scan.wrapping_add(1).max(1);
         self.touched.clear();
         let max_range = self.params.max_range_m;
@@ -337,6 +359,15 @@ impl OccupancyMap {
         };
         let mut ends = std::mem::take(&mut self.ray_ends);
         ends.clear();
+        // Pixels are followed only where a guard can matter: a walk that stops on a run.
+        let width = width.filter(|_| !every_ray && merge > 0);
+        let mut pixels = std::mem::take(&mut self.ray_pixels);
+        pixels.clear();
+        let mut guards = std::mem::take(&mut self.ray_guards);
+        guards.clear();
+        let mut ranges = std::mem::take(&mut self.ranges_sq);
+        ranges.clear();
+        let limit_sq = if max_range < 0.0 { f32::MAX } else { range_sq as f32 };
         let mut marker = Marker::new(self);
         // Hits first (a hit wins over free in the same scan), keeping the ray of the first point
         // in each endpoint sub-voxel: keys a batch at a time without branches (`NearKeys::batch`),
@@ -348,30 +379,53 @@ impl OccupancyMap {
             // The batch's rays to walk, written whether kept or not and counted only if kept:
             // whether a point's sub-voxel is new follows no pattern a branch could predict.
             let mut kept = [Point3::origin(); BATCH_POINTS];
-            for batch in points.chunks(BATCH_POINTS) {
+            let mut kept_pixels = [0u32; BATCH_POINTS];
+            for (b, batch) in points.chunks(BATCH_POINTS).enumerate() {
                 near.batch(origin, range_sq, batch, &mut keys);
                 let mut n = 0;
                 for (i, p) in batch.iter().enumerate() {
-                    if keys.kind[i] == HIT {
-                        kept[n] = *p;
-                        n += usize::from(marker.mark_hit(keys.packed[i], keys.sub[i]) || every_ray);
-                    } else {
-                        kept[n] = if keys.kind[i] == BEYOND { beyond(p) } else { *p };
-                        n += 1;
+                    kept_pixels[n] = (b * BATCH_POINTS + i) as u32;
+                    match keys.kind[i] {
+                        HIT => {
+                            kept[n] = *p;
+                            n += usize::from(marker.mark_hit(keys.packed[i], keys.sub[i]) || every_ray);
+                        }
+                        NO_POINT => {}
+                        kind => {
+                            kept[n] = if kind == BEYOND { beyond(p) } else { *p };
+                            n += 1;
+                        }
                     }
                 }
                 ends.extend_from_slice(&kept[..n]);
+                if width.is_some() {
+                    pixels.extend_from_slice(&kept_pixels[..n]);
+                    let d_sq = keys.d_sq[..batch.len()].iter();
+                    ranges.extend(d_sq.map(|&d_sq| image::pixel_range_sq(d_sq, limit_sq)));
+                }
             }
         } else {
-            for p in points {
-                if !in_range(&(p - origin)) {
+            for (i, p) in points.iter().enumerate() {
+                let walk = if p.coords.iter().any(|c| c.is_nan()) {
+                    false
+                } else if !in_range(&(p - origin)) {
                     ends.push(beyond(p));
+                    true
                 } else if marker
                     .grid
                     .key_and_subvoxel(origin, p)
                     .is_none_or(|(key, sub)| marker.mark_hit(key, sub) || every_ray)
                 {
                     ends.push(*p);
+                    true
+                } else {
+                    false
+                };
+                if width.is_some() {
+                    if walk {
+                        pixels.push(i as u32);
+                    }
+                    ranges.push(image::pixel_range_sq((p - origin).norm_squared(), limit_sq));
                 }
             }
         }
@@ -387,8 +441,15 @@ impl OccupancyMap {
                 grid.ray_walk(origin, end, |key| marker.mark_free(key));
             }
         } else if let Some(rays) = grid.rays_from(origin) {
-            walk_back_merging(&rays, &ends, &mut marker, merge);
+            if let Some(width) = width {
+                let resolution_m = grid.resolution_m;
+                image::guards(origin, &ends, &pixels, &ranges, width, resolution_m, &mut guards);
+            }
+            walk_back_merging(&rays, &ends, &guards, &mut marker, merge);
         }
+        self.ray_pixels = pixels;
+        self.ray_guards = guards;
+        self.ranges_sq = ranges;
         self.ray_ends = ends;
         self.apply_marks()
     }

@@ -11,8 +11,12 @@ use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 pub struct Scan {
     /// The sensor's pose in the world (`VIEWPOINT`).
     pub world_from_sensor: Isometry3<f64>,
-    /// Points in the sensor frame, m (NaN points dropped, as PCL's "dense" filtering does).
+    /// Points in the sensor frame, m. An unorganized cloud's NaN points are dropped (as PCL's
+    /// "dense" filtering does); an organized one keeps them, in their pixels.
     pub points: Vec<Point3<f32>>,
+    /// An organized cloud's width (PCL: `HEIGHT` above 1): `points` are an image's pixels row by
+    /// row, NaN where a pixel has no reading (`OccupancyMap::insert_image`).
+    pub width: Option<usize>,
 }
 
 impl Scan {
@@ -20,6 +24,15 @@ impl Scan {
     pub fn in_world(&self) -> (Point3<f32>, Vec<Point3<f32>>) {
         let t = self.world_from_sensor.cast::<f32>();
         (Point3::from(t.translation.vector), self.points.iter().map(|p| t * p).collect())
+    }
+
+    /// Inserts the scan into `map`, keeping an organized cloud's layout.
+    pub fn insert_into(&self, map: &mut super::OccupancyMap) -> super::MapDelta {
+        let (origin, points) = self.in_world();
+        match self.width {
+            Some(width) => map.insert_image(&origin, &points, width),
+            None => map.insert_scan(&origin, &points),
+        }
     }
 }
 
@@ -45,6 +58,8 @@ struct Header {
     types: Vec<char>,
     counts: Vec<usize>,
     points: Option<usize>,
+    width: Option<usize>,
+    height: Option<usize>,
     viewpoint: Option<[f64; 7]>,
     data: String,
 }
@@ -65,7 +80,9 @@ fn header(input: &mut impl BufRead) -> Result<Header, PcdError> {
         let Some((&key, rest)) = words.split_first() else { continue };
         match key {
             k if k.starts_with('#') => {}
-            "VERSION" | "WIDTH" | "HEIGHT" => {}
+            "VERSION" => {}
+            "WIDTH" => h.width = numbers::<usize>(key, rest)?.first().copied(),
+            "HEIGHT" => h.height = numbers::<usize>(key, rest)?.first().copied(),
             "FIELDS" => h.fields = rest.iter().map(|s| (*s).to_string()).collect(),
             "SIZE" => h.sizes = numbers(key, rest)?,
             "COUNT" => h.counts = numbers(key, rest)?,
@@ -155,18 +172,36 @@ pub fn read(input: &mut impl BufRead) -> Result<Scan, PcdError> {
         }
         other => return Err(bad(format!("unknown DATA {other:?}"))),
     }
-    points.retain(|p| p.coords.iter().all(|c| c.is_finite()));
-    Ok(Scan { world_from_sensor, points })
+    // Organized: an image's pixels, kept in place (PCL's HEIGHT > 1, WIDTH x HEIGHT points).
+    let width = match (h.width, h.height) {
+        (Some(w), Some(rows)) if rows > 1 && w.checked_mul(rows) == Some(n) => Some(w),
+        _ => None,
+    };
+    if width.is_some() {
+        // An infinite coordinate is no reading either.
+        for p in &mut points {
+            if !p.coords.iter().all(|c| c.is_finite()) {
+                *p = Point3::new(f32::NAN, f32::NAN, f32::NAN);
+            }
+        }
+    } else {
+        points.retain(|p| p.coords.iter().all(|c| c.is_finite()));
+    }
+    Ok(Scan { world_from_sensor, points, width })
 }
 
-/// Writes a binary PCD scan (x y z float32, `VIEWPOINT` from the pose).
+/// Writes a binary PCD scan (x y z float32, `VIEWPOINT` from the pose; organized with `width`).
 pub fn write(scan: &Scan, out: &mut impl Write) -> io::Result<()> {
     let t = scan.world_from_sensor.translation.vector;
     let q = scan.world_from_sensor.rotation.quaternion();
     let n = scan.points.len();
+    let (width, height) = match scan.width {
+        Some(w) if w > 0 && n.is_multiple_of(w) => (w, n / w),
+        _ => (n, 1),
+    };
     write!(
         out,
-        "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT {} {} {} {} {} {} {}\nPOINTS {n}\nDATA binary\n",
+        "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {width}\nHEIGHT {height}\nVIEWPOINT {} {} {} {} {} {} {}\nPOINTS {n}\nDATA binary\n",
         t.x, t.y, t.z, q.w, q.i, q.j, q.k
     )?;
     for p in &scan.points {

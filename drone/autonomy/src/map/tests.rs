@@ -210,11 +210,27 @@ fn pcd_scans_round_trip_and_ascii_parses() {
     let scan = pcd::Scan {
         world_from_sensor: Isometry3::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.0, 0.0, 0.5)),
         points: vec![p(1.0, 0.0, 0.0), p(0.0, 2.0, -1.5)],
+        width: None,
     };
     let mut bytes = Vec::new();
     pcd::write(&scan, &mut bytes).unwrap();
     let back = pcd::read(&mut bytes.as_slice()).unwrap();
     assert_eq!(back.points, scan.points);
+    assert_eq!(back.width, None);
+    // Organized (an image 2 wide): the pixel without a reading stays, in its place.
+    let nan = p(f32::NAN, f32::NAN, f32::NAN);
+    let image = pcd::Scan {
+        points: vec![p(1.0, 0.0, 0.0), nan, p(0.0, 2.0, -1.5), p(3.0, 0.0, 0.0)],
+        width: Some(2),
+        ..scan.clone()
+    };
+    let mut bytes = Vec::new();
+    pcd::write(&image, &mut bytes).unwrap();
+    assert!(String::from_utf8_lossy(&bytes).contains("WIDTH 2\nHEIGHT 2\n"));
+    let back = pcd::read(&mut bytes.as_slice()).unwrap();
+    assert_eq!(back.width, Some(2));
+    assert_eq!(back.points.len(), 4);
+    assert!(back.points[1].x.is_nan() && back.points[3] == image.points[3]);
     assert!(
         (back.world_from_sensor.translation.vector - scan.world_from_sensor.translation.vector).norm() < 1e-9
     );
@@ -345,7 +361,7 @@ proptest::proptest! {
             bt::write(&back, &mut again).unwrap();
             proptest::prop_assert_eq!(bt::read(&mut again.as_slice(), &MapParams::default()).unwrap().checksum(), back.checksum());
         }
-        let scan = pcd::Scan { world_from_sensor: Isometry3::identity(), points: scans[0].1.clone() };
+        let scan = pcd::Scan { world_from_sensor: Isometry3::identity(), points: scans[0].1.clone(), width: None };
         let mut file = Vec::new();
         pcd::write(&scan, &mut file).unwrap();
         let i = at % file.len();
@@ -370,4 +386,22 @@ fn every_block_counts_its_occupied_voxels() {
             assert_eq!(usize::from(block.occupied), n);
         }
     }
+}
+
+#[test]
+fn an_image_whose_width_does_not_divide_its_points_is_inserted_as_points() {
+    let origin = p(0.05, 0.05, 0.05);
+    let points = [p(1.05, 0.05, 0.05), p(f32::NAN, f32::NAN, f32::NAN), p(2.05, 0.35, 0.05)];
+    let mut scan = OccupancyMap::new(MapParams::default()).unwrap();
+    scan.insert_scan(&origin, &points);
+    for width in [0, 2, 4] {
+        let mut image = OccupancyMap::new(MapParams::default()).unwrap();
+        image.insert_image(&origin, &points, width);
+        assert_eq!(image.checksum(), scan.checksum(), "width {width}");
+    }
+    // One column: every pixel is on the border, and its ray walks to the origin.
+    let mut column = OccupancyMap::new(MapParams::default()).unwrap();
+    column.insert_image(&origin, &points, 1);
+    assert_eq!(column.state(&[1, 0, 0]), Occupancy::Free);
+    assert_eq!(column.state(&[20, 3, 0]), Occupancy::Occupied);
 }

@@ -85,9 +85,9 @@ impl Integrator {
         let world_from_camera = world_from_body * self.body_from_camera;
         let pixels = DepthPixels::from_encoding(&image.encoding, &image.data)?;
         let k = CameraModel { width: image.width, height: image.height, ..*k };
-        world_points(pixels, &k, &world_from_camera, &self.filter, &mut self.points)?;
+        let width = world_points(pixels, &k, &world_from_camera, &self.filter, &mut self.points)?;
         let origin = world_from_camera.translation.vector.cast::<f32>().into();
-        Ok(self.map.insert_scan(&origin, &self.points))
+        Ok(self.map.insert_image(&origin, &self.points, width))
     }
 }
 
