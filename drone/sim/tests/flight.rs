@@ -35,13 +35,27 @@ pub fn arena() -> World {
     World::load(&dir.join("worlds/arena_5x5.json")).unwrap()
 }
 
+/// A client for vehicle `system_id` of a simulation paced at `SPEED`. Its clock is the
+/// simulation's, so MAVSDK's 0.5 s command timeout would be 25 ms of real time: a loaded machine
+/// (CI runs these tests side by side on two cores) can stall the link task that long, and an arm
+/// that PX4 took came back as "no answer". The timeout is the 0.5 s in real time instead.
+fn paced_client(system_id: u8) -> FcClient {
+    let default = ClientConfig::default();
+    FcClient::new(ClientConfig {
+        system_id,
+        target_system: system_id,
+        command_timeout_s: default.command_timeout_s * SPEED,
+        ..default
+    })
+}
+
 /// A simulator with `config` running at `SPEED`, and a client linked to vehicle 0 (signed with `key`).
 async fn fly_with(config: &SimConfig, key: Option<[u8; 32]>) -> (testing::Paced, link::Fc) {
     let sim = Simulation::new(arena(), config).unwrap();
     let port = sim.crafts[0].links[0].local_addr().unwrap().port();
     let paced = testing::spawn(sim, SPEED, 600.0);
     let conn = link::open(&format!("udpout://127.0.0.1:{port}"), key).await.unwrap();
-    let (fc, _link) = link::spawn(conn, FcClient::new(ClientConfig::default()), paced.clock.clone());
+    let (fc, _link) = link::spawn(conn, paced_client(1), paced.clock.clone());
     (paced, fc)
 }
 
@@ -230,13 +244,7 @@ async fn two_vehicles_are_two_px4_instances() {
         let mut handles = Vec::new();
         for (i, port) in ports.iter().enumerate() {
             let conn = link::open(&format!("udpout://127.0.0.1:{port}"), None).await.unwrap();
-            let sysid = i as u8 + 1;
-            let client = FcClient::new(ClientConfig {
-                system_id: sysid,
-                target_system: sysid,
-                ..ClientConfig::default()
-            });
-            handles.push(link::spawn(conn, client, paced.clock.clone()).0);
+            handles.push(link::spawn(conn, paced_client(i as u8 + 1), paced.clock.clone()).0);
         }
         for fc in &handles {
             fc.wait_until(uav_fc::flight::Step::Connect, 10.0, |t| t.connected && t.position.is_some())

@@ -15,17 +15,18 @@
 //! Labels then agree with OctoMap's on 99.95% of voxels at 0.1 m and 99.99% at 0.05 m (map-bench),
 //! the misses being voxels a neighbouring ray would have grazed at the end of its path. And each
 //! ray is walked from its end back towards the origin, stopping once it has run
-//! `merge_run_voxels` (16) voxels through space other rays of the scan freed: near the camera the
+//! `merge_run_voxels` (7) voxels through space other rays of the scan freed: near the camera the
 //! rays of a frame all cross the same few voxels, so the rest of the walk would repeat what is
-//! done. 17-19x OctoMap's throughput at 0.1 m (an eighteenth of its instructions per point),
-//! labels 99.93% alike (0: every walk reaches the origin, 99.955%). What the stop loses lies at
-//! the edges of the fan: the image's border and occluding silhouettes, where a joined ray is the
-//! only one through the voxels beside it. Walking such rays on past their neighbours' range (tried
-//! on organized scans) cut the voxels a scan loses 45-fold, but cost more time than the shorter
-//! runs it allowed saved, so it was not kept. The best trade measured so far, also not kept: the
-//! rays to a voxel's second to fourth sub-voxels walked after all others with a run of 6 took
-//! 12.6% fewer instructions, but left labels 99.912% alike (99.910% at 5 m, 99.951% at 0.05 m),
-//! a hair over the 99.9% the map is held to.
+//! done. What such a stop loses lies at the edges of the fan: the image's border, holes and
+//! occluding silhouettes, where a joined ray is the only one through the voxels beside it. So a
+//! depth frame is inserted as an image (`insert_image`, `image.rs`): a ray may not stop before it
+//! is as near as the nearest of its eight neighbours in the image, and a border ray walks to the
+//! origin. With that guard a run of 7 leaves labels 99.94% alike at 0.1 m (a run of 16 without it:
+//! 99.933%; every walk to the origin: 99.955%) and walks about 30% fewer voxels; points without an
+//! image (`insert_scan`) get no guard and lose more at the same run (7x more voxels on the plant
+//! route). An earlier try at the guard (per-pixel neighbour ranges beside a run of 16) cost more
+//! than it saved; it pays here because the hit pass already has each point's squared range and
+//! only the rays walked look at their neighbours.
 //!
 //! Structure, chosen by benchmark (`cargo run --release -p uav-e2e --bin map-bench`): dense 8^3
 //! blocks of log-odds in a hash map (`blocks.rs`) instead of an octree. A ray's next voxel is
@@ -91,8 +92,9 @@ pub struct MapParams {
     /// sub-voxel.
     pub every_ray: bool,
     /// Without `every_ray`: walk each ray back from its end and stop after this many voxels in a
-    /// row that other rays of the scan already freed; 0 walks it to the origin. (16: 1.7x faster
-    /// than 0 at 0.1 m, labels 99.93% alike with OctoMap's instead of 99.955%.)
+    /// row that other rays of the scan already freed (and, for an image, once it is as near as
+    /// its neighbours); 0 walks it to the origin. (7: about 3x faster than 0 at 0.1 m, labels
+    /// 99.94% alike with OctoMap's instead of 99.955%.)
     pub merge_run_voxels: u32,
 }
 
