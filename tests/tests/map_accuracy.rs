@@ -73,8 +73,9 @@ fn the_plant_route_maps_seen_surfaces_occupied_and_free_space_free() {
 /// the map loses fewer of the voxels that walking every ray to the origin frees.
 #[test]
 fn image_scans_lose_fewer_voxels_than_the_same_points_unorganized() {
-    let params =
-        MapParams { merge_run_voxels: MapParams::default().merge_run_voxels, ..MapParams::default() };
+    // The same run for both.
+    let run = MapParams::default().image_merge_run_voxels;
+    let params = MapParams { merge_run_voxels: run, image_merge_run_voxels: run, ..MapParams::default() };
     let full = MapParams { merge_run_voxels: 0, ..params.clone() };
     let (mut exact, mut image, mut unorganized) = (
         OccupancyMap::new(full).unwrap(),

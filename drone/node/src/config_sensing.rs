@@ -83,8 +83,11 @@ pub struct RawMapping {
     pub occupied_threshold: f64,
     /// Walk every point's ray (OctoMap's exact labels) instead of one per endpoint sub-voxel.
     pub every_ray: bool,
-    /// Stop a ray walked back from its end after this many voxels other rays freed (0: never).
+    /// Stop a ray walked back from its end after this many voxels other rays freed (0: never), for
+    /// points without an image (`uav-drone map build` from unorganized PCD).
     pub merge_run_voxels: u32,
+    /// The same for depth frames, whose rays also wait until they are as near as their neighbours.
+    pub image_merge_run_voxels: u32,
     /// Depth readings nearer than this are skipped, m.
     pub depth_min_m: f64,
     /// Depth readings farther than this are skipped, m.
@@ -114,6 +117,7 @@ impl Default for RawMapping {
             occupied_threshold: m.occupied_threshold,
             every_ray: m.every_ray,
             merge_run_voxels: m.merge_run_voxels,
+            image_merge_run_voxels: m.image_merge_run_voxels,
             depth_min_m: 0.3,
             depth_max_m: 10.0,
             pixel_stride: 1,
@@ -155,6 +159,7 @@ impl RawMapping {
             occupied_threshold: self.occupied_threshold,
             every_ray: self.every_ray,
             merge_run_voxels: self.merge_run_voxels,
+            image_merge_run_voxels: self.image_merge_run_voxels,
         };
         map.validate().map_err(|e| ConfigError::invalid(file, "mapping", e.to_string()))?;
         let depth_min_m = check_range(file, "mapping.depth_min_m", self.depth_min_m, 0.0, 10.0)?;

@@ -9,7 +9,7 @@
 //! instructions per point, a figure that does not move with machine load.
 //!
 //! Usage: `cargo run --release -p uav-e2e --bin map-bench -- [--frames 200] [--res 0.1]...
-//! [--max-range 8] [--merge-run 16] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
+//! [--max-range 8] [--merge-run 7] [--octomap BIN] [--callgrind] [--dir out/map-bench]` (or `scripts/map-bench.sh`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -35,7 +35,7 @@ fn insert(map: &mut OccupancyMap, (origin, points, width): &WorldScan) {
     };
 }
 
-const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 16] \
+const USAGE: &str = "usage: map-bench [--frames 200] [--res 0.1]... [--max-range 8] [--merge-run 7] \
                      [--octomap BIN] [--callgrind] [--dir out/map-bench]";
 
 struct Args {
@@ -45,7 +45,7 @@ struct Args {
     callgrind: bool,
     /// Rays longer than this insert no hit, m (both maps).
     max_range_m: f64,
-    /// `MapParams::merge_run_voxels`.
+    /// `MapParams::image_merge_run_voxels` (the scans are images).
     merge_run_voxels: u32,
     dir: PathBuf,
     /// Internal: only insert every this many-th frame (the callgrind run, on the files OctoMap is
@@ -60,7 +60,7 @@ fn args() -> anyhow::Result<Args> {
         octomap: None,
         callgrind: false,
         max_range_m: 8.0,
-        merge_run_voxels: MapParams::default().merge_run_voxels,
+        merge_run_voxels: MapParams::default().image_merge_run_voxels,
         dir: "out/map-bench".into(),
         insert_only: None,
     };
@@ -118,7 +118,7 @@ fn params(a: &Args, res: f64) -> MapParams {
         resolution_m: res,
         max_range_m: a.max_range_m,
         every_ray: std::env::var_os("MAP_BENCH_EVERY_RAY").is_some(),
-        merge_run_voxels: a.merge_run_voxels,
+        image_merge_run_voxels: a.merge_run_voxels,
         ..MapParams::default()
     }
 }

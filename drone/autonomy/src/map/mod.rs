@@ -15,16 +15,17 @@
 //! Labels then agree with OctoMap's on 99.95% of voxels at 0.1 m and 99.99% at 0.05 m (map-bench),
 //! the misses being voxels a neighbouring ray would have grazed at the end of its path. And each
 //! ray is walked from its end back towards the origin, stopping once it has run
-//! `merge_run_voxels` (7) voxels through space other rays of the scan freed: near the camera the
+//! `merge_run_voxels` (16) voxels through space other rays of the scan freed: near the camera the
 //! rays of a frame all cross the same few voxels, so the rest of the walk would repeat what is
 //! done. What such a stop loses lies at the edges of the fan: the image's border, holes and
 //! occluding silhouettes, where a joined ray is the only one through the voxels beside it. So a
 //! depth frame is inserted as an image (`insert_image`, `image.rs`): a ray may not stop before it
 //! is as near as the nearest of its eight neighbours in the image, and a border ray walks to the
-//! origin. With that guard a run of 7 leaves labels 99.94% alike at 0.1 m (a run of 16 without it:
-//! 99.933%; every walk to the origin: 99.955%) and walks about 30% fewer voxels; points without an
-//! image (`insert_scan`) get no guard and lose more at the same run (7x more voxels on the plant
-//! route). An earlier try at the guard (per-pixel neighbour ranges beside a run of 16) cost more
+//! origin. With that guard a run of 7 (`image_merge_run_voxels`) leaves labels 99.94% alike at
+//! 0.1 m (a run of 16 without it: 99.933%; every walk to the origin: 99.955%) and walks about 30%
+//! fewer voxels. Points without an image (`insert_scan`) get no guard and keep the run of 16: at 7
+//! they lose 7x more voxels on the plant route, and sparse clouds (the OctoMap conformance test's
+//! 4,000 random rays per scan) fall to 99.56-99.86% alike. An earlier try at the guard (per-pixel neighbour ranges beside a run of 16) cost more
 //! than it saved; it pays here because the hit pass already has each point's squared range and
 //! only the rays walked look at their neighbours.
 //!
@@ -91,11 +92,15 @@ pub struct MapParams {
     /// Walk the ray of every point to the origin, as OctoMap does, instead of one per endpoint
     /// sub-voxel.
     pub every_ray: bool,
-    /// Without `every_ray`: walk each ray back from its end and stop after this many voxels in a
-    /// row that other rays of the scan already freed (and, for an image, once it is as near as
-    /// its neighbours); 0 walks it to the origin. (7: about 3x faster than 0 at 0.1 m, labels
-    /// 99.94% alike with OctoMap's instead of 99.955%.)
+    /// Without `every_ray`, for points without an image (`insert_scan`): walk each ray back from
+    /// its end and stop after this many voxels in a row that other rays of the scan already freed;
+    /// 0 walks it to the origin. (16: 1.7x faster than 0 at 0.1 m on the plant's frames, labels
+    /// 99.93% alike with OctoMap's instead of 99.955%.)
     pub merge_run_voxels: u32,
+    /// The same for depth images (`insert_image`), whose rays also may not stop before they are
+    /// as near as their image neighbours (`image.rs`): the guard makes a shorter run as faithful.
+    /// (7: about 3x faster than 0 at 0.1 m, labels 99.94% alike.)
+    pub image_merge_run_voxels: u32,
 }
 
 impl Default for MapParams {
@@ -109,7 +114,8 @@ impl Default for MapParams {
             clamp_max: 0.97,
             occupied_threshold: 0.5,
             every_ray: false,
-            merge_run_voxels: 7,
+            merge_run_voxels: 16,
+            image_merge_run_voxels: 7,
         }
     }
 }
@@ -150,11 +156,13 @@ impl MapParams {
         if !(self.clamp_min < self.occupied_threshold && self.occupied_threshold < self.clamp_max) {
             return Err(ParamsError("need clamp_min < occupied_threshold < clamp_max".into()));
         }
-        if self.merge_run_voxels > 1000 {
-            return Err(ParamsError(format!(
-                "merge_run_voxels = {} must be at most 1000",
-                self.merge_run_voxels
-            )));
+        for (name, run) in [
+            ("merge_run_voxels", self.merge_run_voxels),
+            ("image_merge_run_voxels", self.image_merge_run_voxels),
+        ] {
+            if run > 1000 {
+                return Err(ParamsError(format!("{name} = {run} must be at most 1000")));
+            }
         }
         if self.max_range_m.is_nan() {
             return Err(ParamsError("max_range_m is NaN".into()));
@@ -341,7 +349,8 @@ impl OccupancyMap {
     /// Inserts one scan that keeps its depth image's layout: `points` row by row, `width` per row,
     /// NaN where a pixel has no reading (PCL's organized clouds). The same update as
     /// `insert_scan`, but each ray's image neighbours tell how far it must walk before it may stop
-    /// on joining other rays (`image.rs`): as faithful to OctoMap on a shorter `merge_run_voxels`.
+    /// on joining other rays (`image.rs`): as faithful to OctoMap on a shorter run
+    /// (`image_merge_run_voxels`).
     /// A `width` that does not divide the points into rows inserts them as `insert_scan` does.
     pub fn insert_image(&mut self, origin: &Point3<f32>, points: &[Point3<f32>], width: usize) -> MapDelta {
         let rows = width > 0 && points.len().is_multiple_of(width);
@@ -353,7 +362,10 @@ impl OccupancyMap {
         self.touched.clear();
         let max_range = self.params.max_range_m;
         let every_ray = self.params.every_ray;
-        let merge = self.params.merge_run_voxels;
+        let merge = match width {
+            Some(_) => self.params.image_merge_run_voxels,
+            None => self.params.merge_run_voxels,
+        };
         // OctoMap's `norm() <= maxrange`: the square summed in f32, its root taken in f64.
         let range_sq = max_range * max_range;
         let in_range = |d: &nalgebra::Vector3<f32>| {
