@@ -241,14 +241,29 @@ pub struct OccupancyMap {
     /// Per scan: the slots of the blocks touched, and a marks slab per touched block.
     touched: Vec<u32>,
     marks: Vec<Mark>,
-    /// Per scan: the ends of the rays to walk, and for an image (`insert_image`) their pixels,
-    /// guards and the squared ranges of all pixels (scratch kept between scans).
-    ray_ends: Vec<Point3<f32>>,
-    ray_pixels: Vec<u32>,
-    ray_guards: Vec<u32>,
-    ranges_sq: Vec<f32>,
+    /// Per scan: the rays to walk (scratch kept between scans).
+    rays: RayScratch,
     /// Key bounds of the known voxels (inclusive), if any.
     known_keys: Option<(VoxelKey, VoxelKey)>,
+}
+
+/// The rays of one scan: their ends, and for an image (`insert_image`) their pixels, their guards
+/// and the squared ranges of all pixels.
+#[derive(Debug, Clone, Default)]
+struct RayScratch {
+    ends: Vec<Point3<f32>>,
+    pixels: Vec<u32>,
+    guards: Vec<u32>,
+    ranges_sq: Vec<f32>,
+}
+
+impl RayScratch {
+    fn clear(&mut self) {
+        self.ends.clear();
+        self.pixels.clear();
+        self.guards.clear();
+        self.ranges_sq.clear();
+    }
 }
 
 impl OccupancyMap {
@@ -271,10 +286,7 @@ impl OccupancyMap {
             scan: 0,
             touched: Vec::new(),
             marks: Vec::new(),
-            ray_ends: Vec::new(),
-            ray_pixels: Vec::new(),
-            ray_guards: Vec::new(),
-            ranges_sq: Vec::new(),
+            rays: RayScratch::default(),
             known_keys: None,
         })
     }
@@ -371,16 +383,11 @@ impl OccupancyMap {
         let in_range = |d: &nalgebra::Vector3<f32>| {
             max_range < 0.0 || f64::from(d.x * d.x + d.y * d.y + d.z * d.z) <= range_sq
         };
-        let mut ends = std::mem::take(&mut self.ray_ends);
-        ends.clear();
+        let mut scratch = std::mem::take(&mut self.rays);
+        scratch.clear();
+        let RayScratch { ends, pixels, guards, ranges_sq: ranges } = &mut scratch;
         // Pixels are followed only where a guard can matter: a walk that stops on a run.
         let width = width.filter(|_| !every_ray && merge > 0);
-        let mut pixels = std::mem::take(&mut self.ray_pixels);
-        pixels.clear();
-        let mut guards = std::mem::take(&mut self.ray_guards);
-        guards.clear();
-        let mut ranges = std::mem::take(&mut self.ranges_sq);
-        ranges.clear();
         let limit_sq = if max_range < 0.0 { f32::MAX } else { range_sq as f32 };
         let mut marker = Marker::new(self);
         // Hits first (a hit wins over free in the same scan), keeping the ray of the first point
@@ -451,20 +458,17 @@ impl OccupancyMap {
         // it has joined the fan of rays converging on the origin, which marks them.
         let grid = marker.grid;
         if every_ray || merge == 0 {
-            for end in &ends {
+            for end in ends.iter() {
                 grid.ray_walk(origin, end, |key| marker.mark_free(key));
             }
         } else if let Some(rays) = grid.rays_from(origin) {
             if let Some(width) = width {
                 let resolution_m = grid.resolution_m;
-                image::guards(origin, &ends, &pixels, &ranges, width, resolution_m, &mut guards);
+                image::guards(origin, ends, pixels, ranges, width, resolution_m, guards);
             }
-            walk_back_merging(&rays, &ends, &guards, &mut marker, merge);
+            walk_back_merging(&rays, ends, guards, &mut marker, merge);
         }
-        self.ray_pixels = pixels;
-        self.ray_guards = guards;
-        self.ranges_sq = ranges;
-        self.ray_ends = ends;
+        self.rays = scratch;
         self.apply_marks()
     }
 
