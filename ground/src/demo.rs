@@ -7,7 +7,7 @@
 //! then sends `start` to each drone's mission: it takes off, explores its points in a map it builds
 //! from its depth camera, inspects the markers it finds and lands, while the ground follows
 //! `mission/status` and the simulator's ground truth. With `--drones N` each drone flies its own
-//! area of the world (`uav_autonomy::fleet`), spawned below its first point. It prints the status
+//! area of the world (`uav_autonomy::fleet`), spawned on the free floor nearest below its first point. It prints the status
 //! table, writes `status.json`, `mission.json`, the recording, the `.rrd` and the report into the
 //! output folder and stops the drones, then the simulator, with SIGTERM.
 
@@ -240,9 +240,9 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         "5".into(),
     ];
     if fleet.len() > 1 {
-        // Each drone starts in its own area, below its first exploration point.
+        // Each drone starts in its own area, on the free floor nearest below its first point.
         for d in &fleet {
-            let p = d.area.apply(&world).exploration_points[0];
+            let p = d.area.apply(&world).start_xy();
             sim_args.extend(["--spawn".to_string(), format!("{},{}", p[0], p[1])]);
         }
     }

@@ -105,6 +105,8 @@ impl Area {
         let mut w = world.clone();
         w.bounds = self.flight_bounds();
         w.exploration_points.retain(|p| self.claims(&Point3::from(*p)));
+        // Another drone's start is not this one's: it starts below its own first point.
+        w.start = world.start.filter(|s| self.claims(&Point3::new(s[0], s[1], world.bounds.min[2])));
         w
     }
 }

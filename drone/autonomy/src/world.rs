@@ -5,10 +5,14 @@
 //! exploration point inside the bounds and outside every box.
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// How far a marker centre may be from its face plane, metres.
 const ON_FACE_TOLERANCE_M: f64 = 0.02;
+
+/// Room the drone keeps around it where it starts and on its way up, m: a take-off drifts by a few
+/// centimetres.
+pub const START_CLEARANCE_M: f64 = 0.05;
 
 /// A world that failed to load.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -34,7 +38,7 @@ pub enum WorldError {
 }
 
 /// Axis-aligned bounds.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bounds {
     /// Minimum corner, m.
@@ -51,7 +55,7 @@ impl Bounds {
 }
 
 /// A box obstacle rotated by `yaw_deg` about z.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldBox {
     /// Unique name.
@@ -115,7 +119,7 @@ impl WorldBox {
 }
 
 /// A square fiducial marker on a box face.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldMarker {
     /// Dictionary id.
@@ -131,7 +135,7 @@ pub struct WorldMarker {
 }
 
 /// Drone parameters the world assumes.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldDrone {
     /// Collision radius, m.
@@ -145,7 +149,7 @@ impl Default for WorldDrone {
 }
 
 /// A whole world.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct World {
     /// Name (goes into results).
@@ -164,6 +168,66 @@ pub struct World {
     /// Drone shape.
     #[serde(default)]
     pub drone: WorldDrone,
+    /// Where vehicle 0 stands on the floor before take-off (x, y), m; without it, the free floor
+    /// place nearest below the first exploration point ([`World::start_xy`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<[f64; 2]>,
+    /// How a generated world was made and what it expects of a mission
+    /// ([`crate::worldgen`]); absent from hand-made worlds. The simulator and the drone ignore it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generated: Option<Generated>,
+}
+
+/// How a generated world was made, and the outcome each of its markers should have.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Generated {
+    /// `plant` or `arena`.
+    pub site: String,
+    /// The generator's seed.
+    pub seed: u64,
+    /// Every exploration point is at least this far from every box and the bounds, m.
+    pub min_clearance_m: f64,
+    /// The radius every point was shown reachable with, through free space, m.
+    pub reach_radius_m: f64,
+    /// The standoff the outcomes assume, m.
+    pub standoff_m: f64,
+    /// The square side the outcomes assume, m.
+    pub square_side_m: f64,
+    /// Per marker, what a mission with those sizes should come to.
+    pub expected: Vec<ExpectedMarker>,
+}
+
+/// What a mission should make of one marker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpectedMarker {
+    /// The marker's id.
+    pub id: u32,
+    /// The outcome.
+    pub outcome: Outcome,
+    /// Why it is adjusted or not inspectable (empty when ideal).
+    #[serde(default)]
+    pub reason: String,
+}
+
+/// A marker's expected outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Inspected from where eqs. 3-4 put the viewpoints with the configured standoff and square.
+    Ideal,
+    /// Inspected, from viewpoints the geometry makes the drone adjust.
+    Adjusted,
+    /// Not inspectable (no reachable place sees it whole): the mission must refuse it, with a reason.
+    NotInspectable,
+}
+
+impl Outcome {
+    /// True if the mission should inspect the marker.
+    pub fn inspectable(self) -> bool {
+        self != Self::NotInspectable
+    }
 }
 
 impl World {
@@ -186,6 +250,67 @@ impl World {
     /// The box named `name`.
     pub fn find_box(&self, name: &str) -> Option<&WorldBox> {
         self.boxes.iter().find(|b| b.name == name)
+    }
+
+    /// Clearance of the drone's sphere centred at `p`: its distance to the nearest box or wall of
+    /// the bounds less its radius, m (negative when it touches or is inside).
+    pub fn clearance_m(&self, p: &Point3<f64>) -> f64 {
+        let walls = (0..3)
+            .map(|i| (p[i] - self.bounds.min[i]).min(self.bounds.max[i] - p[i]))
+            .fold(f64::INFINITY, f64::min);
+        let boxes = self.boxes.iter().map(|b| b.signed_distance(p)).fold(f64::INFINITY, f64::min);
+        walls.min(boxes) - self.drone.radius_m
+    }
+
+    /// Where vehicle 0 stands before take-off (x, y): the world's `start` if it gives one, else the
+    /// free floor place nearest below the first exploration point (the bounds' corner plus a metre
+    /// without points), with the column above it free up to that point's height.
+    pub fn start_xy(&self) -> [f64; 2] {
+        if let Some(s) = self.start {
+            return s;
+        }
+        let below = self.exploration_points.first().copied().unwrap_or([
+            self.bounds.min[0] + 1.0,
+            self.bounds.min[1] + 1.0,
+            self.bounds.min[2] + 1.0,
+        ]);
+        self.free_floor_near([below[0], below[1]], below[2]).unwrap_or([below[0], below[1]])
+    }
+
+    /// The free floor place nearest `xy` (within 10 m, on a 5 cm grid) where the drone stands with
+    /// [`START_CLEARANCE_M`] to spare and rises straight up to `up_to_z_m` as freely.
+    pub fn free_floor_near(&self, xy: [f64; 2], up_to_z_m: f64) -> Option<[f64; 2]> {
+        const STEP_M: f64 = 0.05;
+        let r = self.drone.radius_m;
+        let floor = self.bounds.min[2] + r;
+        let top = up_to_z_m.max(floor);
+        let free = |x: f64, y: f64| {
+            let mut z = floor;
+            loop {
+                // Off the floor: the sphere resting on it touches it by construction.
+                let walls_xy = (x - self.bounds.min[0])
+                    .min(self.bounds.max[0] - x)
+                    .min(y - self.bounds.min[1])
+                    .min(self.bounds.max[1] - y);
+                let p = Point3::new(x, y, z);
+                let boxes = self.boxes.iter().map(|b| b.signed_distance(&p)).fold(f64::INFINITY, f64::min);
+                if walls_xy.min(boxes) - r < START_CLEARANCE_M {
+                    return false;
+                }
+                if z >= top {
+                    return true;
+                }
+                z = (z + STEP_M).min(top);
+            }
+        };
+        let n = (10.0 / STEP_M) as i32;
+        let mut cells: Vec<(i32, i32)> = (-n..=n).flat_map(|i| (-n..=n).map(move |j| (i, j))).collect();
+        cells.retain(|&(i, j)| i * i + j * j <= n * n);
+        cells.sort_by_key(|&(i, j)| (i * i + j * j, i, j));
+        cells
+            .into_iter()
+            .map(|(i, j)| [xy[0] + f64::from(i) * STEP_M, xy[1] + f64::from(j) * STEP_M])
+            .find(|c| free(c[0], c[1]))
     }
 
     fn validate(&self, file: &str) -> Result<(), WorldError> {
@@ -219,6 +344,19 @@ impl World {
             marker_on_face(b, m).map_err(|reason| invalid(item, reason))?;
             if self.markers[..i].iter().any(|o| o.id == m.id) {
                 return Err(invalid(format!("markers[{i}] (id {})", m.id), "duplicate marker id".into()));
+            }
+        }
+        if let Some([x, y]) = self.start {
+            let r = self.drone.radius_m;
+            let stand = Point3::new(x, y, self.bounds.min[2] + r);
+            if !(x.is_finite() && y.is_finite() && self.bounds.contains(&stand)) {
+                return Err(invalid("start".into(), "outside the bounds".into()));
+            }
+            if let Some(b) = self.boxes.iter().find(|b| b.signed_distance(&stand) < r) {
+                return Err(invalid(
+                    "start".into(),
+                    format!("the drone standing there touches `{}`", b.name),
+                ));
             }
         }
         for (i, p) in self.exploration_points.iter().enumerate() {
@@ -311,6 +449,30 @@ mod tests {
         assert!(err.contains("exploration_points[0]") && err.contains("stack_center"), "{err}");
         let err = edit(|v| v["boxes"][0]["colour"] = "red".into()).unwrap_err().to_string();
         assert!(err.contains("unknown field `colour`"), "{err}");
+    }
+
+    #[test]
+    fn the_start_is_the_free_floor_nearest_below_the_first_point() {
+        // The arena's first point (1.5, 1.5) has the floor below it free: the start is there.
+        let arena = World::from_json(&shipped("arena_5x5.json"), "arena").unwrap();
+        assert_eq!(arena.start_xy(), [1.5, 1.5]);
+        // A crate below it: the start moves beside the crate, with the take-off room to spare.
+        let crated = edit(|v| {
+            v["boxes"].as_array_mut().unwrap().push(serde_json::json!(
+                {"name": "crate", "center": [1.5, 1.5, 0.3], "size": [0.6, 0.6, 0.6]}
+            ));
+        })
+        .unwrap();
+        let [x, y] = crated.start_xy();
+        let standing = Point3::new(x, y, crated.drone.radius_m);
+        let b = crated.find_box("crate").unwrap();
+        let gap = b.signed_distance(&standing) - crated.drone.radius_m;
+        assert!((START_CLEARANCE_M..START_CLEARANCE_M + 0.06).contains(&gap), "{x} {y}: {gap}");
+        // A start the file gives wins, and one inside a box is refused.
+        let given = edit(|v| v["start"] = serde_json::json!([3.0, 1.0])).unwrap();
+        assert_eq!(given.start_xy(), [3.0, 1.0]);
+        let err = edit(|v| v["start"] = serde_json::json!([2.5, 2.5])).unwrap_err().to_string();
+        assert!(err.contains("start") && err.contains("stack_center"), "{err}");
     }
 
     #[test]

@@ -201,7 +201,8 @@ impl Default for RawPhysics {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawVehicle {
-    /// Spawn point of vehicle 0 on the floor (x, y); empty = below the first exploration point.
+    /// Spawn point of vehicle 0 on the floor (x, y); empty = the world's `start`, else the free
+    /// floor nearest below the first exploration point.
     pub spawn: Vec<f64>,
     /// Distance between the spawn points of consecutive vehicles along x, m.
     pub spacing_m: f64,

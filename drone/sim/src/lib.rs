@@ -141,12 +141,8 @@ impl Simulation {
 
     fn build(world: World, config: &SimConfig, in_memory: bool) -> Result<Self, SimError> {
         let mut crafts = Vec::new();
-        let spawn0 = config.spawn_xy.unwrap_or_else(|| {
-            world
-                .exploration_points
-                .first()
-                .map_or([world.bounds.min[0] + 1.0, world.bounds.min[1] + 1.0], |p| [p[0], p[1]])
-        });
+        // The world's start, or the free floor nearest below its first exploration point.
+        let spawn0 = config.spawn_xy.unwrap_or_else(|| world.start_xy());
         for i in 0..config.vehicles {
             let index = i as u8;
             let spawn = config.spawns.get(i as usize).map_or_else(
