@@ -13,3 +13,4 @@ pub mod map;
 pub mod plan;
 pub mod pose_buffer;
 pub mod world;
+pub mod worldgen;
