@@ -33,6 +33,12 @@ pub struct RawDetection {
     pub min_sightings: usize,
     /// Corner noise assumed when weighing a sighting's two pose solutions, px.
     pub corner_sigma_px: f64,
+    /// A sighting's id counts once read this many bits nearer it than any other id.
+    pub min_margin_bits: u32,
+    /// Two ids fused nearer than this are one place, m: a conflict, the better read wins.
+    pub conflict_m: f64,
+    /// Depth noise, sigma = depth_noise_per_m * z^2, m: how far a marker's measured side is trusted.
+    pub depth_noise_per_m: f64,
     /// Approach distance in front of the marker, m.
     pub standoff_m: f64,
     /// Inspection square side, m.
@@ -57,6 +63,9 @@ impl Default for RawDetection {
             outlier_deg: f.outlier_deg,
             min_sightings: f.min_sightings,
             corner_sigma_px: f.corner_sigma_px,
+            min_margin_bits: f.min_margin_bits,
+            conflict_m: f.conflict_m,
+            depth_noise_per_m: 0.002,
             standoff_m: v.standoff_m,
             square_side_m: v.square_side_m,
             min_standoff_m: v.min_standoff_m,
@@ -82,17 +91,14 @@ pub struct DetectionConfig {
     pub fusion: FusionParams,
     /// Viewpoints.
     pub viewpoints: ViewpointParams,
+    /// Depth noise coefficient, m (sigma = this * z^2).
+    pub depth_noise_per_m: f64,
 }
 
 impl DetectionConfig {
     /// The side of marker `id`, m.
     pub fn side_of(&self, id: u32) -> f64 {
         self.marker_sizes.get(&id).copied().unwrap_or(self.marker_size_m)
-    }
-
-    /// `params` for placing the viewpoints of marker `id` (its edges must stay in view).
-    pub fn viewpoints_for(&self, id: u32, params: ViewpointParams) -> ViewpointParams {
-        ViewpointParams { marker_side_m: self.side_of(id), ..params }
     }
 }
 
@@ -144,7 +150,22 @@ impl RawDetection {
                     0.01,
                     10.0,
                 )?,
+                min_margin_bits: check_range(
+                    file,
+                    "detection.min_margin_bits",
+                    f64::from(self.min_margin_bits),
+                    1.0,
+                    64.0,
+                )? as u32,
+                conflict_m: check_range(file, "detection.conflict_m", self.conflict_m, 0.0, 5.0)?,
             },
+            depth_noise_per_m: check_range(
+                file,
+                "detection.depth_noise_per_m",
+                self.depth_noise_per_m,
+                0.0,
+                0.1,
+            )?,
             viewpoints: ViewpointParams {
                 standoff_m,
                 square_side_m,

@@ -151,7 +151,7 @@ pub async fn run(
                 tasks.spawn(nodes::detection::run(
                     id.clone(),
                     config.detection.clone(),
-                    config.cameras.body_from_rgb,
+                    config.cameras.clone(),
                     needs_world("detection")?,
                     config.mapping.map.clone(),
                     bus.clone(),

@@ -59,7 +59,7 @@ fn images_become_a_target_with_viewpoints_within_tolerance() {
     for (i, body) in views().iter().enumerate() {
         let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
         let frame = render(&scene, &cam, &(body * config.cameras.body_from_rgb), &noisy, &mut rng, &header);
-        let (array, fused) = perception.process(&frame.image, &model, Some(body)).unwrap();
+        let (array, fused) = perception.process(&frame.image, &model, Some(body), None).unwrap();
         assert_eq!(array.detections.len(), 1, "view {i}");
         let d = &array.detections[0];
         assert_eq!(d.marker_id, 1);
@@ -78,7 +78,7 @@ fn images_become_a_target_with_viewpoints_within_tolerance() {
     let header = Header::new(9 * NS_PER_S, "uav1/rgb_optical");
     let frame = render(&scene, &cam, &(body * config.cameras.body_from_rgb), &noisy, &mut rng, &header);
     let (array, placed) = Perception::new(config.detection.clone(), config.cameras.body_from_rgb)
-        .process(&frame.image, &model, None)
+        .process(&frame.image, &model, None, None)
         .unwrap();
     assert_eq!(array.detections.len(), 1);
     assert!(array.detections[0].world_from_marker.position.x.is_nan() && placed.is_empty());
@@ -106,7 +106,7 @@ async fn the_node_publishes_detections_and_a_target_over_zenoh() {
     let node = tokio::spawn(detection::run(
         id.clone(),
         config.detection.clone(),
-        config.cameras.body_from_rgb,
+        config.cameras.clone(),
         world.clone(),
         config.mapping.map.clone(),
         drone_bus.clone(),
@@ -225,7 +225,7 @@ fn oblique_and_distant_sightings_of_a_marker_fuse_to_its_true_orientation() {
             let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
             let frame =
                 render(&scene, &cam, &(body * config.cameras.body_from_rgb), &colour, &mut rng, &header);
-            let (array, fused) = perception.process(&frame.image, &model, Some(body)).unwrap();
+            let (array, fused) = perception.process(&frame.image, &model, Some(body), None).unwrap();
             for d in array.detections.iter().filter(|d| d.marker_id == 2) {
                 seen += 1;
                 let w = d.world_from_marker.to_isometry().unwrap();
@@ -247,4 +247,63 @@ fn oblique_and_distant_sightings_of_a_marker_fuse_to_its_true_orientation() {
     );
     assert!(flipped > 0, "the views exercise the ambiguity");
     assert!(worst < 5.0, "a target estimate was {worst:.1} degrees off");
+}
+
+/// Detections of marker 1, printed at 0.3 m where the default assumes 0.2 m, with the depth image
+/// each view's depth camera takes: (positions off the truth, the perception after all views).
+fn sized_views(stated_m: Option<f64>) -> (Vec<f64>, Perception) {
+    use uav_autonomy::inspection::size::DepthView;
+    use uav_autonomy::map::depth::DepthPixels;
+    use uav_sim::camera::{DepthModel, render_depth};
+    let mut world = plant();
+    world.markers[0].side_m = 0.3;
+    let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
+    if let Some(side) = stated_m {
+        config.detection.marker_sizes.insert(1, side);
+    }
+    let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
+    let (cam, depth_cam) = (Pinhole::from_hfov(640, 480, 69.0), Pinhole::from_hfov(424, 240, 87.0));
+    let model = uav_drone::camera_info::camera_model(&cam.info(Header::default()));
+    let depth_model = uav_drone::camera_info::camera_model(&depth_cam.info(Header::default()));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut perception = Perception::new(config.detection.clone(), config.cameras.body_from_rgb);
+    let truth = marker_truth(&world);
+    let mut errors = Vec::new();
+    for (i, body) in views().iter().enumerate() {
+        let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
+        let colour = ColourModel { noise: 2.0, blur_px: 0 };
+        let frame = render(&scene, &cam, &(body * config.cameras.body_from_rgb), &colour, &mut rng, &header);
+        let world_from_depth = body * config.cameras.body_from_depth;
+        let depth =
+            render_depth(&scene, &depth_cam, &world_from_depth, &DepthModel::default(), &mut rng, &header);
+        let view = DepthView {
+            pixels: DepthPixels::from_encoding(&depth.encoding, &depth.data).unwrap(),
+            camera: &depth_model,
+            world_from_depth,
+            noise_per_m: config.detection.depth_noise_per_m,
+        };
+        let (array, _) = perception.process(&frame.image, &model, Some(body), Some(&view)).unwrap();
+        let d = array.detections.iter().find(|d| d.marker_id == 1).expect("marker 1 in view");
+        let w = d.world_from_marker.to_isometry().unwrap();
+        errors.push((w.translation.vector - truth.translation.vector).norm());
+    }
+    (errors, perception)
+}
+
+#[test]
+fn a_marker_of_unknown_size_is_measured_with_depth_and_a_wrong_stated_size_is_disputed() {
+    let (errors, perception) = sized_views(None);
+    let side = perception.side_of(1);
+    assert!((side.side_m - 0.3).abs() < 0.01, "measured {:.3} m", side.side_m);
+    assert!(side.dispute.is_none());
+    // Without depth the 0.2 m default would put it a third nearer: 1 m off at 3 m.
+    assert!(errors.iter().all(|e| *e < 0.06), "positions off by {errors:.3?} m");
+    // The right stated side agrees; a wrong one is disputed and keeps its (wrong) scale.
+    assert!(sized_views(Some(0.3)).1.side_of(1).dispute.is_none());
+    let (errors, perception) = sized_views(Some(0.2));
+    let side = perception.side_of(1);
+    assert_eq!(side.side_m, 0.2);
+    let why = side.dispute.expect("disputed");
+    assert!(why.contains("states a side of 0.200 m"), "{why}");
+    assert!(errors.iter().all(|e| *e > 0.5), "the stated side misplaces it: {errors:.3?}");
 }

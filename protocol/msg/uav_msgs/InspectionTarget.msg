@@ -10,3 +10,9 @@ Viewpoint approach
 Viewpoint[4] square
 bool feasible
 string reason
+# The printed side the pose assumes, m: the mission's, else the depth camera's measurement, else
+# the configured default.
+float64 marker_side_m
+# Non-empty: the mission's stated side and the measured one disagree (why); not to be inspected
+# from where the stated side puts it.
+string side_dispute

@@ -226,6 +226,12 @@ pub struct InspectionTarget {
     pub feasible: bool,
     /// Why not.
     pub reason: String,
+    /// The printed side the pose assumes, m: the mission's, else the depth camera's measurement,
+    /// else the configured default.
+    pub marker_side_m: f64,
+    /// Non-empty: the mission's stated side and the measured one disagree (why); the spot is not
+    /// to be inspected from where the stated side puts it.
+    pub side_dispute: String,
 }
 
 /// Voxel classification on the wire (`MapDelta.STATE_*`).

@@ -47,6 +47,9 @@ pub struct Decoded {
     pub id: u32,
     /// Bits corrected.
     pub hamming: u32,
+    /// How many more bits the read code is from any other id than from this one (in any
+    /// rotation): an exact read of a dictionary whose ids are `d` bits apart has at least `d`.
+    pub margin_bits: u32,
     /// Quarter turns: the marker's top-left corner is the candidate's corner `rotation`.
     pub rotation: usize,
 }
@@ -193,13 +196,17 @@ impl Cells {
         let allowed = (dictionary.max_correction_bits as f32 * params.error_correction_rate) as u32;
         let codes: [u64; 4] = std::array::from_fn(|k| self.code(k));
         let (mut best, mut best_id, mut best_rotation) = (u32::MAX, 0u32, 0usize);
+        // The nearest id other than the best one.
+        let mut runner_up = u32::MAX;
         for id in 0..dictionary.len() as u32 {
             let Some(marker) = dictionary.code(id) else { continue };
-            for (k, code) in codes.iter().enumerate() {
-                let d = (code ^ marker).count_ones();
-                if d < best {
-                    (best, best_id, best_rotation) = (d, id, k);
-                }
+            let nearest = codes.iter().enumerate().map(|(k, code)| ((code ^ marker).count_ones(), k)).min();
+            let Some((d, k)) = nearest else { continue };
+            if d < best {
+                runner_up = best;
+                (best, best_id, best_rotation) = (d, id, k);
+            } else {
+                runner_up = runner_up.min(d);
             }
         }
         if best > allowed {
@@ -217,7 +224,8 @@ impl Cells {
                 }
             }
         }
-        Some(Decoded { id: best_id, hamming: best, rotation: best_rotation })
+        let margin_bits = runner_up.saturating_sub(best).min((n * n) as u32);
+        Some(Decoded { id: best_id, hamming: best, margin_bits, rotation: best_rotation })
     }
 }
 

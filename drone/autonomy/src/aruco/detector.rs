@@ -87,6 +87,8 @@ pub struct Marker {
     pub corners: [[f64; 2]; 4],
     /// Bits corrected when matching.
     pub hamming: u32,
+    /// How many more bits the read is from any other id ([`super::decode::Decoded::margin_bits`]).
+    pub margin_bits: u32,
 }
 
 /// A marker detector for one dictionary, keeping its buffers between frames.
@@ -104,6 +106,7 @@ struct Found {
     quad: Quad,
     id: u32,
     hamming: u32,
+    margin_bits: u32,
     perimeter: f32,
 }
 
@@ -200,6 +203,7 @@ impl Detector {
                     quad: oriented,
                     id: decoded.id,
                     hamming: decoded.hamming,
+                    margin_bits: decoded.margin_bits,
                     perimeter: perimeter(&quad),
                 });
             }
@@ -225,6 +229,7 @@ impl Detector {
                     id: f.id,
                     corners: quad?.map(|p| [f64::from(p[0]), f64::from(p[1])]),
                     hamming: f.hamming,
+                    margin_bits: f.margin_bits,
                 })
             })
             .collect()

@@ -9,6 +9,12 @@
 //! both, each with its probability from the two reprojection errors, and the orientation is the
 //! one most probability agrees with. The true orientation is common to views from different
 //! directions; each view's mirror image is its own.
+//!
+//! A marker's id must be read consistently: a sighting counts toward a target only when its code
+//! was at least `min_margin_bits` nearer its id than any other id (a misread of a nearby marker,
+//! its bits blurred at a distance, is corrected into a wrong id with a small margin). And one place
+//! holds one marker: two ids fused within `conflict_m` of each other are a conflict, which the id
+//! read more consistently wins ([`MarkerFusion::rival`]); the other never becomes a target.
 
 use std::collections::BTreeMap;
 
@@ -27,11 +33,24 @@ pub struct FusionParams {
     pub min_sightings: usize,
     /// Corner noise assumed when weighing a sighting's two solutions, px.
     pub corner_sigma_px: f64,
+    /// A sighting's id counts as read when its code was at least this many bits nearer the id than
+    /// any other id: 3 takes only exact reads of DICT_4X4_50, whose ids are 4 bits apart.
+    pub min_margin_bits: u32,
+    /// Two ids fused nearer than this are one place, m (printed markers do not overlap).
+    pub conflict_m: f64,
 }
 
 impl Default for FusionParams {
     fn default() -> Self {
-        Self { window: 30, outlier_m: 0.25, outlier_deg: 10.0, min_sightings: 3, corner_sigma_px: 0.5 }
+        Self {
+            window: 30,
+            outlier_m: 0.25,
+            outlier_deg: 10.0,
+            min_sightings: 3,
+            corner_sigma_px: 0.5,
+            min_margin_bits: 3,
+            conflict_m: 0.25,
+        }
     }
 }
 
@@ -42,12 +61,24 @@ pub struct Sighting {
     pub best: Isometry3<f64>,
     /// The other solution and the probability that it is the true one, if there is one.
     pub alternative: Option<(Isometry3<f64>, f64)>,
+    /// How many more bits the read code was from any other id than from this one.
+    pub margin_bits: u32,
 }
 
+/// The margin of a sighting whose id is certain (a code read exactly, from a dictionary whose
+/// ids are far apart).
+pub const CERTAIN_MARGIN_BITS: u32 = 64;
+
 impl Sighting {
-    /// A sighting with a single pose.
+    /// A sighting with a single pose and a certain id.
     pub fn certain(pose: Isometry3<f64>) -> Self {
-        Self { best: pose, alternative: None }
+        Self { best: pose, alternative: None, margin_bits: CERTAIN_MARGIN_BITS }
+    }
+
+    /// The sighting with its id read at `margin_bits`.
+    #[must_use]
+    pub fn read_with(self, margin_bits: u32) -> Self {
+        Self { margin_bits, ..self }
     }
 
     /// A sighting whose best pose has RMS corner error `best_px` and whose other solution has
@@ -66,7 +97,7 @@ impl Sighting {
         if !p_alternative.is_finite() || p_alternative < 1e-3 {
             return Self::certain(best);
         }
-        Self { best, alternative: Some((alternative, p_alternative)) }
+        Self { best, alternative: Some((alternative, p_alternative)), margin_bits: CERTAIN_MARGIN_BITS }
     }
 
     /// Its poses with their probabilities, the best first.
@@ -83,6 +114,8 @@ pub struct Fused {
     pub world_from_marker: Isometry3<f64>,
     /// Sightings that agree with it.
     pub inliers: usize,
+    /// Of those, the ones whose id was read with the margin.
+    pub read: usize,
     /// Sightings held.
     pub sightings: usize,
 }
@@ -161,11 +194,11 @@ impl MarkerFusion {
         // The mean of the agreeing candidates, re-centred a few times: a pivot between two
         // clusters would otherwise gather both and average them into neither.
         let mut orientation = pivot;
-        let mut inliers: Vec<(Isometry3<f64>, f64)> = Vec::new();
+        let mut inliers: Vec<(Isometry3<f64>, u32)> = Vec::new();
         for _ in 0..REFINEMENTS {
             inliers = all
                 .iter()
-                .filter_map(|s| agreeing(s, &orientation).map(|(_, c, p)| (c, p)))
+                .filter_map(|s| agreeing(s, &orientation).map(|(_, c, _)| (c, s.margin_bits)))
                 .filter(|(c, _)| (c.translation.vector - centre).norm() <= self.params.outlier_m)
                 .collect();
             let q = inliers.iter().fold(Quaternion::new(0.0, 0.0, 0.0, 0.0), |acc, (s, _)| {
@@ -186,13 +219,28 @@ impl MarkerFusion {
         Some(Fused {
             world_from_marker: Isometry3::from_parts(Translation3::from(position), orientation),
             inliers: inliers.len(),
+            read: inliers.iter().filter(|(_, margin)| *margin >= self.params.min_margin_bits).count(),
             sightings: all.len(),
         })
     }
 
-    /// True once `fused` has enough agreeing sightings to be inspected.
+    /// True once `fused` has enough agreeing sightings with its id read to be inspected.
     pub fn is_target(&self, fused: &Fused) -> bool {
-        fused.inliers >= self.params.min_sightings
+        fused.read >= self.params.min_sightings
+    }
+
+    /// Another id fused at the place of `id`'s estimate `fused` that wins the place: read more
+    /// consistently (more sightings read with the margin, then more agreeing, then the lower id).
+    pub fn rival(&self, id: u32, fused: &Fused) -> Option<(u32, Fused)> {
+        let place = fused.world_from_marker.translation.vector;
+        let rank = |f: &Fused| (f.read, f.inliers);
+        self.sightings
+            .keys()
+            .filter(|&&other| other != id)
+            .filter_map(|&other| Some((other, self.estimate(other)?)))
+            .filter(|(_, f)| (f.world_from_marker.translation.vector - place).norm() < self.params.conflict_m)
+            .filter(|(other, f)| rank(f) > rank(fused) || (rank(f) == rank(fused) && *other < id))
+            .max_by_key(|(other, f)| (rank(f), std::cmp::Reverse(*other)))
     }
 }
 
@@ -269,6 +317,31 @@ mod tests {
         let fused = f.estimate(1).unwrap();
         let yaw = fused.world_from_marker.rotation.euler_angles().2.to_degrees();
         assert!(yaw.abs() < 5.0 || (yaw - 24.0).abs() < 5.0, "fused at {yaw} degrees");
+    }
+
+    #[test]
+    fn an_id_read_without_margin_does_not_make_a_target_and_two_ids_at_one_place_are_one() {
+        let mut f = MarkerFusion::new(FusionParams::default());
+        // Marker 4, exactly read, and blurred reads of it corrected into id 9 (margin 2 bits).
+        for _ in 0..5 {
+            f.add_sighting(9, Sighting::certain(pose(4.01, 0.0)).read_with(2));
+        }
+        let nine = f.estimate(9).unwrap();
+        assert_eq!((nine.inliers, nine.read), (5, 0));
+        assert!(!f.is_target(&nine), "five sightings, none read with a margin");
+        for _ in 0..3 {
+            f.add_sighting(4, Sighting::certain(pose(4.0, 0.0)).read_with(4));
+        }
+        let four = f.estimate(4).unwrap();
+        assert!(f.is_target(&four));
+        assert_eq!(f.rival(4, &four), None, "4 is read more consistently");
+        assert_eq!(f.rival(9, &nine).map(|(id, _)| id), Some(4));
+        // Even read with the margin, 9 stays the loser while 4 has more such reads; a marker a
+        // metre away is no rival.
+        f.add_sighting(9, Sighting::certain(pose(4.0, 0.0)));
+        assert_eq!(f.rival(9, &f.estimate(9).unwrap()).map(|(id, _)| id), Some(4));
+        f.add(5, pose(5.0, 0.0));
+        assert_eq!(f.rival(5, &f.estimate(5).unwrap()), None);
     }
 
     #[test]

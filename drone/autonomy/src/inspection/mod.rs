@@ -1,10 +1,12 @@
 //! From marker sightings to inspection targets: each sighting placed in the world (eq. 2 of the
 //! paper: world_from_body * body_from_camera * camera_from_marker), sightings of one id fused into
-//! one robust estimate (`fusion.rs`), and the fused marker turned into the approach viewpoint and
+//! one robust estimate (`fusion.rs`), each marker's printed side measured with the depth camera
+//! (`size.rs`), and the fused marker turned into the approach viewpoint and
 //! the square of four (eqs. 3-4), moved where the map says they are unsafe or blind
 //! (`viewpoints.rs`).
 
 pub mod fusion;
+pub mod size;
 pub mod viewpoints;
 
 use nalgebra::Isometry3;

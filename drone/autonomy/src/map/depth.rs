@@ -64,6 +64,20 @@ impl<'a> DepthPixels<'a> {
         }
     }
 
+    /// The reading of pixel `index` (row-major), m; `None` past the end, 0 or NaN where none.
+    pub fn metres(&self, index: usize) -> Option<f64> {
+        match self {
+            Self::Millimetres(d) => {
+                let b = d.get(2 * index..2 * index + 2)?;
+                Some(f64::from(u16::from_le_bytes([b[0], b[1]])) / 1000.0)
+            }
+            Self::Metres(d) => {
+                let b = d.get(4 * index..4 * index + 4)?;
+                Some(f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+            }
+        }
+    }
+
     fn bytes_per_pixel(&self) -> usize {
         match self {
             Self::Millimetres(_) => 2,

@@ -19,8 +19,10 @@ use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
 };
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
-use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
+use uav_autonomy::inspection::size::{DepthView, SideEstimate, measure_side};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
 use uav_autonomy::inspection::world_from_marker;
+use uav_autonomy::map::depth::DepthPixels;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::world::World;
 use uav_protocol::clock::secs_to_ns;
@@ -54,22 +56,55 @@ pub struct Perception {
     body_from_camera: Isometry3<f64>,
     /// Fused sightings.
     pub fusion: MarkerFusion,
+    /// Each id's side as the depth camera measures it.
+    sides: BTreeMap<u32, SideEstimate>,
+}
+
+/// The side marker poses assume, and where it comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Side {
+    /// The printed side, m.
+    pub side_m: f64,
+    /// Why the mission's stated side is not to be trusted (the depth camera measures another),
+    /// if it is not.
+    pub dispute: Option<String>,
 }
 
 impl Perception {
     /// A detector for `config` with the colour camera at `body_from_camera`.
     pub fn new(config: DetectionConfig, body_from_camera: Isometry3<f64>) -> Self {
         let detector = Detector::new(Dictionary::predefined(config.dictionary), DetectorParams::default());
-        Self { detector, fusion: MarkerFusion::new(config.fusion), config, body_from_camera }
+        Self {
+            detector,
+            fusion: MarkerFusion::new(config.fusion),
+            config,
+            body_from_camera,
+            sides: BTreeMap::new(),
+        }
+    }
+
+    /// The side marker `id`'s poses assume: the mission's where it states one (disputed if the
+    /// depth camera measures another), else the measured one, else the default.
+    pub fn side_of(&self, id: u32) -> Side {
+        let measured = self.sides.get(&id);
+        match self.config.marker_sizes.get(&id) {
+            Some(&stated) => Side { side_m: stated, dispute: measured.and_then(|m| m.disputes(stated)) },
+            None => Side {
+                side_m: measured.and_then(SideEstimate::side).map_or(self.config.marker_size_m, |r| r.side_m),
+                dispute: None,
+            },
+        }
     }
 
     /// The markers in `image`, with world poses when `world_from_body` is known; each placed one
-    /// is added to the fusion and returned with its updated estimate.
+    /// is added to the fusion and returned with its updated estimate. With a `depth` image near
+    /// the stamp, each marker's side is measured too.
     pub fn process(
         &mut self,
         image: &Image,
         camera: &CameraModel,
         world_from_body: Option<&Isometry3<f64>>,
+        depth: Option<&DepthView<'_>>,
     ) -> Result<(MarkerDetectionArray, Vec<(u32, Fused)>), String> {
         let grey = GrayImage::from_encoded(
             &image.encoding,
@@ -82,15 +117,36 @@ impl Perception {
         let mut detections = Vec::new();
         let mut fused = Vec::new();
         for m in self.detector.detect(&grey) {
-            let side = self.config.side_of(m.id);
-            let Some(pose) = estimate_pose(camera, &m.corners, side) else { continue };
+            let assumed = self.side_of(m.id).side_m;
+            let Some(mut pose) = estimate_pose(camera, &m.corners, assumed) else { continue };
             if pose.reprojection_error_px > self.config.max_reprojection_px {
                 continue;
+            }
+            let mut side = assumed;
+            if let (Some(b), Some(d)) = (world_from_body, depth) {
+                let t = pose.camera_from_marker.translation.vector;
+                let relative_sigma = pose.covariance[(2, 2)].max(0.0).sqrt() / t.z.max(1e-3);
+                let world_from_rgb = b * self.body_from_camera;
+                if let Some(r) =
+                    measure_side(&world_from_rgb, &pose.camera_from_marker, assumed, relative_sigma, d)
+                {
+                    let estimate = self.sides.entry(m.id).or_default();
+                    estimate.add(r);
+                    // Until enough readings pool, this sighting's own (unless the mission states it).
+                    if !self.config.marker_sizes.contains_key(&m.id) {
+                        side = estimate.side().map_or(r.side_m, |p| p.side_m);
+                    }
+                }
+            }
+            if (side - assumed).abs() > 1e-9 {
+                let Some(again) = estimate_pose(camera, &m.corners, side) else { continue };
+                pose = again;
             }
             let world = world_from_body
                 .map(|b| world_from_marker(b, &self.body_from_camera, &pose.camera_from_marker));
             if let (Some(b), Some(w)) = (world_from_body, world)
-                && let Some(f) = self.fusion.add_sighting(m.id, self.sighting(b, w, &pose))
+                && let Some(f) =
+                    self.fusion.add_sighting(m.id, self.sighting(b, w, &pose).read_with(m.margin_bits))
             {
                 fused.push((m.id, f));
             }
@@ -110,6 +166,33 @@ impl Perception {
             });
         }
         Ok((MarkerDetectionArray { header: image.header.clone(), detections }, fused))
+    }
+
+    /// Whether fused marker `id` may be published as a target, given the targets already out: its
+    /// id read consistently, and its place neither won by another id nor already another target's.
+    /// `Err` names the conflict.
+    pub fn may_target<'a>(
+        &self,
+        id: u32,
+        fused: &Fused,
+        mut published: impl Iterator<Item = (u32, &'a Isometry3<f64>)>,
+    ) -> Result<bool, String> {
+        if !self.fusion.is_target(fused) {
+            return Ok(false);
+        }
+        let place = fused.world_from_marker.translation.vector;
+        let near =
+            |p: &Isometry3<f64>| (p.translation.vector - place).norm() < self.fusion.params().conflict_m;
+        if let Some((other, _)) = published.find(|(other, p)| *other != id && near(p)) {
+            return Err(format!("marker {other}, already a target, is at the place of marker {id}"));
+        }
+        if let Some((other, f)) = self.fusion.rival(id, fused) {
+            return Err(format!(
+                "marker {other} ({} sightings read) wins the place of marker {id} ({} read)",
+                f.read, fused.read
+            ));
+        }
+        Ok(true)
     }
 
     /// A sighting at world pose `w`, with the pose's other solution when it fits the corners
@@ -153,8 +236,14 @@ fn viewpoint_msg(v: &viewpoints::Viewpoint, placement: Placement, reason: &str) 
     }
 }
 
-/// The wire form of a target.
-pub fn target_msg(id: u32, fused: &Fused, v: &TargetViewpoints, header: msg::Header) -> InspectionTarget {
+/// The wire form of a target whose pose assumes `side`.
+pub fn target_msg(
+    id: u32,
+    fused: &Fused,
+    side: &Side,
+    v: &TargetViewpoints,
+    header: msg::Header,
+) -> InspectionTarget {
     let vp = |x| viewpoint_msg(x, v.placement, &v.reason);
     InspectionTarget {
         header,
@@ -170,6 +259,8 @@ pub fn target_msg(id: u32, fused: &Fused, v: &TargetViewpoints, header: msg::Hea
         square: [vp(&v.square[0]), vp(&v.square[1]), vp(&v.square[2]), vp(&v.square[3])],
         feasible: v.placement != Placement::Infeasible,
         reason: v.reason.clone(),
+        marker_side_m: side.side_m,
+        side_dispute: side.dispute.clone().unwrap_or_default(),
     }
 }
 
@@ -177,12 +268,35 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
+/// Depth frames kept to pair with colour ones.
+const DEPTH_FRAMES: usize = 4;
+/// A depth frame farther than this from a colour frame's stamp is not paired with it, ns. The
+/// marker stands still and each frame is placed with the body pose at its own stamp, so the two
+/// need not be simultaneous: 1.5 periods of a 15 Hz stream, whichever arrives first.
+const DEPTH_PAIRING_NS: u64 = 100_000_000;
+
+/// The depth frame nearest `stamp_ns`, with the depth camera's pose at its stamp.
+fn paired_depth(
+    frames: &std::collections::VecDeque<Arc<Image>>,
+    stamp_ns: u64,
+    poses: &uav_autonomy::pose_buffer::PoseBuffer,
+    body_from_depth: &Isometry3<f64>,
+) -> Option<(Arc<Image>, Isometry3<f64>)> {
+    let nearest = frames.iter().min_by_key(|f| f.header.stamp.as_ns().abs_diff(stamp_ns))?;
+    let at = nearest.header.stamp.as_ns();
+    if at.abs_diff(stamp_ns) > DEPTH_PAIRING_NS {
+        return None;
+    }
+    let body = poses.at(at as i64).ok()?;
+    Some((nearest.clone(), body * body_from_depth))
+}
+
 /// Runs the detection node for drone `id` until `shutdown`.
 #[allow(clippy::too_many_arguments)]
 pub async fn run(
     id: Id,
     config: DetectionConfig,
-    body_from_rgb: Isometry3<f64>,
+    cameras: crate::config_sensing::Cameras,
     world: World,
     map_params: uav_autonomy::map::MapParams,
     bus: Bus,
@@ -192,18 +306,24 @@ pub async fn run(
 ) -> Result<(), BusError> {
     let images = bus.subscriber(&keys::rgb(&id)).await?;
     let infos = bus.subscriber(&keys::rgb_info(&id)).await?;
+    let depths = bus.subscriber(&keys::depth(&id)).await?;
+    let depth_infos = bus.subscriber(&keys::depth_info(&id)).await?;
     let poses = bus.subscriber(&keys::pose(&id)).await?;
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
     let mut detections_pub = bus.publisher(&keys::detections(&id)).await?;
     let mut targets_pub = bus.publisher(&keys::targets(&id)).await?;
     let period_ns = secs_to_ns(1.0 / config.rate_hz);
-    let perception = Arc::new(Mutex::new(Perception::new(config.clone(), body_from_rgb)));
+    let perception = Arc::new(Mutex::new(Perception::new(config.clone(), cameras.body_from_rgb)));
+    let mut depth_frames = std::collections::VecDeque::with_capacity(DEPTH_FRAMES + 1);
+    let mut depth_camera: Option<CameraModel> = None;
     let mut pose_buffer = crate::camera_info::frame_poses();
     let mut mirror = MapMirror::new(map_params);
     let mut camera: Option<CameraModel> = None;
     let mut next_frame_ns = 0u64;
-    // The last published estimate of each target.
-    let mut published: BTreeMap<u32, Isometry3<f64>> = BTreeMap::new();
+    // The last published estimate of each target, and whether its side was disputed.
+    let mut published: BTreeMap<u32, (Isometry3<f64>, bool)> = BTreeMap::new();
+    // Id conflicts already logged.
+    let mut conflicts = std::collections::BTreeSet::new();
     let shape = DroneShape::Sphere { radius_m: world.drone.radius_m };
     loop {
         tokio::select! {
@@ -218,6 +338,17 @@ pub async fn run(
             info = infos.recv() => {
                 let Ok(m) = info else { break };
                 camera = Some(crate::camera_info::camera_model(&m.msg));
+            }
+            info = depth_infos.recv() => {
+                let Ok(m) = info else { break };
+                depth_camera = Some(crate::camera_info::camera_model(&m.msg));
+            }
+            depth = depths.recv() => {
+                let Ok(m) = depth else { break };
+                depth_frames.push_back(Arc::new(m.msg));
+                if depth_frames.len() > DEPTH_FRAMES {
+                    depth_frames.pop_front();
+                }
             }
             delta = deltas.recv() => {
                 let Ok(d) = delta else { break };
@@ -234,8 +365,19 @@ pub async fn run(
                 }
                 next_frame_ns = stamp.saturating_add(period_ns);
                 let body = pose_buffer.at(stamp as i64).ok();
-                let p = perception.clone();
-                let done = clock.compute(move || lock(&p).process(&m.msg, &cam, body.as_ref())).await;
+                let depth = paired_depth(&depth_frames, stamp, &pose_buffer, &cameras.body_from_depth);
+                let (p, depth_cam, noise) = (perception.clone(), depth_camera, config.depth_noise_per_m);
+                let done = clock
+                    .compute(move || {
+                        let view = match (&depth, &depth_cam) {
+                            (Some((image, world_from_depth)), Some(k)) => DepthPixels::from_encoding(&image.encoding, &image.data)
+                                .ok()
+                                .map(|pixels| DepthView { pixels, camera: k, world_from_depth: *world_from_depth, noise_per_m: noise }),
+                            _ => None,
+                        };
+                        lock(&p).process(&m.msg, &cam, body.as_ref(), view.as_ref())
+                    })
+                    .await;
                 let (array, fused) = match done {
                     Ok(Ok(r)) => r,
                     Ok(Err(e)) => {
@@ -254,14 +396,31 @@ pub async fn run(
                     detections_pub.put(&array).await?;
                 }
                 for (marker, f) in fused {
-                    let is_target = lock(&perception).fusion.is_target(&f);
+                    let (verdict, side) = {
+                        let p = lock(&perception);
+                        (p.may_target(marker, &f, published.iter().map(|(k, (pose, _))| (*k, pose))), p.side_of(marker))
+                    };
+                    let is_target = match verdict {
+                        Ok(t) => t,
+                        Err(conflict) => {
+                            if conflicts.insert(conflict.clone()) {
+                                tracing::warn!("detection: id conflict: {conflict}; one place, one target");
+                            }
+                            false
+                        }
+                    };
                     // A full window keeps its count while the pose still settles (closer views
                     // outvote distant ambiguous ones): a target goes out again when it moved.
-                    if !is_target || published.get(&marker).is_some_and(|p| !moved(p, &f.world_from_marker)) {
+                    // A dispute that starts or ends goes out too.
+                    let same = |(p, d): &(Isometry3<f64>, bool)| !moved(p, &f.world_from_marker) && *d == side.dispute.is_some();
+                    if !is_target || published.get(&marker).is_some_and(same) {
                         continue;
                     }
-                    published.insert(marker, f.world_from_marker);
-                    let params = config.viewpoints_for(marker, config.viewpoints);
+                    if let Some(why) = &side.dispute {
+                        tracing::warn!("marker {marker}: {why}: not inspected from where the stated side puts it");
+                    }
+                    published.insert(marker, (f.world_from_marker, side.dispute.is_some()));
+                    let params = ViewpointParams { marker_side_m: side.side_m, ..config.viewpoints };
                     let (map, bounds, pose) = (mirror.map().clone(), world.bounds, f.world_from_marker);
                     // Tens of sight lines through the map: off the async runtime.
                     let placed = clock.compute(move || {
@@ -273,7 +432,7 @@ pub async fn run(
                     if v.placement == Placement::Infeasible {
                         tracing::warn!("marker {marker}: no feasible viewpoints: {}", v.reason);
                     }
-                    targets_pub.put(&target_msg(marker, &f, &v, header.clone())).await?;
+                    targets_pub.put(&target_msg(marker, &f, &side, &v, header.clone())).await?;
                 }
             }
         }

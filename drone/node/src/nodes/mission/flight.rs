@@ -10,7 +10,7 @@ use tokio::sync::watch;
 use uav_autonomy::executive::{
     Assignment, Behaviour, Context, Decision, Executive, Item, NodeState, Outcome,
 };
-use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
 use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::trajectory::Heading;
@@ -36,6 +36,8 @@ const TARGET_PARAM: &str = "DMG";
 struct Target {
     world_from_marker: Isometry3<f64>,
     side_m: f64,
+    /// Why the side the pose assumes is disputed (then the spot is not inspected).
+    side_dispute: Option<String>,
 }
 
 /// What the flight knows besides the navigator (kept apart so a flight in progress can borrow the
@@ -112,8 +114,10 @@ impl Mind {
             }
             return;
         }
-        let side_m = self.ctx.detection.side_of(id);
-        self.targets.insert(id, Target { world_from_marker, side_m });
+        // A publisher that leaves the side out (0) assumes the configured one.
+        let side_m = if t.marker_side_m > 0.0 { t.marker_side_m } else { self.ctx.detection.side_of(id) };
+        let side_dispute = (!t.side_dispute.is_empty()).then(|| t.side_dispute.clone());
+        self.targets.insert(id, Target { world_from_marker, side_m, side_dispute });
         let priority = self.ctx.mission.priority.get(&id).copied().unwrap_or(0.0);
         let item = Item { param: TARGET_PARAM.into(), index: id, anchor: approach.position, priority };
         if self.exec.add_item(item).is_some() {
@@ -176,7 +180,10 @@ impl Mind {
     /// The viewpoints of marker `id` in the map as it is now.
     async fn place(&self, id: u32, map: &OccupancyMap) -> Result<(Target, TargetViewpoints), String> {
         let target = self.targets.get(&id).cloned().ok_or_else(|| format!("marker {id} is not a target"))?;
-        let params = self.ctx.detection.viewpoints_for(id, self.ctx.mission.viewpoints);
+        if let Some(why) = &target.side_dispute {
+            return Err(format!("marker size disputed: {why}"));
+        }
+        let params = ViewpointParams { marker_side_m: target.side_m, ..self.ctx.mission.viewpoints };
         let (map, bounds) = (map.clone(), self.ctx.world.bounds);
         let shape = DroneShape::Sphere { radius_m: self.ctx.nav.radius_m };
         let pose = target.world_from_marker;
