@@ -4,7 +4,8 @@
 //! them), heading locked on the marker. Where a viewpoint is in collision, out of the flight
 //! volume, or cannot see the marker past an obstacle, the standoff and the square shrink, the
 //! least that makes every viewpoint work; failing that, the viewpoints in trouble move one by one
-//! to the nearest place that works, and failing that the target is flagged with the reason.
+//! to the nearest place that works (first within a metre, then anywhere the camera sees the whole
+//! marker from: `max_view_m` away at most), and failing that the target is flagged with the reason.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -40,6 +41,9 @@ pub struct ViewpointParams {
     /// Unseen space within this of a viewpoint (across; up and down within
     /// `UNSEEN_HALF_HEIGHT_M`) is trouble, m: the drone's body (the simulated drone's 0.35 m).
     pub unseen_radius_m: f64,
+    /// A moved viewpoint is at most this far from the marker, m: where a 0.1 m marker still spans
+    /// the ~24 px the detector needs of a 640 px, 69 deg camera is 2 m; a 0.2 m one, 3.9 m.
+    pub max_view_m: f64,
 }
 
 impl Default for ViewpointParams {
@@ -54,6 +58,7 @@ impl Default for ViewpointParams {
             max_elevation_deg: 22.0,
             marker_side_m: 0.2,
             unseen_radius_m: 0.35,
+            max_view_m: 4.0,
         }
     }
 }
@@ -305,8 +310,42 @@ fn search_offsets() -> Vec<Vector3<f64>> {
     offsets
 }
 
-/// How far a single viewpoint may move from its ideal place, m.
+/// How far a single viewpoint moves from its ideal place in the first search, m.
 const SEARCH_RADIUS_M: f64 = 1.0;
+/// The lattice of the wide search (everywhere the camera sees the marker from), m.
+const WIDE_STEP_M: f64 = 0.2;
+/// Pixels the marker's side spans at the farthest moved viewpoint, at 466 px focal length (the
+/// colour camera's): the detector's 6 x 6 cells each get 4.
+const MIN_SIDE_PX: f64 = 24.0;
+const FOCAL_PX: f64 = 466.0;
+
+/// Every place on a `WIDE_STEP_M` lattice around `marker` the level camera sees all of it from:
+/// between the smallest standoff and the farthest its size is still read at, within
+/// `MAX_VIEW_ANGLE_RAD` of its normal, its edges within the vertical field of view; nearest
+/// `from` first.
+fn view_cone(
+    marker: &Point3<f64>,
+    normal: &Vector3<f64>,
+    params: &ViewpointParams,
+    from: &Point3<f64>,
+) -> Vec<Point3<f64>> {
+    let far = params.max_view_m.min(FOCAL_PX * params.marker_side_m / MIN_SIDE_PX);
+    let n = (far / WIDE_STEP_M).ceil() as i32;
+    let mut places: Vec<Point3<f64>> = (-n..=n)
+        .flat_map(|i| (-n..=n).flat_map(move |j| (-n..=n).map(move |k| (i, j, k))))
+        .map(|(i, j, k)| marker + Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * WIDE_STEP_M)
+        .filter(|p| {
+            let to = p - marker;
+            let d = to.norm();
+            let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(to.xy().norm()).to_degrees();
+            (params.min_standoff_m..=far).contains(&d)
+                && to.angle(normal) <= MAX_VIEW_ANGLE_RAD
+                && elevation_deg <= params.max_elevation_deg
+        })
+        .collect();
+    places.sort_by(|a, b| (a - from).norm().total_cmp(&(b - from).norm()));
+    places
+}
 /// The grid it moves on, m.
 const SEARCH_STEP_M: f64 = 0.1;
 /// A moved viewpoint still sees the marker's face within this of its normal, rad (60 deg).
@@ -350,17 +389,23 @@ fn place_each(
             let d = to.norm();
             d >= params.min_standoff_m && to.angle(&normal) <= MAX_VIEW_ANGLE_RAD
         };
-        let found = offsets.iter().map(|o| vp.position + o).find(|p| {
-            usable(p) && {
-                let candidate = Viewpoint { position: *p, yaw_rad: yaw_towards(p, &marker), ..*vp };
-                problem(&candidate, &marker, &normal, validity, params).is_none()
-                    && !beside_unseen(&candidate)
-            }
-        });
+        let works = |p: &Point3<f64>| {
+            let candidate = Viewpoint { position: *p, yaw_rad: yaw_towards(p, &marker), ..*vp };
+            problem(&candidate, &marker, &normal, validity, params).is_none() && !beside_unseen(&candidate)
+        };
+        // Near its ideal place first; then anywhere the camera sees the marker from.
+        let found = offsets
+            .iter()
+            .map(|o| vp.position + o)
+            .find(|p| usable(p) && works(p))
+            .or_else(|| view_cone(&marker, &normal, params, &vp.position).into_iter().find(|p| works(p)));
         let Some(p) = found else {
             placed.placement = Placement::Infeasible;
-            placed.reason =
-                format!("{trouble}, and no free place within {SEARCH_RADIUS_M} m sees the marker");
+            placed.reason = format!(
+                "{trouble}, and no free place sees the whole marker (within {:.1} m, {:.0} deg of its normal)",
+                params.max_view_m.min(FOCAL_PX * params.marker_side_m / MIN_SIDE_PX),
+                MAX_VIEW_ANGLE_RAD.to_degrees()
+            );
             return placed;
         };
         moved.push(format!("{} moved {:.2} m ({trouble})", vp.name, (p - vp.position).norm()));
