@@ -162,6 +162,15 @@ impl Environment {
         Self::Map { bounds, map: map.into(), unknown, field: Some(std::sync::Arc::default()) }
     }
 
+    /// How much nearer than the truth an obstacle may look, m: a map's voxel edge (a surface
+    /// anywhere in a voxel makes all of it occupied), nothing for the exact geometry.
+    pub fn quantization_m(&self) -> f64 {
+        match self {
+            Self::World { .. } => 0.0,
+            Self::Map { map, .. } => map.resolution_m(),
+        }
+    }
+
     /// The flight volume.
     pub fn bounds(&self) -> &Bounds {
         match self {

@@ -35,6 +35,16 @@ const YAW_TOLERANCE_RAD: f64 = 0.052;
 const TURN_PATIENCE_S: f64 = 8.0;
 /// How long it hovers for a map that has stopped following the drone before the flight fails, s.
 const MAP_PATIENCE_S: f64 = 20.0;
+/// A flight that has come no nearer its goal for this long fails, s (holds and waits for the map
+/// excluded): a plan that is blocked as soon as it is flown, again and again, must end.
+const NO_PROGRESS_S: f64 = 60.0;
+/// Nearer the goal by this much is progress, m.
+const PROGRESS_M: f64 = 0.25;
+/// Replans in a row without progress before the flight fails.
+const MAX_STALLED_REPLANS: u32 = 12;
+/// The planner moves a goal within the map's quantization of an obstacle by up to 0.3 m; this
+/// much of a trajectory's end is checked as that last step is, m.
+const GOAL_STRETCH_M: f64 = 0.35;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,6 +97,9 @@ pub enum NavError {
     /// The planner found no way (its status).
     #[error("no path to the goal: planner said {0:?}")]
     NoPath(PlanStatus),
+    /// The goal or the start is no place for the drone, and why, measured in the navigator's map.
+    #[error("{0}")]
+    Refused(String),
     /// The planner did not answer in time.
     #[error("planner did not answer: {0}")]
     Planner(String),
@@ -102,6 +115,52 @@ pub enum NavError {
     /// The map stopped following the drone (no depth frame integrated for this long, s).
     #[error("the map has not followed the drone for {0:.1} s (no depth frame integrated)")]
     MapStale(f64),
+    /// The flight came no nearer its goal.
+    #[error(
+        "no progress: {left_m:.2} m from the goal after {for_s:.0} s and {replans} replans without coming nearer"
+    )]
+    NoProgress {
+        /// Distance left, m.
+        left_m: f64,
+        /// Time without progress, s.
+        for_s: f64,
+        /// Replans in that time.
+        replans: u32,
+    },
+}
+
+/// Whether a flight is getting anywhere: the nearest it has come to its goal, and since when.
+struct Progress {
+    best_m: f64,
+    since_ns: u64,
+    replans: u32,
+    /// How long it may come no nearer, s: [`NO_PROGRESS_S`], or longer for a plan whose detour
+    /// takes longer.
+    patience_s: f64,
+}
+
+impl Progress {
+    fn new(left_m: f64, now_ns: u64) -> Self {
+        Self { best_m: left_m, since_ns: now_ns, replans: 0, patience_s: NO_PROGRESS_S }
+    }
+
+    /// At `left_m` from the goal at `now_ns`: the failure, once it has come no nearer for
+    /// its patience or [`MAX_STALLED_REPLANS`] replans.
+    fn check(&mut self, left_m: f64, now_ns: u64) -> Result<(), NavError> {
+        if left_m < self.best_m - PROGRESS_M {
+            *self = Self { patience_s: self.patience_s, ..Self::new(left_m, now_ns) };
+        }
+        let for_s = now_ns.saturating_sub(self.since_ns) as f64 / NS_PER_S as f64;
+        if for_s > self.patience_s || self.replans > MAX_STALLED_REPLANS {
+            return Err(NavError::NoProgress { left_m, for_s, replans: self.replans });
+        }
+        Ok(())
+    }
+
+    /// Time that does not count (a hold, a wait for the map) ended at `now_ns`.
+    fn excuse(&mut self, now_ns: u64) {
+        self.since_ns = now_ns;
+    }
 }
 
 /// Flights made, for reports.
@@ -373,11 +432,35 @@ impl Navigator {
             .query(&keys::plan_onboard(&self.id), &request, timeout)
             .await
             .map_err(|e| NavError::Planner(e.to_string()))?;
-        if reply.status != PlanStatus::Exact {
-            return Err(NavError::NoPath(reply.status));
+        match reply.status {
+            PlanStatus::Exact => {}
+            PlanStatus::InvalidGoal => return Err(NavError::Refused(self.why_no_place("goal", goal))),
+            PlanStatus::InvalidStart => return Err(NavError::Refused(self.why_no_place("start", start))),
+            other => return Err(NavError::NoPath(other)),
         }
         self.publish_plan(&reply).await;
         Ok(reply)
+    }
+
+    /// Why the planner refused `p` as its `what` (goal or start): outside the flight volume, or
+    /// how near the map's nearest obstacle is against the room the drone needs.
+    fn why_no_place(&self, what: &str, p: &Point3<f64>) -> String {
+        let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
+        let at = format!("the {what} ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z);
+        if !env.bounds().contains(p) {
+            let b = &self.bounds;
+            return format!(
+                "{at} is outside the flight volume ({:.1}..{:.1}, {:.1}..{:.1}, {:.1}..{:.1})",
+                b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
+            );
+        }
+        let radius_m = self.config.radius_m;
+        let clear_m = env.obstacle_distance(p, radius_m + 1.0);
+        let voxel_m = env.quantization_m();
+        format!(
+            "{at} has {clear_m:.2} m to the nearest obstacle in the map (voxels of {voxel_m:.2} m) where the \
+             drone needs {radius_m:.2} m, its radius and margin ({voxel_m:.2} m less within 0.3 m of a place with all of it)"
+        )
     }
 
     /// The plan flown, for the ground and the recording (`planner_host` says where it was computed).
@@ -440,15 +523,23 @@ impl Navigator {
     }
 
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
-    /// in the mirror.
+    /// in the mirror. Its last stretch, within [`GOAL_STRETCH_M`] of the goal, keeps the radius
+    /// less the map's voxel, as the planner lets a goal that near an obstacle be reached
+    /// (a voxel is occupied wherever in it a surface lies).
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
-        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
+        let radius_m = self.config.radius_m;
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m }, 0.0, 0.05);
+        let close_radius_m = (radius_m - env.quantization_m()).max(0.0);
+        let close = Validity::new(&env, DroneShape::Sphere { radius_m: close_radius_m }, 0.0, 0.05);
+        let goal = trajectory.sample(trajectory.duration_s()).map(|s| s.position);
         let end = trajectory.duration_s().min(t + self.config.lookahead_s);
         let mut u = t;
         let mut previous: Option<Point3<f64>> = None;
         while u <= end {
             let Some(s) = trajectory.sample(u) else { return true };
+            let near_goal = goal.is_some_and(|g| (s.position - g).norm() <= GOAL_STRETCH_M);
+            let validity = if near_goal { &close } else { &validity };
             match previous {
                 Some(p) if !validity.motion_valid(&p, &s.position) => return false,
                 Some(_) => previous = Some(s.position),
@@ -485,10 +576,13 @@ impl Navigator {
         let period = secs_to_ns(1.0 / self.config.rate_hz);
         let mut budget = self.config.budget_ms;
         let mut late = 0;
+        let mut progress = Progress::new((from - goal).norm(), self.clock.now_ns());
         loop {
             // No plan on a map that has stopped following the drone.
             self.drain().await;
-            self.map_waited(&from, yaw).await?;
+            if self.map_waited(&from, yaw).await? {
+                progress.excuse(self.clock.now_ns());
+            }
             // A planner that found no way in its budget gets one more try with twice the time.
             let first = self.request_plan(&from, yaw, goal, budget).await;
             let attempt = match first {
@@ -506,12 +600,14 @@ impl Navigator {
                 }
             };
             let trajectory = trajectory_of(&reply, heading);
+            progress.patience_s = NO_PROGRESS_S.max(1.5 * trajectory.duration_s());
             let t0 = self.clock.now_ns();
             let mut blocked = false;
             let mut next = t0;
             loop {
                 // Held (the mission's `hold`): once released, replan from where it held.
                 if self.held(&from, yaw).await? {
+                    progress.excuse(self.clock.now_ns());
                     break;
                 }
                 let t = (self.clock.now_ns() - t0) as f64 / NS_PER_S as f64;
@@ -521,7 +617,15 @@ impl Navigator {
                 }
                 // Nor flying on one: hover, and once it follows again, replan from there.
                 if self.map_waited(&from, yaw).await? {
+                    progress.excuse(self.clock.now_ns());
                     break;
+                }
+                if let Some((at, _)) = self.last
+                    && let Err(e) = progress.check((at - goal).norm(), self.clock.now_ns())
+                {
+                    self.report.holds += 1;
+                    self.hold(&from, yaw).await?;
+                    return Err(e);
                 }
                 let Some(s) = trajectory.sample(t) else { break };
                 let sp = Setpoint {
@@ -556,6 +660,14 @@ impl Navigator {
             if blocked {
                 // Stop where the setpoint is and replan from there, quickly.
                 self.report.replans += 1;
+                progress.replans += 1;
+                if let Some((at, _)) = self.last
+                    && let Err(e) = progress.check((at - goal).norm(), self.clock.now_ns())
+                {
+                    self.report.holds += 1;
+                    self.hold(&from, yaw).await?;
+                    return Err(e);
+                }
                 self.hold(&from, yaw).await?;
                 budget = self.config.replan_budget_ms;
             }

@@ -103,7 +103,12 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     // nearest free point and steps out to it first.
     let repaired =
         (!validity.is_valid(&problem.start)).then(|| nearest_free(&validity, &problem.start)).flatten();
-    let from = Problem { start: repaired.unwrap_or(problem.start), ..problem.clone() };
+    let goal_repaired = repaired_goal(env, &validity, settings, &problem.goal);
+    let from = Problem {
+        start: repaired.unwrap_or(problem.start),
+        goal: goal_repaired.unwrap_or(problem.goal),
+        ..problem.clone()
+    };
     let solution = rrt_star::solve(&from, &validity, &config, &stop);
     let mut path = if settings.simplify && solution.path.len() > 2 {
         let total_stop = || meter.check_ms() >= budget_ms;
@@ -125,7 +130,33 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     if repaired.is_some() && !path.is_empty() {
         path.insert(0, problem.start);
     }
+    if goal_repaired.is_some() && !path.is_empty() {
+        path.push(problem.goal);
+    }
     PlanOutcome { solution, path, time_ms: meter.spent_ms() }
+}
+
+/// For a goal inside the planning radius of what the map shows but where the drone fits once the
+/// map's quantization is allowed for (a voxel is occupied wherever in it a surface lies, so a
+/// point 0.5 m from a wall may look 0.4 m from it): the nearest point with the whole radius,
+/// reached in a last straight step that keeps the radius less that quantization. None if the goal
+/// is valid as it is, or not even so.
+fn repaired_goal(
+    env: &Environment,
+    validity: &Validity<'_>,
+    settings: &PlanSettings,
+    goal: &Point3<f64>,
+) -> Option<Point3<f64>> {
+    let slack_m = env.quantization_m();
+    if slack_m <= 0.0 || validity.is_valid(goal) {
+        return None;
+    }
+    let shape = DroneShape::Sphere { radius_m: (settings.radius_m - slack_m).max(0.0) };
+    let close = Validity::new(env, shape, settings.margin_m, settings.resolution_m);
+    if !close.is_valid(goal) {
+        return None;
+    }
+    nearest_free(validity, goal).filter(|q| close.motion_valid(q, goal))
 }
 
 /// Room shortcuts keep beyond the radius and margin the search keeps, m.
@@ -172,7 +203,8 @@ pub fn plan_in_map(
         let env = Environment::map(Arc::clone(&solid), bounds, unknown);
         let shape = DroneShape::Sphere { radius_m: settings.radius_m };
         let validity = Validity::new(&env, shape, settings.margin_m, settings.resolution_m);
-        validity.is_valid(&problem.goal)
+        (validity.is_valid(&problem.goal)
+            || repaired_goal(&env, &validity, settings, &problem.goal).is_some())
             && (validity.is_valid(&problem.start) || nearest_free(&validity, &problem.start).is_some())
     };
     let prepared_ms = meter.spent_ms();
@@ -210,7 +242,8 @@ fn plan_banded(
 /// The share of the budget the height band gets first.
 const BAND_SHARE: f64 = 0.7;
 
-/// How far a start in collision may be moved to the nearest free point, m.
+/// How far a start in collision, or a goal within the map's quantization of the radius, may be
+/// moved to the nearest free point, m.
 const START_REPAIR_M: f64 = 0.3;
 
 /// The free point nearest `p` within `START_REPAIR_M` (on a 5 cm grid), if any.
