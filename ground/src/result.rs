@@ -105,6 +105,18 @@ impl Observer {
         self.collisions = self.collisions.max(count);
     }
 
+    /// The closest the drone's sphere came to a box of `world` on the true poses, m.
+    fn min_clearance_m(&self, world: &World) -> Option<f64> {
+        self.truth
+            .iter()
+            .map(|(_, p)| {
+                let at = Point3::from(p.translation.vector);
+                world.boxes.iter().map(|b| b.signed_distance(&at)).fold(f64::INFINITY, f64::min)
+            })
+            .reduce(f64::min)
+            .map(|d| d - world.drone.radius_m)
+    }
+
     /// The true pose nearest `stamp_ns`.
     fn truth_at(&self, stamp_ns: u64) -> Option<Isometry3<f64>> {
         let i = self.truth.partition_point(|(t, _)| *t < stamp_ns);
@@ -213,6 +225,9 @@ pub struct MissionResult {
     pub exploration_points_total: u32,
     /// Collisions on the simulator's truth.
     pub collisions: u64,
+    /// The closest the drone's sphere came to any box on the simulator's truth, m (negative:
+    /// into it); absent without true poses.
+    pub min_clearance_m: Option<f64>,
     /// The mission's final phase and last error.
     pub phase: String,
     /// The last error the drone reported.
@@ -390,6 +405,7 @@ impl MissionResult {
             exploration_points_reached: status.exploration_points_reached,
             exploration_points_total: points_total,
             collisions: seen.collisions,
+            min_clearance_m: seen.min_clearance_m(world),
             phase: format!("{:?}", status.phase),
             last_error: status.last_error,
             markers,
@@ -448,6 +464,7 @@ impl MissionResult {
             exploration_points_reached: parts.iter().map(|p| p.exploration_points_reached).sum(),
             exploration_points_total: world.exploration_points.len() as u32,
             collisions: parts.iter().map(|p| p.collisions).sum(),
+            min_clearance_m: parts.iter().filter_map(|p| p.min_clearance_m).reduce(f64::min),
             phase,
             last_error,
             markers,

@@ -63,6 +63,19 @@ fn colour_camera() -> (CameraModel, Isometry3<f64>) {
     (CameraModel::pinhole(640, 480, f, f, 319.5, 239.5), mount)
 }
 
+/// What is wrong with the inspection of one marker (`m`, its entry in a `mission.json` whose
+/// status is `inspected`) of `world`: the checks of [`inspection_problems`].
+pub fn inspected_marker_problems(
+    m: &Value,
+    truth: &uav_autonomy::world::WorldMarker,
+    mission: &Mission,
+    world: &World,
+) -> Vec<String> {
+    let env = Environment::world(world);
+    let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.35 }, 0.1, 0.1);
+    marker_problems(m, truth, mission, &validity)
+}
+
 fn marker_problems(
     m: &Value,
     truth: &uav_autonomy::world::WorldMarker,

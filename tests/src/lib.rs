@@ -3,6 +3,7 @@
 //! simulator's ground truth.
 
 pub mod bench_args;
+pub mod campaign;
 pub mod inspection;
 pub mod lockstep;
 pub mod plant_scans;

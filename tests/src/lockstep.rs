@@ -47,6 +47,9 @@ pub struct LockstepMission {
     pub drone_mission: MissionConfig,
     /// The ground station leaves mid-mission (and perhaps comes back).
     pub ground_away: Option<GroundAway>,
+    /// Printed marker sides the operator states, per id, m (`[detection] marker_sizes` of
+    /// `drone.toml`); the rest are the configured default.
+    pub marker_sizes: std::collections::BTreeMap<u32, f64>,
 }
 
 /// When the ground station is away: its liveliness token is undeclared at `from_s` and a new
@@ -72,6 +75,7 @@ impl LockstepMission {
             limit_s,
             drone_mission: MissionConfig::default(),
             ground_away: None,
+            marker_sizes: std::collections::BTreeMap::new(),
         }
     }
 }
@@ -144,6 +148,7 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     config.fc.url = format!("memory://{link}");
     config.offload.policy = OffloadPolicy::Never;
     config.mission = m.drone_mission;
+    config.detection.marker_sizes.extend(m.marker_sizes.iter().map(|(&id, &side)| (id, side)));
     let clock = bus.sim_clock().await?.lockstep();
     let drone_task = {
         let (bus, clock, id, world) = (bus.clone(), clock.clone(), id.clone(), m.world.clone());

@@ -1,0 +1,29 @@
+//! A small campaign on worlds nobody tuned for (`uav_e2e::campaign`): generated plants and arenas
+//! flown in the lockstep host, each judged against the outcomes its world expects. The full
+//! campaign (50 worlds x 2 seeds) is `scripts/campaign.sh`; this is its safety net in every run.
+
+use uav_autonomy::worldgen::Site;
+use uav_e2e::campaign::{CaseWorld, fly_case, table};
+
+/// The generated worlds every test run flies: the first arenas and plants of the generator.
+const ARENAS: [u64; 2] = [1, 2];
+const PLANTS: [u64; 1] = [1];
+
+#[test]
+fn generated_worlds_fly_as_their_worlds_expect() {
+    let _shared = crate::processes::beside_lockstep_runs();
+    let mut cases = Vec::new();
+    for seed in ARENAS {
+        cases.push(CaseWorld::generated(Site::Arena, seed).unwrap());
+    }
+    for seed in PLANTS {
+        cases.push(CaseWorld::generated(Site::Plant, seed).unwrap());
+    }
+    let rows: Vec<_> = cases.iter().map(|c| fly_case(c, 1, false, 2400.0)).collect();
+    let text = table(&rows);
+    println!("{text}");
+    for r in &rows {
+        assert!(r.ok, "{} seed {}: {}\n{text}", r.world, r.seed, r.why.join("; "));
+        assert_eq!(r.collisions, 0);
+    }
+}
