@@ -597,7 +597,7 @@ pub async fn fly(
                     c = collisions.recv() => match c {
                         Ok(r) => {
                             note_collision(&summary, &r.msg);
-                            observe(&|o| o.collisions(r.msg.count));
+                            observe(&|o| o.collision(&r.msg));
                         }
                         Err(e) => tracing::warn!("demo: collision: {e}"),
                     },

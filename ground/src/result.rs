@@ -13,8 +13,8 @@ use uav_autonomy::fleet::Area;
 use uav_autonomy::inspection::viewpoints::ideal;
 use uav_autonomy::world::{World, marker_frame};
 use uav_protocol::msg::{
-    ExecutiveState, InspectionCapture, InspectionTarget, MarkerDetectionArray, MissionStatus, PoseStamped,
-    TaskState,
+    Collision, ExecutiveState, InspectionCapture, InspectionTarget, MarkerDetectionArray, MissionStatus,
+    PoseStamped, TaskState,
 };
 
 /// Steps of the true path under this are noise, not flight, m.
@@ -32,6 +32,8 @@ pub struct Observer {
     executive: Option<ExecutiveState>,
     status: Option<MissionStatus>,
     collisions: u64,
+    /// Each contact as the simulator reported it.
+    contacts: Vec<Collision>,
     /// Simulated time of the start command, ns.
     start_ns: u64,
     /// Stamp of each marker's first detection, ns.
@@ -100,9 +102,23 @@ impl Observer {
         ns.saturating_sub(self.start_ns) as f64 * 1e-9
     }
 
-    /// The simulator's collision count.
-    pub fn collisions(&mut self, count: u64) {
-        self.collisions = self.collisions.max(count);
+    /// A contact the simulator reported (with its count so far).
+    pub fn collision(&mut self, contact: &Collision) {
+        self.collisions = self.collisions.max(contact.count);
+        self.contacts.push(contact.clone());
+    }
+
+    /// The contacts, for `mission.json`.
+    fn contacts_json(&self) -> Vec<ContactJson> {
+        self.contacts
+            .iter()
+            .map(|c| ContactJson {
+                obstacle: c.obstacle.clone(),
+                position: [c.position.x, c.position.y, c.position.z],
+                penetration_m: c.penetration_m,
+                time_s: c.header.stamp.as_ns().saturating_sub(self.start_ns) as f64 * 1e-9,
+            })
+            .collect()
     }
 
     /// The closest the drone's sphere came to a box of `world` on the true poses, m.
@@ -225,6 +241,8 @@ pub struct MissionResult {
     pub exploration_points_total: u32,
     /// Collisions on the simulator's truth.
     pub collisions: u64,
+    /// Each of them: what was hit, where and when.
+    pub contacts: Vec<ContactJson>,
     /// The closest the drone's sphere came to any box on the simulator's truth, m (negative:
     /// into it); absent without true poses.
     pub min_clearance_m: Option<f64>,
@@ -242,6 +260,19 @@ pub struct MissionResult {
     pub onboard_cpu_s_per_sim_s: Option<f64>,
     /// Each drone's share (one entry for a drone alone).
     pub drones: Vec<DroneJson>,
+}
+
+/// A contact on the simulator's truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactJson {
+    /// `floor` (a hard impact), `bounds`, `uav/<id>` or a box's name.
+    pub obstacle: String,
+    /// Where the drone was, m.
+    pub position: [f64; 3],
+    /// How deep into it, m.
+    pub penetration_m: f64,
+    /// Simulated time since the start command, s.
+    pub time_s: f64,
 }
 
 /// One drone of the mission.
@@ -405,6 +436,7 @@ impl MissionResult {
             exploration_points_reached: status.exploration_points_reached,
             exploration_points_total: points_total,
             collisions: seen.collisions,
+            contacts: seen.contacts_json(),
             min_clearance_m: seen.min_clearance_m(world),
             phase: format!("{:?}", status.phase),
             last_error: status.last_error,
@@ -464,6 +496,7 @@ impl MissionResult {
             exploration_points_reached: parts.iter().map(|p| p.exploration_points_reached).sum(),
             exploration_points_total: world.exploration_points.len() as u32,
             collisions: parts.iter().map(|p| p.collisions).sum(),
+            contacts: parts.iter().flat_map(|p| p.contacts.iter().cloned()).collect(),
             min_clearance_m: parts.iter().filter_map(|p| p.min_clearance_m).reduce(f64::min),
             phase,
             last_error,

@@ -156,7 +156,18 @@ pub fn judge(verdict: &mut CaseResult, case: &CaseWorld, mission: &Mission, resu
         why.push(format!("{} of {} points", verdict.points.0, verdict.points.1));
     }
     if result.collisions > 0 {
-        why.push(format!("{} collision(s)", result.collisions));
+        let what: Vec<String> = result
+            .contacts
+            .iter()
+            .map(|c| {
+                let p = c.position;
+                format!(
+                    "{} at ({:.2}, {:.2}, {:.2}) at {:.0} s, {:.2} m deep",
+                    c.obstacle, p[0], p[1], p[2], c.time_s, c.penetration_m
+                )
+            })
+            .collect();
+        why.push(format!("{} collision(s): {}", result.collisions, what.join(", ")));
     }
     let json = serde_json::to_value(result).unwrap_or(Value::Null);
     let no_markers = Vec::new();

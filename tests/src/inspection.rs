@@ -1,8 +1,9 @@
 //! The acceptance check of the inspections in a `mission.json`, against the true geometry:
 //! every marker inspected, its approach and four viewpoints within 0.2 m and 10 degrees of where
 //! the same placement puts them from the true marker pose in the true geometry (or, where that
-//! geometry needs them adjusted, at a place that is free, sees the marker and lies within 0.5 m
-//! and 30 degrees of where the true geometry moves them), each captured with
+//! geometry needs them adjusted, at a place that is free, sees the marker (its edges within the
+//! camera's field of view) and lies within 0.5 m and 30 degrees of where the true geometry moves
+//! them), each captured with
 //! the true marker entirely in the true camera's image.
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
@@ -100,6 +101,10 @@ fn marker_problems(
         return vec![format!("marker {}: viewpoints {names:?}", truth.id)];
     }
     let (camera, mount) = colour_camera();
+    // A flown viewpoint sees the marker if its edge is within the camera's vertical half field of
+    // view: the placement keeps 5 degrees less, for the flight's position error.
+    let half_vfov_deg = (f64::from(camera.height) / 2.0 / camera.fy).atan().to_degrees();
+    let in_view = ViewpointParams { max_elevation_deg: half_vfov_deg, ..params };
     for (v, want) in flown.iter().zip(std::iter::once(&expected.approach).chain(&expected.square)) {
         let number = |x: &Value| x.as_f64().unwrap_or(f64::NAN);
         let position =
@@ -110,7 +115,7 @@ fn marker_problems(
         // Where the true geometry needs no adjustment, the viewpoint is where eqs. 3-4 put it;
         // where it does, the drone's map may adjust differently: a place that is free, sees the
         // marker and is near where the true geometry moves it will do.
-        let feasible = problem(&Viewpoint { position, ..*want }, &marker, &normal, validity, &params);
+        let feasible = problem(&Viewpoint { position, ..*want }, &marker, &normal, validity, &in_view);
         let near = off <= ADJUSTED_OFF_M && turned <= ADJUSTED_TURNED_DEG;
         let adjusted_ok = expected.placement != Placement::Ideal && feasible.is_none() && near;
         if !((off <= 0.2 && turned <= 10.0) || adjusted_ok) {

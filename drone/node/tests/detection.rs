@@ -250,8 +250,9 @@ fn oblique_and_distant_sightings_of_a_marker_fuse_to_its_true_orientation() {
 }
 
 /// Detections of marker 1, printed at 0.3 m where the default assumes 0.2 m, with the depth image
-/// each view's depth camera takes: (positions off the truth, the perception after all views).
-fn sized_views(stated_m: Option<f64>) -> (Vec<f64>, Perception) {
+/// each view's depth camera takes: (positions off the truth, m, orientations off it, degrees, the
+/// perception after all views).
+fn sized_views(stated_m: Option<f64>) -> (Vec<f64>, Vec<f64>, Perception) {
     use uav_autonomy::inspection::size::DepthView;
     use uav_autonomy::map::depth::DepthPixels;
     use uav_sim::camera::{DepthModel, render_depth};
@@ -268,7 +269,7 @@ fn sized_views(stated_m: Option<f64>) -> (Vec<f64>, Perception) {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut perception = Perception::new(config.detection.clone(), config.cameras.body_from_rgb);
     let truth = marker_truth(&world);
-    let mut errors = Vec::new();
+    let (mut errors, mut turned) = (Vec::new(), Vec::new());
     for (i, body) in views().iter().enumerate() {
         let header = Header::new(i as u64 * NS_PER_S, "uav1/rgb_optical");
         let colour = ColourModel { noise: 2.0, blur_px: 0 };
@@ -286,21 +287,24 @@ fn sized_views(stated_m: Option<f64>) -> (Vec<f64>, Perception) {
         let d = array.detections.iter().find(|d| d.marker_id == 1).expect("marker 1 in view");
         let w = d.world_from_marker.to_isometry().unwrap();
         errors.push((w.translation.vector - truth.translation.vector).norm());
+        turned.push(w.rotation.angle_to(&truth.rotation).to_degrees());
     }
-    (errors, perception)
+    (errors, turned, perception)
 }
 
 #[test]
 fn a_marker_of_unknown_size_is_measured_with_depth_and_a_wrong_stated_size_is_disputed() {
-    let (errors, perception) = sized_views(None);
+    let (errors, turned, perception) = sized_views(None);
     let side = perception.side_of(1);
     assert!((side.side_m - 0.3).abs() < 0.01, "measured {:.3} m", side.side_m);
     assert!(side.dispute.is_none());
     // Without depth the 0.2 m default would put it a third nearer: 1 m off at 3 m.
     assert!(errors.iter().all(|e| *e < 0.06), "positions off by {errors:.3?} m");
+    // The face's normal from the depth holds the orientation.
+    assert!(turned.iter().all(|t| *t < 2.0), "orientations off by {turned:.2?} degrees");
     // The right stated side agrees; a wrong one is disputed and keeps its (wrong) scale.
-    assert!(sized_views(Some(0.3)).1.side_of(1).dispute.is_none());
-    let (errors, perception) = sized_views(Some(0.2));
+    assert!(sized_views(Some(0.3)).2.side_of(1).dispute.is_none());
+    let (errors, _, perception) = sized_views(Some(0.2));
     let side = perception.side_of(1);
     assert_eq!(side.side_m, 0.2);
     let why = side.dispute.expect("disputed");

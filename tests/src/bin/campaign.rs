@@ -111,6 +111,16 @@ fn main() -> anyhow::Result<()> {
         worlds.iter().flat_map(|w| (1..=a.seeds).map(move |s| (w.clone(), s))).collect();
     println!("campaign: {} worlds x {} seeds on {} jobs", worlds.len(), a.seeds, a.jobs);
     let rows = run_all(cases, a.jobs, a.sizes_known, a.limit_s, &|r| {
+        // Each result as its run ends: a campaign cut short keeps what it flew.
+        if let (Some(dir), Some(result)) = (&a.save, &r.result) {
+            let path = dir.join("results").join(format!("{}-seed{}.json", r.world, r.seed));
+            let written = serde_json::to_string_pretty(result)
+                .map_err(|e| e.to_string())
+                .and_then(|t| std::fs::write(&path, t).map_err(|e| e.to_string()));
+            if let Err(e) = written {
+                eprintln!("campaign: {}: {e}", path.display());
+            }
+        }
         println!(
             "  {} seed {}: {} ({:.0} s simulated in {:.0} s){}",
             r.world,
@@ -125,12 +135,6 @@ fn main() -> anyhow::Result<()> {
     println!("\n{text}");
     if let Some(dir) = &a.save {
         std::fs::write(dir.join("campaign.txt"), &text)?;
-        for r in &rows {
-            if let Some(result) = &r.result {
-                let path = dir.join("results").join(format!("{}-seed{}.json", r.world, r.seed));
-                std::fs::write(path, serde_json::to_string_pretty(result)?)?;
-            }
-        }
     }
     let ok = rows.iter().filter(|r| r.ok).count() as f64;
     let pct = 100.0 * ok / (rows.len().max(1) as f64);

@@ -8,8 +8,12 @@
 //! Readings of one id are pooled ([`SideEstimate`]): their median, with the uncertainty of the
 //! median. Where the operator states a side in the mission, a measured one that disagrees beyond
 //! that uncertainty is a dispute ([`SideEstimate::disputes`]).
+//!
+//! The depth there also gives the face's normal ([`face_normal`]): a plane fitted to the depth
+//! pixels inside the marker. A small or distant marker's orientation from its corners is
+//! ambiguous (the plane mirrored about the line of sight fits almost as well); the face's is not.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Matrix3, Point3, SymmetricEigen, Vector3};
 
 use crate::camera::CameraModel;
 use crate::map::depth::DepthPixels;
@@ -84,6 +88,56 @@ pub fn measure_side(
     let relative = (depth_relative.powi(2) + relative_pose_sigma.powi(2) + RELATIVE_FLOOR.powi(2)).sqrt();
     let side_m = assumed_side_m * k;
     Some(SideReading { side_m, sigma_m: side_m * relative })
+}
+
+/// Fewest depth pixels a face normal is fitted to.
+const MIN_NORMAL_POINTS: usize = 12;
+/// Half the window of the fit at most, px.
+const MAX_NORMAL_HALF_PX: f64 = 8.0;
+
+/// The outward normal (towards the camera) of the flat face around a marker of `side_m` centred at
+/// `centre_world`, in the world: a plane fitted to the depth pixels inside the marker. `None`
+/// where too few pixels have a reading or they are not flat (an edge, a corner).
+pub fn face_normal(centre_world: &Point3<f64>, side_m: f64, depth: &DepthView<'_>) -> Option<Vector3<f64>> {
+    let k = depth.camera;
+    let c = depth.world_from_depth.inverse() * centre_world;
+    let [u, v] = k.project(&c)?;
+    // Inside the marker: a little less than half its side either way.
+    let half = (0.4 * side_m * k.fx / c.z).min(MAX_NORMAL_HALF_PX);
+    if half < 2.0 {
+        return None;
+    }
+    let (w, h) = (i64::from(k.width), i64::from(k.height));
+    let r = half.floor() as i64;
+    let (cu, cv) = (u.round() as i64, v.round() as i64);
+    let mut points = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
+    for y in cv - r..=cv + r {
+        for x in cu - r..=cu + r {
+            if !((0..w).contains(&x) && (0..h).contains(&y)) {
+                continue;
+            }
+            let Some(z) = depth.pixels.metres((y * w + x) as usize).filter(|z| *z > 0.0) else { continue };
+            let (nx, ny) = ((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
+            points.push(Vector3::new(nx * z, ny * z, z));
+        }
+    }
+    if points.len() < MIN_NORMAL_POINTS {
+        return None;
+    }
+    let mean = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    let scatter = points.iter().fold(Matrix3::zeros(), |acc, p| acc + (p - mean) * (p - mean).transpose());
+    let eigen = SymmetricEigen::new(scatter / points.len() as f64);
+    let (smallest, _) = eigen.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+    let mut n = eigen.eigenvectors.column(smallest).into_owned();
+    // Flat to within the depth noise (and a few millimetres of quantization).
+    let rms_m = eigen.eigenvalues[smallest].max(0.0).sqrt();
+    if rms_m > 3.0 * depth.noise_per_m * mean.z * mean.z + 0.004 {
+        return None;
+    }
+    if n.dot(&mean) > 0.0 {
+        n = -n;
+    }
+    Some(depth.world_from_depth.rotation * n.normalize())
 }
 
 /// The median depth in the window around pixel (`u`, `v`), m; `None` if fewer than half of its
@@ -200,6 +254,32 @@ mod tests {
         let empty = vec![0u8; data.len()];
         let blind = DepthView { pixels: DepthPixels::Millimetres(&empty), ..view };
         assert_eq!(measure_side(&optical_at(0.0), &at_assumed, 0.15, 0.0, &blind), None);
+    }
+
+    #[test]
+    fn the_face_normal_comes_from_the_depth_inside_the_marker() {
+        let depth_cam = CameraModel::pinhole(424, 240, 223.0, 223.0, 212.0, 120.0);
+        // A wall at y = 3 facing the camera: its normal is -y in the world.
+        let data = wall(&depth_cam, 3.0);
+        let view = DepthView {
+            pixels: DepthPixels::Millimetres(&data),
+            camera: &depth_cam,
+            world_from_depth: optical_at(0.0),
+            noise_per_m: 0.002,
+        };
+        let n = face_normal(&Point3::new(0.3, 3.0, 1.4), 0.2, &view).unwrap();
+        assert!((n - Vector3::new(0.0, -1.0, 0.0)).norm() < 0.01, "{n}");
+        // Too small to fit in the image, or no reading: none.
+        assert_eq!(face_normal(&Point3::new(0.3, 3.0, 1.4), 0.02, &view), None);
+        let empty = vec![0u8; data.len()];
+        assert_eq!(
+            face_normal(
+                &Point3::new(0.3, 3.0, 1.4),
+                0.2,
+                &DepthView { pixels: DepthPixels::Millimetres(&empty), ..view }
+            ),
+            None
+        );
     }
 
     #[test]

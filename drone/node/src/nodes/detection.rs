@@ -13,13 +13,13 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use tokio::sync::watch;
 use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
 };
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
-use uav_autonomy::inspection::size::{DepthView, SideEstimate, measure_side};
+use uav_autonomy::inspection::size::{DepthView, SideEstimate, face_normal, measure_side};
 use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
 use uav_autonomy::inspection::world_from_marker;
 use uav_autonomy::map::depth::DepthPixels;
@@ -142,13 +142,24 @@ impl Perception {
                 let Some(again) = estimate_pose(camera, &m.corners, side) else { continue };
                 pose = again;
             }
-            let world = world_from_body
+            let mut world = world_from_body
                 .map(|b| world_from_marker(b, &self.body_from_camera, &pose.camera_from_marker));
-            if let (Some(b), Some(w)) = (world_from_body, world)
-                && let Some(f) =
-                    self.fusion.add_sighting(m.id, self.sighting(b, w, &pose).read_with(m.margin_bits))
-            {
-                fused.push((m.id, f));
+            // The face's normal from the depth settles the orientation the corners leave ambiguous.
+            let normal = match (&world, depth) {
+                (Some(w), Some(d)) => face_normal(&Point3::from(w.translation.vector), side, d),
+                _ => None,
+            };
+            if let (Some(w), Some(n)) = (world.as_mut(), normal) {
+                w.rotation = on_normal(&w.rotation, &n);
+            }
+            if let (Some(b), Some(w)) = (world_from_body, world) {
+                let sighting = match normal {
+                    Some(_) => Sighting::certain(w),
+                    None => self.sighting(b, w, &pose),
+                };
+                if let Some(f) = self.fusion.add_sighting(m.id, sighting.read_with(m.margin_bits)) {
+                    fused.push((m.id, f));
+                }
             }
             let as_msg = |p: &Isometry3<f64>| Pose::new(p.translation.vector, p.rotation);
             detections.push(MarkerDetection {
@@ -211,6 +222,12 @@ impl Perception {
             _ => Sighting::certain(w),
         }
     }
+}
+
+/// `rotation` turned the least that puts its z (a marker's normal) on `normal`.
+fn on_normal(rotation: &UnitQuaternion<f64>, normal: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let z = rotation * Vector3::z();
+    UnitQuaternion::rotation_between(&z, normal).map_or(*rotation, |turn| turn * rotation)
 }
 
 /// A target estimate moved this far is published again, m and degrees.

@@ -373,7 +373,7 @@ impl Navigator {
     }
 
     /// The latest pose (position, yaw), waiting for one (bounded) if none came yet.
-    async fn pose_now(&mut self) -> Result<(Point3<f64>, f64), NavError> {
+    pub async fn pose_now(&mut self) -> Result<(Point3<f64>, f64), NavError> {
         for _ in 0..100 {
             self.drain().await;
             if let Some(p) = self.last {
@@ -456,10 +456,10 @@ impl Navigator {
         }
         let radius_m = self.config.radius_m;
         let clear_m = env.obstacle_distance(p, radius_m + 1.0);
-        let voxel_m = env.quantization_m();
+        let (voxel_m, slack_m) = (env.quantization_m(), env.goal_slack_m());
         format!(
             "{at} has {clear_m:.2} m to the nearest obstacle in the map (voxels of {voxel_m:.2} m) where the \
-             drone needs {radius_m:.2} m, its radius and margin ({voxel_m:.2} m less within 0.3 m of a place with all of it)"
+             drone needs {radius_m:.2} m, its radius and margin ({slack_m:.2} m less within 0.3 m of a place with all of it)"
         )
     }
 
@@ -524,13 +524,13 @@ impl Navigator {
 
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
     /// in the mirror. Its last stretch, within [`GOAL_STRETCH_M`] of the goal, keeps the radius
-    /// less the map's voxel, as the planner lets a goal that near an obstacle be reached
-    /// (a voxel is occupied wherever in it a surface lies).
+    /// less the goal slack, as the planner lets a goal that near an obstacle be reached
+    /// ([`Environment::goal_slack_m`]).
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
         let radius_m = self.config.radius_m;
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m }, 0.0, 0.05);
-        let close_radius_m = (radius_m - env.quantization_m()).max(0.0);
+        let close_radius_m = (radius_m - env.goal_slack_m()).max(0.0);
         let close = Validity::new(&env, DroneShape::Sphere { radius_m: close_radius_m }, 0.0, 0.05);
         let goal = trajectory.sample(trajectory.duration_s()).map(|s| s.position);
         let end = trajectory.duration_s().min(t + self.config.lookahead_s);

@@ -139,15 +139,15 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
 /// For a goal inside the planning radius of what the map shows but where the drone fits once the
 /// map's quantization is allowed for (a voxel is occupied wherever in it a surface lies, so a
 /// point 0.5 m from a wall may look 0.4 m from it): the nearest point with the whole radius,
-/// reached in a last straight step that keeps the radius less that quantization. None if the goal
-/// is valid as it is, or not even so.
+/// reached in a last straight step that keeps the radius less the slack
+/// ([`Environment::goal_slack_m`]). None if the goal is valid as it is, or not even so.
 fn repaired_goal(
     env: &Environment,
     validity: &Validity<'_>,
     settings: &PlanSettings,
     goal: &Point3<f64>,
 ) -> Option<Point3<f64>> {
-    let slack_m = env.quantization_m();
+    let slack_m = env.goal_slack_m();
     if slack_m <= 0.0 || validity.is_valid(goal) {
         return None;
     }

@@ -52,6 +52,9 @@ struct Mind {
     /// Markers whose approach lies in another drone's area (their owner inspects them).
     foreign: BTreeSet<u32>,
     position: Point3<f64>,
+    /// Where it took off: the one floor place known free (it rose through that column), where it
+    /// lands again.
+    home: Option<Point3<f64>>,
     battery: f64,
     started_ns: u64,
     progress: Arc<Mutex<Progress>>,
@@ -235,6 +238,9 @@ async fn capture(
     }
 }
 
+/// Nearer than this to the take-off place, the drone lands where it is, m.
+const HOME_TOLERANCE_M: f64 = 0.3;
+
 /// Flights the approach may take. A target first fused from far off can be its mirror image
 /// (the pose ambiguity of a small marker): the views on the way and at the viewpoint refine it,
 /// and the drone flies again to where the refined estimate puts the viewpoint.
@@ -331,14 +337,27 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
     let ctx = mind.ctx.clone();
     let target_id = a.item.as_ref().map(|i| i.index);
     match a.behaviour {
-        Behaviour::Takeoff => outcome(
-            fc(&ctx.bus, &ctx.id, FcCommandKind::Takeoff, ctx.mission.height_m)
-                .await
-                .map_err(|e| format!("takeoff: {e}")),
-        ),
-        Behaviour::Land => outcome(
-            fc(&ctx.bus, &ctx.id, FcCommandKind::Land, 0.0).await.map_err(|e| format!("landing: {e}")),
-        ),
+        Behaviour::Takeoff => {
+            mind.home = nav.pose_now().await.ok().map(|(p, _)| p);
+            outcome(
+                fc(&ctx.bus, &ctx.id, FcCommandKind::Takeoff, ctx.mission.height_m)
+                    .await
+                    .map_err(|e| format!("takeoff: {e}")),
+            )
+        }
+        Behaviour::Land => {
+            // Straight down from where the mission ended may be onto a box the camera never saw
+            // from above: back over the take-off place first, at the height it is at.
+            if let (Some(home), Ok((here, _))) = (mind.home, nav.pose_now().await)
+                && (home.xy() - here.xy()).norm() > HOME_TOLERANCE_M
+                && let Err(e) = nav.fly_to(&Point3::new(home.x, home.y, here.z)).await
+            {
+                tracing::warn!("mission: could not fly back over the take-off place ({e}); landing here");
+            }
+            outcome(
+                fc(&ctx.bus, &ctx.id, FcCommandKind::Land, 0.0).await.map_err(|e| format!("landing: {e}")),
+            )
+        }
         Behaviour::Hover => nav.hover(2.0).await.into(),
         Behaviour::FlyTo => {
             let Some(goal) = a.item.as_ref().map(|i| i.anchor) else {
@@ -354,7 +373,14 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
             let look = async {
                 for dz in heights {
                     if dz != 0.0 {
-                        nav.fly_to(&(point + nalgebra::Vector3::z() * dz)).await?;
+                        // A height with no room for the drone is skipped, not the whole look.
+                        match nav.fly_to(&(point + nalgebra::Vector3::z() * dz)).await {
+                            Err(NavError::Refused(why)) => {
+                                tracing::info!("mission: no look around {dz:+.1} m here: {why}");
+                                continue;
+                            }
+                            other => other?,
+                        }
                     }
                     nav.look_around().await?;
                 }
@@ -418,6 +444,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             targets: BTreeMap::new(),
             foreign: BTreeSet::new(),
             position: Point3::origin(),
+            home: None,
             battery: 1.0,
             started_ns: ctx.clock.now_ns(),
             progress: progress.clone(),
