@@ -12,7 +12,7 @@ use uav_autonomy::world::{ExpectedMarker, Outcome, World};
 use uav_autonomy::worldgen::{self, GenParams, Site};
 use uav_ground::result::MissionResult;
 
-use crate::inspection::inspected_marker_problems;
+use crate::inspection::{Adjusted, inspected_marker_problems};
 use crate::lockstep::{LockstepMission, fly};
 
 /// The repository's root (for the shipped missions and worlds).
@@ -186,7 +186,9 @@ pub fn judge(verdict: &mut CaseResult, case: &CaseWorld, mission: &Mission, resu
         let reason = entry.and_then(|r| r["reason"].as_str()).unwrap_or("");
         match (e.outcome, status) {
             (Outcome::Ideal | Outcome::Adjusted, "inspected") => {
-                let problems = entry.map(|r| inspected_marker_problems(r, truth, mission, &case.world));
+                let problems = entry.map(|r| {
+                    inspected_marker_problems(r, truth, mission, &case.world, Adjusted::AnyGoodPlace)
+                });
                 match problems.as_deref() {
                     Some([]) => verdict.inspected.0 += 1,
                     Some(p) => why.push(format!("marker {} inspected from the wrong place: {}", e.id, p[0])),

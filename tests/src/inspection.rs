@@ -46,7 +46,7 @@ pub fn inspection_problems(result: &Value, world: &World, mission: &Mission) -> 
             why.push(format!("marker {} {}: {}", truth.id, m["status"], m["reason"]));
             continue;
         }
-        why.extend(marker_problems(m, truth, mission, &validity));
+        why.extend(marker_problems(m, truth, mission, &validity, Adjusted::NearTruths));
     }
     why
 }
@@ -64,17 +64,29 @@ fn colour_camera() -> (CameraModel, Isometry3<f64>) {
     (CameraModel::pinhole(640, 480, f, f, 319.5, 239.5), mount)
 }
 
+/// Where an adjusted viewpoint may be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Adjusted {
+    /// Near where the true geometry moves it (a shipped world, whose adjustments are known).
+    NearTruths,
+    /// Anywhere free in truth that sees the whole marker (a site nobody tuned for: the drone's map
+    /// may find another good place than the true geometry's nearest one).
+    AnyGoodPlace,
+}
+
 /// What is wrong with the inspection of one marker (`m`, its entry in a `mission.json` whose
-/// status is `inspected`) of `world`: the checks of [`inspection_problems`].
+/// status is `inspected`) of `world`: the checks of [`inspection_problems`], adjusted viewpoints
+/// judged as `adjusted` says.
 pub fn inspected_marker_problems(
     m: &Value,
     truth: &uav_autonomy::world::WorldMarker,
     mission: &Mission,
     world: &World,
+    adjusted: Adjusted,
 ) -> Vec<String> {
     let env = Environment::world(world);
     let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.35 }, 0.1, 0.1);
-    marker_problems(m, truth, mission, &validity)
+    marker_problems(m, truth, mission, &validity, adjusted)
 }
 
 fn marker_problems(
@@ -82,6 +94,7 @@ fn marker_problems(
     truth: &uav_autonomy::world::WorldMarker,
     mission: &Mission,
     validity: &Validity<'_>,
+    adjusted: Adjusted,
 ) -> Vec<String> {
     let mut why = Vec::new();
     let frame = uav_autonomy::world::marker_frame(Vector3::from(truth.center), Vector3::from(truth.normal));
@@ -116,8 +129,12 @@ fn marker_problems(
         // where it does, the drone's map may adjust differently: a place that is free, sees the
         // marker and is near where the true geometry moves it will do.
         let feasible = problem(&Viewpoint { position, ..*want }, &marker, &normal, validity, &in_view);
-        let near = off <= ADJUSTED_OFF_M && turned <= ADJUSTED_TURNED_DEG;
-        let adjusted_ok = expected.placement != Placement::Ideal && feasible.is_none() && near;
+        let near =
+            adjusted == Adjusted::AnyGoodPlace || (off <= ADJUSTED_OFF_M && turned <= ADJUSTED_TURNED_DEG);
+        // On a site nobody tuned for, the drone's map (a voxel generous) may adjust what the true
+        // geometry would not: any good place is an inspection from the right place.
+        let may_adjust = expected.placement != Placement::Ideal || adjusted == Adjusted::AnyGoodPlace;
+        let adjusted_ok = may_adjust && feasible.is_none() && near;
         if !((off <= 0.2 && turned <= 10.0) || adjusted_ok) {
             why.push(format!(
                 "marker {} {}: {off:.2} m, {turned:.1} deg off the ideal ({:?}: {feasible:?})",

@@ -171,15 +171,6 @@ impl Environment {
         }
     }
 
-    /// How much of the planning radius a goal may lack in this environment, m: half the
-    /// quantization. A point with the drone's radius, margin and a little to spare in truth (the
-    /// 0.5 m clearance of a site's exploration points, for a 0.45 m planning radius) looks at most
-    /// a voxel nearer in the map, so it is still flown to; and one flown to keeps at least the
-    /// radius less half a voxel in truth (with a 0.1 m margin, 0.05 m to spare), never a graze.
-    pub fn goal_slack_m(&self) -> f64 {
-        self.quantization_m() / 2.0
-    }
-
     /// The flight volume.
     pub fn bounds(&self) -> &Bounds {
         match self {

@@ -197,3 +197,24 @@ fn a_locked_heading_faces_its_point_all_along() {
         previous = Some((t, s.yaw_rad));
     }
 }
+
+#[test]
+fn stopping_at_waypoints_keeps_the_trajectory_on_the_path_where_the_curve_bulges() {
+    // A right-angle corner: the curve through it cuts inside and swings out; stopping there
+    // keeps every sample on the two straight segments.
+    let path = [Point3::new(0.0, 0.0, 1.5), Point3::new(3.0, 0.0, 1.5), Point3::new(3.0, 3.0, 1.5)];
+    let limits = Limits::default();
+    let off_path = |p: &Point3<f64>| p.y.abs().min((p.x - 3.0).abs());
+    let worst = |traj: &Trajectory| {
+        (0..=500)
+            .map(|k| traj.sample(traj.duration_s() * f64::from(k) / 500.0).unwrap().position)
+            .map(|p| off_path(&p))
+            .fold(0.0, f64::max)
+    };
+    let curved = Trajectory::through(&path, &limits, Heading::AlongPath, 0.0);
+    let stopping = Trajectory::stopping_at_waypoints(&path, &limits, Heading::AlongPath, 0.0);
+    assert!(worst(&curved) > 0.01, "the curve leaves the path: {}", worst(&curved));
+    assert!(worst(&stopping) < 1e-9, "{}", worst(&stopping));
+    let corner = stopping.sample(stopping.segments[0].duration_s).unwrap();
+    assert!(corner.velocity.norm() < 1e-9 && (corner.position - path[1]).norm() < 1e-9);
+}

@@ -132,13 +132,34 @@ impl Trajectory {
     /// A trajectory through `path` from rest to rest within `limits`, heading `heading`, starting at
     /// `start_yaw_rad`.
     pub fn through(path: &[Point3<f64>], limits: &Limits, heading: Heading, start_yaw_rad: f64) -> Self {
+        Self::through_with(path, limits, heading, start_yaw_rad, false)
+    }
+
+    /// The same, at rest at every waypoint: each segment then lies on the straight line between
+    /// its waypoints, as free as the path, where the curve through them may bulge past a corner.
+    pub fn stopping_at_waypoints(
+        path: &[Point3<f64>],
+        limits: &Limits,
+        heading: Heading,
+        start_yaw_rad: f64,
+    ) -> Self {
+        Self::through_with(path, limits, heading, start_yaw_rad, true)
+    }
+
+    fn through_with(
+        path: &[Point3<f64>],
+        limits: &Limits,
+        heading: Heading,
+        start_yaw_rad: f64,
+        stop_at_waypoints: bool,
+    ) -> Self {
         let n = path.len();
         if n < 2 {
             return Self { segments: Vec::new(), heading };
         }
         let velocities: Vec<Vector3<f64>> = (0..n)
             .map(|i| {
-                if i == 0 || i == n - 1 {
+                if stop_at_waypoints || i == 0 || i == n - 1 {
                     Vector3::zeros()
                 } else {
                     waypoint_velocity(&path[i - 1], &path[i], &path[i + 1], limits)

@@ -42,9 +42,10 @@ const NO_PROGRESS_S: f64 = 60.0;
 const PROGRESS_M: f64 = 0.25;
 /// Replans in a row without progress before the flight fails.
 const MAX_STALLED_REPLANS: u32 = 12;
-/// The planner moves a goal within the map's quantization of an obstacle by up to 0.3 m; this
-/// much of a trajectory's end is checked as that last step is, m.
-const GOAL_STRETCH_M: f64 = 0.35;
+
+/// The planner ends a path this near a goal the map shows a little too near an obstacle, m
+/// (`planner::GOAL_REPAIR_M`).
+const GOAL_REPAIR_M: f64 = crate::nodes::planner::GOAL_REPAIR_M + 0.01;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -456,10 +457,11 @@ impl Navigator {
         }
         let radius_m = self.config.radius_m;
         let clear_m = env.obstacle_distance(p, radius_m + 1.0);
-        let (voxel_m, slack_m) = (env.quantization_m(), env.goal_slack_m());
+        let voxel_m = env.quantization_m();
         format!(
             "{at} has {clear_m:.2} m to the nearest obstacle in the map (voxels of {voxel_m:.2} m) where the \
-             drone needs {radius_m:.2} m, its radius and margin ({slack_m:.2} m less within 0.3 m of a place with all of it)"
+             drone needs {radius_m:.2} m, its radius and margin, and no place within {:.1} m has it",
+            crate::nodes::planner::GOAL_REPAIR_M
         )
     }
 
@@ -509,6 +511,20 @@ impl Navigator {
         Ok(reply)
     }
 
+    /// Why the drone's planning sphere at `p` is not in space the map has seen free, if it is not:
+    /// for a place a level camera may never have looked at (below the drone), where assuming the
+    /// unknown empty, as paths may, would be a guess.
+    pub fn unseen_at(&self, p: &Point3<f64>) -> Option<String> {
+        let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Occupied);
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
+        (!validity.is_valid(p)).then(|| {
+            format!(
+                "({:.2}, {:.2}, {:.2}) is not in space the map has seen free within {:.2} m",
+                p.x, p.y, p.z, self.config.radius_m
+            )
+        })
+    }
+
     /// True if every segment of `path` is free in the navigator's map.
     fn path_is_free(&self, path: &[Point]) -> bool {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
@@ -523,23 +539,15 @@ impl Navigator {
     }
 
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
-    /// in the mirror. Its last stretch, within [`GOAL_STRETCH_M`] of the goal, keeps the radius
-    /// less the goal slack, as the planner lets a goal that near an obstacle be reached
-    /// ([`Environment::goal_slack_m`]).
+    /// in the mirror.
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
-        let radius_m = self.config.radius_m;
-        let validity = Validity::new(&env, DroneShape::Sphere { radius_m }, 0.0, 0.05);
-        let close_radius_m = (radius_m - env.goal_slack_m()).max(0.0);
-        let close = Validity::new(&env, DroneShape::Sphere { radius_m: close_radius_m }, 0.0, 0.05);
-        let goal = trajectory.sample(trajectory.duration_s()).map(|s| s.position);
+        let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
         let end = trajectory.duration_s().min(t + self.config.lookahead_s);
         let mut u = t;
         let mut previous: Option<Point3<f64>> = None;
         while u <= end {
             let Some(s) = trajectory.sample(u) else { return true };
-            let near_goal = goal.is_some_and(|g| (s.position - g).norm() <= GOAL_STRETCH_M);
-            let validity = if near_goal { &close } else { &validity };
             match previous {
                 Some(p) if !validity.motion_valid(&p, &s.position) => return false,
                 Some(_) => previous = Some(s.position),
@@ -599,8 +607,23 @@ impl Navigator {
                     return Err(e);
                 }
             };
-            let trajectory = trajectory_of(&reply, heading);
+            let mut trajectory = trajectory_of(&reply, heading);
+            if !self.ahead_is_free(&trajectory, 0.0) {
+                // The curve through the waypoints bulges past a corner the path keeps clear (a path
+                // along a wall at its margin came 0.15 m nearer): stop at each waypoint instead.
+                let path: Vec<Point3<f64>> = reply.path.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
+                let limits = crate::nodes::planner::trajectory_limits(self.config.cruise_m_s);
+                trajectory = Trajectory::stopping_at_waypoints(&path, &limits, heading, yaw);
+            }
             progress.patience_s = NO_PROGRESS_S.max(1.5 * trajectory.duration_s());
+            // Where the plan ends: the goal, or the nearest place with room for the drone beside
+            // a goal the map shows a little too near an obstacle (the planner's repair).
+            let end = trajectory.sample(trajectory.duration_s()).map_or(*goal, |s| s.position);
+            let arrive_m = self.config.arrive_m;
+            let arrived = |at: &Point3<f64>| {
+                (at - goal).norm() <= arrive_m
+                    || ((end - goal).norm() <= GOAL_REPAIR_M && (at - end).norm() <= arrive_m)
+            };
             let t0 = self.clock.now_ns();
             let mut blocked = false;
             let mut next = t0;
@@ -640,7 +663,7 @@ impl Navigator {
                 (from, yaw) = (s.position, s.yaw_rad);
                 if t >= trajectory.duration_s() {
                     let (at, at_yaw) = self.pose_now().await?;
-                    if (at - goal).norm() <= self.config.arrive_m {
+                    if arrived(&at) {
                         return Ok(());
                     }
                     // Still short of the goal well after the trajectory ended (pushed off it, or the
@@ -677,7 +700,13 @@ impl Navigator {
     /// Turns in place to `yaw_rad` at `YAW_RATE_RAD_S`, then holds until the heading is within
     /// `YAW_TOLERANCE_RAD` (bounded by `TURN_PATIENCE_S` beyond the turn's own time).
     pub async fn turn_to(&mut self, yaw_rad: f64) -> Result<(), NavError> {
-        let (at, start) = self.pose_now().await?;
+        let (pose_at, start) = self.pose_now().await?;
+        // It turns where it was sent (the flight's goal), not where the pose is as it arrives: held
+        // at the pose, the drone settled past its goal, once 0.15 m nearer a wall than planned.
+        let at = match self.last_setpoint {
+            Some((p, _)) if (p - pose_at).norm() <= self.config.arrive_m => p,
+            _ => pose_at,
+        };
         let delta = wrap_pi(yaw_rad - start);
         let turn_s = delta.abs() / YAW_RATE_RAD_S;
         let period = secs_to_ns(1.0 / self.config.rate_hz);

@@ -103,7 +103,7 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     // nearest free point and steps out to it first.
     let repaired =
         (!validity.is_valid(&problem.start)).then(|| nearest_free(&validity, &problem.start)).flatten();
-    let goal_repaired = repaired_goal(env, &validity, settings, &problem.goal);
+    let goal_repaired = repaired_goal(&validity, &problem.goal);
     let from = Problem {
         start: repaired.unwrap_or(problem.start),
         goal: goal_repaired.unwrap_or(problem.goal),
@@ -130,34 +130,25 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
     if repaired.is_some() && !path.is_empty() {
         path.insert(0, problem.start);
     }
-    if goal_repaired.is_some() && !path.is_empty() {
-        path.push(problem.goal);
-    }
     PlanOutcome { solution, path, time_ms: meter.spent_ms() }
 }
 
-/// For a goal inside the planning radius of what the map shows but where the drone fits once the
-/// map's quantization is allowed for (a voxel is occupied wherever in it a surface lies, so a
-/// point 0.5 m from a wall may look 0.4 m from it): the nearest point with the whole radius,
-/// reached in a last straight step that keeps the radius less the slack
-/// ([`Environment::goal_slack_m`]). None if the goal is valid as it is, or not even so.
-fn repaired_goal(
-    env: &Environment,
-    validity: &Validity<'_>,
-    settings: &PlanSettings,
-    goal: &Point3<f64>,
-) -> Option<Point3<f64>> {
-    let slack_m = env.goal_slack_m();
-    if slack_m <= 0.0 || validity.is_valid(goal) {
+/// For a goal the drone does not fit at in the map, though near a place it does (a voxel is
+/// occupied wherever in it a surface lies, depth noise may mark the one in front, and the mapped
+/// walls drift with the estimate: a point 0.5 m from a wall looked 0.30 m from it): the nearest
+/// point with the whole radius within [`GOAL_REPAIR_M`], where the path ends. The drone keeps its
+/// whole radius and margin; the goal is reached to within the navigator's arrival tolerance. None
+/// if the goal is valid as it is, or no such point is near.
+fn repaired_goal(validity: &Validity<'_>, goal: &Point3<f64>) -> Option<Point3<f64>> {
+    if validity.is_valid(goal) {
         return None;
     }
-    let shape = DroneShape::Sphere { radius_m: (settings.radius_m - slack_m).max(0.0) };
-    let close = Validity::new(env, shape, settings.margin_m, settings.resolution_m);
-    if !close.is_valid(goal) {
-        return None;
-    }
-    nearest_free(validity, goal).filter(|q| close.motion_valid(q, goal))
+    nearest_within(validity, goal, GOAL_REPAIR_M)
 }
+
+/// How far a goal may be moved to the nearest point with room for the drone, m: less than the
+/// navigator's arrival tolerance (0.25 m).
+pub const GOAL_REPAIR_M: f64 = 0.2;
 
 /// Room shortcuts keep beyond the radius and margin the search keeps, m.
 pub const SHORTCUT_MARGIN_M: f64 = 0.1;
@@ -203,8 +194,7 @@ pub fn plan_in_map(
         let env = Environment::map(Arc::clone(&solid), bounds, unknown);
         let shape = DroneShape::Sphere { radius_m: settings.radius_m };
         let validity = Validity::new(&env, shape, settings.margin_m, settings.resolution_m);
-        (validity.is_valid(&problem.goal)
-            || repaired_goal(&env, &validity, settings, &problem.goal).is_some())
+        validity.is_valid(&problem.goal)
             && (validity.is_valid(&problem.start) || nearest_free(&validity, &problem.start).is_some())
     };
     let prepared_ms = meter.spent_ms();
@@ -242,21 +232,25 @@ fn plan_banded(
 /// The share of the budget the height band gets first.
 const BAND_SHARE: f64 = 0.7;
 
-/// How far a start in collision, or a goal within the map's quantization of the radius, may be
-/// moved to the nearest free point, m.
+/// How far a start in collision may be moved to the nearest free point, m.
 const START_REPAIR_M: f64 = 0.3;
 
 /// The free point nearest `p` within `START_REPAIR_M` (on a 5 cm grid), if any.
 fn nearest_free(validity: &Validity<'_>, p: &Point3<f64>) -> Option<Point3<f64>> {
+    nearest_within(validity, p, START_REPAIR_M)
+}
+
+/// The free point nearest `p` within `reach_m` (on a 5 cm grid), if any.
+fn nearest_within(validity: &Validity<'_>, p: &Point3<f64>, reach_m: f64) -> Option<Point3<f64>> {
     let step = 0.05;
-    let n = (START_REPAIR_M / step).round() as i32;
+    let n = (reach_m / step).round() as i32;
     let mut offsets: Vec<Vector3<f64>> = (-n..=n)
         .flat_map(|i| {
             (-n..=n).flat_map(move |j| {
                 (-n..=n).map(move |k| Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * step)
             })
         })
-        .filter(|o| o.norm() <= START_REPAIR_M + 1e-9)
+        .filter(|o| o.norm() <= reach_m + 1e-9)
         .collect();
     offsets.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
     offsets.into_iter().map(|o| p + o).find(|q| validity.is_valid(q))
@@ -277,6 +271,11 @@ fn point(p: &Point3<f64>) -> Point {
     Point { x: p.x, y: p.y, z: p.z }
 }
 
+/// The limits a trajectory at `cruise_m_s` is built with.
+pub fn trajectory_limits(cruise_m_s: f64) -> Limits {
+    Limits { speed_m_s: cruise_m_s.clamp(0.05, 5.0), ..Limits::default() }
+}
+
 /// The reply to a request: the path, and its trajectory at the requested cruise speed with the
 /// heading along the path.
 pub fn reply(
@@ -286,7 +285,7 @@ pub fn reply(
     host: &str,
     stamp_ns: u64,
 ) -> PlanReply {
-    let limits = Limits { speed_m_s: request.cruise_speed_m_s.clamp(0.05, 5.0), ..Limits::default() };
+    let limits = trajectory_limits(request.cruise_speed_m_s);
     let start_yaw = request.start_velocity.y.atan2(request.start_velocity.x);
     let trajectory = if outcome.path.len() >= 2 {
         Trajectory::through(&outcome.path, &limits, Heading::AlongPath, start_yaw)

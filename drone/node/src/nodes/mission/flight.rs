@@ -373,8 +373,14 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
             let look = async {
                 for dz in heights {
                     if dz != 0.0 {
-                        // A height with no room for the drone is skipped, not the whole look.
-                        match nav.fly_to(&(point + nalgebra::Vector3::z() * dz)).await {
+                        // A height with no room for the drone, or never seen (the level camera
+                        // does not look below the drone), is skipped, not the whole look.
+                        let there = point + nalgebra::Vector3::z() * dz;
+                        if let Some(why) = nav.unseen_at(&there) {
+                            tracing::info!("mission: no look around {dz:+.1} m here: {why}");
+                            continue;
+                        }
+                        match nav.fly_to(&there).await {
                             Err(NavError::Refused(why)) => {
                                 tracing::info!("mission: no look around {dz:+.1} m here: {why}");
                                 continue;
