@@ -5,9 +5,10 @@
 use uav_autonomy::worldgen::Site;
 use uav_e2e::campaign::{CaseWorld, fly_case, table};
 
-/// The generated worlds every test run flies: the first arenas and plants of the generator.
-const ARENAS: [u64; 2] = [1, 2];
-const PLANTS: [u64; 1] = [1];
+/// The generated worlds every test run flies (generator seeds: an arena of low markers, one with
+/// a stacked box beside a point, a hall with points 0.5 m from its walls).
+const ARENAS: [u64; 2] = [4, 6];
+const PLANTS: [u64; 1] = [3];
 
 #[test]
 fn generated_worlds_fly_as_their_worlds_expect() {

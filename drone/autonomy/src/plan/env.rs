@@ -272,7 +272,7 @@ impl<'a> Validity<'a> {
     pub fn clearance(&self, p: &Point3<f64>, limit_m: f64) -> f64 {
         self.state_checks.set(self.state_checks.get() + 1);
         let b = self.env.bounds();
-        let reach = self.shape.bounding_radius() + self.margin_m;
+        let reach = self.reach_m();
         let walls =
             (0..3).map(|i| (p[i] - b.min[i]).min(b.max[i] - p[i])).fold(f64::INFINITY, f64::min) - reach;
         let obstacles = match self.shape {
@@ -285,6 +285,11 @@ impl<'a> Validity<'a> {
             }
         };
         walls.min(obstacles).min(limit_m)
+    }
+
+    /// How far the shape with its margin reaches from its centre, m (what the walls must leave).
+    pub fn reach_m(&self) -> f64 {
+        self.shape.bounding_radius() + self.margin_m
     }
 
     /// True if the drone fits at `p`.

@@ -135,16 +135,27 @@ pub fn plan(env: &Environment, problem: &Problem, settings: &PlanSettings) -> Pl
 
 /// For a goal the drone does not fit at in the map, though near a place it does (a voxel is
 /// occupied wherever in it a surface lies, depth noise may mark the one in front, and the mapped
-/// walls drift with the estimate: a point 0.5 m from a wall looked 0.30 m from it): the nearest
-/// point with the whole radius within [`GOAL_REPAIR_M`], where the path ends. The drone keeps its
-/// whole radius and margin; the goal is reached to within the navigator's arrival tolerance. None
-/// if the goal is valid as it is, or no such point is near.
+/// walls drift with the estimate: a point 0.5 m from a wall looked 0.30 m from it), or one nearer
+/// the flight volume's walls than [`GOAL_WALLS_MARGIN_M`] more than the drone needs: the nearest
+/// point with the whole radius, and off the walls so, within [`GOAL_REPAIR_M`], where the path
+/// ends. The goal is then reached to within the navigator's arrival tolerance. None if the goal
+/// is good as it is, or no such point is near.
 fn repaired_goal(validity: &Validity<'_>, goal: &Point3<f64>) -> Option<Point3<f64>> {
-    if validity.is_valid(goal) {
+    let b = validity.env().bounds();
+    let reach = validity.reach_m() + GOAL_WALLS_MARGIN_M;
+    let off_walls = |p: &Point3<f64>| (0..3).all(|i| p[i] - b.min[i] >= reach && b.max[i] - p[i] >= reach);
+    let good = |p: &Point3<f64>| validity.is_valid(p) && off_walls(p);
+    if good(goal) {
         return None;
     }
-    nearest_within(validity, goal, GOAL_REPAIR_M)
+    nearest_within(&good, goal, GOAL_REPAIR_M)
 }
+
+/// Room a goal keeps from the flight volume's walls beyond the drone's radius and margin, m. The
+/// walls are the world file's, exact, where the estimate drifts from them and the map's obstacles
+/// are a voxel generous: in generated halls the drone grazed a wall hovering at exploration points
+/// 0.5 m from it (0.15 m to spare for the 0.35 m drone). Paths may pass nearer, as through a gap.
+pub const GOAL_WALLS_MARGIN_M: f64 = 0.1;
 
 /// How far a goal may be moved to the nearest point with room for the drone, m: less than the
 /// navigator's arrival tolerance (0.25 m).
@@ -237,11 +248,11 @@ const START_REPAIR_M: f64 = 0.3;
 
 /// The free point nearest `p` within `START_REPAIR_M` (on a 5 cm grid), if any.
 fn nearest_free(validity: &Validity<'_>, p: &Point3<f64>) -> Option<Point3<f64>> {
-    nearest_within(validity, p, START_REPAIR_M)
+    nearest_within(&|q| validity.is_valid(q), p, START_REPAIR_M)
 }
 
-/// The free point nearest `p` within `reach_m` (on a 5 cm grid), if any.
-fn nearest_within(validity: &Validity<'_>, p: &Point3<f64>, reach_m: f64) -> Option<Point3<f64>> {
+/// The point nearest `p` within `reach_m` (on a 5 cm grid) that is `good`, if any.
+fn nearest_within(good: &dyn Fn(&Point3<f64>) -> bool, p: &Point3<f64>, reach_m: f64) -> Option<Point3<f64>> {
     let step = 0.05;
     let n = (reach_m / step).round() as i32;
     let mut offsets: Vec<Vector3<f64>> = (-n..=n)
@@ -253,7 +264,7 @@ fn nearest_within(validity: &Validity<'_>, p: &Point3<f64>, reach_m: f64) -> Opt
         .filter(|o| o.norm() <= reach_m + 1e-9)
         .collect();
     offsets.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
-    offsets.into_iter().map(|o| p + o).find(|q| validity.is_valid(q))
+    offsets.into_iter().map(|o| p + o).find(|q| good(q))
 }
 
 fn wire_status(s: Status) -> PlanStatus {
