@@ -131,7 +131,8 @@ fn when_the_depth_camera_stops_in_lockstep_the_drone_hovers_until_the_map_follow
     let r = &run.result;
     assert!(r.failures().is_empty(), "{:?}", r.failures());
     crate::processes::check_inspections(&serde_json::to_value(r).unwrap(), &world_file, &mission_file);
-    // An 8 s dropout: the map is stale 2 s after the last frame, so about 6 s of hovering.
+    // A 20 s dropout: the map is stale 2 s after the last frame; the drone hovers for it once it
+    // flies (a turn in place needs none), at least 4 s of the dropout.
     let waited: Vec<f64> = run
         .notes
         .iter()

@@ -38,6 +38,9 @@ pub struct ViewpointParams {
     pub max_elevation_deg: f64,
     /// Side of the marker, m (its edges, not only its centre, must stay in view).
     pub marker_side_m: f64,
+    /// How far ahead of the drone's centre the camera sits, m (the mount's 0.1 m): at a short
+    /// standoff the marker's edge is that much steeper from the camera than from the centre.
+    pub camera_ahead_m: f64,
     /// Unseen space within this of a viewpoint (across; up and down within
     /// `UNSEEN_HALF_HEIGHT_M`) is trouble, m: the drone's body (the simulated drone's 0.35 m).
     pub unseen_radius_m: f64,
@@ -57,6 +60,7 @@ impl Default for ViewpointParams {
             sight_stop_m: 0.2,
             max_elevation_deg: 22.0,
             marker_side_m: 0.2,
+            camera_ahead_m: 0.1,
             unseen_radius_m: 0.35,
             max_view_m: 4.0,
         }
@@ -164,7 +168,8 @@ pub fn problem(
     }
     let to = marker - p;
     // The edge farther from the horizontal (an upright marker's; any other is no taller).
-    let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(to.xy().norm()).to_degrees();
+    let flat_m = (to.xy().norm() - params.camera_ahead_m).max(1e-3);
+    let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(flat_m).to_degrees();
     if elevation_deg > params.max_elevation_deg {
         return Some(format!(
             "the marker's edge is {elevation_deg:.0} deg {} the {} viewpoint, out of the level camera's view",
@@ -337,7 +342,8 @@ fn view_cone(
         .filter(|p| {
             let to = p - marker;
             let d = to.norm();
-            let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(to.xy().norm()).to_degrees();
+            let flat_m = (to.xy().norm() - params.camera_ahead_m).max(1e-3);
+            let elevation_deg = (to.z.abs() + params.marker_side_m / 2.0).atan2(flat_m).to_degrees();
             (params.min_standoff_m..=far).contains(&d)
                 && to.angle(normal) <= MAX_VIEW_ANGLE_RAD
                 && elevation_deg <= params.max_elevation_deg
