@@ -5,10 +5,11 @@
 use uav_autonomy::worldgen::Site;
 use uav_e2e::campaign::{CaseWorld, fly_case, table};
 
-/// The generated worlds every test run flies (generator seeds: an arena of low markers, one with
-/// a stacked box beside a point, a hall with points 0.5 m from its walls).
+/// The generated worlds every test run flies (generator seeds): an arena of stacks beside its
+/// points with markers of 0.1 and 0.25 m, one whose two markers sit low and need adjusted
+/// viewpoints, and a hall with five markers of 0.1 to 0.3 m and points 0.5 m from its walls.
 const ARENAS: [u64; 2] = [4, 6];
-const PLANTS: [u64; 1] = [3];
+const PLANTS: [u64; 1] = [1];
 
 #[test]
 fn generated_worlds_fly_as_their_worlds_expect() {
