@@ -199,6 +199,29 @@ fn a_locked_heading_faces_its_point_all_along() {
 }
 
 #[test]
+fn a_turn_on_the_spot_never_runs_the_trajectory_backwards() {
+    // Leaving facing backwards along a 5 cm first segment: the yaw rate stretches that segment to
+    // seconds, and a waypoint still given cruise speed would swing the drone 0.2 m behind its
+    // start (into the wall it stood 0.55 m from, in a generated plant).
+    let path = [
+        Point3::new(0.55, 0.6, 1.55),
+        Point3::new(0.6, 0.6, 1.55),
+        Point3::new(0.87, 0.59, 1.54),
+        Point3::new(5.4, 3.5, 1.4),
+    ];
+    let traj = Trajectory::through(&path, &Limits::default(), Heading::AlongPath, std::f64::consts::PI);
+    let dir = (path[3] - path[0]).normalize();
+    let behind = (0..=1000)
+        .map(|k| traj.sample(traj.duration_s() * f64::from(k) / 1000.0).unwrap().position)
+        .map(|p| -(p - path[0]).dot(&dir))
+        .fold(0.0, f64::max);
+    assert!(behind < 0.01, "the trajectory runs {behind:.3} m behind its start");
+    // Still a curve through the later waypoints, not a stop at each.
+    let at = traj.sample(traj.segments[0].duration_s + traj.segments[1].duration_s).unwrap();
+    assert!(at.velocity.norm() > 0.05, "{:?}", at.velocity);
+}
+
+#[test]
 fn stopping_at_waypoints_keeps_the_trajectory_on_the_path_where_the_curve_bulges() {
     // A right-angle corner: the curve through it cuts inside and swings out; stopping there
     // keeps every sample on the two straight segments.

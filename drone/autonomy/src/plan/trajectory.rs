@@ -25,6 +25,13 @@ impl Default for Limits {
     }
 }
 
+impl Limits {
+    /// The default limits cruising at `cruise_m_s` (kept within 0.05-5 m/s).
+    pub fn cruising(cruise_m_s: f64) -> Self {
+        Self { speed_m_s: cruise_m_s.clamp(0.05, 5.0), ..Self::default() }
+    }
+}
+
 /// Where the heading points.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Heading {
@@ -157,7 +164,7 @@ impl Trajectory {
         if n < 2 {
             return Self { segments: Vec::new(), heading };
         }
-        let velocities: Vec<Vector3<f64>> = (0..n)
+        let mut velocities: Vec<Vector3<f64>> = (0..n)
             .map(|i| {
                 if stop_at_waypoints || i == 0 || i == n - 1 {
                     Vector3::zeros()
@@ -185,19 +192,36 @@ impl Trajectory {
             // Turn towards the first segment while leaving the start.
             yaws[0] = start_yaw_rad;
         }
-        let segments = (0..n - 1)
-            .map(|i| {
-                Self::segment(
-                    &path[i],
-                    &path[i + 1],
-                    &velocities[i],
-                    &velocities[i + 1],
-                    yaws[i],
-                    yaws[i + 1],
-                    limits,
-                )
-            })
-            .collect();
+        let build = |velocities: &[Vector3<f64>]| -> Vec<Segment> {
+            (0..n - 1)
+                .map(|i| {
+                    let (va, vb) = (&velocities[i], &velocities[i + 1]);
+                    Self::segment(&path[i], &path[i + 1], va, vb, yaws[i], yaws[i + 1], limits)
+                })
+                .collect()
+        };
+        let mut segments = build(&velocities);
+        // A segment lengthened beyond its distance's pace (a turn on the spot timed by the yaw
+        // rate) cannot end at the speed its waypoint was given without first running backwards:
+        // 5 cm in 5 s ending at 0.2 m/s swings 0.2 m the wrong way. Slow each waypoint to the mean
+        // speed of its slower segment (a quintic from or to that speed stays on its segment), and
+        // stop at the waypoints that still do not fit.
+        for round in 0..4 {
+            let mut slowed = false;
+            let pace = |k: usize| (path[k + 1] - path[k]).norm() / segments[k].duration_s.max(1e-9);
+            for (i, v) in velocities.iter_mut().enumerate().take(n - 1).skip(1) {
+                let cap = pace(i - 1).min(pace(i));
+                let speed = v.norm();
+                if speed > cap * 1.001 {
+                    *v *= if round == 3 { 0.0 } else { cap / speed };
+                    slowed = true;
+                }
+            }
+            if !slowed {
+                break;
+            }
+            segments = build(&velocities);
+        }
         Self { segments, heading }
     }
 
