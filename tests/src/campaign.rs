@@ -99,9 +99,26 @@ impl CaseResult {
     }
 }
 
-/// Flies `case` with simulator `seed` (`sizes_known`: the operator states each marker's printed
-/// side, as `[detection] marker_sizes`) within `limit_s` of simulated time, and judges it.
-pub fn fly_case(case: &CaseWorld, seed: u64, sizes_known: bool, limit_s: f64) -> CaseResult {
+/// How every run of a campaign flies.
+#[derive(Debug, Clone)]
+pub struct Flight {
+    /// The operator states each marker's printed side, as `[detection] marker_sizes`; otherwise
+    /// the drone measures them.
+    pub sizes_known: bool,
+    /// Give up after this much simulated time, s.
+    pub limit_s: f64,
+    /// Write each run's flight to `<dir>/<world>-seed<N>.csv` ([`crate::trace`]).
+    pub traces: Option<std::path::PathBuf>,
+}
+
+impl Default for Flight {
+    fn default() -> Self {
+        Self { sizes_known: false, limit_s: 2400.0, traces: None }
+    }
+}
+
+/// Flies `case` with simulator `seed` as `flight` says, and judges it.
+pub fn fly_case(case: &CaseWorld, seed: u64, flight: &Flight) -> CaseResult {
     let mut verdict = CaseResult {
         world: case.world.name.clone(),
         seed,
@@ -130,8 +147,9 @@ pub fn fly_case(case: &CaseWorld, seed: u64, sizes_known: bool, limit_s: f64) ->
             return verdict;
         }
     };
-    let mut m = LockstepMission::new(case.world.clone(), text, seed, limit_s);
-    if sizes_known {
+    let mut m = LockstepMission::new(case.world.clone(), text, seed, flight.limit_s);
+    m.trace = flight.traces.as_ref().map(|d| d.join(format!("{}-seed{seed}.csv", case.world.name)));
+    if flight.sizes_known {
         m.marker_sizes = case.world.markers.iter().map(|w| (w.id, w.side_m)).collect();
     }
     match fly(&m) {
@@ -268,8 +286,7 @@ pub fn summary(rows: &[CaseResult]) -> String {
 pub fn run_all(
     cases: Vec<(CaseWorld, u64)>,
     jobs: usize,
-    sizes_known: bool,
-    limit_s: f64,
+    flight: &Flight,
     done: &(dyn Fn(&CaseResult) + Sync),
 ) -> Vec<CaseResult> {
     let queue = std::sync::Mutex::new(cases.into_iter().enumerate());
@@ -280,7 +297,7 @@ pub fn run_all(
                 loop {
                     let next = queue.lock().map_or(None, |mut q| q.next());
                     let Some((k, (case, seed))) = next else { break };
-                    let r = fly_case(&case, seed, sizes_known, limit_s);
+                    let r = fly_case(&case, seed, flight);
                     done(&r);
                     if let Ok(mut v) = results.lock() {
                         v.push((k, r));

@@ -7,3 +7,4 @@ pub mod campaign;
 pub mod inspection;
 pub mod lockstep;
 pub mod plant_scans;
+pub mod trace;

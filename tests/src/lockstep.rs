@@ -20,8 +20,8 @@ use uav_autonomy::fleet::Area;
 use uav_autonomy::world::World;
 use uav_drone::config::RawDroneConfig;
 use uav_drone::config_mission::MissionConfig;
-use uav_drone::config_offload::OffloadPolicy;
 use uav_ground::result::MissionResult;
+use uav_planning::offload::OffloadPolicy;
 use uav_protocol::bus::LivelinessToken;
 use uav_protocol::bus::Subscriber;
 use uav_protocol::clock::{Clock, Stopwatch, ns_to_secs, secs_to_ns};
@@ -50,6 +50,8 @@ pub struct LockstepMission {
     /// Printed marker sides the operator states, per id, m (`[detection] marker_sizes` of
     /// `drone.toml`); the rest are the configured default.
     pub marker_sizes: std::collections::BTreeMap<u32, f64>,
+    /// Write the flight to this CSV file ([`crate::trace`]).
+    pub trace: Option<std::path::PathBuf>,
 }
 
 /// When the ground station is away: its liveliness token is undeclared at `from_s` and a new
@@ -76,6 +78,7 @@ impl LockstepMission {
             drone_mission: MissionConfig::default(),
             ground_away: None,
             marker_sizes: std::collections::BTreeMap::new(),
+            trace: None,
         }
     }
 }
@@ -166,6 +169,10 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         tokio::spawn(ground_presence(bus.clone(), clock.clone(), id.clone(), ground, m.ground_away, held_tx));
     let (notes_tx, notes) = watch::channel(Vec::new());
     let noting = tokio::spawn(notes_of(bus.subscriber(&keys::mission_status(&id)).await?, notes_tx));
+    let tracing = match m.trace.clone() {
+        Some(path) => Some(crate::trace::start(&bus, &id, path).await?),
+        None => None,
+    };
     let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
     tokio::time::timeout(Duration::from_mins(1), async {
         while !fc_state.recv().await.is_ok_and(|s| s.msg.connected) {}
@@ -185,6 +192,9 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     }
     let away_hold = *held.borrow();
     noting.abort();
+    if let Some(t) = tracing {
+        t.abort();
+    }
     let notes = notes.borrow().clone();
     let (_, seen) =
         flown.map_err(|_| anyhow::anyhow!("the mission did not end within {} simulated s", m.limit_s))??;

@@ -3,7 +3,7 @@
 //! campaign (50 worlds x 2 seeds) is `scripts/campaign.sh`; this is its safety net in every run.
 
 use uav_autonomy::worldgen::Site;
-use uav_e2e::campaign::{CaseWorld, fly_case, table};
+use uav_e2e::campaign::{CaseWorld, Flight, fly_case, table};
 
 /// The generated worlds every test run flies (generator seeds): an arena of stacks beside its
 /// points with markers of 0.1 and 0.25 m, one whose two markers sit low and need adjusted
@@ -21,7 +21,7 @@ fn generated_worlds_fly_as_their_worlds_expect() {
     for seed in PLANTS {
         cases.push(CaseWorld::generated(Site::Plant, seed).unwrap());
     }
-    let rows: Vec<_> = cases.iter().map(|c| fly_case(c, 1, false, 2400.0)).collect();
+    let rows: Vec<_> = cases.iter().map(|c| fly_case(c, 1, &Flight::default())).collect();
     let text = table(&rows);
     println!("{text}");
     for r in &rows {

@@ -7,14 +7,15 @@
 //! `--first-world` on; each flies simulator seeds 1..=`--seeds`. The drone measures each marker's
 //! side with its depth camera, as for a user's site; `--sizes known` states them in
 //! `[detection.marker_sizes]` instead. With `--save DIR` each world goes to `DIR/worlds/` (load one with
-//! `uav-ground demo --world`), each `mission.json` to `DIR/results/` and the table to
+//! `uav-ground demo --world`), each `mission.json` to `DIR/results/`, each flight (true and estimated
+//! position, setpoint, phase and task every 0.1 s) to `DIR/traces/` and the table to
 //! `DIR/campaign.txt`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use uav_autonomy::worldgen::Site;
-use uav_e2e::campaign::{CaseWorld, ROOT, run_all, table};
+use uav_e2e::campaign::{CaseWorld, Flight, ROOT, run_all, table};
 
 /// Printed for `--help` and with an unknown flag.
 const USAGE: &str =
@@ -28,8 +29,7 @@ struct Args {
     sites: Vec<Site>,
     first_world: u64,
     shared: bool,
-    sizes_known: bool,
-    limit_s: f64,
+    flight: Flight,
     save: Option<PathBuf>,
     min_success_pct: f64,
 }
@@ -42,8 +42,7 @@ fn parse() -> anyhow::Result<Args> {
         sites: vec![Site::Plant, Site::Arena],
         first_world: 1,
         shared: false,
-        sizes_known: false,
-        limit_s: 2400.0,
+        flight: Flight::default(),
         save: None,
         min_success_pct: 100.0,
     };
@@ -64,13 +63,13 @@ fn parse() -> anyhow::Result<Args> {
             }
             "--shared" => a.shared = true,
             "--sizes" => {
-                a.sizes_known = match value()?.as_str() {
+                a.flight.sizes_known = match value()?.as_str() {
                     "known" => true,
                     "default" => false,
                     other => anyhow::bail!("--sizes {other}: known or default\n{USAGE}"),
                 }
             }
-            "--limit-s" => a.limit_s = value()?.parse().context("--limit-s")?,
+            "--limit-s" => a.flight.limit_s = value()?.parse().context("--limit-s")?,
             "--save" => a.save = Some(value()?.into()),
             "--min-success" => a.min_success_pct = value()?.parse().context("--min-success")?,
             other => return Err(uav_e2e::bench_args::not_a_flag(other, USAGE)),
@@ -78,7 +77,10 @@ fn parse() -> anyhow::Result<Args> {
     }
     anyhow::ensure!(a.seeds >= 1 && a.jobs >= 1, "--seeds and --jobs must be at least 1\n{USAGE}");
     anyhow::ensure!(!a.sites.is_empty(), "--sites names no site\n{USAGE}");
-    anyhow::ensure!(a.limit_s.is_finite() && a.limit_s > 0.0, "--limit-s must be positive\n{USAGE}");
+    anyhow::ensure!(
+        a.flight.limit_s.is_finite() && a.flight.limit_s > 0.0,
+        "--limit-s must be positive\n{USAGE}"
+    );
     Ok(a)
 }
 
@@ -86,7 +88,8 @@ fn main() -> anyhow::Result<()> {
     if std::env::var_os("RUST_LOG").is_some() {
         uav_protocol::cli::init_logging();
     }
-    let a = parse()?;
+    let mut a = parse()?;
+    a.flight.traces = a.save.as_ref().map(|d| d.join("traces"));
     let mut worlds = Vec::new();
     if a.shared {
         for (file, site) in
@@ -102,6 +105,7 @@ fn main() -> anyhow::Result<()> {
     if let Some(dir) = &a.save {
         std::fs::create_dir_all(dir.join("worlds"))?;
         std::fs::create_dir_all(dir.join("results"))?;
+        std::fs::create_dir_all(dir.join("traces"))?;
         for w in &worlds {
             let path = dir.join("worlds").join(format!("{}.json", w.world.name));
             std::fs::write(&path, serde_json::to_string_pretty(&w.world)?)?;
@@ -110,7 +114,7 @@ fn main() -> anyhow::Result<()> {
     let cases: Vec<(CaseWorld, u64)> =
         worlds.iter().flat_map(|w| (1..=a.seeds).map(move |s| (w.clone(), s))).collect();
     println!("campaign: {} worlds x {} seeds on {} jobs", worlds.len(), a.seeds, a.jobs);
-    let rows = run_all(cases, a.jobs, a.sizes_known, a.limit_s, &|r| {
+    let rows = run_all(cases, a.jobs, &a.flight, &|r| {
         // Each result as its run ends: a campaign cut short keeps what it flew.
         if let (Some(dir), Some(result)) = (&a.save, &r.result) {
             let path = dir.join("results").join(format!("{}-seed{}.json", r.world, r.seed));

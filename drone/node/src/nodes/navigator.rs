@@ -20,8 +20,8 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point, PoseStamped, Setpoint};
 use uav_protocol::{Bus, BusError, Clock};
 
-use super::mapping::MapMirror;
-use crate::config_offload::{OffloadConfig, OffloadPolicy};
+use uav_planning::mirror::MapMirror;
+use uav_planning::offload::{OffloadConfig, OffloadPolicy};
 
 /// After a trajectory's end, this long short of the goal means flying on from the pose, s.
 const LATE_S: f64 = 5.0;
@@ -44,8 +44,13 @@ const PROGRESS_M: f64 = 0.25;
 const MAX_STALLED_REPLANS: u32 = 12;
 
 /// The planner ends a path this near a goal the map shows a little too near an obstacle, m
-/// (`planner::GOAL_REPAIR_M`).
-const GOAL_REPAIR_M: f64 = crate::nodes::planner::GOAL_REPAIR_M + 0.01;
+/// (`in_map::GOAL_REPAIR_M`).
+const GOAL_REPAIR_M: f64 = uav_autonomy::plan::in_map::GOAL_REPAIR_M + 0.01;
+/// A trajectory starting inside the drone's margin may come this much nearer an obstacle while it
+/// steps out, m (the estimate's jitter), and no more.
+const DEEPER_M: f64 = 0.02;
+/// Rings and points of [`Navigator::seen_free_near`]'s search, m apart.
+const SEEN_STEP_M: f64 = 0.1;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -461,7 +466,7 @@ impl Navigator {
         format!(
             "{at} has {clear_m:.2} m to the nearest obstacle in the map (voxels of {voxel_m:.2} m) where the \
              drone needs {radius_m:.2} m, its radius and margin, and no place within {:.1} m has it",
-            crate::nodes::planner::GOAL_REPAIR_M
+            uav_autonomy::plan::in_map::GOAL_REPAIR_M
         )
     }
 
@@ -511,18 +516,36 @@ impl Navigator {
         Ok(reply)
     }
 
-    /// Why the drone's planning sphere at `p` is not in space the map has seen free, if it is not:
-    /// for a place a level camera may never have looked at (below the drone), where assuming the
-    /// unknown empty, as paths may, would be a guess.
-    pub fn unseen_at(&self, p: &Point3<f64>) -> Option<String> {
+    /// The place nearest `p` at its height, within `across_m` of it horizontally, where the drone's
+    /// planning sphere is in space the map has seen free: `p` itself if it is. A level camera
+    /// never looks below the drone, so the space under a look point stays unknown while the floor
+    /// a few metres out is seen; assuming the unknown empty there, as paths may, would be a guess.
+    /// `Err` says why no place qualifies.
+    pub fn seen_free_near(&self, p: &Point3<f64>, across_m: f64) -> Result<Point3<f64>, String> {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Occupied);
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
-        (!validity.is_valid(p)).then(|| {
-            format!(
-                "({:.2}, {:.2}, {:.2}) is not in space the map has seen free within {:.2} m",
-                p.x, p.y, p.z, self.config.radius_m
-            )
-        })
+        if validity.is_valid(p) {
+            return Ok(*p);
+        }
+        // Rings outwards, 0.1 m apart, points on each about 0.1 m apart: the first ring with a
+        // place in it holds the nearest (to 0.1 m).
+        let rings = (across_m / SEEN_STEP_M).floor() as u32;
+        for ring in 1..=rings {
+            let r = f64::from(ring) * SEEN_STEP_M;
+            let n = ((2.0 * std::f64::consts::PI * r / SEEN_STEP_M).ceil() as u32).max(6);
+            let found = (0..n)
+                .map(|k| f64::from(k) * 2.0 * std::f64::consts::PI / f64::from(n))
+                .map(|a| Point3::new(p.x + r * a.cos(), p.y + r * a.sin(), p.z))
+                .find(|q| validity.is_valid(q));
+            if let Some(q) = found {
+                return Ok(q);
+            }
+        }
+        Err(format!(
+            "no place within {across_m:.1} m of ({:.2}, {:.2}, {:.2}) at that height is in space the map has \
+             seen free for the drone's {:.2} m",
+            p.x, p.y, p.z, self.config.radius_m
+        ))
     }
 
     /// True if every segment of `path` is free in the navigator's map.
@@ -546,14 +569,22 @@ impl Navigator {
         let end = trajectory.duration_s().min(t + self.config.lookahead_s);
         let mut u = t;
         let mut previous: Option<Point3<f64>> = None;
+        let mut start_clearance_m = None;
         while u <= end {
             let Some(s) = trajectory.sample(u) else { return true };
             match previous {
                 Some(p) if !validity.motion_valid(&p, &s.position) => return false,
                 Some(_) => previous = Some(s.position),
                 // A plan may start inside the margin (the planner steps out to the nearest free
-                // point first): the check begins where the trajectory is free.
-                None => previous = validity.is_valid(&s.position).then_some(s.position),
+                // point first): the check begins where the trajectory is free, and until then it
+                // must not go deeper in.
+                None => {
+                    let c = validity.clearance(&s.position, 1.0);
+                    if c < *start_clearance_m.get_or_insert(c) - DEEPER_M {
+                        return false;
+                    }
+                    previous = (c >= 0.0).then_some(s.position);
+                }
             }
             u += 0.2;
         }
@@ -612,7 +643,7 @@ impl Navigator {
                 // The curve through the waypoints bulges past a corner the path keeps clear (a path
                 // along a wall at its margin came 0.15 m nearer): stop at each waypoint instead.
                 let path: Vec<Point3<f64>> = reply.path.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
-                let limits = crate::nodes::planner::trajectory_limits(self.config.cruise_m_s);
+                let limits = uav_autonomy::plan::trajectory::Limits::cruising(self.config.cruise_m_s);
                 trajectory = Trajectory::stopping_at_waypoints(&path, &limits, heading, yaw);
             }
             progress.patience_s = NO_PROGRESS_S.max(1.5 * trajectory.duration_s());

@@ -30,6 +30,9 @@ use crate::nodes::navigator::{NavConfig, NavError, Navigator};
 const VIEWPOINT_MARGIN_M: f64 = 0.05;
 /// The parameter inspection targets bind to in mission files.
 const TARGET_PARAM: &str = "DMG";
+/// A look around at another height moves at most this far across to where the camera has seen
+/// the drone's space free, m: a level camera at 1.5 m sees the floor from about 2 m out.
+const LOOK_ACROSS_M: f64 = 2.5;
 
 /// A marker the detection node made a target of.
 #[derive(Debug, Clone)]
@@ -373,13 +376,17 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
             let look = async {
                 for dz in heights {
                     if dz != 0.0 {
-                        // A height with no room for the drone, or never seen (the level camera
-                        // does not look below the drone), is skipped, not the whole look.
-                        let there = point + nalgebra::Vector3::z() * dz;
-                        if let Some(why) = nav.unseen_at(&there) {
-                            tracing::info!("mission: no look around {dz:+.1} m here: {why}");
-                            continue;
-                        }
+                        // A height with no room for the drone is skipped, not the whole look; one
+                        // never seen (the level camera does not look below the drone) moves out
+                        // to where the camera has seen it free.
+                        let there =
+                            match nav.seen_free_near(&(point + nalgebra::Vector3::z() * dz), LOOK_ACROSS_M) {
+                                Ok(there) => there,
+                                Err(why) => {
+                                    tracing::info!("mission: no look around {dz:+.1} m here: {why}");
+                                    continue;
+                                }
+                            };
                         match nav.fly_to(&there).await {
                             Err(NavError::Refused(why)) => {
                                 tracing::info!("mission: no look around {dz:+.1} m here: {why}");
