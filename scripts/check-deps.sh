@@ -2,6 +2,8 @@
 # Checks the dependency rules of ARCHITECTURE.md with `cargo tree`:
 #  - uav-autonomy does no I/O: no network, async runtime, MAVLink or viewer crate, not even uav-protocol;
 #  - uav-drone never depends on rerun;
+#  - the ground (uav-ground) and what it shares with the drone (uav-planning) do not depend on the
+#    onboard process (uav-drone), the flight-controller link (uav-fc) nor MAVLink;
 #  - only uav-fc knows NED: no other crate defines an ENU/NED conversion.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +15,13 @@ for banned in zenoh tokio mavlink rerun mcap uav-protocol uav-fc; do
   if grep -qx "$banned" <<<"$autonomy"; then echo "rule broken: uav-autonomy depends on $banned"; fail=1; fi
 done
 if grep -qx rerun <<<"$(deps_of uav-drone)"; then echo "rule broken: uav-drone depends on rerun"; fail=1; fi
-for crate in uav-protocol uav-autonomy uav-fc; do
+for crate in uav-ground uav-planning; do
+  crate_deps=$(deps_of $crate)
+  for banned in uav-drone uav-fc mavlink; do
+    if grep -qx "$banned" <<<"$crate_deps"; then echo "rule broken: $crate depends on $banned"; fail=1; fi
+  done
+done
+for crate in uav-protocol uav-autonomy uav-fc uav-planning; do
   if grep -qx rerun <<<"$(deps_of $crate)"; then echo "rule broken: $crate depends on rerun"; fail=1; fi
 done
 # ENU/NED conversions: functions with a `ned` or `frd` word in their name, outside drone/fc.

@@ -27,7 +27,7 @@ use uav_protocol::{Bus, Clock, Id};
 
 use uav_autonomy::fleet::Area;
 use uav_autonomy::world::World;
-use uav_drone::config_offload::OffloadPolicy;
+use uav_planning::offload::OffloadPolicy;
 
 use crate::result::{MissionResult, Observer};
 use crate::status::{self, DroneStatus};
@@ -259,16 +259,12 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     // The ground planner, unless offloading is off; it may be told to leave mid-mission. It plans
     // in the world's volume within each request's area.
     let (stop_planner, planner_stopped) = tokio::sync::watch::channel(false);
-    // The drones run their built-in [mapping]: the mirror must use the same voxels.
-    let drone_map =
-        uav_protocol::config::load_validated::<uav_drone::config::RawDroneConfig>(None)?.mapping.map;
     let planner = (opts.offload != OffloadPolicy::Never).then(|| {
         let host = crate::plan_host::PlanHost {
             drones: fleet.iter().map(|d| d.id.clone()).collect(),
             ground_id: "ground".into(),
             bounds: world.bounds,
-            map: drone_map.clone(),
-            budget_factor: uav_drone::config_offload::OffloadConfig::default().ground_budget_factor,
+            budget_factor: uav_planning::offload::OffloadConfig::default().ground_budget_factor,
         };
         let (bus, clock) = (bus.clone(), clock.clone());
         tokio::spawn(async move { crate::plan_host::run(&bus, &clock, &host, planner_stopped).await })

@@ -122,9 +122,6 @@ enum Command {
         /// A drone to plan for (repeatable).
         #[arg(long = "drone", value_name = "ID", required = true)]
         drones: Vec<String>,
-        /// The drones' configuration (for their map's voxels; default: the built-in one).
-        #[arg(long, value_name = "FILE")]
-        drone_config: Option<PathBuf>,
         /// Budget multiplier over each request's.
         #[arg(long, value_name = "X", default_value_t = 4.0)]
         budget_factor: f64,
@@ -353,13 +350,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("the recording was cut short ({why}); the report holds what it had");
             }
         }
-        Command::PlanHost { world, drones, drone_config, budget_factor } => {
+        Command::PlanHost { world, drones, budget_factor } => {
             if !(1.0..=100.0).contains(&budget_factor) {
                 anyhow::bail!("--budget-factor {budget_factor}: must be within 1..=100");
             }
             let world = uav_autonomy::world::World::load(&world)?;
-            let map =
-                load_validated::<uav_drone::config::RawDroneConfig>(drone_config.as_deref())?.mapping.map;
             let drones =
                 drones.iter().map(|d| uav_protocol::Id::new(d.clone())).collect::<Result<Vec<_>, _>>()?;
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
@@ -370,7 +365,6 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 drones,
                 ground_id: gid.to_string(),
                 bounds: world.bounds,
-                map,
                 budget_factor,
             };
             let (stop, stopped) = tokio::sync::watch::channel(false);
@@ -419,7 +413,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             drones,
         } => {
             // clap has checked the name against the same three.
-            let offload = uav_drone::config_offload::OffloadPolicy::from_name(&offload).unwrap_or_default();
+            let offload = uav_planning::offload::OffloadPolicy::from_name(&offload).unwrap_or_default();
             let opts = demo::DemoOptions {
                 world,
                 speed,

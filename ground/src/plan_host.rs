@@ -1,12 +1,12 @@
-//! Offloaded planning: the ground hosts the drone's own planner node (`uav_drone::nodes::planner`)
+//! Offloaded planning: the ground hosts the drone's own planner service (`uav_planning::service`)
 //! for each drone, on `uav/<id>/plan/ground`, with a larger budget. Each mirrors its drone's map
-//! from the deltas (a snapshot on join), exactly as the onboard planner does. The drone decides when
+//! from the deltas (a snapshot on join, whose voxels it follows), exactly as the onboard planner
+//! does. The drone decides when
 //! to ask (`[offload]` in its configuration) and checks every path it gets back.
 
 use tokio::sync::watch;
-use uav_autonomy::map::MapParams;
 use uav_autonomy::world::Bounds;
-use uav_drone::nodes::planner::{self, PlanService};
+use uav_planning::service::{self as planner, PlanService};
 use uav_protocol::keys::Id;
 use uav_protocol::{Bus, Clock};
 
@@ -19,8 +19,6 @@ pub struct PlanHost {
     pub ground_id: String,
     /// The flight volume.
     pub bounds: Bounds,
-    /// The drones' map parameters (their `[mapping]`).
-    pub map: MapParams,
     /// The ground plans with this many times the budget of each request.
     pub budget_factor: f64,
 }
@@ -38,7 +36,8 @@ pub async fn run(
         tasks.spawn(planner::run(
             id.clone(),
             host.bounds,
-            host.map.clone(),
+            // Voxels from each drone's first snapshot.
+            uav_autonomy::map::MapParams::default(),
             service,
             bus.clone(),
             clock.clone(),

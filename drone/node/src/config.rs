@@ -23,7 +23,7 @@ pub struct RawDroneConfig {
     /// `[detection]`.
     pub detection: crate::config_detection::RawDetection,
     /// `[offload]`.
-    pub offload: crate::config_offload::RawOffload,
+    pub offload: uav_planning::offload::RawOffload,
     /// `[mission]`.
     pub mission: crate::config_mission::RawMissionConfig,
 }
@@ -152,7 +152,7 @@ impl Default for RawDroneConfig {
             cameras: crate::config_sensing::RawCameras::default(),
             mapping: crate::config_sensing::RawMapping::default(),
             detection: crate::config_detection::RawDetection::default(),
-            offload: crate::config_offload::RawOffload::default(),
+            offload: uav_planning::offload::RawOffload::default(),
             mission: crate::config_mission::RawMissionConfig::default(),
         }
     }
@@ -180,7 +180,7 @@ pub struct DroneConfig {
     /// The detection node.
     pub detection: crate::config_detection::DetectionConfig,
     /// Where the navigator's plans are computed.
-    pub offload: crate::config_offload::OffloadConfig,
+    pub offload: uav_planning::offload::OffloadConfig,
     /// The mission node's safety behaviour.
     pub mission: crate::config_mission::MissionConfig,
 }

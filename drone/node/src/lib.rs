@@ -6,7 +6,6 @@ pub mod camera_info;
 pub mod config;
 pub mod config_detection;
 pub mod config_mission;
-pub mod config_offload;
 pub mod config_sensing;
 pub mod detect_tool;
 pub mod image_io;
@@ -114,11 +113,11 @@ pub async fn run(
                 host.add(Box::new(node));
             }
             "planner" => {
-                tasks.spawn(nodes::planner::run(
+                tasks.spawn(uav_planning::service::run(
                     id.clone(),
                     needs_world("planner")?.bounds,
                     config.mapping.map.clone(),
-                    nodes::planner::PlanService::onboard(&id),
+                    uav_planning::service::PlanService::onboard(&id),
                     bus.clone(),
                     clock.clone(),
                     shutdown.clone(),

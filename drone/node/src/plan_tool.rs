@@ -10,7 +10,7 @@ use uav_autonomy::plan::env::{Environment, UnknownPolicy};
 use uav_autonomy::plan::{Problem, path_length};
 use uav_autonomy::world::{Bounds, World};
 
-use crate::nodes::planner::{PlanSettings, plan, plan_in_map};
+use uav_autonomy::plan::in_map::{PlanSettings, plan, plan_in_map};
 
 /// Arguments of `uav-drone plan`.
 #[derive(Debug, Clone, clap::Args)]
@@ -165,7 +165,7 @@ mod tests {
         assert_eq!(status(&run(&a).unwrap()), "exact", "round the plant's wall W1");
         // A wall at x = 3.05 seen from its west side, written as .bt: a goal 0.4 m from its unseen
         // back (0.5 m from the face seen) is still reached, as the drone's planner reaches it.
-        let map = crate::nodes::planner::wall_seen_from_its_west_side();
+        let map = uav_autonomy::plan::in_map::wall_seen_from_its_west_side();
         let path = std::env::temp_dir().join(format!("uav-plan-tool-{}.bt", std::process::id()));
         bt::write(&map, &mut std::fs::File::create(&path).unwrap()).unwrap();
         let mut a = args([2.0, 2.0, 1.5], [3.6, 2.0, 1.5]);

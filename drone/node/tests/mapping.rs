@@ -185,7 +185,7 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
         }
         feed.set(clock.now_ns() + NS_PER_S / 10);
         if let Ok(Ok(d)) = tokio::time::timeout(Duration::from_millis(50), deltas.recv()).await {
-            mirror.apply_delta(&mapping::delta_from_msg(&d.msg).unwrap()).unwrap();
+            mirror.apply_delta(&uav_planning::map_wire::delta_from_msg(&d.msg).unwrap()).unwrap();
         }
     }
     assert_eq!(mirror.version(), want);
@@ -198,7 +198,7 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
         .await
         .unwrap();
     let mut joiner = OccupancyMap::new(mapping_config.map.clone()).unwrap();
-    joiner.apply_delta(&mapping::snapshot_from_msg(&snap).unwrap()).unwrap();
+    joiner.apply_delta(&uav_planning::map_wire::snapshot_from_msg(&snap).unwrap()).unwrap();
     assert_eq!(joiner.checksum(), local.map.checksum());
 
     // A burst: ten frames at once. The node integrates some and drops the oldest of the rest; it

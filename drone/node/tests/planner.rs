@@ -6,7 +6,7 @@ use std::time::Duration;
 use tokio::sync::watch;
 use uav_autonomy::map::{MapDelta, MapParams, Occupancy};
 use uav_autonomy::world::Bounds;
-use uav_drone::nodes::{mapping, planner};
+use uav_planning::service as planner;
 use uav_protocol::msg::{PlanReply, PlanRequest, PlanStatus, Point};
 use uav_protocol::{Clock, Id, keys};
 
@@ -72,7 +72,7 @@ async fn the_planner_answers_against_its_map_mirror() {
     let mut deltas = ground.publisher(&keys::map_delta(&id)).await.unwrap();
     let mut around = None;
     for _ in 0..100 {
-        deltas.put(&mapping::delta_to_msg(&delta, 0)).await.unwrap();
+        deltas.put(&uav_planning::map_wire::delta_to_msg(&delta, 0)).await.unwrap();
         let r = ask(request(2)).await;
         if r.map_version == 1 {
             around = Some(r);

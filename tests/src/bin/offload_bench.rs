@@ -4,7 +4,7 @@
 //! Two Zenoh sessions on loopback: the "drone" one publishes the plant map (built from the
 //! simulator's depth scans along the route, the drone's own `[mapping]`) and hosts
 //! `plan/onboard`; the "ground" one mirrors that map from the delta, as the ground's plan host
-//! does, and hosts `plan/ground`. Both are `uav_drone::nodes::planner::run`. For each request it
+//! does, and hosts `plan/ground`. Both are `uav_planning::service::run`. For each request it
 //! prints, per host: latency as the drone sees it, compute time, the link's share (latency less
 //! compute: the round trip), path cost, and what accepting a ground path costs the drone (the
 //! check of that path against its own map, the only onboard work left when it offloads).
@@ -21,10 +21,10 @@ use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::standard_problems;
 use uav_drone::config::RawDroneConfig;
-use uav_drone::config_offload::OffloadConfig;
-use uav_drone::nodes::mapping::{delta_to_msg, snapshot_to_msg};
 use uav_drone::nodes::navigator::NavConfig;
-use uav_drone::nodes::planner::{self, PlanService};
+use uav_planning::map_wire::{delta_to_msg, snapshot_to_msg};
+use uav_planning::offload::OffloadConfig;
+use uav_planning::service::{self as planner, PlanService};
 use uav_protocol::clock::Stopwatch;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus};

@@ -19,8 +19,8 @@ use rand_chacha::ChaCha8Rng;
 use uav_autonomy::map::{MapParams, OccupancyMap};
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::grid::shortest_grid_path;
+use uav_autonomy::plan::in_map::{PlanSettings, plan};
 use uav_autonomy::plan::{Status, Termination, path_length, simplify, standard_problems};
-use uav_drone::nodes::planner::{PlanSettings, plan};
 use uav_protocol::clock::Stopwatch;
 
 /// Printed for `--help` and with an unknown flag.

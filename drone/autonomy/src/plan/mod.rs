@@ -1,14 +1,18 @@
 //! Path planning in OMPL's vocabulary: an environment and a validity checker (`env.rs`), a problem
 //! definition, planners solved under a termination condition (`rrt_star.rs`), a path simplifier
-//! (`simplify.rs`), and quintic trajectories through the path (`trajectory.rs`, eq. 1 of the paper).
+//! (`simplify.rs`), quintic trajectories through the path (`trajectory.rs`, eq. 1 of the paper), and
+//! all of it put together to plan in a drone's map as its planner does (`in_map.rs`).
 //!
 //! No clock is read here: a planning-time budget reaches the planner as a `Termination` whose
 //! `stop` closure the caller builds from its own clock, so the library stays pure and tests can
-//! stop on iteration counts and be deterministic.
+//! stop on iteration counts and be deterministic. `in_map` builds that closure from a monotonic
+//! stopwatch (how long the work took, never the time of day), or from a count of checks when the
+//! host runs in lockstep.
 
 pub mod env;
 pub mod field;
 pub mod grid;
+pub mod in_map;
 mod nn;
 pub mod rrt_star;
 pub mod simplify;

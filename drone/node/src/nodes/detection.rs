@@ -32,8 +32,8 @@ use uav_protocol::msg::{
 };
 use uav_protocol::{Bus, BusError, Clock};
 
-use super::mapping::MapMirror;
 use crate::config_detection::DetectionConfig;
+use uav_planning::mirror::MapMirror;
 
 /// Safety margin around the drone's radius for viewpoints, m.
 const VIEWPOINT_MARGIN_M: f64 = 0.1;

@@ -6,4 +6,3 @@ pub mod health;
 pub mod mapping;
 pub mod mission;
 pub mod navigator;
-pub mod planner;

@@ -1,0 +1,120 @@
+//! A follower's copy of a drone's map.
+
+use std::sync::Arc;
+
+use uav_autonomy::map::{MapParams, OccupancyMap};
+use uav_protocol::keys::{self, Id};
+use uav_protocol::{Bus, StampNs, msg};
+
+use crate::map_wire::{delta_from_msg, snapshot_from_msg};
+
+/// Snapshot requests while out of step are at most this often apart, ns of the follower's clock.
+const SNAPSHOT_RETRY_NS: u64 = 500_000_000;
+
+/// A follower's copy of the drone's map (the planner's, the navigator's, the ground's): deltas
+/// applied in order, a snapshot fetched when one was missed or at the start. Shared copy-on-write
+/// (`Arc`), so a plan can keep reading a version while the next delta is applied. A snapshot in
+/// other voxels than the mirror's is followed in the drone's: a ground station needs no copy of
+/// each drone's `[mapping]`.
+pub struct MapMirror {
+    map: Arc<OccupancyMap>,
+    synced: bool,
+    next_snapshot_ns: u64,
+}
+
+impl MapMirror {
+    /// An empty mirror in the voxels of `params`, out of step until its first snapshot; `params`
+    /// that are no map's (validated configurations never are) give the default voxels.
+    pub fn new(params: MapParams) -> Self {
+        let map = OccupancyMap::new(params).or_else(|_| OccupancyMap::new(MapParams::default()));
+        Self {
+            map: Arc::new(map.expect("the default parameters make a map")),
+            synced: false,
+            next_snapshot_ns: 0,
+        }
+    }
+
+    /// An empty mirror that takes its voxels from the drone's first snapshot.
+    pub fn following() -> Self {
+        Self::new(MapParams::default())
+    }
+
+    /// The map as it stands.
+    pub fn map(&self) -> &Arc<OccupancyMap> {
+        &self.map
+    }
+
+    /// Applies a delta from the wire; one that does not follow puts the mirror out of step.
+    pub fn apply(&mut self, m: &msg::MapDelta) {
+        let applied = delta_from_msg(m)
+            .and_then(|d| Arc::make_mut(&mut self.map).apply_delta(&d).map_err(|e| e.to_string()));
+        if let Err(e) = applied {
+            if self.synced {
+                tracing::info!("map mirror: {e}; catching up from a snapshot");
+            }
+            self.synced = false;
+        }
+    }
+
+    /// Out of step: fetches a snapshot from drone `id` (at most every half second); true if the
+    /// map changed.
+    pub async fn catch_up(&mut self, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
+        if self.synced || now_ns < self.next_snapshot_ns {
+            return false;
+        }
+        self.next_snapshot_ns = now_ns.saturating_add(SNAPSHOT_RETRY_NS);
+        let snap = bus
+            .query::<msg::MapSnapshot, msg::MapSnapshot>(
+                &keys::map_snapshot(id),
+                &msg::MapSnapshot::default(),
+                std::time::Duration::from_secs(1),
+            )
+            .await;
+        let Ok(d) = snap.map_err(|e| e.to_string()).and_then(|s| snapshot_from_msg(&s)) else { return false };
+        if (d.resolution_m - self.map.resolution_m()).abs() > 1e-9 {
+            let params = MapParams { resolution_m: d.resolution_m, ..self.map.params().clone() };
+            match OccupancyMap::new(params) {
+                Ok(map) => self.map = Arc::new(map),
+                Err(e) => {
+                    tracing::warn!("map mirror: drone {id}'s snapshot has {} m voxels: {e}", d.resolution_m);
+                    return false;
+                }
+            }
+        }
+        self.synced = Arc::make_mut(&mut self.map).apply_delta(&d).is_ok();
+        self.synced
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Point3;
+    use uav_autonomy::map::Occupancy;
+
+    use super::*;
+    use crate::map_wire::snapshot_to_msg;
+
+    #[tokio::test]
+    async fn a_follower_takes_the_voxels_of_the_drones_snapshot() {
+        // The drone maps in 0.2 m voxels; the follower starts in the default 0.1 m ones.
+        let mut drone = OccupancyMap::new(MapParams { resolution_m: 0.2, ..MapParams::default() }).unwrap();
+        drone.insert_scan(&Point3::new(0.1, 0.1, 1.0), &[Point3::new(3.0, 0.1, 1.0)]);
+        let bus = Bus::in_memory();
+        let id = Id::new("7").unwrap();
+        let snapshots = bus.queryable(&keys::map_snapshot(&id)).await.unwrap();
+        let reply = snapshot_to_msg(&drone.snapshot(), 0);
+        let serving = tokio::spawn(async move {
+            let (_, request) = snapshots.recv().await.unwrap();
+            request.reply(&reply).await.unwrap();
+        });
+        let mut mirror = MapMirror::following();
+        assert!((mirror.map().resolution_m() - 0.1).abs() < 1e-9);
+        assert!(mirror.catch_up(&bus, &id, 0).await, "caught up");
+        serving.await.unwrap();
+        assert!((mirror.map().resolution_m() - 0.2).abs() < 1e-9);
+        assert_eq!(mirror.map().version(), drone.version());
+        let wall = Point3::new(3.0, 0.1, 1.0);
+        assert_eq!(mirror.map().state_at(&wall), Occupancy::Occupied);
+        assert_eq!(mirror.map().state_at(&wall), drone.state_at(&wall));
+    }
+}

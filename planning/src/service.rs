@@ -1,0 +1,216 @@
+//! The planner service: RRT* and the simplifier under a budget in a mirror of the drone's map
+//! ([`uav_autonomy::plan::in_map`]), then a quintic trajectory, answered on
+//! `uav/<id>/plan/onboard` by the drone and on `plan/ground` by a ground station ([`PlanService`])
+//! with a larger budget: the same code on both sides.
+
+use nalgebra::Point3;
+use tokio::sync::watch;
+use uav_autonomy::plan::env::UnknownPolicy;
+use uav_autonomy::plan::in_map::{PlanOutcome, PlanSettings, plan_in_map};
+use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
+use uav_autonomy::plan::{Problem, Status, path_length};
+use uav_autonomy::world::Bounds;
+use uav_protocol::keys::{self, Id};
+use uav_protocol::msg::{Header, PlanReply, PlanRequest, PlanStatus, Point, TrajectorySegment};
+use uav_protocol::{Bus, BusError, Clock};
+
+use crate::mirror::MapMirror;
+
+fn wire_status(s: Status) -> PlanStatus {
+    match s {
+        Status::Exact => PlanStatus::Exact,
+        Status::Approximate => PlanStatus::Approximate,
+        Status::Timeout => PlanStatus::Timeout,
+        Status::InvalidStart => PlanStatus::InvalidStart,
+        Status::InvalidGoal => PlanStatus::InvalidGoal,
+        Status::NoSolution => PlanStatus::NoSolution,
+    }
+}
+
+fn point(p: &Point3<f64>) -> Point {
+    Point { x: p.x, y: p.y, z: p.z }
+}
+
+/// The reply to a request: the path, and its trajectory at the requested cruise speed with the
+/// heading along the path.
+pub fn reply(
+    request: &PlanRequest,
+    outcome: &PlanOutcome,
+    map_version: u64,
+    host: &str,
+    stamp_ns: u64,
+) -> PlanReply {
+    let limits = Limits::cruising(request.cruise_speed_m_s);
+    let start_yaw = request.start_velocity.y.atan2(request.start_velocity.x);
+    let trajectory = if outcome.path.len() >= 2 {
+        Trajectory::through(&outcome.path, &limits, Heading::AlongPath, start_yaw)
+            .segments
+            .iter()
+            .map(|s| TrajectorySegment {
+                duration_s: s.duration_s,
+                x: s.axes[0].c,
+                y: s.axes[1].c,
+                z: s.axes[2].c,
+                yaw: s.yaw.c,
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    PlanReply {
+        header: Header::new(stamp_ns, "world"),
+        request_id: request.request_id,
+        status: wire_status(outcome.solution.status),
+        path: outcome.path.iter().map(point).collect(),
+        trajectory,
+        cost_m: if outcome.path.is_empty() { f64::INFINITY } else { path_length(&outcome.path) },
+        map_version,
+        planner_host: host.to_string(),
+        compute_time_ms: outcome.time_ms,
+        iterations: outcome.solution.iterations,
+    }
+}
+
+/// The problem of a request, or why it is refused (non-finite numbers).
+pub fn problem_of(request: &PlanRequest) -> Result<Problem, String> {
+    let p = |q: &Point| Point3::new(q.x, q.y, q.z);
+    let (start, goal) = (p(&request.start), p(&request.goal));
+    if !start.iter().chain(goal.iter()).all(|c| c.is_finite()) {
+        return Err("start or goal is not finite".into());
+    }
+    if !(request.radius_m.is_finite() && request.radius_m >= 0.0 && request.radius_m < 5.0) {
+        return Err(format!("radius {} m is not in [0, 5)", request.radius_m));
+    }
+    Ok(Problem { start, goal, goal_tolerance_m: request.goal_tolerance_m.clamp(0.01, 5.0) })
+}
+
+/// The volume to plan in: the planner's `own` bounds within the requester's flight volume when it
+/// gave one (a ground planner serving several drones knows each one's area only from its requests).
+pub fn bounds_of(own: &Bounds, request: &PlanRequest) -> Result<Bounds, String> {
+    let (lo, hi) = (&request.bounds_min, &request.bounds_max);
+    let (lo, hi) = ([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]);
+    if lo.iter().chain(&hi).all(|&c| c == 0.0) {
+        return Ok(*own);
+    }
+    if !lo.iter().chain(&hi).all(|c| c.is_finite()) {
+        return Err("the flight volume is not finite".into());
+    }
+    let mut b = *own;
+    for i in 0..3 {
+        b.min[i] = b.min[i].max(lo[i]);
+        b.max[i] = b.max[i].min(hi[i]);
+        if b.max[i] <= b.min[i] {
+            return Err(format!("the flight volume {lo:?}..{hi:?} is outside this planner's {own:?}"));
+        }
+    }
+    Ok(b)
+}
+
+/// Runs the onboard planner service for drone `id` until `shutdown`: it mirrors the drone's map
+/// from `uav/<id>/map` (a snapshot first) and answers `plan/onboard` against it, unknown space as
+/// `unknown`, inside `bounds`.
+pub async fn run(
+    id: Id,
+    bounds: Bounds,
+    map_params: uav_autonomy::map::MapParams,
+    service: PlanService,
+    bus: Bus,
+    clock: Clock,
+    mut shutdown: watch::Receiver<bool>,
+) -> Result<(), BusError> {
+    let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
+    let PlanService { key, host, budget_factor, unknown } = service;
+    let service = bus.queryable(&key).await?;
+    let mut mirror = MapMirror::new(map_params);
+    loop {
+        tokio::select! {
+            biased;
+            _ = shutdown.changed() => if *shutdown.borrow() { break },
+            delta = deltas.recv() => {
+                let Ok(delta) = delta else { break };
+                mirror.apply(&delta.msg);
+                mirror.catch_up(&bus, &id, clock.now_ns()).await;
+            }
+            request = service.recv() => {
+                let Ok((req, request)) = request else { break };
+                let answer = match problem_of(&req).and_then(|p| Ok((p, bounds_of(&bounds, &req)?))) {
+                    Ok((problem, bounds)) => {
+                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05, deterministic: clock.is_lockstep() };
+                        let map = mirror.map().clone();
+                        let version = map.version();
+                        let outcome = clock.compute(move || {
+                            plan_in_map(map, bounds, unknown, &problem, &settings)
+                        }).await;
+                        match outcome {
+                            Ok(o) => Ok(reply(&req, &o, version, &host, clock.now_ns())),
+                            Err(e) => Err(format!("planning failed: {e}")),
+                        }
+                    }
+                    Err(reason) => Err(reason),
+                };
+                let sent = match answer {
+                    Ok(r) => request.reply(&r).await,
+                    Err(reason) => request.reply_err(&reason).await,
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("planner: reply failed: {e}");
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Which planning service a planner node answers.
+#[derive(Debug, Clone)]
+pub struct PlanService {
+    /// The service key (`uav/<id>/plan/onboard` or `plan/ground`).
+    pub key: keys::Key<PlanRequest>,
+    /// Where its replies say they were computed (`onboard`, `ground/<gid>`).
+    pub host: String,
+    /// Each request's budget is multiplied by this (the ground has the larger computer).
+    pub budget_factor: f64,
+    /// How it treats the map's unknown space.
+    pub unknown: UnknownPolicy,
+}
+
+impl PlanService {
+    /// The drone's own planner for drone `id`.
+    pub fn onboard(id: &Id) -> Self {
+        Self {
+            key: keys::plan_onboard(id),
+            host: "onboard".into(),
+            budget_factor: 1.0,
+            unknown: UnknownPolicy::Free,
+        }
+    }
+
+    /// Ground station `gid`'s planner for drone `id`, with `budget_factor` times the budget.
+    pub fn ground(id: &Id, gid: &str, budget_factor: f64) -> Self {
+        Self {
+            key: keys::plan_ground(id),
+            host: format!("ground/{gid}"),
+            budget_factor,
+            unknown: UnknownPolicy::Free,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_narrows_the_volume_to_the_requesters_area() {
+        let own = Bounds { min: [0.0, 0.0, 0.0], max: [20.0, 10.0, 4.0] };
+        let at = |x: f64, y: f64, z: f64| Point { x, y, z };
+        let mut req = PlanRequest::default();
+        assert_eq!(bounds_of(&own, &req), Ok(own), "none given");
+        (req.bounds_min, req.bounds_max) = (at(8.9, -1.0, 0.0), at(20.0, 10.0, 9.0));
+        assert_eq!(bounds_of(&own, &req), Ok(Bounds { min: [8.9, 0.0, 0.0], max: [20.0, 10.0, 4.0] }));
+        (req.bounds_min, req.bounds_max) = (at(30.0, 0.0, 0.0), at(40.0, 10.0, 4.0));
+        assert!(bounds_of(&own, &req).unwrap_err().contains("outside"));
+        req.bounds_max.x = f64::NAN;
+        assert!(bounds_of(&own, &req).unwrap_err().contains("finite"));
+    }
+}
