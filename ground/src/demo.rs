@@ -311,7 +311,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     }
     println!("demo: simulator and {} drone(s) started; logs in {}", fleet.len(), opts.out.display());
 
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(opts.timeout_s);
+    let deadline = tokio::time::Instant::now() + uav_protocol::clock::duration_s(opts.timeout_s);
     let result = loop {
         if tokio::time::Instant::now() > deadline {
             break Err(anyhow::anyhow!(

@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use uav_ground::config::RawGroundConfig;
@@ -63,10 +62,10 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         exclude: Vec<String>,
         /// Stop after this many seconds.
-        #[arg(long, value_name = "S")]
+        #[arg(long, value_name = "S", value_parser = uav_protocol::cli::seconds)]
         duration_s: Option<f64>,
         /// Close and flush the current chunk this often, s: a killed recorder loses at most this much.
-        #[arg(long, value_name = "S", default_value_t = 1.0)]
+        #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = uav_protocol::cli::positive)]
         flush_s: f64,
     },
     /// Republish a recording on its keys with the original timing (scaled by --speed).
@@ -74,7 +73,7 @@ enum Command {
         /// The recording.
         input: PathBuf,
         /// Speed-up.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = uav_protocol::cli::positive)]
         speed: f64,
         /// Key expressions to replay, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "**")]
@@ -100,7 +99,7 @@ enum Command {
         #[arg(long, value_name = "HZ", default_value_t = 1.0)]
         image_rate_hz: f64,
         /// Stop after this many seconds.
-        #[arg(long, value_name = "S")]
+        #[arg(long, value_name = "S", value_parser = uav_protocol::cli::seconds)]
         duration_s: Option<f64>,
     },
     /// The inspection report of a recorded flight: an HTML page with the mission summary, the map's
@@ -138,14 +137,14 @@ enum Command {
         /// World file in the shared schema.
         #[arg(long, value_name = "FILE", default_value = "config/worlds/plant_20x10.json")]
         world: PathBuf,
-        /// Simulation speed-up (the plant's mission is about 330 simulated seconds).
-        #[arg(long, value_name = "X", default_value_t = 5.0)]
+        /// Simulation speed-up (the plant's mission is about 590 simulated seconds).
+        #[arg(long, value_name = "X", default_value_t = 5.0, value_parser = uav_protocol::cli::positive)]
         speed: f64,
         /// Output folder for logs and results.
         #[arg(long, value_name = "DIR", default_value = "out/demo")]
         out: PathBuf,
         /// Give up after this many real seconds.
-        #[arg(long, value_name = "S", default_value_t = 900.0)]
+        #[arg(long, value_name = "S", default_value_t = 900.0, value_parser = uav_protocol::cli::seconds)]
         timeout_s: f64,
         /// Mission file for the executive (config/missions/*.toml; default: the drone's built-in
         /// explore-and-inspect mission).
@@ -169,7 +168,7 @@ enum Command {
         #[arg(long, value_name = "PCT")]
         offload_cpu_pct: Option<f64>,
         /// The ground planner leaves after this many simulated seconds (a ground lost mid-mission).
-        #[arg(long, value_name = "S")]
+        #[arg(long, value_name = "S", value_parser = uav_protocol::cli::seconds)]
         ground_planner_s: Option<f64>,
         /// Drones to fly (ids 1..=N, at most 4): the world is cut into one area per drone, each
         /// with its share of the exploration points, and each drone inspects the markers it owns.
@@ -185,7 +184,7 @@ struct Target {
     #[arg(long, value_name = "ID")]
     drone: Option<String>,
     /// Wait this long for the acknowledgement, s.
-    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = uav_protocol::cli::seconds)]
     timeout_s: f64,
 }
 
@@ -210,7 +209,8 @@ async fn command(
     let result = async {
         let id = control::pick_drone(&bus, target.drone.as_deref()).await?;
         let ack =
-            control::send(&bus, &id, kind, mission, 1, Duration::from_secs_f64(target.timeout_s)).await?;
+            control::send(&bus, &id, kind, mission, 1, uav_protocol::clock::duration_s(target.timeout_s))
+                .await?;
         println!("drone {id}: {kind:?} accepted: {} (phase {:?})", ack.reason, ack.phase);
         Ok::<(), control::ControlError>(())
     }
@@ -224,7 +224,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Status { json } => {
             let bus = Bus::open(cli.common.zenoh_config()?).await?;
-            let drones = status::collect(&bus, Duration::from_secs_f64(config.status_listen_s)).await?;
+            let drones =
+                status::collect(&bus, uav_protocol::clock::duration_s(config.status_listen_s)).await?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&drones)?);
             } else {
@@ -248,8 +249,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 &keys,
                 &exclude,
                 std::io::BufWriter::new(file),
-                duration_s.map(Duration::from_secs_f64),
-                Duration::from_secs_f64(flush_s),
+                duration_s.map(uav_protocol::clock::duration_s),
+                uav_protocol::clock::duration_s(flush_s),
                 async {
                     let mut signal = uav_protocol::cli::shutdown_signal();
                     let _ = signal.wait_for(|stop| *stop).await;
@@ -318,9 +319,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 let mut signal = uav_protocol::cli::shutdown_signal();
                 match duration_s {
                     Some(s) => {
-                        let _ =
-                            tokio::time::timeout(Duration::from_secs_f64(s), signal.wait_for(|stop| *stop))
-                                .await;
+                        let _ = tokio::time::timeout(
+                            uav_protocol::clock::duration_s(s),
+                            signal.wait_for(|stop| *stop),
+                        )
+                        .await;
                     }
                     None => {
                         let _ = signal.wait_for(|stop| *stop).await;
@@ -432,4 +435,26 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::Cli;
+
+    #[test]
+    fn negative_durations_and_a_zero_speed_are_usage_errors() {
+        for args in [
+            // `--timeout-s -1` is already refused, as an unknown flag; with `=` it reaches the value.
+            &["uav-ground", "demo", "--timeout-s=-1"][..],
+            &["uav-ground", "demo", "--speed", "0"],
+            &["uav-ground", "land", "--timeout-s", "NaN"],
+            &["uav-ground", "record", "out.mcap", "--flush-s", "0"],
+        ] {
+            let e = Cli::try_parse_from(args).err().unwrap_or_else(|| panic!("{args:?} parsed"));
+            assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation, "{args:?}: {e}");
+        }
+        assert!(Cli::try_parse_from(["uav-ground", "demo", "--timeout-s", "30"]).is_ok());
+    }
 }

@@ -4,7 +4,6 @@
 
 use std::collections::HashMap;
 use std::io::Read;
-use std::time::Duration;
 
 use uav_protocol::Bus;
 use uav_protocol::bus::RawPublisher;
@@ -55,7 +54,7 @@ pub async fn replay<R: Read>(
             slot.insert(bus.raw_publisher(topic, qos, type_name).await?);
         }
         let t0 = *first_log_ns.get_or_insert(m.log_time);
-        let due = start + Duration::from_secs_f64(m.log_time.saturating_sub(t0) as f64 / 1e9 / speed);
+        let due = start + uav_protocol::clock::duration_s(m.log_time.saturating_sub(t0) as f64 / 1e9 / speed);
         tokio::select! {
             () = &mut stop => break,
             () = tokio::time::sleep_until(due) => {}
@@ -71,6 +70,7 @@ pub async fn replay<R: Read>(
 #[cfg(test)]
 mod tests {
     use std::io::Cursor;
+    use std::time::Duration;
 
     use uav_protocol::msg::{Header, MarkerDetectionArray, Pose, PoseStamped};
     use uav_protocol::{Envelope, Id};

@@ -85,6 +85,25 @@ pub fn exit_code(program: &str, result: anyhow::Result<()>) -> std::process::Exi
     }
 }
 
+/// A number of seconds, for clap's `value_parser`: finite and not negative (a negative duration is
+/// a usage error, never a panic).
+pub fn seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(_) => Err(format!("{s}: expected a finite number of seconds, 0 or more")),
+        Err(e) => Err(format!("{s}: {e}")),
+    }
+}
+
+/// A finite number above zero (a speed-up, a period), for clap's `value_parser`.
+pub fn positive(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(_) => Err(format!("{s}: expected a finite number above 0")),
+        Err(e) => Err(format!("{s}: {e}")),
+    }
+}
+
 /// `N` comma-separated finite numbers (`X,Y`, `XMIN,YMIN,XMAX,YMAX`), for clap's `value_parser`;
 /// `shape` names them in the error (for example "XMIN,YMIN,XMAX,YMAX").
 pub fn parse_numbers<const N: usize>(s: &str, shape: &str) -> Result<[f64; N], String> {
@@ -96,5 +115,27 @@ pub fn parse_numbers<const N: usize>(s: &str, shape: &str) -> Result<[f64; N], S
     match <[f64; N]>::try_from(parts) {
         Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
         _ => Err(format!("{s}: expected {shape} ({N} finite numbers, metres)")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::duration_s;
+
+    #[test]
+    fn a_negative_or_endless_duration_is_a_usage_error_not_a_panic() {
+        assert_eq!(seconds("2.5"), Ok(2.5));
+        assert_eq!(seconds("0"), Ok(0.0));
+        for bad in ["-1", "NaN", "inf", "soon"] {
+            assert!(seconds(bad).is_err(), "{bad}");
+        }
+        assert!(positive("0").is_err() && positive("-3").is_err() && positive("1e400").is_err());
+        assert_eq!(positive("5"), Ok(5.0));
+        // What reaches a Duration anyway saturates instead of panicking.
+        assert_eq!(duration_s(-1.0), std::time::Duration::ZERO);
+        assert_eq!(duration_s(f64::NAN), std::time::Duration::ZERO);
+        assert_eq!(duration_s(1e300), std::time::Duration::MAX);
+        assert_eq!(duration_s(1.5), std::time::Duration::from_millis(1500));
     }
 }

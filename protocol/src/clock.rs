@@ -33,6 +33,13 @@ pub fn ns_to_secs(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }
 
+/// A duration of `s` seconds that never panics, as `Duration::from_secs_f64` does on a negative,
+/// NaN or overflowing value (banned in `clippy.toml` for that): negative and NaN give zero, too
+/// long gives `Duration::MAX`.
+pub fn duration_s(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s.max(0.0)).unwrap_or(if s > 0.0 { Duration::MAX } else { Duration::ZERO })
+}
+
 /// A source of time that nodes can read and sleep on.
 #[derive(Clone, Debug)]
 pub struct Clock {

@@ -179,7 +179,7 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     })
     .await
     .context("the drone's PX4 link did not come up within 60 simulated seconds")?;
-    let limit = Duration::from_secs_f64(m.limit_s);
+    let limit = uav_protocol::clock::duration_s(m.limit_s);
     let flown = tokio::time::timeout(limit, uav_ground::demo::fly(&bus, &clock, &id, &m.mission, None)).await;
     let end_ns = clock.now_ns();
     let _ = stop_drone.send(true);

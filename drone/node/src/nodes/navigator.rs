@@ -500,7 +500,7 @@ impl Navigator {
         let watch = uav_protocol::clock::Stopwatch::start();
         let reply: PlanReply = self
             .bus
-            .query(&keys::plan_ground(&self.id), request, Duration::from_secs_f64(patience_ms / 1e3))
+            .query(&keys::plan_ground(&self.id), request, uav_protocol::clock::duration_s(patience_ms / 1e3))
             .await
             .map_err(|e| {
                 self.ground_retry_at_s = self.cpu.now_s() + GROUND_RETRY_S;
