@@ -95,7 +95,7 @@ mod tests {
     }
 
     proptest! {
-        // The fuzz target's property (protocol/fuzz: decode_mavlink), sampled on every test run.
+        // The fuzz target's property (`uav_fuzz::decode_mavlink`), sampled on every test run.
         #[test]
         fn arbitrary_bytes_never_panic_and_frames_round_trip(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
             for (header, msg) in decode(&bytes).frames {

@@ -251,7 +251,7 @@ fn any_image_is_handled_without_panic() {
 
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
-    /// The fuzz target's property (`protocol/fuzz/fuzz_targets/detect_markers.rs`) on every run:
+    /// The fuzz target's property (`uav_fuzz::detect_markers`) on every run:
     /// any pixels give markers with finite corners, never a panic.
     #[test]
     fn arbitrary_pixels_never_panic(w in 1usize..80, h in 1usize..80, seed in 0u64..1000, blocky in proptest::bool::ANY) {

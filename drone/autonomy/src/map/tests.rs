@@ -341,7 +341,7 @@ fn one_ray_per_subvoxel_labels_like_every_ray_on_nearly_all_voxels() {
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
 
-    /// The readers' fuzz property (protocol/fuzz: read_bt, read_pcd), sampled on every test run:
+    /// The readers' fuzz property (`uav_fuzz::read_bt`, `read_pcd`), sampled on every test run:
     /// arbitrary bytes and corrupted files are maps or errors, never panics.
     #[test]
     fn readers_never_panic(data in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600), at in 0usize..4096, byte in proptest::prelude::any::<u8>()) {

@@ -1,0 +1,4 @@
+#![no_main]
+//! `uav_fuzz::decode_executive_state` under libFuzzer.
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| uav_fuzz::decode_executive_state(data));

@@ -1,0 +1,173 @@
+//! One fuzz target per decoder: arbitrary bytes give a value or an error, never a panic, and what
+//! decodes comes back the same through our own encoder or writer. Each target is a plain function
+//! here, so `cargo test` runs every one on seeded inputs in each CI build; `fuzz_targets/` wraps
+//! each in libFuzzer for long runs (`cargo fuzz run --features libfuzzer decode_pose_stamped`).
+
+use uav_autonomy::aruco::{
+    CameraModel, Detector, DetectorParams, Dictionary, GrayImage, Predefined, estimate_pose,
+};
+use uav_autonomy::map::{MapParams, bt, pcd};
+use uav_autonomy::world::World;
+use uav_protocol::codec::{decode, encode};
+use uav_protocol::msg::{self, Message};
+
+/// Decoding `data` as `T` returns a value or an error; whatever decodes re-encodes to bytes that
+/// decode to the same encoding (the codec is canonical).
+pub fn decode_message<T: Message>(data: &[u8]) {
+    if let Ok(m) = decode::<T>(data) {
+        let again = encode(&m).expect("a decoded message encodes");
+        assert_eq!(decode::<T>(&again).map(|m| encode(&m).ok()), Ok(Some(again.clone())));
+    }
+}
+
+/// A target per message type, `decode_<message>`, and [`TARGETS`] listing every target.
+macro_rules! decoders {
+    ($($name:ident => $ty:ident),* $(,)?) => {
+        $(
+            #[doc = concat!("[`decode_message`] for `", stringify!($ty), "`.")]
+            pub fn $name(data: &[u8]) {
+                decode_message::<msg::$ty>(data);
+            }
+        )*
+        /// Every target by its name (the cargo-fuzz binary's).
+        pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+            $((stringify!($name), $name),)*
+            ("decode_mavlink", decode_mavlink),
+            ("detect_markers", detect_markers),
+            ("read_bt", read_bt),
+            ("read_pcd", read_pcd),
+            ("read_world", read_world),
+        ];
+    };
+}
+
+decoders! {
+    decode_camera_info => CameraInfo,
+    decode_clock => Clock,
+    decode_collision => Collision,
+    decode_executive_state => ExecutiveState,
+    decode_fc_command => FcCommand,
+    decode_fc_command_ack => FcCommandAck,
+    decode_fc_state => FcState,
+    decode_health => Health,
+    decode_image => Image,
+    decode_inspection_capture => InspectionCapture,
+    decode_inspection_target => InspectionTarget,
+    decode_map_delta => MapDelta,
+    decode_map_snapshot => MapSnapshot,
+    decode_marker_detection_array => MarkerDetectionArray,
+    decode_mission_command => MissionCommand,
+    decode_mission_command_ack => MissionCommandAck,
+    decode_mission_status => MissionStatus,
+    decode_odometry => Odometry,
+    decode_plan_reply => PlanReply,
+    decode_plan_request => PlanRequest,
+    decode_point_cloud2 => PointCloud2,
+    decode_pose_stamped => PoseStamped,
+    decode_setpoint => Setpoint,
+}
+
+/// MAVLink frames: each decoded frame re-encodes to one that decodes to the same message.
+pub fn decode_mavlink(data: &[u8]) {
+    for (header, m) in uav_fc::wire::decode(data).frames {
+        let again = uav_fc::wire::decode(&uav_fc::wire::encode(header, &m));
+        assert_eq!(again.frames.len(), 1);
+        assert_eq!(again.frames[0].1, m);
+    }
+}
+
+/// A world file: one that loads serializes back to the same world, and has a start.
+pub fn read_world(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    if let Ok(world) = World::from_json(text, "fuzz.json") {
+        let _ = world.start_xy();
+        let again = serde_json::to_string(&world).expect("a world serializes");
+        assert_eq!(World::from_json(&again, "again.json").expect("our own file loads"), world);
+    }
+}
+
+/// An OctoMap `.bt` file: one that reads writes back to the same map.
+pub fn read_bt(data: &[u8]) {
+    if let Ok(map) = bt::read(&mut &data[..], &MapParams::default()) {
+        let mut out = Vec::new();
+        bt::write(&map, &mut out).expect("writing to memory");
+        let again = bt::read(&mut out.as_slice(), map.params()).expect("our own file reads back");
+        assert_eq!(again.checksum(), map.checksum());
+    }
+}
+
+/// A PCL `.pcd` file: one that reads writes back to the same points.
+pub fn read_pcd(data: &[u8]) {
+    if let Ok(scan) = pcd::read(&mut &data[..]) {
+        let mut out = Vec::new();
+        pcd::write(&scan, &mut out).expect("writing to memory");
+        let again = pcd::read(&mut out.as_slice()).expect("our own file reads back");
+        assert_eq!(again.points, scan.points);
+    }
+}
+
+/// An image (the first four bytes pick its size, encoding and dictionary): every marker found has
+/// finite corners and, where a pose is estimated, a finite reprojection error.
+pub fn detect_markers(data: &[u8]) {
+    let [w, h, e, d, pixels @ ..] = data else { return };
+    let (w, h) = (usize::from(*w) + 1, usize::from(*h) + 1);
+    let encoding = ["mono8", "rgb8", "bgr8", "rgba8", "bgra8", "16UC1"][usize::from(*e) % 6];
+    let which = [Predefined::Dict4x4_50, Predefined::AprilTag36h11][usize::from(*d) % 2];
+    let channels = match encoding {
+        "mono8" => 1,
+        "rgb8" | "bgr8" => 3,
+        _ => 4,
+    };
+    let Ok(image) = GrayImage::from_encoded(encoding, w, h, w * channels, pixels) else { return };
+    let mut detector = Detector::new(Dictionary::predefined(which), DetectorParams::default());
+    let camera = CameraModel::pinhole(w as u32, h as u32, 300.0, 300.0, w as f64 / 2.0, h as f64 / 2.0);
+    for m in detector.detect(&image) {
+        assert!(m.corners.iter().flatten().all(|v| v.is_finite()));
+        if let Some(pose) = estimate_pose(&camera, &m.corners, 0.2) {
+            assert!(pose.reprojection_error_px.is_finite());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    #[test]
+    fn every_target_takes_seeded_arbitrary_inputs() {
+        // Bytes after a valid CDR encapsulation header reach the message decoders' bodies; a
+        // JSON, `.bt` or `.pcd` head reaches the file readers'.
+        let heads: [&[u8]; 5] = [
+            b"",
+            &[0, 1, 0, 0],
+            b"{\"name\": ",
+            b"# Octomap OcTree binary file\nid OcTree\n",
+            b"VERSION .7\nFIELDS x y z\n",
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(29);
+        for &(_, target) in TARGETS {
+            for k in 0..300 {
+                let mut data = heads[k % heads.len()].to_vec();
+                let n = rng.random_range(0..512);
+                data.extend((0..n).map(|_| rng.random::<u8>()));
+                target(&data);
+            }
+        }
+    }
+
+    #[test]
+    fn every_binary_has_its_target_and_every_target_its_binary() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/fuzz_targets");
+        let mut files: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().trim_end_matches(".rs").to_string())
+            .collect();
+        files.sort();
+        let mut names: Vec<String> = TARGETS.iter().map(|(n, _)| (*n).to_string()).collect();
+        names.sort();
+        assert_eq!(files, names);
+    }
+}
