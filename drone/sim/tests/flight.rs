@@ -124,15 +124,11 @@ async fn fly_square(profile: Profile) {
 }
 
 /// The same flight against a real PX4 SITL (`make px4_sitl gz_x500` or any PX4 sending its onboard
-/// link to udp 14540), checked on PX4's own telemetry.
+/// link to udp 14540), checked on PX4's own telemetry: `cargo test -p uav-sim --test main --
+/// --ignored px4_sitl` with one running.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn flies_a_square_on_real_px4_sitl_when_asked() {
-    if std::env::var("PX4_SITL").as_deref() != Ok("1") {
-        eprintln!(
-            "skipped: set PX4_SITL=1 with a PX4 SITL running (onboard link to udp 14540) to fly this on real PX4"
-        );
-        return;
-    }
+#[ignore = "needs a PX4 SITL running with its onboard link to udp 14540 (not installable here)"]
+async fn flies_a_square_on_real_px4_sitl() {
     let run = async {
         let conn = link::open("udpin://0.0.0.0:14540", None).await.unwrap();
         let clock = Clock::real();
