@@ -387,9 +387,11 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
                                     continue;
                                 }
                             };
+                        // The look at the point itself is done: a height the planner finds no
+                        // way to is skipped, not the point (arena 8 lost one so, seed 2).
                         match nav.fly_to(&there).await {
-                            Err(NavError::Refused(why)) => {
-                                tracing::info!("mission: no look around {dz:+.1} m here: {why}");
+                            Err(e @ (NavError::Refused(_) | NavError::NoPath(_))) => {
+                                tracing::info!("mission: no look around {dz:+.1} m here: {e}");
                                 continue;
                             }
                             other => other?,
