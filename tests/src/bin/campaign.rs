@@ -84,7 +84,7 @@ fn parse() -> anyhow::Result<Args> {
     Ok(a)
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> anyhow::Result<std::process::ExitCode> {
     if std::env::var_os("RUST_LOG").is_some() {
         uav_protocol::cli::init_logging();
     }
@@ -142,6 +142,10 @@ fn main() -> anyhow::Result<()> {
     }
     let ok = rows.iter().filter(|r| r.ok).count() as f64;
     let pct = 100.0 * ok / (rows.len().max(1) as f64);
-    anyhow::ensure!(pct >= a.min_success_pct, "{pct:.1}% of runs succeeded, below {}%", a.min_success_pct);
-    Ok(())
+    // A verdict, not an error: one line and the exit code, no backtrace under RUST_BACKTRACE.
+    if pct < a.min_success_pct {
+        eprintln!("campaign: {pct:.1}% of runs succeeded, below {}%", a.min_success_pct);
+        return Ok(std::process::ExitCode::FAILURE);
+    }
+    Ok(std::process::ExitCode::SUCCESS)
 }
