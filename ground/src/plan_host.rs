@@ -6,6 +6,7 @@
 
 use tokio::sync::watch;
 use uav_autonomy::world::Bounds;
+use uav_planning::mirror::MapMirror;
 use uav_planning::service::{self as planner, PlanService};
 use uav_protocol::keys::Id;
 use uav_protocol::{Bus, Clock};
@@ -36,8 +37,7 @@ pub async fn run(
         tasks.spawn(planner::run(
             id.clone(),
             host.bounds,
-            // Voxels from each drone's first snapshot.
-            uav_autonomy::map::MapParams::default(),
+            MapMirror::following(),
             service,
             bus.clone(),
             clock.clone(),

@@ -56,6 +56,13 @@ impl MapMirror {
         }
     }
 
+    /// Applies a delta from the wire and, if that left the mirror out of step, catches up; true if
+    /// a snapshot changed the map.
+    pub async fn follow(&mut self, m: &msg::MapDelta, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
+        self.apply(m);
+        self.catch_up(bus, id, now_ns).await
+    }
+
     /// Out of step: fetches a snapshot from drone `id` (at most every half second); true if the
     /// map changed.
     pub async fn catch_up(&mut self, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {

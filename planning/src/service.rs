@@ -106,13 +106,13 @@ pub fn bounds_of(own: &Bounds, request: &PlanRequest) -> Result<Bounds, String> 
     Ok(b)
 }
 
-/// Runs the onboard planner service for drone `id` until `shutdown`: it mirrors the drone's map
-/// from `uav/<id>/map` (a snapshot first) and answers `plan/onboard` against it, unknown space as
-/// `unknown`, inside `bounds`.
+/// Runs a planner service for drone `id` until `shutdown`: it keeps `mirror` following the drone's
+/// map from `uav/<id>/map` (a snapshot first) and answers the service's key against it, unknown
+/// space as the service says, inside `bounds`.
 pub async fn run(
     id: Id,
     bounds: Bounds,
-    map_params: uav_autonomy::map::MapParams,
+    mut mirror: MapMirror,
     service: PlanService,
     bus: Bus,
     clock: Clock,
@@ -121,15 +121,13 @@ pub async fn run(
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
     let PlanService { key, host, budget_factor, unknown } = service;
     let service = bus.queryable(&key).await?;
-    let mut mirror = MapMirror::new(map_params);
     loop {
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             delta = deltas.recv() => {
                 let Ok(delta) = delta else { break };
-                mirror.apply(&delta.msg);
-                mirror.catch_up(&bus, &id, clock.now_ns()).await;
+                mirror.follow(&delta.msg, &bus, &id, clock.now_ns()).await;
             }
             request = service.recv() => {
                 let Ok((req, request)) = request else { break };

@@ -116,7 +116,7 @@ pub async fn run(
                 tasks.spawn(uav_planning::service::run(
                     id.clone(),
                     needs_world("planner")?.bounds,
-                    config.mapping.map.clone(),
+                    uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
                     uav_planning::service::PlanService::onboard(&id),
                     bus.clone(),
                     clock.clone(),

@@ -106,7 +106,7 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         let plan_task = tokio::spawn(planner::run(
             id.clone(),
             world.bounds,
-            config.mapping.map.clone(),
+            uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
             planner::PlanService::onboard(&id),
             drone_bus.clone(),
             clock.clone(),

@@ -34,7 +34,7 @@ async fn the_planner_answers_against_its_map_mirror() {
     let node = tokio::spawn(planner::run(
         id.clone(),
         bounds,
-        params.clone(),
+        uav_planning::mirror::MapMirror::new(params.clone()),
         planner::PlanService::onboard(&id),
         drone_bus.clone(),
         Clock::real(),

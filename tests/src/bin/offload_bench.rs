@@ -23,6 +23,7 @@ use uav_autonomy::plan::standard_problems;
 use uav_drone::config::RawDroneConfig;
 use uav_drone::nodes::navigator::NavConfig;
 use uav_planning::map_wire::{delta_to_msg, snapshot_to_msg};
+use uav_planning::mirror::MapMirror;
 use uav_planning::offload::OffloadConfig;
 use uav_planning::service::{self as planner, PlanService};
 use uav_protocol::clock::Stopwatch;
@@ -119,7 +120,15 @@ async fn main() -> anyhow::Result<()> {
     let mut hosts = tokio::task::JoinSet::new();
     for (bus, service) in services {
         let (id, clock, stopped) = (id.clone(), clock.clone(), stopped.clone());
-        hosts.spawn(planner::run(id, world.bounds, params.clone(), service, bus, clock, stopped));
+        hosts.spawn(planner::run(
+            id,
+            world.bounds,
+            MapMirror::new(params.clone()),
+            service,
+            bus,
+            clock,
+            stopped,
+        ));
     }
     // The drone's side of the map: the whole map as one delta, and the snapshot for late joiners.
     let snapshot = map.snapshot();

@@ -32,6 +32,10 @@ impl Limits {
     }
 }
 
+/// Rounds of slowing waypoints to their segments' pace; the last stops those that still do not
+/// fit.
+const SLOWING_ROUNDS: usize = 4;
+
 /// Where the heading points.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Heading {
@@ -206,14 +210,14 @@ impl Trajectory {
         // 5 cm in 5 s ending at 0.2 m/s swings 0.2 m the wrong way. Slow each waypoint to the mean
         // speed of its slower segment (a quintic from or to that speed stays on its segment), and
         // stop at the waypoints that still do not fit.
-        for round in 0..4 {
+        for round in 0..SLOWING_ROUNDS {
             let mut slowed = false;
             let pace = |k: usize| (path[k + 1] - path[k]).norm() / segments[k].duration_s.max(1e-9);
             for (i, v) in velocities.iter_mut().enumerate().take(n - 1).skip(1) {
                 let cap = pace(i - 1).min(pace(i));
                 let speed = v.norm();
                 if speed > cap * 1.001 {
-                    *v *= if round == 3 { 0.0 } else { cap / speed };
+                    *v *= if round + 1 == SLOWING_ROUNDS { 0.0 } else { cap / speed };
                     slowed = true;
                 }
             }

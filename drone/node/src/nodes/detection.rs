@@ -369,8 +369,7 @@ pub async fn run(
             }
             delta = deltas.recv() => {
                 let Ok(d) = delta else { break };
-                mirror.apply(&d.msg);
-                mirror.catch_up(&bus, &id, clock.now_ns()).await;
+                mirror.follow(&d.msg, &bus, &id, clock.now_ns()).await;
             }
             image = images.recv() => {
                 let Ok(m) = image else { break };
