@@ -150,14 +150,17 @@ fn trajectories_pass_their_waypoints_within_the_limits_with_continuous_yaw() {
         Point3::new(4.5, 6.0, 2.0),
         Point3::new(1.0, 6.5, 1.0),
     ];
-    let limits = Limits { speed_m_s: 0.3, accel_m_s2: 0.4, yaw_rate_rad_s: 0.5 };
+    let limits = Limits { speed_m_s: 0.3, accel_m_s2: 0.4, yaw_rate_rad_s: 0.5, yaw_accel_rad_s2: 0.4 };
     let traj = Trajectory::through(&path, &limits, Heading::AlongPath, 3.0);
-    assert_eq!(traj.segments.len(), 3);
+    // Every waypoint is a segment's start (turns on the spot add segments that stay at one).
     let mut t_at = 0.0;
-    for (i, s) in traj.segments.iter().enumerate() {
-        let at = traj.sample(t_at + 1e-9).unwrap();
-        assert!((at.position - path[i]).norm() < 1e-6, "waypoint {i}");
+    let mut starts = Vec::new();
+    for s in &traj.segments {
+        starts.push(traj.sample(t_at + 1e-9).unwrap().position);
         t_at += s.duration_s;
+    }
+    for (i, p) in path[..3].iter().enumerate() {
+        assert!(starts.iter().any(|s| (s - p).norm() < 1e-6), "waypoint {i}");
     }
     let end = traj.sample(traj.duration_s()).unwrap();
     assert!((end.position - path[3]).norm() < 1e-9 && end.velocity.norm() < 1e-9);
@@ -207,7 +210,7 @@ fn a_turn_on_the_spot_never_runs_the_trajectory_backwards() {
         Point3::new(0.55, 0.6, 1.55),
         Point3::new(0.6, 0.6, 1.55),
         Point3::new(0.87, 0.59, 1.54),
-        Point3::new(5.4, 3.5, 1.4),
+        Point3::new(5.4, 2.0, 1.4),
     ];
     let traj = Trajectory::through(&path, &Limits::default(), Heading::AlongPath, std::f64::consts::PI);
     let dir = (path[3] - path[0]).normalize();
@@ -216,9 +219,11 @@ fn a_turn_on_the_spot_never_runs_the_trajectory_backwards() {
         .map(|p| -(p - path[0]).dot(&dir))
         .fold(0.0, f64::max);
     assert!(behind < 0.01, "the trajectory runs {behind:.3} m behind its start");
-    // Still a curve through the later waypoints, not a stop at each.
-    let at = traj.sample(traj.segments[0].duration_s + traj.segments[1].duration_s).unwrap();
-    assert!(at.velocity.norm() > 0.05, "{:?}", at.velocity);
+    // A turn on the spot first, then a curve through the gently turning waypoints, not a stop at
+    // each.
+    assert_eq!(traj.segments.len(), 4);
+    let at = traj.sample(traj.segments[..3].iter().map(|s| s.duration_s).sum()).unwrap();
+    assert!((at.position - path[2]).norm() < 1e-6 && at.velocity.norm() > 0.05, "{at:?}");
 }
 
 #[test]
@@ -234,10 +239,50 @@ fn stopping_at_waypoints_keeps_the_trajectory_on_the_path_where_the_curve_bulges
             .map(|p| off_path(&p))
             .fold(0.0, f64::max)
     };
-    let curved = Trajectory::through(&path, &limits, Heading::AlongPath, 0.0);
-    let stopping = Trajectory::stopping_at_waypoints(&path, &limits, Heading::AlongPath, 0.0);
+    // (Along the path, a right angle is flown turn-then-go: a fixed heading keeps the curve.)
+    let curved = Trajectory::through(&path, &limits, Heading::Fixed(0.0), 0.0);
+    let stopping = Trajectory::stopping_at_waypoints(&path, &limits, Heading::Fixed(0.0), 0.0);
     assert!(worst(&curved) > 0.01, "the curve leaves the path: {}", worst(&curved));
     assert!(worst(&stopping) < 1e-9, "{}", worst(&stopping));
     let corner = stopping.sample(stopping.segments[0].duration_s).unwrap();
     assert!(corner.velocity.norm() < 1e-9 && (corner.position - path[1]).norm() < 1e-9);
+}
+
+#[test]
+fn along_the_path_the_heading_follows_the_direction_of_travel() {
+    // Sharp and gentle turns, a climb with no heading of its own, and a start facing away.
+    let path = [
+        Point3::new(0.0, 0.0, 1.5),
+        Point3::new(3.0, 0.0, 1.5),
+        Point3::new(6.0, 1.0, 1.5),
+        Point3::new(6.0, 4.0, 1.5),
+        Point3::new(6.02, 4.0, 2.5),
+        Point3::new(2.0, 5.0, 2.5),
+    ];
+    let limits = Limits::default();
+    let traj = Trajectory::through(&path, &limits, Heading::AlongPath, 2.5);
+    let n = 4_000;
+    let mut worst_deg: f64 = 0.0;
+    for k in 0..=n {
+        let s = traj.sample(traj.duration_s() * f64::from(k) / f64::from(n)).unwrap();
+        assert!(s.yaw_rate_rad_s.abs() <= limits.yaw_rate_rad_s * 1.01, "yaw rate {}", s.yaw_rate_rad_s);
+        if s.velocity.x.hypot(s.velocity.y) > 0.1 {
+            let travel = s.velocity.y.atan2(s.velocity.x);
+            worst_deg = worst_deg.max((unwrap_near(travel, s.yaw_rad) - s.yaw_rad).abs().to_degrees());
+        }
+    }
+    assert!(worst_deg <= 15.0, "the heading is {worst_deg:.1} deg off the direction of travel");
+    // The yaw acceleration is within its limit (numerically, from the yaw rate).
+    let dt = 0.01;
+    let steps = (traj.duration_s() / dt) as u32;
+    for k in 1..steps {
+        let t = f64::from(k) * dt;
+        let (a, b) = (traj.sample(t - dt).unwrap(), traj.sample(t).unwrap());
+        let accel = (b.yaw_rate_rad_s - a.yaw_rate_rad_s) / dt;
+        assert!(accel.abs() <= limits.yaw_accel_rad_s2 * 1.05, "yaw acceleration {accel} at {t:.2} s");
+    }
+    // The start faces away: the drone turns on the spot before it moves.
+    let first = &traj.segments[0];
+    let moved = (traj.sample(first.duration_s).unwrap().position - path[0]).norm();
+    assert!(moved < 1e-9, "moved {moved} m while turning");
 }

@@ -1,8 +1,14 @@
 //! Trajectories through a path: a quintic polynomial per axis between consecutive waypoints with
 //! position, velocity and acceleration imposed at both ends (eq. 1 of the paper), and the heading
 //! either along the direction of travel (a quintic too, unwrapped) or locked on a point (a marker
-//! under inspection). Segment durations follow from the speed, acceleration and yaw-rate limits:
-//! the shortest time at which the sampled segment respects them all.
+//! under inspection). Segment durations follow from the speed, acceleration, yaw-rate and
+//! yaw-acceleration limits: the shortest time at which the sampled segment respects them all.
+//!
+//! Along the path the heading is the paper's: aligned with the direction of travel, so the depth
+//! camera looks where the drone goes. A turn sharper than [`BLEND_MAX_RAD`] (at the start or at a
+//! waypoint) is flown turn-then-go: the drone stops, turns on the spot, and goes; a gentler one is
+//! blended into the curve through the waypoint, whose heading (the bisector) is then within half
+//! of it of either segment.
 
 use std::f64::consts::PI;
 
@@ -17,11 +23,15 @@ pub struct Limits {
     pub accel_m_s2: f64,
     /// Yaw rate, rad/s.
     pub yaw_rate_rad_s: f64,
+    /// Yaw acceleration, rad/s^2.
+    pub yaw_accel_rad_s2: f64,
 }
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { speed_m_s: 0.5, accel_m_s2: 0.5, yaw_rate_rad_s: 0.6 }
+        // Yaw within PX4's auto-mode limits (MPC_YAWRAUTO_MAX 45 deg/s, MPC_YAWRAUTO_ACC
+        // 60 deg/s^2), so the autopilot never clips the heading it is sent.
+        Self { speed_m_s: 0.5, accel_m_s2: 0.5, yaw_rate_rad_s: 0.6, yaw_accel_rad_s2: 1.0 }
     }
 }
 
@@ -36,10 +46,27 @@ impl Limits {
 /// fit.
 const SLOWING_ROUNDS: usize = 4;
 
+/// The sharpest turn along the path blended into a curve, rad (30 deg: the heading then stays
+/// within 15 deg of the direction of travel); sharper ones are flown turn-then-go.
+pub const BLEND_MAX_RAD: f64 = std::f64::consts::FRAC_PI_6;
+
+/// A segment shorter than this horizontally has no heading of its own (a climb or a descent keeps
+/// the heading it has), m.
+const HEADING_MIN_M: f64 = 0.05;
+
+/// A point the trajectory passes: where, how fast, facing where.
+#[derive(Debug, Clone, Copy)]
+struct Knot {
+    at: Point3<f64>,
+    velocity: Vector3<f64>,
+    yaw_rad: f64,
+}
+
 /// Where the heading points.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Heading {
-    /// Along the path: each waypoint faces the mean of its two segments' directions.
+    /// Along the direction of travel: turn-then-go where the turn is sharper than
+    /// [`BLEND_MAX_RAD`], blended (the waypoint facing the bisector) where it is not.
     AlongPath,
     /// Towards a point (the camera locked on a marker).
     LockedOn(Point3<f64>),
@@ -168,86 +195,115 @@ impl Trajectory {
         if n < 2 {
             return Self { segments: Vec::new(), heading };
         }
-        let mut velocities: Vec<Vector3<f64>> = (0..n)
-            .map(|i| {
-                if stop_at_waypoints || i == 0 || i == n - 1 {
-                    Vector3::zeros()
-                } else {
-                    waypoint_velocity(&path[i - 1], &path[i], &path[i + 1], limits)
-                }
-            })
-            .collect();
-        // Waypoint headings, unwrapped one after the other.
-        let mut yaws = vec![start_yaw_rad; n];
-        for i in 1..n {
-            let target = match heading {
-                Heading::AlongPath => {
-                    let out = if i + 1 < n { path[i + 1] - path[i] } else { path[i] - path[i - 1] };
-                    let inc = path[i] - path[i - 1];
-                    heading_of(&(inc.normalize() + out.try_normalize(1e-9).unwrap_or(inc.normalize())))
-                        .unwrap_or(yaws[i - 1])
-                }
-                Heading::LockedOn(target) => heading_of(&(target - path[i])).unwrap_or(yaws[i - 1]),
-                Heading::Fixed(y) => y,
-            };
-            yaws[i] = unwrap_near(target, yaws[i - 1]);
-        }
-        if let Heading::AlongPath = heading {
-            // Turn towards the first segment while leaving the start.
-            yaws[0] = start_yaw_rad;
-        }
-        let build = |velocities: &[Vector3<f64>]| -> Vec<Segment> {
-            (0..n - 1)
-                .map(|i| {
-                    let (va, vb) = (&velocities[i], &velocities[i + 1]);
-                    Self::segment(&path[i], &path[i + 1], va, vb, yaws[i], yaws[i + 1], limits)
-                })
-                .collect()
+        let velocity = |i: usize| {
+            if stop_at_waypoints || i == 0 || i == n - 1 {
+                Vector3::zeros()
+            } else {
+                waypoint_velocity(&path[i - 1], &path[i], &path[i + 1], limits)
+            }
         };
-        let mut segments = build(&velocities);
+        let mut knots = match heading {
+            Heading::AlongPath => Self::along_path(path, start_yaw_rad, velocity),
+            Heading::LockedOn(_) | Heading::Fixed(_) => {
+                let mut yaw = start_yaw_rad;
+                (0..n)
+                    .map(|i| {
+                        // The first knot is where the drone faces now; the others face the target.
+                        let target = match heading {
+                            _ if i == 0 => yaw,
+                            Heading::LockedOn(target) => heading_of(&(target - path[i])).unwrap_or(yaw),
+                            Heading::Fixed(y) => y,
+                            Heading::AlongPath => yaw,
+                        };
+                        yaw = unwrap_near(target, yaw);
+                        Knot { at: path[i], velocity: velocity(i), yaw_rad: yaw }
+                    })
+                    .collect()
+            }
+        };
+        let build = |knots: &[Knot]| -> Vec<Segment> {
+            knots.windows(2).map(|w| Self::segment(&w[0], &w[1], limits)).collect()
+        };
+        let mut segments = build(&knots);
         // A segment lengthened beyond its distance's pace (a turn on the spot timed by the yaw
         // rate) cannot end at the speed its waypoint was given without first running backwards:
         // 5 cm in 5 s ending at 0.2 m/s swings 0.2 m the wrong way. Slow each waypoint to the mean
         // speed of its slower segment (a quintic from or to that speed stays on its segment), and
         // stop at the waypoints that still do not fit.
+        let m = knots.len();
         for round in 0..SLOWING_ROUNDS {
             let mut slowed = false;
-            let pace = |k: usize| (path[k + 1] - path[k]).norm() / segments[k].duration_s.max(1e-9);
-            for (i, v) in velocities.iter_mut().enumerate().take(n - 1).skip(1) {
-                let cap = pace(i - 1).min(pace(i));
-                let speed = v.norm();
+            let pace = |k: usize| (knots[k + 1].at - knots[k].at).norm() / segments[k].duration_s.max(1e-9);
+            let caps: Vec<f64> = (1..m - 1).map(|i| pace(i - 1).min(pace(i))).collect();
+            for (knot, cap) in knots[1..m - 1].iter_mut().zip(caps) {
+                let speed = knot.velocity.norm();
                 if speed > cap * 1.001 {
-                    *v *= if round + 1 == SLOWING_ROUNDS { 0.0 } else { cap / speed };
+                    knot.velocity *= if round + 1 == SLOWING_ROUNDS { 0.0 } else { cap / speed };
                     slowed = true;
                 }
             }
             if !slowed {
                 break;
             }
-            segments = build(&velocities);
+            segments = build(&knots);
         }
         Self { segments, heading }
     }
 
-    fn segment(
-        a: &Point3<f64>,
-        b: &Point3<f64>,
-        va: &Vector3<f64>,
-        vb: &Vector3<f64>,
-        ya: f64,
-        yb: f64,
-        limits: &Limits,
-    ) -> Segment {
-        let d = (b - a).norm();
-        // A rest-to-rest quintic peaks at 15/8 of the mean speed and 10/sqrt(3) d / T^2 acceleration:
-        // start there, then lengthen until the sampled segment respects every limit.
+    /// The knots of a path flown facing the direction of travel, from `start_yaw_rad`: at a turn
+    /// sharper than [`BLEND_MAX_RAD`] the drone stops and turns on the spot (two knots at the
+    /// waypoint), at a gentler one it keeps `velocity(i)` facing the bisector.
+    fn along_path(
+        path: &[Point3<f64>],
+        start_yaw_rad: f64,
+        velocity: impl Fn(usize) -> Vector3<f64>,
+    ) -> Vec<Knot> {
+        let n = path.len();
+        let rest = |at: Point3<f64>, yaw_rad: f64| Knot { at, velocity: Vector3::zeros(), yaw_rad };
+        let mut knots = vec![rest(path[0], start_yaw_rad)];
+        let mut facing = start_yaw_rad;
+        for k in 0..n - 1 {
+            let d = path[k + 1] - path[k];
+            // Segment k's heading: its direction, or (a climb) the heading the drone has.
+            let along =
+                if d.x.hypot(d.y) >= HEADING_MIN_M { unwrap_near(d.y.atan2(d.x), facing) } else { facing };
+            let sharp = (along - facing).abs() > BLEND_MAX_RAD;
+            if k == 0 {
+                if sharp {
+                    knots.push(rest(path[0], along));
+                }
+            } else if sharp {
+                knots.push(rest(path[k], facing));
+                knots.push(rest(path[k], along));
+            } else {
+                knots.push(Knot {
+                    at: path[k],
+                    velocity: velocity(k),
+                    yaw_rad: f64::midpoint(facing, along),
+                });
+            }
+            facing = along;
+        }
+        knots.push(rest(path[n - 1], facing));
+        knots
+    }
+
+    fn segment(a: &Knot, b: &Knot, limits: &Limits) -> Segment {
+        let d = (b.at - a.at).norm();
+        let turn = (b.yaw_rad - a.yaw_rad).abs();
+        // A rest-to-rest quintic peaks at 15/8 of the mean rate and 10/sqrt(3) of the change over
+        // T^2 in acceleration: start there, then lengthen until the sampled segment respects every
+        // limit.
         let mut t = (1.875 * d / limits.speed_m_s)
             .max((5.774 * d / limits.accel_m_s2).sqrt())
-            .max(1.875 * (yb - ya).abs() / limits.yaw_rate_rad_s)
+            .max(1.875 * turn / limits.yaw_rate_rad_s)
+            .max((5.774 * turn / limits.yaw_accel_rad_s2).sqrt())
             .max(0.05);
         let build = |t: f64| Segment {
-            axes: std::array::from_fn(|k| Quintic::new([a[k], va[k], 0.0], [b[k], vb[k], 0.0], t)),
-            yaw: Quintic::new([ya, 0.0, 0.0], [yb, 0.0, 0.0], t),
+            axes: std::array::from_fn(|k| {
+                Quintic::new([a.at[k], a.velocity[k], 0.0], [b.at[k], b.velocity[k], 0.0], t)
+            }),
+            yaw: Quintic::new([a.yaw_rad, 0.0, 0.0], [b.yaw_rad, 0.0, 0.0], t),
             duration_s: t,
         };
         for _ in 0..60 {
@@ -256,9 +312,11 @@ impl Trajectory {
                 let u = t * f64::from(k) / 40.0;
                 let v = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[1]));
                 let acc = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[2]));
+                let [_, yaw_rate, yaw_accel] = s.yaw.eval(u);
                 v.norm() <= limits.speed_m_s * 1.001
                     && acc.norm() <= limits.accel_m_s2 * 1.001
-                    && s.yaw.eval(u)[1].abs() <= limits.yaw_rate_rad_s * 1.001
+                    && yaw_rate.abs() <= limits.yaw_rate_rad_s * 1.001
+                    && yaw_accel.abs() <= limits.yaw_accel_rad_s2 * 1.001
             });
             if within {
                 return s;
