@@ -218,6 +218,17 @@ pub struct PlannerJson {
     pub ground_rtt_ms: Option<f64>,
 }
 
+/// Unseen space within the drone's stopping distance ahead, and what it did about it.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct UnseenJson {
+    /// Times it stopped short of it.
+    pub stops: u32,
+    /// Of those, times it turned its camera there first.
+    pub looks: u32,
+    /// Times it flew on into space that stayed unseen after it looked.
+    pub blind: u32,
+}
+
 /// `mission.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct MissionResult {
@@ -254,6 +265,8 @@ pub struct MissionResult {
     pub markers: Vec<MarkerJson>,
     /// Plans by host.
     pub planner: PlannerJson,
+    /// Unseen space ahead.
+    pub unseen: UnseenJson,
     /// CPU time of the onboard process over the mission, s.
     pub onboard_cpu_s: Option<f64>,
     /// Of it, per simulated second.
@@ -302,6 +315,8 @@ pub struct DroneJson {
     pub markers_inspected: Vec<u32>,
     /// Its plans by host.
     pub planner: PlannerJson,
+    /// Unseen space ahead.
+    pub unseen: UnseenJson,
     /// CPU time of its onboard process over the mission, s.
     pub onboard_cpu_s: Option<f64>,
 }
@@ -405,6 +420,8 @@ impl MissionResult {
             fallbacks: status.plan_fallbacks,
             ground_rtt_ms: status.ground_rtt_ms.is_finite().then_some(status.ground_rtt_ms),
         };
+        let unseen =
+            UnseenJson { stops: status.unseen_stops, looks: status.unseen_looks, blind: status.unseen_blind };
         let points_total = area.apply(world).exploration_points.len() as u32;
         let drone = DroneJson {
             id: drone_id.to_string(),
@@ -423,6 +440,7 @@ impl MissionResult {
                 .map(|m| m.id)
                 .collect(),
             planner: planner.clone(),
+            unseen,
             onboard_cpu_s: seen.onboard_cpu_s,
         };
         Self {
@@ -442,6 +460,7 @@ impl MissionResult {
             last_error: status.last_error,
             markers,
             planner,
+            unseen,
             onboard_cpu_s: seen.onboard_cpu_s,
             onboard_cpu_s_per_sim_s: seen
                 .onboard_cpu_s
@@ -506,6 +525,11 @@ impl MissionResult {
                 ground: parts.iter().map(|p| p.planner.ground).sum(),
                 fallbacks: parts.iter().map(|p| p.planner.fallbacks).sum(),
                 ground_rtt_ms: parts.iter().filter_map(|p| p.planner.ground_rtt_ms).reduce(f64::max),
+            },
+            unseen: UnseenJson {
+                stops: parts.iter().map(|p| p.unseen.stops).sum(),
+                looks: parts.iter().map(|p| p.unseen.looks).sum(),
+                blind: parts.iter().map(|p| p.unseen.blind).sum(),
             },
             onboard_cpu_s: cpu,
             // The fleet's onboard CPU per second of the mission.

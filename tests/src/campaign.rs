@@ -77,6 +77,11 @@ pub struct CaseResult {
     pub collisions: u64,
     /// Closest true approach of the drone's sphere to a box, m.
     pub min_clearance_m: Option<f64>,
+    /// Voxels flown into before the map had seen them ([`crate::blind`]).
+    pub blind: u32,
+    /// In transit, time the true heading was over 15 deg off the direction of travel, s
+    /// ([`crate::heading`]).
+    pub heading_off_s: f64,
     /// Mission time, s of simulated time.
     pub mission_s: f64,
     /// Wall time of the run, s.
@@ -128,6 +133,8 @@ pub fn fly_case(case: &CaseWorld, seed: u64, flight: &Flight) -> CaseResult {
         refused: (0, case.expected.iter().filter(|e| !e.outcome.inspectable()).count()),
         collisions: 0,
         min_clearance_m: None,
+        blind: 0,
+        heading_off_s: 0.0,
         mission_s: 0.0,
         wall_s: 0.0,
         why: Vec::new(),
@@ -155,7 +162,16 @@ pub fn fly_case(case: &CaseWorld, seed: u64, flight: &Flight) -> CaseResult {
     match fly(&m) {
         Ok(run) => {
             verdict.wall_s = run.wall_s;
+            verdict.blind = run.blind.voxels;
+            verdict.heading_off_s = run.heading.off_15_s;
             judge(&mut verdict, case, &mission, &run.result);
+            if let Some((t, [x, y, z])) = run.blind.first.first() {
+                verdict.ok = false;
+                verdict.why.push(format!(
+                    "flew into {} unseen voxel(s), the first at ({x:.2}, {y:.2}, {z:.2}) at {t:.1} s",
+                    run.blind.voxels
+                ));
+            }
             verdict.result = Some(run.result);
         }
         Err(e) => verdict.why.push(format!("the run failed: {e:#}")),
@@ -237,13 +253,24 @@ pub fn table(rows: &[CaseResult]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>9} {:>7}  why",
-        "world", "seed", "ok", "points", "inspected", "refused", "coll", "min clr", "mission", "wall"
+        "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>5} {:>6} {:>9} {:>7}  why",
+        "world",
+        "seed",
+        "ok",
+        "points",
+        "inspected",
+        "refused",
+        "coll",
+        "min clr",
+        "blind",
+        "hdg>15",
+        "mission",
+        "wall"
     );
     for r in rows {
         let _ = writeln!(
             out,
-            "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>8.1}s {:>6.1}s  {}",
+            "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>5} {:>9} {:>5.1}s {:>8.1}s {:>6.1}s  {}",
             r.world,
             r.seed,
             if r.ok { "yes" } else { "NO" },
@@ -252,6 +279,9 @@ pub fn table(rows: &[CaseResult]) -> String {
             format!("{}/{}", r.refused.0, r.refused.1),
             r.collisions,
             r.min_clearance_m.map_or("-".to_string(), |c| format!("{c:.3}m")),
+            r.blind,
+            r.result.as_ref().map_or("-".to_string(), |m| format!("{}/{}", m.unseen.stops, m.unseen.looks)),
+            r.heading_off_s,
             r.mission_s,
             r.wall_s,
             r.why.join("; "),

@@ -3,7 +3,9 @@
 //! simulator's ground truth.
 
 pub mod bench_args;
+pub mod blind;
 pub mod campaign;
+pub mod heading;
 pub mod inspection;
 pub mod lockstep;
 pub mod plant_scans;

@@ -98,6 +98,10 @@ pub struct LockstepRun {
     /// Every distinct `last_error` the mission's status said, in order (mission.json keeps the
     /// last only).
     pub notes: Vec<String>,
+    /// Flight into space the map had not seen ([`crate::blind`]).
+    pub blind: crate::blind::BlindReport,
+    /// The true heading against the true direction of travel in transit ([`crate::heading`]).
+    pub heading: crate::heading::HeadingReport,
 }
 
 /// Counts runs in this process, so each registers its own MAVLink link name.
@@ -173,6 +177,9 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         Some(path) => Some(crate::trace::start(&bus, &id, path).await?),
         None => None,
     };
+    let accel_m_s2 = uav_autonomy::plan::trajectory::Limits::default().accel_m_s2;
+    let (watching, blind) = crate::blind::start(&bus, &id, accel_m_s2).await?;
+    let (facing, heading) = crate::heading::start(&bus, &id).await?;
     let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
     tokio::time::timeout(Duration::from_mins(1), async {
         while !fc_state.recv().await.is_ok_and(|s| s.msg.connected) {}
@@ -196,6 +203,9 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         t.abort();
     }
     let notes = notes.borrow().clone();
+    watching.abort();
+    facing.abort();
+    let (blind, heading) = (blind.borrow().clone(), *heading.borrow());
     let (_, seen) =
         flown.map_err(|_| anyhow::anyhow!("the mission did not end within {} simulated s", m.limit_s))??;
     drone.context("the drone did not stop within 120 simulated s")?.context("the drone task")??;
@@ -207,6 +217,8 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         wall_s: 0.0,
         away_hold,
         notes,
+        blind,
+        heading,
     })
 }
 

@@ -12,7 +12,7 @@ use uav_protocol::{Bus, Id, keys};
 
 /// The table's first line.
 const HEADER: &str = "t_s,true_x_m,true_y_m,true_z_m,est_x_m,est_y_m,est_z_m,sp_x_m,sp_y_m,sp_z_m,\
-                      sp_vx_m_s,sp_vy_m_s,sp_vz_m_s,phase,task,plan\n";
+                      sp_vx_m_s,sp_vy_m_s,sp_vz_m_s,true_yaw_deg,sp_yaw_deg,phase,task,plan\n";
 
 /// Rows closer in time than this are skipped, ns.
 const PERIOD_NS: u64 = 100_000_000;
@@ -50,7 +50,7 @@ pub async fn start(bus: &Bus, id: &Id, path: PathBuf) -> anyhow::Result<tokio::t
 
 /// The loop of [`start`].
 async fn write_rows(i: Inputs, out: &mut impl Write) -> anyhow::Result<()> {
-    let (mut est, mut sp) = ([f64::NAN; 3], [f64::NAN; 6]);
+    let (mut est, mut sp, mut sp_yaw) = ([f64::NAN; 3], [f64::NAN; 6], f64::NAN);
     let (mut phase, mut task, mut plan) = (String::new(), String::new(), String::new());
     let mut last_ns: Option<u64> = None;
     loop {
@@ -63,6 +63,7 @@ async fn write_rows(i: Inputs, out: &mut impl Write) -> anyhow::Result<()> {
             s = i.setpoint.recv() => {
                 let s = s?.msg;
                 sp = [s.position.x, s.position.y, s.position.z, s.velocity.x, s.velocity.y, s.velocity.z];
+                sp_yaw = uav_fc::frames::wrap_pi(s.yaw_rad).to_degrees();
             }
             s = i.status.recv() => phase = format!("{:?}", s?.msg.phase),
             e = i.executive.recv() => {
@@ -83,7 +84,8 @@ async fn write_rows(i: Inputs, out: &mut impl Write) -> anyhow::Result<()> {
                 }
                 last_ns = Some(now);
                 let q = p.pose.position;
-                let cells: Vec<String> = [q.x, q.y, q.z].iter().chain(&est).chain(&sp)
+                let yaw = p.pose.orientation.to_unit().map_or(f64::NAN, |o| o.euler_angles().2.to_degrees());
+                let cells: Vec<String> = [q.x, q.y, q.z].iter().chain(&est).chain(&sp).chain(&[yaw, sp_yaw])
                     .map(|v| format!("{v:.3}")).collect();
                 writeln!(out, "{:.1},{},{phase},{task},{plan}", now as f64 * 1e-9, cells.join(","))?;
                 plan.clear();

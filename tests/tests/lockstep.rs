@@ -48,12 +48,24 @@ fn arena_with_the_ground_away(action: GroundLost, from_s: f64, back_s: Option<f6
     run
 }
 
+/// Issue 30's flight on the simulator's truth and the streams: in transit the heading is within
+/// 15 deg of the direction of travel (all but 1% of the time moving, for gusts of the estimate),
+/// and no voxel is flown into before the map has seen it.
+fn flies_as_the_paper(run: &LockstepRun) {
+    let h = run.heading;
+    assert!(h.moving_s > 10.0, "it flew: {h:?}");
+    assert!(h.off_15_s <= 0.01 * h.moving_s, "the heading was off the direction of travel: {h:?}");
+    assert_eq!(run.blind.voxels, 0, "flew into unseen space: {:?}", run.blind);
+}
+
 #[test]
 fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
     let (world_file, mission_file, m) = mission("arena_5x5.json", "arena.toml", 900.0);
     let first = fly(&m).unwrap();
     println!("lockstep: {:.1} s simulated in {:.1} s", first.sim_s, first.wall_s);
+    println!("blind: {:?}\nheading: {:?}", first.blind, first.heading);
     assert!(first.result.failures().is_empty(), "{:?}", first.result.failures());
+    flies_as_the_paper(&first);
     let json = serde_json::to_value(&first.result).unwrap();
     crate::processes::check_inspections(&json, &world_file, &mission_file);
     let second = fly(&m).unwrap();
@@ -69,8 +81,10 @@ fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_mar
     let (world_file, mission_file, m) = mission("plant_20x10.json", "explore_inspect.toml", 1500.0);
     let run = fly(&m).unwrap();
     println!("lockstep: {:.1} s simulated in {:.1} s", run.sim_s, run.wall_s);
+    println!("blind: {:?}\nheading: {:?}", run.blind, run.heading);
     assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
     assert_eq!(run.result.exploration_points_reached, 10);
+    flies_as_the_paper(&run);
     let json = serde_json::to_value(&run.result).unwrap();
     crate::processes::check_inspections(&json, &world_file, &mission_file);
 }

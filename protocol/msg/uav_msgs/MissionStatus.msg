@@ -27,3 +27,8 @@ uint32 plans_ground
 uint32 plan_fallbacks
 # The ground planner's last measured round trip (reply time less its compute time); NaN before one.
 float64 ground_rtt_ms
+# Unseen space within the stopping distance ahead: times the drone stopped short of it, of those
+# times it turned its camera there first, and times it flew on into space that stayed unseen.
+uint32 unseen_stops
+uint32 unseen_looks
+uint32 unseen_blind

@@ -391,6 +391,12 @@ pub struct MissionStatus {
     /// The ground planner's last measured round trip (reply time less its compute time), ms; NaN
     /// before one was measured.
     pub ground_rtt_ms: f64,
+    /// Times the drone stopped short of unseen space within its stopping distance ahead.
+    pub unseen_stops: u32,
+    /// Of those, times it turned its camera there first.
+    pub unseen_looks: u32,
+    /// Times it flew on into space that stayed unseen after it looked.
+    pub unseen_blind: u32,
 }
 
 /// Task-node state (`TaskNode.STATE_*`).

@@ -219,11 +219,10 @@ fn a_turn_on_the_spot_never_runs_the_trajectory_backwards() {
         .map(|p| -(p - path[0]).dot(&dir))
         .fold(0.0, f64::max);
     assert!(behind < 0.01, "the trajectory runs {behind:.3} m behind its start");
-    // A turn on the spot first, then a curve through the gently turning waypoints, not a stop at
-    // each.
+    // A turn on the spot first, then on through the gently turning waypoints.
     assert_eq!(traj.segments.len(), 4);
     let at = traj.sample(traj.segments[..3].iter().map(|s| s.duration_s).sum()).unwrap();
-    assert!((at.position - path[2]).norm() < 1e-6 && at.velocity.norm() > 0.05, "{at:?}");
+    assert!((at.position - path[2]).norm() < 1e-6, "{at:?}");
 }
 
 #[test]
@@ -272,6 +271,17 @@ fn along_the_path_the_heading_follows_the_direction_of_travel() {
         }
     }
     assert!(worst_deg <= 15.0, "the heading is {worst_deg:.1} deg off the direction of travel");
+    // The gentle turn at (3, 0) is blended: passed moving, not stopped at.
+    let mut t_at = 0.0;
+    let mut passed = None;
+    for s in &traj.segments {
+        t_at += s.duration_s;
+        let end = traj.sample(t_at).unwrap();
+        if (end.position - path[1]).norm() < 1e-6 {
+            passed = Some(end.velocity.norm());
+        }
+    }
+    assert!(passed.is_some_and(|v| v > 0.1), "through (3, 0) at {passed:?} m/s");
     // The yaw acceleration is within its limit (numerically, from the yaw rate).
     let dt = 0.01;
     let steps = (traj.duration_s() / dt) as u32;

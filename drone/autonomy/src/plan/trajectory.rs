@@ -5,10 +5,10 @@
 //! yaw-acceleration limits: the shortest time at which the sampled segment respects them all.
 //!
 //! Along the path the heading is the paper's: aligned with the direction of travel, so the depth
-//! camera looks where the drone goes. A turn sharper than [`BLEND_MAX_RAD`] (at the start or at a
-//! waypoint) is flown turn-then-go: the drone stops, turns on the spot, and goes; a gentler one is
-//! blended into the curve through the waypoint, whose heading (the bisector) is then within half
-//! of it of either segment.
+//! camera looks where the drone goes. A turn sharper than [`BLEND_MAX_RAD`] at a waypoint (half of
+//! it at the start, where the drone is at rest) is flown turn-then-go: the drone stops, turns on
+//! the spot, and goes; a gentler one is blended into the curve through the waypoint, whose heading
+//! (the bisector) is then within half of it of either segment.
 
 use std::f64::consts::PI;
 
@@ -53,6 +53,13 @@ pub const BLEND_MAX_RAD: f64 = std::f64::consts::FRAC_PI_6;
 /// A segment shorter than this horizontally has no heading of its own (a climb or a descent keeps
 /// the heading it has), m.
 const HEADING_MIN_M: f64 = 0.05;
+
+/// Along the path, from this horizontal speed on the heading is the direction of travel itself;
+/// slower, it blends in from the planned yaw (which a turn on the spot follows), m/s.
+const ALONG_FULL_M_S: f64 = 0.15;
+
+/// Samples a segment is checked against its limits at.
+const LIMIT_STEPS: u32 = 80;
 
 /// A point the trajectory passes: where, how fast, facing where.
 #[derive(Debug, Clone, Copy)]
@@ -112,6 +119,30 @@ pub struct Segment {
     pub yaw: Quintic,
     /// Length in time, s.
     pub duration_s: f64,
+}
+
+impl Segment {
+    /// The heading along the direction of travel at `u`: the planned yaw where the drone is slow
+    /// (a turn on the spot), the direction of its horizontal velocity once it moves at
+    /// [`ALONG_FULL_M_S`] (so a curve through a blended waypoint is faced exactly), and a smooth
+    /// blend in between.
+    fn yaw_along(&self, u: f64) -> f64 {
+        let planned = self.yaw.eval(u)[0];
+        let (vx, vy) = (self.axes[0].eval(u)[1], self.axes[1].eval(u)[1]);
+        let speed = vx.hypot(vy);
+        if speed < 1e-9 {
+            return planned;
+        }
+        let s = (speed / ALONG_FULL_M_S).min(1.0);
+        let w = s * s * (3.0 - 2.0 * s);
+        planned + w * (unwrap_near(vy.atan2(vx), planned) - planned)
+    }
+
+    /// The rate of [`Self::yaw_along`] at `u`, by a central difference within the segment.
+    fn yaw_along_rate(&self, u: f64) -> f64 {
+        let (a, b) = ((u - 1e-4).max(0.0), (u + 1e-4).min(self.duration_s));
+        if b <= a { 0.0 } else { (self.yaw_along(b) - self.yaw_along(a)) / (b - a) }
+    }
 }
 
 /// A sampled setpoint.
@@ -221,8 +252,9 @@ impl Trajectory {
                     .collect()
             }
         };
+        let along = heading == Heading::AlongPath;
         let build = |knots: &[Knot]| -> Vec<Segment> {
-            knots.windows(2).map(|w| Self::segment(&w[0], &w[1], limits)).collect()
+            knots.windows(2).map(|w| Self::segment(&w[0], &w[1], limits, along)).collect()
         };
         let mut segments = build(&knots);
         // A segment lengthened beyond its distance's pace (a turn on the spot timed by the yaw
@@ -269,7 +301,9 @@ impl Trajectory {
                 if d.x.hypot(d.y) >= HEADING_MIN_M { unwrap_near(d.y.atan2(d.x), facing) } else { facing };
             let sharp = (along - facing).abs() > BLEND_MAX_RAD;
             if k == 0 {
-                if sharp {
+                // At rest, a turn on the spot costs only its own time: the first segment then
+                // starts facing no more than half a blended turn off its direction.
+                if (along - facing).abs() > BLEND_MAX_RAD / 2.0 {
                     knots.push(rest(path[0], along));
                 }
             } else if sharp {
@@ -288,7 +322,9 @@ impl Trajectory {
         knots
     }
 
-    fn segment(a: &Knot, b: &Knot, limits: &Limits) -> Segment {
+    /// The segment from `a` to `b` within `limits`; `along`: its heading is
+    /// [`Segment::yaw_along`], and that is what the yaw limits apply to.
+    fn segment(a: &Knot, b: &Knot, limits: &Limits, along: bool) -> Segment {
         let d = (b.at - a.at).norm();
         let turn = (b.yaw_rad - a.yaw_rad).abs();
         // A rest-to-rest quintic peaks at 15/8 of the mean rate and 10/sqrt(3) of the change over
@@ -308,15 +344,21 @@ impl Trajectory {
         };
         for _ in 0..60 {
             let s = build(t);
-            let within = (0..=40).all(|k| {
-                let u = t * f64::from(k) / 40.0;
+            let dt = t / f64::from(LIMIT_STEPS);
+            let yaw_rate = |u: f64| if along { s.yaw_along_rate(u) } else { s.yaw.eval(u)[1] };
+            let within = (0..=LIMIT_STEPS).all(|k| {
+                let u = dt * f64::from(k);
                 let v = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[1]));
                 let acc = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[2]));
-                let [_, yaw_rate, yaw_accel] = s.yaw.eval(u);
+                let yaw_accel = if along {
+                    (yaw_rate((u + dt / 2.0).min(t)) - yaw_rate((u - dt / 2.0).max(0.0))) / dt
+                } else {
+                    s.yaw.eval(u)[2]
+                };
                 v.norm() <= limits.speed_m_s * 1.001
                     && acc.norm() <= limits.accel_m_s2 * 1.001
-                    && yaw_rate.abs() <= limits.yaw_rate_rad_s * 1.001
-                    && yaw_accel.abs() <= limits.yaw_accel_rad_s2 * 1.001
+                    && yaw_rate(u).abs() <= limits.yaw_rate_rad_s * 0.99
+                    && yaw_accel.abs() <= limits.yaw_accel_rad_s2 * 0.99
             });
             if within {
                 return s;
@@ -362,7 +404,8 @@ impl Trajectory {
                         let rate = if r2 > 1e-9 { (to.y * velocity.x - to.x * velocity.y) / r2 } else { 0.0 };
                         (locked, rate)
                     }
-                    _ => (yaw, yaw_rate),
+                    Heading::AlongPath => (s.yaw_along(u), s.yaw_along_rate(u)),
+                    Heading::Fixed(_) => (yaw, yaw_rate),
                 };
                 return Some(Sample { position, velocity, acceleration, yaw_rad, yaw_rate_rad_s });
             }

@@ -6,3 +6,4 @@ pub mod health;
 pub mod mapping;
 pub mod mission;
 pub mod navigator;
+pub mod seen_ahead;

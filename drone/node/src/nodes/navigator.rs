@@ -11,7 +11,7 @@ use std::time::Duration;
 use nalgebra::Point3;
 use uav_autonomy::map::MapParams;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
-use uav_autonomy::plan::trajectory::{Heading, Quintic, Segment, Trajectory};
+use uav_autonomy::plan::trajectory::{Heading, Limits, Quintic, Segment, Trajectory};
 use uav_autonomy::world::Bounds;
 use uav_fc::frames::wrap_pi;
 use uav_protocol::bus::{Publisher, Subscriber};
@@ -20,6 +20,7 @@ use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point, PoseStamped, Setpoint};
 use uav_protocol::{Bus, BusError, Clock};
 
+use super::seen_ahead::{SeenReport, unseen_ahead};
 use uav_planning::mirror::MapMirror;
 use uav_planning::offload::{OffloadConfig, OffloadPolicy};
 
@@ -51,6 +52,17 @@ const GOAL_REPAIR_M: f64 = uav_autonomy::plan::in_map::GOAL_REPAIR_M + 0.01;
 const DEEPER_M: f64 = 0.02;
 /// Rings and points of [`Navigator::seen_free_near`]'s search, m apart.
 const SEEN_STEP_M: f64 = 0.1;
+/// Unseen space this far off the heading is outside the depth camera's view (its 43.5 deg half
+/// field of view, less a margin): the drone turns to look before it waits, rad.
+const LOOK_OFF_HEADING_RAD: f64 = 0.61;
+/// Stopped short of unseen space, it waits this long for the map to see it, s (depth frames come
+/// at 15 Hz, map deltas at 5 Hz).
+const SEE_WAIT_S: f64 = 1.0;
+/// An unseen point this near one it already stopped and looked at is flown into: the camera
+/// cannot see it from here (below or above its view), and stopping again would not either, m.
+const LOOKED_NEAR_M: f64 = 0.3;
+/// Points kept of those it looked at (and flew on into), per flight.
+const LOOKED_KEPT: usize = 64;
 
 /// How the navigator flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -189,6 +201,8 @@ pub struct NavReport {
     pub map_waits: u32,
     /// The last such wait, s.
     pub last_map_wait_s: f64,
+    /// What it did about unseen space ahead.
+    pub seen: SeenReport,
 }
 
 /// The navigator of one drone.
@@ -616,6 +630,8 @@ impl Navigator {
         let mut budget = self.config.budget_ms;
         let mut late = 0;
         let mut progress = Progress::new((from - goal).norm(), self.clock.now_ns());
+        // Unseen points it stopped and looked at in this flight (and whether it flew into them).
+        let mut looked: Vec<(Point3<f64>, bool)> = Vec::new();
         loop {
             // No plan on a map that has stopped following the drone.
             self.drain().await;
@@ -643,8 +659,7 @@ impl Navigator {
                 // The curve through the waypoints bulges past a corner the path keeps clear (a path
                 // along a wall at its margin came 0.15 m nearer): stop at each waypoint instead.
                 let path: Vec<Point3<f64>> = reply.path.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
-                let limits = uav_autonomy::plan::trajectory::Limits::cruising(self.config.cruise_m_s);
-                trajectory = Trajectory::stopping_at_waypoints(&path, &limits, heading, yaw);
+                trajectory = Trajectory::stopping_at_waypoints(&path, &self.limits(), heading, yaw);
             }
             progress.patience_s = NO_PROGRESS_S.max(1.5 * trajectory.duration_s());
             // Where the plan ends: the goal, or the nearest place with room for the drone beside
@@ -682,6 +697,14 @@ impl Navigator {
                     return Err(e);
                 }
                 let Some(s) = trajectory.sample(t) else { break };
+                // Never into space the map has not seen within the stopping distance: stop short,
+                // look, and replan from there once the map has seen it.
+                if let Some(q) = unseen_ahead(self.mirror.map(), &trajectory, t, self.limits().accel_m_s2)
+                    && self.stop_short_of(&q, &trajectory, t, &mut looked).await?
+                {
+                    (from, yaw) = self.last_setpoint.unwrap_or((from, yaw));
+                    break;
+                }
                 let sp = Setpoint {
                     header: Header::new(self.clock.now_ns(), "world"),
                     position: point(&s.position),
@@ -726,6 +749,101 @@ impl Navigator {
                 budget = self.config.replan_budget_ms;
             }
         }
+    }
+
+    /// The limits its trajectories are timed with.
+    fn limits(&self) -> Limits {
+        Limits::cruising(self.config.cruise_m_s)
+    }
+
+    /// Unseen space at `q` within the stopping distance ahead: the first time, stops where the
+    /// setpoint is, turns the camera towards `q` if it lies outside its view, waits for the map
+    /// and says to replan (true). A point near one it has already looked at is flown into (false):
+    /// the camera cannot see it from here.
+    async fn stop_short_of(
+        &mut self,
+        q: &Point3<f64>,
+        trajectory: &Trajectory,
+        t: f64,
+        looked: &mut Vec<(Point3<f64>, bool)>,
+    ) -> Result<bool, NavError> {
+        if let Some(near) = looked.iter_mut().find(|(l, _)| (l - q).norm() <= LOOKED_NEAR_M) {
+            if !near.1 {
+                near.1 = true;
+                self.report.seen.blind += 1;
+                tracing::info!(
+                    "navigator: ({:.2}, {:.2}, {:.2}) stayed unseen after looking: flying on into it",
+                    q.x,
+                    q.y,
+                    q.z
+                );
+            }
+            // Following points of the same blind stretch pass too (kept bounded).
+            if looked.len() >= LOOKED_KEPT {
+                looked.remove(0);
+            }
+            looked.push((*q, true));
+            return Ok(false);
+        }
+        self.report.seen.stops += 1;
+        self.brake(trajectory, t).await?;
+        let (at, yaw) = self.last_setpoint.unwrap_or_else(|| self.last.unwrap_or((*q, 0.0)));
+        let to = q - at;
+        let bearing = to.y.atan2(to.x);
+        if to.x.hypot(to.y) > 0.15 && wrap_pi(bearing - yaw).abs() > LOOK_OFF_HEADING_RAD {
+            self.report.seen.looks += 1;
+            self.turn_to(bearing).await?;
+        }
+        self.hover(SEE_WAIT_S).await?;
+        if looked.len() >= LOOKED_KEPT {
+            looked.remove(0);
+        }
+        looked.push((*q, false));
+        Ok(true)
+    }
+
+    /// Stops on `trajectory` from its setpoint at `t`, braking at the acceleration limit along the
+    /// trajectory itself (space already checked), and holds where it stopped. A hold at the
+    /// setpoint instead would carry the drone its stopping distance past it and back.
+    async fn brake(&mut self, trajectory: &Trajectory, t: f64) -> Result<(), NavError> {
+        let Some(now) = trajectory.sample(t) else { return Ok(()) };
+        let (speed, accel) = (now.velocity.norm(), self.limits().accel_m_s2);
+        // The trajectory ahead by arc length, far enough to stop on.
+        let stop_m = super::seen_ahead::stopping_distance_m(speed, accel);
+        let mut ahead = vec![(0.0, now)];
+        let (mut u, mut arc_m) = (t, 0.0);
+        while arc_m < stop_m && u < trajectory.duration_s() {
+            u += 0.01;
+            let Some(s) = trajectory.sample(u) else { break };
+            arc_m += (s.position - ahead[ahead.len() - 1].1.position).norm();
+            ahead.push((arc_m, s));
+        }
+        let period_s = 1.0 / self.config.rate_hz;
+        let mut next = self.clock.now_ns();
+        let mut tau = 0.0;
+        let mut k = 0;
+        while speed > 0.0 && tau < speed / accel {
+            let along_m = speed * tau - 0.5 * accel * tau * tau;
+            while k + 1 < ahead.len() && ahead[k + 1].0 <= along_m {
+                k += 1;
+            }
+            let s = ahead[k].1;
+            let tangent = s.velocity.try_normalize(1e-9).unwrap_or_else(nalgebra::Vector3::zeros);
+            let sp = Setpoint {
+                header: Header::new(self.clock.now_ns(), "world"),
+                position: point(&s.position),
+                velocity: (tangent * (speed - accel * tau)).into(),
+                acceleration: (-tangent * accel).into(),
+                yaw_rad: s.yaw_rad,
+                yaw_rate_rad_s: 0.0,
+            };
+            self.send(sp).await?;
+            tau += period_s;
+            next += secs_to_ns(period_s);
+            self.clock.sleep_until(next).await;
+        }
+        let (at, yaw) = (ahead[k].1.position, ahead[k].1.yaw_rad);
+        self.hold(&at, yaw).await
     }
 
     /// Turns in place to `yaw_rad` at `YAW_RATE_RAD_S`, then holds until the heading is within

@@ -559,6 +559,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             p.plans_ground = nav.report.plans_ground;
             p.fallbacks = nav.report.fallbacks;
             p.ground_rtt_ms = nav.report.ground_rtt_ms;
+            p.unseen = nav.report.seen;
             if nav.report.map_waits > map_waits {
                 map_waits = nav.report.map_waits;
                 p.last_error = format!(
@@ -569,5 +570,12 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
         }
     }
     mind.publish();
+    let seen = nav.report.seen;
+    tracing::info!(
+        "mission: unseen space ahead: stopped short {} times (turned to look {}), flew on into it unseen {}",
+        seen.stops,
+        seen.looks,
+        seen.blind
+    );
     lock(&progress).phase = MissionPhase::Completed;
 }

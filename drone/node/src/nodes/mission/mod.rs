@@ -45,6 +45,8 @@ struct Progress {
     plans_ground: u32,
     fallbacks: u32,
     ground_rtt_ms: Option<f64>,
+    /// What the navigator did about unseen space ahead.
+    unseen: crate::nodes::seen_ahead::SeenReport,
     /// The executive's working memory and its running node (-1 if none).
     nodes: Vec<msg::TaskNode>,
     active: i32,
@@ -305,6 +307,9 @@ pub async fn run(
                     plans_ground: p.plans_ground,
                     plan_fallbacks: p.fallbacks,
                     ground_rtt_ms: p.ground_rtt_ms.unwrap_or(f64::NAN),
+                    unseen_stops: p.unseen.stops,
+                    unseen_looks: p.unseen.looks,
+                    unseen_blind: p.unseen.blind,
                     ground_link_ok: link.ok(),
                 };
                 status.put(&msg).await?;
