@@ -3,7 +3,8 @@
 //! navigator sends. A voxel counts as seen from the first delta that gives it a state (free or
 //! occupied). A moving setpoint's voxel must have been seen by the time the drone, in the same
 //! motion, first came within its stopping distance (braking at the trajectory's acceleration
-//! limit) plus a voxel of it; the voxel the drone set off from is exempt (it stood in it).
+//! limit) plus a voxel of it; space within 0.15 m of where the drone set off is exempt (it was
+//! in it: the navigator's `BODY_M`).
 
 use std::collections::{HashMap, VecDeque};
 
@@ -17,6 +18,8 @@ use uav_protocol::{Bus, Id, keys};
 const REST_M_S: f64 = 0.05;
 /// Beyond the stopping distance, m (the navigator's `SEEN_BEYOND_M`: a voxel).
 const BEYOND_M: f64 = 0.1;
+/// Space this near where the drone stood is known free by its being there, m.
+const BODY_M: f64 = 0.15;
 /// Moving setpoints kept to look back on (30 Hz: 20 s).
 const KEPT: usize = 600;
 /// Blind voxels listed.
@@ -80,7 +83,7 @@ struct Watcher {
     /// Moving setpoints since the last rest: stamp, position, speed.
     motion: VecDeque<(u64, Point3<f64>, f64)>,
     /// Where the drone last stood.
-    rest: Option<VoxelKey>,
+    rest: Option<Point3<f64>>,
     blind: std::collections::HashSet<VoxelKey>,
     report: BlindReport,
 }
@@ -119,7 +122,7 @@ impl Watcher {
         let Some(key) = grid.key_f64(&p) else { return false };
         if !speed.is_finite() || speed <= REST_M_S {
             self.motion.clear();
-            self.rest = Some(key);
+            self.rest = Some(p);
             return false;
         }
         self.report.moving += 1;
@@ -136,7 +139,8 @@ impl Watcher {
         }
         self.motion.push_back((self.now_ns, p, speed));
         let seen_in_time = self.seen_ns.get(&key).is_some_and(|&t| t <= entered_ns);
-        if seen_in_time || self.rest == Some(key) || !self.blind.insert(key) {
+        let stood_in = self.rest.is_some_and(|r| (r - p).norm() <= BODY_M);
+        if seen_in_time || stood_in || !self.blind.insert(key) {
             return false;
         }
         self.report.voxels += 1;

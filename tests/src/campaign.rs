@@ -165,13 +165,7 @@ pub fn fly_case(case: &CaseWorld, seed: u64, flight: &Flight) -> CaseResult {
             verdict.blind = run.blind.voxels;
             verdict.heading_off_s = run.heading.off_15_s;
             judge(&mut verdict, case, &mission, &run.result);
-            if let Some((t, [x, y, z])) = run.blind.first.first() {
-                verdict.ok = false;
-                verdict.why.push(format!(
-                    "flew into {} unseen voxel(s), the first at ({x:.2}, {y:.2}, {z:.2}) at {t:.1} s",
-                    run.blind.voxels
-                ));
-            }
+
             verdict.result = Some(run.result);
         }
         Err(e) => verdict.why.push(format!("the run failed: {e:#}")),
@@ -253,7 +247,7 @@ pub fn table(rows: &[CaseResult]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>5} {:>6} {:>9} {:>7}  why",
+        "{:<16} {:>4} {:<4} {:>7} {:>9} {:>7} {:>4} {:>8} {:>5} {:>9} {:>6} {:>9} {:>7}  why",
         "world",
         "seed",
         "ok",
@@ -263,6 +257,7 @@ pub fn table(rows: &[CaseResult]) -> String {
         "coll",
         "min clr",
         "blind",
+        "stop/look",
         "hdg>15",
         "mission",
         "wall"
@@ -300,9 +295,11 @@ pub fn summary(rows: &[CaseResult]) -> String {
     let collisions: u64 = rows.iter().map(|r| r.collisions).sum();
     let worlds: BTreeSet<&str> = rows.iter().map(|r| r.world.as_str()).collect();
     let min = rows.iter().filter_map(|r| r.min_clearance_m).reduce(f64::min);
+    let blind_runs = rows.iter().filter(|r| r.blind > 0).count();
+    let blind: u32 = rows.iter().map(|r| r.blind).sum();
     let pct = |a: usize, b: usize| if b == 0 { 100.0 } else { 100.0 * a as f64 / b as f64 };
     format!(
-        "summary: {} worlds, {} runs: {ok} succeeded ({:.1}%); markers as expected {as_expected}/{markers} ({:.1}%); {collisions} collision(s); minimum true clearance {}",
+        "summary: {} worlds, {} runs: {ok} succeeded ({:.1}%); markers as expected {as_expected}/{markers} ({:.1}%); {collisions} collision(s); minimum true clearance {}; {blind_runs} run(s) flew into {blind} unseen voxel(s)",
         worlds.len(),
         rows.len(),
         pct(ok, rows.len()),

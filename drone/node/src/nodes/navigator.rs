@@ -638,14 +638,16 @@ impl Navigator {
             if self.map_waited(&from, yaw).await? {
                 progress.excuse(self.clock.now_ns());
             }
-            // A planner that found no way in its budget gets one more try with twice the time.
-            let first = self.request_plan(&from, yaw, goal, budget).await;
-            let attempt = match first {
-                Err(NavError::NoPath(_)) => {
-                    self.request_plan(&from, yaw, goal, budget.saturating_mul(2)).await
+            // A planner that found no way in its budget gets more tries with more time: twice
+            // the budget, then four times the first plan's (a replan's short budget can fall short
+            // where the way lies over or round what was just seen).
+            let mut attempt = self.request_plan(&from, yaw, goal, budget).await;
+            for more in [budget.saturating_mul(2), self.config.budget_ms.saturating_mul(4)] {
+                if !matches!(attempt, Err(NavError::NoPath(_))) {
+                    break;
                 }
-                other => other,
-            };
+                attempt = self.request_plan(&from, yaw, goal, more).await;
+            }
             let reply = match attempt {
                 Ok(r) => r,
                 Err(e) => {

@@ -11,6 +11,9 @@ use uav_autonomy::plan::trajectory::Trajectory;
 /// The way must be known this far beyond the stopping distance, m (a voxel: the drone stops on a
 /// known voxel, not at the edge of an unknown one).
 pub const SEEN_BEYOND_M: f64 = 0.1;
+/// Space within this of where the drone is counts as known free: the drone is in it (a voxel
+/// straight above or below the camera is never in its view, and climbing into it is no risk), m.
+pub const BODY_M: f64 = 0.15;
 /// The trajectory is sampled this often ahead, s.
 const STEP_S: f64 = 0.05;
 /// Beyond the time to stop, how far ahead in time the check looks, s: a turn on the spot does not
@@ -35,8 +38,8 @@ pub fn stopping_distance_m(speed_m_s: f64, accel_m_s2: f64) -> f64 {
 }
 
 /// The first point of `trajectory` after `t` that lies in a voxel `map` has never observed (not
-/// the voxel the drone is in), within the stopping distance from `t`'s speed braking at
-/// `accel_m_s2`, plus [`SEEN_BEYOND_M`]; the time ahead is bounded by the time to stop plus
+/// within [`BODY_M`] of where the drone is), within the stopping distance from `t`'s speed braking
+/// at `accel_m_s2` (at least [`BODY_M`]), plus [`SEEN_BEYOND_M`]; the time ahead is bounded by the time to stop plus
 /// [`AHEAD_S`].
 pub fn unseen_ahead(
     map: &OccupancyMap,
@@ -45,10 +48,9 @@ pub fn unseen_ahead(
     accel_m_s2: f64,
 ) -> Option<Point3<f64>> {
     let now = trajectory.sample(t)?;
-    let grid = map.grid();
-    let here = grid.key_f64(&now.position);
     let speed = now.velocity.norm();
-    let reach_m = stopping_distance_m(speed, accel_m_s2) + SEEN_BEYOND_M;
+    // At least a voxel beyond the body, so a slow drone still looks before it moves on.
+    let reach_m = stopping_distance_m(speed, accel_m_s2).max(BODY_M) + SEEN_BEYOND_M;
     let until_s = (t + speed / accel_m_s2.max(1e-3) + AHEAD_S).min(trajectory.duration_s());
     let (mut u, mut travelled_m, mut previous) = (t, 0.0, now.position);
     while u < until_s && travelled_m <= reach_m {
@@ -56,7 +58,7 @@ pub fn unseen_ahead(
         let s = trajectory.sample(u)?;
         travelled_m += (s.position - previous).norm();
         previous = s.position;
-        if grid.key_f64(&s.position) != here && map.state_at(&s.position) == Occupancy::Unknown {
+        if (s.position - now.position).norm() > BODY_M && map.state_at(&s.position) == Occupancy::Unknown {
             return Some(s.position);
         }
     }
