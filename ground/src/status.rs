@@ -101,7 +101,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
             },
             r = executive.recv() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
-                    d.task = r.msg.nodes.iter().find(|n| i64::from(n.id) == i64::from(r.msg.active_node)).map(|n| n.name.clone());
+                    d.task = r.msg.active().map(|n| n.name.clone());
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },

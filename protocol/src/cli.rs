@@ -88,18 +88,19 @@ pub fn exit_code(program: &str, result: anyhow::Result<()>) -> std::process::Exi
 /// A number of seconds, for clap's `value_parser`: finite and not negative (a negative duration is
 /// a usage error, never a panic).
 pub fn seconds(s: &str) -> Result<f64, String> {
-    match s.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        Ok(_) => Err(format!("{s}: expected a finite number of seconds, 0 or more")),
-        Err(e) => Err(format!("{s}: {e}")),
-    }
+    finite_where(s, |v| v >= 0.0, "a finite number of seconds, 0 or more")
 }
 
 /// A finite number above zero (a speed-up, a period), for clap's `value_parser`.
 pub fn positive(s: &str) -> Result<f64, String> {
+    finite_where(s, |v| v > 0.0, "a finite number above 0")
+}
+
+/// `s` as a finite number that passes `ok`; else the error says it expected `what`.
+fn finite_where(s: &str, ok: impl Fn(f64) -> bool, what: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(_) => Err(format!("{s}: expected a finite number above 0")),
+        Ok(v) if v.is_finite() && ok(v) => Ok(v),
+        Ok(_) => Err(format!("{s}: expected {what}")),
         Err(e) => Err(format!("{s}: {e}")),
     }
 }

@@ -11,15 +11,14 @@ use std::collections::{HashMap, VecDeque};
 use nalgebra::Point3;
 use tokio::sync::watch;
 use uav_autonomy::map::{Grid, VoxelKey};
+// The rule's own figures (the drone's body, a voxel beyond the stopping distance); the judging is
+// this module's.
+use uav_drone::nodes::seen_ahead::{BODY_M, SEEN_BEYOND_M, stopping_distance_m};
 use uav_protocol::msg::{MapDelta, Setpoint, VoxelState};
 use uav_protocol::{Bus, Id, keys};
 
 /// A setpoint slower than this is at rest, m/s.
 const REST_M_S: f64 = 0.05;
-/// Beyond the stopping distance, m (the navigator's `SEEN_BEYOND_M`: a voxel).
-const BEYOND_M: f64 = 0.1;
-/// Space this near where the drone stood is known free by its being there, m.
-const BODY_M: f64 = 0.15;
 /// Moving setpoints kept to look back on (30 Hz: 20 s).
 const KEPT: usize = 600;
 /// Blind voxels listed.
@@ -129,7 +128,7 @@ impl Watcher {
         // Back through this motion while the drone was within reach of `p`: the earliest time.
         let mut entered_ns = self.now_ns;
         for &(t, q, v) in self.motion.iter().rev() {
-            if (q - p).norm() > v * v / (2.0 * self.accel_m_s2) + BEYOND_M {
+            if (q - p).norm() > stopping_distance_m(v, self.accel_m_s2) + SEEN_BEYOND_M {
                 break;
             }
             entered_ns = t;

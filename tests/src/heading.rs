@@ -45,12 +45,7 @@ pub async fn start(
                 biased;
                 e = executive.recv() => {
                     let Ok(e) = e else { break };
-                    let e = e.msg;
-                    transit = e
-                        .nodes
-                        .iter()
-                        .find(|n| i64::from(n.id) == i64::from(e.active_node))
-                        .is_some_and(|n| in_transit(&n.name));
+                    transit = e.msg.active().is_some_and(|n| in_transit(&n.name));
                 }
                 p = truth.recv() => {
                     let Ok(p) = p else { break };

@@ -68,8 +68,7 @@ async fn write_rows(i: Inputs, out: &mut impl Write) -> anyhow::Result<()> {
             s = i.status.recv() => phase = format!("{:?}", s?.msg.phase),
             e = i.executive.recv() => {
                 let e = e?.msg;
-                task = e.nodes.iter().find(|n| i64::from(n.id) == i64::from(e.active_node))
-                    .map_or(String::new(), |n| n.name.replace(',', ";"));
+                task = e.active().map_or(String::new(), |n| n.name.replace(',', ";"));
             }
             r = i.plan.recv() => {
                 let path: Vec<String> =

@@ -448,6 +448,13 @@ pub struct ExecutiveState {
     pub active_node: i32,
 }
 
+impl ExecutiveState {
+    /// The running node, if any.
+    pub fn active(&self) -> Option<&TaskNode> {
+        self.nodes.iter().find(|n| i64::from(n.id) == i64::from(self.active_node))
+    }
+}
+
 /// `uav_msgs/msg/TrajectorySegment`: quintic per axis and yaw over `[0, duration_s]`.
 #[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

@@ -7,8 +7,9 @@
 //! Along the path the heading is the paper's: aligned with the direction of travel, so the depth
 //! camera looks where the drone goes. A turn sharper than [`BLEND_MAX_RAD`] at a waypoint (half of
 //! it at the start, where the drone is at rest) is flown turn-then-go: the drone stops, turns on
-//! the spot, and goes; a gentler one is blended into the curve through the waypoint, whose heading
-//! (the bisector) is then within half of it of either segment.
+//! the spot, and goes; a gentler one is blended into the curve through the waypoint. Once the
+//! drone moves, the heading is the direction of its horizontal velocity itself
+//! (`Segment::yaw_along`), within the yaw limits the segment is timed for.
 
 use std::f64::consts::PI;
 
@@ -73,7 +74,7 @@ struct Knot {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Heading {
     /// Along the direction of travel: turn-then-go where the turn is sharper than
-    /// [`BLEND_MAX_RAD`], blended (the waypoint facing the bisector) where it is not.
+    /// [`BLEND_MAX_RAD`], blended where it is not.
     AlongPath,
     /// Towards a point (the camera locked on a marker).
     LockedOn(Point3<f64>),

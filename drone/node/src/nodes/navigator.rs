@@ -278,6 +278,15 @@ fn point(p: &Point3<f64>) -> Point {
     Point { x: p.x, y: p.y, z: p.z }
 }
 
+/// Keeps `q` among the unseen points looked at (`flown`: and flown into), the newest
+/// [`LOOKED_KEPT`].
+fn remember(looked: &mut Vec<(Point3<f64>, bool)>, q: Point3<f64>, flown: bool) {
+    if looked.len() >= LOOKED_KEPT {
+        looked.remove(0);
+    }
+    looked.push((q, flown));
+}
+
 fn trajectory_of(reply: &PlanReply, heading: Heading) -> Trajectory {
     let segments = reply
         .trajectory
@@ -780,11 +789,8 @@ impl Navigator {
                     q.z
                 );
             }
-            // Following points of the same blind stretch pass too (kept bounded).
-            if looked.len() >= LOOKED_KEPT {
-                looked.remove(0);
-            }
-            looked.push((*q, true));
+            // Following points of the same blind stretch pass too.
+            remember(looked, *q, true);
             return Ok(false);
         }
         self.report.seen.stops += 1;
@@ -797,10 +803,7 @@ impl Navigator {
             self.turn_to(bearing).await?;
         }
         self.hover(SEE_WAIT_S).await?;
-        if looked.len() >= LOOKED_KEPT {
-            looked.remove(0);
-        }
-        looked.push((*q, false));
+        remember(looked, *q, false);
         Ok(true)
     }
 
@@ -817,7 +820,7 @@ impl Navigator {
         while arc_m < stop_m && u < trajectory.duration_s() {
             u += 0.01;
             let Some(s) = trajectory.sample(u) else { break };
-            arc_m += (s.position - ahead[ahead.len() - 1].1.position).norm();
+            arc_m += ahead.last().map_or(0.0, |(_, p)| (s.position - p.position).norm());
             ahead.push((arc_m, s));
         }
         let period_s = 1.0 / self.config.rate_hz;
