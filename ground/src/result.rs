@@ -194,6 +194,10 @@ pub struct MarkerJson {
     pub estimated_pose: Option<PoseJson>,
     /// From the world file (`None` for a marker the world does not have: a false detection).
     pub true_pose: Option<PoseJson>,
+    /// The printed side the drone placed it by (stated, else measured), m.
+    pub side_m: Option<f64>,
+    /// Its true side, from the world file, m.
+    pub true_side_m: Option<f64>,
     /// Approach and square, in the order flown.
     pub viewpoints: Vec<ViewpointJson>,
     /// Mission time of its first detection, s.
@@ -408,6 +412,8 @@ impl MissionResult {
                     reason,
                     estimated_pose: estimated.as_ref().map(PoseJson::from),
                     true_pose: truth,
+                    side_m: seen.targets.get(&id).map(|t| t.marker_side_m),
+                    true_side_m: world.markers.iter().find(|m| m.id == id).map(|m| m.side_m),
                     viewpoints,
                     drone: drone_id.to_string(),
                 }

@@ -76,6 +76,23 @@ fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
     );
 }
 
+/// The paper's real experiment: its arena with 0.1 m markers, the side stated in the mission file
+/// (never read from the world). Each marker is placed by the stated side, so its viewpoints fall
+/// where the true marker puts them.
+#[test]
+fn the_paper_arena_with_its_stated_0_1_m_markers_in_lockstep_succeeds() {
+    let (world_file, mission_file, m) = mission("arena_5x5_paper.json", "arena_paper.toml", 900.0);
+    let run = fly(&m).unwrap();
+    println!("lockstep: {:.1} s simulated in {:.1} s", run.sim_s, run.wall_s);
+    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+    flies_as_the_paper(&run);
+    for marker in &run.result.markers {
+        assert_eq!(marker.side_m, Some(0.1), "marker {} placed by the stated side", marker.id);
+    }
+    let json = serde_json::to_value(&run.result).unwrap();
+    crate::processes::check_inspections(&json, &world_file, &mission_file);
+}
+
 #[test]
 fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_markers() {
     let (world_file, mission_file, m) = mission("plant_20x10.json", "explore_inspect.toml", 1500.0);

@@ -109,7 +109,8 @@ impl RawDetection {
             .dictionary
             .parse::<Predefined>()
             .map_err(|e| ConfigError::invalid(file, "detection.dictionary", e))?;
-        let side = |key: &str, v: f64| check_range(file, key, v, 0.01, 5.0);
+        let (lo, hi) = uav_autonomy::inspection::size::STATED_SIDE_RANGE_M;
+        let side = |key: &str, v: f64| check_range(file, key, v, lo, hi);
         let mut marker_sizes = BTreeMap::new();
         for (id, size) in &self.marker_sizes {
             let key = format!("detection.marker_sizes.{id}");

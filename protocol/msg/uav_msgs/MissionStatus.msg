@@ -32,3 +32,8 @@ float64 ground_rtt_ms
 uint32 unseen_stops
 uint32 unseen_looks
 uint32 unseen_blind
+# The printed marker sides the running mission states: of every marker not listed (0 if it states
+# none), and by id. Perception places a stated marker by its stated side, and measures the others.
+float64 stated_marker_side_m
+uint32[] stated_marker_ids
+float64[] stated_marker_sides_m

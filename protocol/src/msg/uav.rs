@@ -397,6 +397,13 @@ pub struct MissionStatus {
     pub unseen_looks: u32,
     /// Times it flew on into space that stayed unseen after it looked.
     pub unseen_blind: u32,
+    /// The printed side of every marker not listed below that the running mission states, m; 0
+    /// if it states none.
+    pub stated_marker_side_m: f64,
+    /// Markers the running mission states a side for, by id.
+    pub stated_marker_ids: Vec<u32>,
+    /// Their sides, m, in the order of `stated_marker_ids`.
+    pub stated_marker_sides_m: Vec<f64>,
 }
 
 /// Task-node state (`TaskNode.STATE_*`).

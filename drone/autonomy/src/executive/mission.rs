@@ -21,6 +21,8 @@ struct Inspection {
     settle_s: f64,
     max_elevation_deg: f64,
     priority: BTreeMap<String, f64>,
+    marker_side_m: Option<f64>,
+    marker_sides_m: BTreeMap<String, f64>,
 }
 
 impl Default for Inspection {
@@ -35,6 +37,8 @@ impl Default for Inspection {
             settle_s: 1.0,
             max_elevation_deg: v.max_elevation_deg,
             priority: BTreeMap::new(),
+            marker_side_m: None,
+            marker_sides_m: BTreeMap::new(),
         }
     }
 }
@@ -72,6 +76,8 @@ pub struct Mission {
     pub settle_s: f64,
     /// Priority of each marker id (the `priority` emphasis source); 0 if absent.
     pub priority: BTreeMap<u32, f64>,
+    /// The printed marker sides the operator states.
+    pub marker_sides: StatedSides,
     /// Take-off height, m.
     pub height_m: f64,
     /// Cruise speed, m/s.
@@ -82,6 +88,24 @@ pub struct Mission {
     pub idle_limit_s: f64,
     /// The look-around turns a full circle at each of these heights relative to the point, m.
     pub look_heights_m: Vec<f64>,
+}
+
+/// Printed marker sides the operator states in the mission file (`[inspection] marker_side_m`
+/// for every marker, `[inspection.marker_sides_m]` per id): perception places a stated marker by
+/// its stated side and measures the others with the depth camera.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StatedSides {
+    /// The side of every marker not listed by id, m.
+    pub all_m: Option<f64>,
+    /// Sides by marker id, m.
+    pub by_id_m: BTreeMap<u32, f64>,
+}
+
+impl StatedSides {
+    /// The stated side of marker `id`, if the mission states one, m.
+    pub fn of(&self, id: u32) -> Option<f64> {
+        self.by_id_m.get(&id).copied().or(self.all_m)
+    }
 }
 
 fn range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64, String> {
@@ -128,11 +152,24 @@ impl Mission {
             }
             priority.insert(id, p);
         }
+        let (lo, hi) = crate::inspection::size::STATED_SIDE_RANGE_M;
+        let all_m = match inspection.marker_side_m {
+            Some(side) => Some(check("inspection.marker_side_m", side, lo, hi)?),
+            None => None,
+        };
+        let mut by_id_m = BTreeMap::new();
+        for (id, side) in inspection.marker_sides_m {
+            let n: u32 = id
+                .parse()
+                .map_err(|_| format!("{origin}: [inspection.marker_sides_m]: `{id}` is not a marker id"))?;
+            by_id_m.insert(n, check(&format!("inspection.marker_sides_m.{id}"), side, lo, hi)?);
+        }
         Ok(Self {
             library,
             viewpoints,
             settle_s: check("inspection.settle_s", inspection.settle_s, 0.0, 10.0)?,
             priority,
+            marker_sides: StatedSides { all_m, by_id_m },
             height_m: check("flight.height_m", flight.height_m, 0.3, 20.0)?,
             cruise_m_s: check("flight.cruise_m_s", flight.cruise_m_s, 0.05, 5.0)?,
             land_battery: check("flight.land_battery", flight.land_battery, 0.0, 0.9)?,
@@ -170,5 +207,23 @@ mod tests {
         assert_ne!(typo, DEFAULT_MISSION);
         let e = Mission::parse(&typo, "m.toml").unwrap_err();
         assert!(e.contains("[flight]") && e.contains("cruise"), "{e}");
+    }
+
+    #[test]
+    fn marker_sides_are_stated_for_all_and_by_id() {
+        let m = Mission::parse(DEFAULT_MISSION, "built-in").unwrap();
+        assert_eq!(m.marker_sides, StatedSides::default(), "the built-in mission measures every marker");
+        let stated = DEFAULT_MISSION.replace(
+            "[inspection]",
+            "[inspection.marker_sides_m]\n\"7\" = 0.15\n\n[inspection]\nmarker_side_m = 0.1",
+        );
+        let m = Mission::parse(&stated, "m.toml").unwrap();
+        assert_eq!((m.marker_sides.of(7), m.marker_sides.of(1)), (Some(0.15), Some(0.1)));
+        let typo = stated.replace("marker_side_m = 0.1", "marker_side_m = 10.5");
+        let e = Mission::parse(&typo, "m.toml").unwrap_err();
+        assert!(e.contains("inspection.marker_side_m = 10.5"), "{e}");
+        let bad_id = stated.replace("\"7\" = 0.15", "\"seven\" = 0.15");
+        let e = Mission::parse(&bad_id, "m.toml").unwrap_err();
+        assert!(e.contains("`seven` is not a marker id"), "{e}");
     }
 }

@@ -13,6 +13,10 @@
 //! pixels inside the marker. A small or distant marker's orientation from its corners is
 //! ambiguous (the plane mirrored about the line of sight fits almost as well); the face's is not.
 
+/// Printed sides an operator may state, m: outside it is a typo (10 for 0.10), not a marker the
+/// detector and the side check are made for.
+pub const STATED_SIDE_RANGE_M: (f64, f64) = (0.01, 5.0);
+
 use nalgebra::{Isometry3, Matrix3, Point3, SymmetricEigen, Vector3};
 
 use crate::camera::CameraModel;

@@ -18,6 +18,7 @@ use tokio::sync::watch;
 use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
 };
+use uav_autonomy::executive::StatedSides;
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
 use uav_autonomy::inspection::size::{DepthView, SideEstimate, face_normal, measure_side};
 use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
@@ -58,6 +59,8 @@ pub struct Perception {
     pub fusion: MarkerFusion,
     /// Each id's side as the depth camera measures it.
     sides: BTreeMap<u32, SideEstimate>,
+    /// The sides the running mission states (over `config.marker_sizes`).
+    mission_sides: StatedSides,
 }
 
 /// The side marker poses assume, and where it comes from.
@@ -80,15 +83,33 @@ impl Perception {
             config,
             body_from_camera,
             sides: BTreeMap::new(),
+            mission_sides: StatedSides::default(),
         }
     }
 
-    /// The side marker `id`'s poses assume: the mission's where it states one (disputed if the
-    /// depth camera measures another), else the measured one, else the default.
+    /// Takes the sides a mission states; true if they changed. Sightings placed by the old sides
+    /// are then dropped, since their distances scale with the side assumed.
+    pub fn state_sides(&mut self, sides: StatedSides) -> bool {
+        if sides == self.mission_sides {
+            return false;
+        }
+        self.mission_sides = sides;
+        self.fusion = MarkerFusion::new(self.config.fusion);
+        true
+    }
+
+    /// The side stated for marker `id`: the mission's (by id, then for all), else `drone.toml`'s.
+    fn stated(&self, id: u32) -> Option<f64> {
+        self.mission_sides.of(id).or_else(|| self.config.marker_sizes.get(&id).copied())
+    }
+
+    /// The side marker `id`'s poses assume: the stated one where the mission or `drone.toml`
+    /// states one (disputed if the depth camera measures another), else the measured one, else
+    /// the default.
     pub fn side_of(&self, id: u32) -> Side {
         let measured = self.sides.get(&id);
-        match self.config.marker_sizes.get(&id) {
-            Some(&stated) => Side { side_m: stated, dispute: measured.and_then(|m| m.disputes(stated)) },
+        match self.stated(id) {
+            Some(stated) => Side { side_m: stated, dispute: measured.and_then(|m| m.disputes(stated)) },
             None => Side {
                 side_m: measured.and_then(SideEstimate::side).map_or(self.config.marker_size_m, |r| r.side_m),
                 dispute: None,
@@ -127,13 +148,14 @@ impl Perception {
                 let t = pose.camera_from_marker.translation.vector;
                 let relative_sigma = pose.covariance[(2, 2)].max(0.0).sqrt() / t.z.max(1e-3);
                 let world_from_rgb = b * self.body_from_camera;
+                let stated = self.stated(m.id).is_some();
                 if let Some(r) =
                     measure_side(&world_from_rgb, &pose.camera_from_marker, assumed, relative_sigma, d)
                 {
                     let estimate = self.sides.entry(m.id).or_default();
                     estimate.add(r);
                     // Until enough readings pool, this sighting's own (unless the mission states it).
-                    if !self.config.marker_sizes.contains_key(&m.id) {
+                    if !stated {
                         side = estimate.side().map_or(r.side_m, |p| p.side_m);
                     }
                 }
@@ -308,6 +330,24 @@ fn paired_depth(
     Some((nearest.clone(), body * body_from_depth))
 }
 
+/// The marker sides a mission status states; `None` if its lists do not pair up or a side is not
+/// a positive finite length.
+fn stated_sides(status: &msg::MissionStatus) -> Option<StatedSides> {
+    let side = |s: f64| (s.is_finite() && s > 0.0).then_some(s);
+    if status.stated_marker_ids.len() != status.stated_marker_sides_m.len() {
+        return None;
+    }
+    let by_id_m = status
+        .stated_marker_ids
+        .iter()
+        .zip(&status.stated_marker_sides_m)
+        .map(|(&id, &s)| side(s).map(|s| (id, s)))
+        .collect::<Option<_>>()?;
+    let all_m =
+        if status.stated_marker_side_m == 0.0 { None } else { Some(side(status.stated_marker_side_m)?) };
+    Some(StatedSides { all_m, by_id_m })
+}
+
 /// Runs the detection node for drone `id` until `shutdown`.
 #[allow(clippy::too_many_arguments)]
 pub async fn run(
@@ -327,6 +367,7 @@ pub async fn run(
     let depth_infos = bus.subscriber(&keys::depth_info(&id)).await?;
     let poses = bus.subscriber(&keys::pose(&id)).await?;
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
+    let statuses = bus.subscriber(&keys::mission_status(&id)).await?;
     let mut detections_pub = bus.publisher(&keys::detections(&id)).await?;
     let mut targets_pub = bus.publisher(&keys::targets(&id)).await?;
     let period_ns = secs_to_ns(1.0 / config.rate_hz);
@@ -370,6 +411,18 @@ pub async fn run(
             delta = deltas.recv() => {
                 let Ok(d) = delta else { break };
                 mirror.follow(&d.msg, &bus, &id, clock.now_ns()).await;
+            }
+            status = statuses.recv() => {
+                let Ok(m) = status else { break };
+                let Some(sides) = stated_sides(&m.msg) else {
+                    tracing::warn!("detection: a mission status with {} marker ids and {} sides: ignored", m.msg.stated_marker_ids.len(), m.msg.stated_marker_sides_m.len());
+                    continue;
+                };
+                if lock(&perception).state_sides(sides.clone()) {
+                    tracing::info!("detection: the mission states marker sides {sides:?}: sightings so far dropped");
+                    published.clear();
+                    conflicts.clear();
+                }
             }
             image = images.recv() => {
                 let Ok(m) = image else { break };
@@ -454,4 +507,36 @@ pub async fn run(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stated_sides_come_from_the_status_and_bad_lists_are_refused() {
+        let mut status = msg::MissionStatus::default();
+        assert_eq!(stated_sides(&status), Some(StatedSides::default()), "none stated");
+        status.stated_marker_side_m = 0.1;
+        status.stated_marker_ids = vec![7];
+        status.stated_marker_sides_m = vec![0.15];
+        let sides = stated_sides(&status).unwrap();
+        assert_eq!((sides.of(7), sides.of(1)), (Some(0.15), Some(0.1)));
+        status.stated_marker_sides_m.push(0.2);
+        assert_eq!(stated_sides(&status), None, "ids and sides unpaired");
+        status.stated_marker_sides_m = vec![f64::NAN];
+        assert_eq!(stated_sides(&status), None, "a side that is not a length");
+    }
+
+    #[test]
+    fn the_missions_side_wins_and_a_new_statement_drops_the_sightings() {
+        let mut config = crate::config_detection::RawDetection::default().validate("drone.toml").unwrap();
+        config.marker_sizes.insert(3, 0.3);
+        let mut p = Perception::new(config, Isometry3::identity());
+        assert_eq!(p.side_of(3).side_m, 0.3, "drone.toml's");
+        let mission = StatedSides { all_m: Some(0.1), by_id_m: BTreeMap::new() };
+        assert!(p.state_sides(mission.clone()));
+        assert!(!p.state_sides(mission), "the same statement again changes nothing");
+        assert_eq!((p.side_of(3).side_m, p.side_of(9).side_m), (0.1, 0.1));
+    }
 }

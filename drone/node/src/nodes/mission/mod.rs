@@ -27,7 +27,7 @@ use uav_protocol::{Bus, BusError, Clock};
 use super::navigator::NavConfig;
 use crate::config_detection::DetectionConfig;
 use crate::config_mission::{GroundLost, MissionConfig};
-use uav_autonomy::executive::{DEFAULT_MISSION, Mission};
+use uav_autonomy::executive::{DEFAULT_MISSION, Mission, StatedSides};
 
 /// Progress of the running mission, shared by the flight and the command server.
 #[derive(Debug, Clone, Default)]
@@ -174,6 +174,8 @@ pub async fn run(
     // Distance flown: the pose at each status tick, steps under 5 cm being noise.
     let mut anchor: Option<Point3<f64>> = None;
     let mut mission_name = String::new();
+    // The marker sides the last mission started states: perception reads them from the status.
+    let mut stated = StatedSides::default();
     let progress = Arc::new(Mutex::new(Progress::default()));
     let mut flight: Option<tokio::task::JoinHandle<()>> = None;
     let (pause, pause_rx) = watch::channel(false);
@@ -211,6 +213,9 @@ pub async fn run(
                             pause.send_replace(false);
                             anchor = None;
                             mission_name = format!("{} in {}", mission.library.name, world.name);
+                            stated = mission.marker_sides.clone();
+                            // The status (and with it the stated sides) goes out now.
+                            next = clock.now_ns();
                             let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), area, map: map.clone(), nav: nav.clone(), mission: Arc::new(mission), detection: detection.clone(), body_from_rgb };
                             flight = Some(tokio::spawn(flight::fly(ctx, progress.clone(), pause_rx.clone())));
                             (true, format!("running {mission_name}"))
@@ -310,6 +315,9 @@ pub async fn run(
                     unseen_stops: p.unseen.stops,
                     unseen_looks: p.unseen.looks,
                     unseen_blind: p.unseen.blind,
+                    stated_marker_side_m: stated.all_m.unwrap_or(0.0),
+                    stated_marker_ids: stated.by_id_m.keys().copied().collect(),
+                    stated_marker_sides_m: stated.by_id_m.values().copied().collect(),
                     ground_link_ok: link.ok(),
                 };
                 status.put(&msg).await?;
