@@ -202,6 +202,27 @@ fn a_locked_heading_faces_its_point_all_along() {
 }
 
 #[test]
+fn a_locked_heading_turns_within_the_yaw_limits() {
+    // Passing 0.3 m beside the point at 1 m/s would swing the locked heading at 3 rad/s: the
+    // segment is timed for the heading flown, so it passes slower.
+    let marker = Point3::new(1.0, 0.3, 1.0);
+    let path = [Point3::new(0.0, 0.0, 1.0), Point3::new(2.0, 0.0, 1.0)];
+    let limits = Limits { speed_m_s: 1.0, ..Limits::default() };
+    let start_yaw = (0.3f64).atan2(1.0);
+    let traj = Trajectory::through(&path, &limits, Heading::LockedOn(marker), start_yaw);
+    let n = 800;
+    let dt = traj.duration_s() / f64::from(n);
+    let mut rates = Vec::new();
+    for k in 0..=n {
+        let s = traj.sample(dt * f64::from(k)).unwrap();
+        assert!(s.yaw_rate_rad_s.abs() <= limits.yaw_rate_rad_s, "{} rad/s at {k}", s.yaw_rate_rad_s);
+        rates.push(s.yaw_rate_rad_s);
+    }
+    let peak_accel = rates.windows(2).map(|w| ((w[1] - w[0]) / dt).abs()).fold(0.0, f64::max);
+    assert!(peak_accel <= limits.yaw_accel_rad_s2 * 1.02, "{peak_accel} rad/s^2");
+}
+
+#[test]
 fn a_turn_on_the_spot_never_runs_the_trajectory_backwards() {
     // Leaving facing backwards along a 5 cm first segment: the yaw rate stretches that segment to
     // seconds, and a waypoint still given cruise speed would swing the drone 0.2 m behind its

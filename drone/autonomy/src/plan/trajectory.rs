@@ -144,6 +144,26 @@ impl Segment {
         let (a, b) = ((u - 1e-4).max(0.0), (u + 1e-4).min(self.duration_s));
         if b <= a { 0.0 } else { (self.yaw_along(b) - self.yaw_along(a)) / (b - a) }
     }
+
+    /// The heading flown at `u` and its rate, rad and rad/s: the planned yaw for a fixed
+    /// heading, [`Self::yaw_along`] along the path, and exactly towards the target when locked on
+    /// (through the segment, not only at its ends).
+    fn heading_at(&self, u: f64, heading: Heading) -> (f64, f64) {
+        let [yaw, yaw_rate, _] = self.yaw.eval(u);
+        match heading {
+            Heading::Fixed(_) => (yaw, yaw_rate),
+            Heading::AlongPath => (self.yaw_along(u), self.yaw_along_rate(u)),
+            Heading::LockedOn(target) => {
+                let e: [[f64; 3]; 2] = std::array::from_fn(|k| self.axes[k].eval(u));
+                let (dx, dy) = (target.x - e[0][0], target.y - e[1][0]);
+                let r2 = dx * dx + dy * dy;
+                if r2 <= 1e-9 {
+                    return (yaw, 0.0);
+                }
+                (unwrap_near(dy.atan2(dx), yaw), (dy * e[0][1] - dx * e[1][1]) / r2)
+            }
+        }
+    }
 }
 
 /// A sampled setpoint.
@@ -253,9 +273,8 @@ impl Trajectory {
                     .collect()
             }
         };
-        let along = heading == Heading::AlongPath;
         let build = |knots: &[Knot]| -> Vec<Segment> {
-            knots.windows(2).map(|w| Self::segment(&w[0], &w[1], limits, along)).collect()
+            knots.windows(2).map(|w| Self::segment(&w[0], &w[1], limits, heading)).collect()
         };
         let mut segments = build(&knots);
         // A segment lengthened beyond its distance's pace (a turn on the spot timed by the yaw
@@ -323,9 +342,9 @@ impl Trajectory {
         knots
     }
 
-    /// The segment from `a` to `b` within `limits`; `along`: its heading is
-    /// [`Segment::yaw_along`], and that is what the yaw limits apply to.
-    fn segment(a: &Knot, b: &Knot, limits: &Limits, along: bool) -> Segment {
+    /// The segment from `a` to `b` within `limits`, the yaw limits applying to the heading
+    /// flown ([`Segment::heading_at`]), not only to the planned yaw.
+    fn segment(a: &Knot, b: &Knot, limits: &Limits, heading: Heading) -> Segment {
         let d = (b.at - a.at).norm();
         let turn = (b.yaw_rad - a.yaw_rad).abs();
         // A rest-to-rest quintic peaks at 15/8 of the mean rate and 10/sqrt(3) of the change over
@@ -346,15 +365,14 @@ impl Trajectory {
         for _ in 0..60 {
             let s = build(t);
             let dt = t / f64::from(LIMIT_STEPS);
-            let yaw_rate = |u: f64| if along { s.yaw_along_rate(u) } else { s.yaw.eval(u)[1] };
+            let yaw_rate = |u: f64| s.heading_at(u, heading).1;
             let within = (0..=LIMIT_STEPS).all(|k| {
                 let u = dt * f64::from(k);
                 let v = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[1]));
                 let acc = Vector3::from(std::array::from_fn(|i| s.axes[i].eval(u)[2]));
-                let yaw_accel = if along {
-                    (yaw_rate((u + dt / 2.0).min(t)) - yaw_rate((u - dt / 2.0).max(0.0))) / dt
-                } else {
-                    s.yaw.eval(u)[2]
+                let yaw_accel = match heading {
+                    Heading::Fixed(_) => s.yaw.eval(u)[2],
+                    _ => (yaw_rate((u + dt / 2.0).min(t)) - yaw_rate((u - dt / 2.0).max(0.0))) / dt,
                 };
                 v.norm() <= limits.speed_m_s * 1.001
                     && acc.norm() <= limits.accel_m_s2 * 1.001
@@ -395,19 +413,7 @@ impl Trajectory {
                 let position = Point3::new(e[0][0], e[1][0], e[2][0]);
                 let velocity = Vector3::new(e[0][1], e[1][1], e[2][1]);
                 let acceleration = Vector3::new(e[0][2], e[1][2], e[2][2]);
-                let [yaw, yaw_rate, _] = s.yaw.eval(u);
-                let (yaw_rad, yaw_rate_rad_s) = match self.heading {
-                    Heading::LockedOn(target) => {
-                        // Exactly at the target through the segment, not only at its ends.
-                        let to = target - position;
-                        let r2 = to.x * to.x + to.y * to.y;
-                        let locked = heading_of(&to).map_or(yaw, |h| unwrap_near(h, yaw));
-                        let rate = if r2 > 1e-9 { (to.y * velocity.x - to.x * velocity.y) / r2 } else { 0.0 };
-                        (locked, rate)
-                    }
-                    Heading::AlongPath => (s.yaw_along(u), s.yaw_along_rate(u)),
-                    Heading::Fixed(_) => (yaw, yaw_rate),
-                };
+                let (yaw_rad, yaw_rate_rad_s) = s.heading_at(u, self.heading);
                 return Some(Sample { position, velocity, acceleration, yaw_rad, yaw_rate_rad_s });
             }
             rest -= s.duration_s;
