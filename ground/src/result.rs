@@ -143,6 +143,14 @@ impl Observer {
             .min_by_key(|(t, _)| t.abs_diff(stamp_ns))
             .map(|(_, p)| *p)
     }
+
+    /// The vehicle's true speed at `stamp_ns`, from the true poses a tenth of a second either
+    /// side, m/s.
+    fn true_speed_at(&self, stamp_ns: u64) -> Option<f64> {
+        const HALF_NS: u64 = 50_000_000;
+        let (a, b) = (self.truth_at(stamp_ns.saturating_sub(HALF_NS))?, self.truth_at(stamp_ns + HALF_NS)?);
+        Some((b.translation.vector - a.translation.vector).norm() * 1e9 / (2 * HALF_NS) as f64)
+    }
 }
 
 /// A pose as JSON: position and quaternion.
@@ -173,6 +181,8 @@ pub struct ViewpointJson {
     pub position: Option<[f64; 3]>,
     /// Its true yaw then, rad.
     pub yaw_rad: Option<f64>,
+    /// Its true speed then, m/s (a corner captured in passing is not at rest).
+    pub speed_m_s: Option<f64>,
     /// Where the drone believed it was, m.
     pub estimated_position: Option<[f64; 3]>,
     /// A capture was published there.
@@ -388,6 +398,7 @@ impl MissionResult {
                             name: c.viewpoint.clone(),
                             position: truth.map(|p| [p.translation.x, p.translation.y, p.translation.z]),
                             yaw_rad: truth.map(|p| yaw(&p.rotation)),
+                            speed_m_s: seen.true_speed_at(c.header.stamp.as_ns()),
                             estimated_position: Some([estimate.x, estimate.y, estimate.z]),
                             captured: true,
                             marker_in_view: c.marker_in_view,

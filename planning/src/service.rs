@@ -31,6 +31,21 @@ fn point(p: &Point3<f64>) -> Point {
     Point { x: p.x, y: p.y, z: p.z }
 }
 
+/// A trajectory's segments as a plan reply carries them.
+pub fn segments_msg(trajectory: &Trajectory) -> Vec<TrajectorySegment> {
+    trajectory
+        .segments
+        .iter()
+        .map(|s| TrajectorySegment {
+            duration_s: s.duration_s,
+            x: s.axes[0].c,
+            y: s.axes[1].c,
+            z: s.axes[2].c,
+            yaw: s.yaw.c,
+        })
+        .collect()
+}
+
 /// The reply to a request: the path, and its trajectory at the requested cruise speed with the
 /// heading along the path.
 pub fn reply(
@@ -43,17 +58,7 @@ pub fn reply(
     let limits = Limits::cruising(request.cruise_speed_m_s);
     let start_yaw = request.start_velocity.y.atan2(request.start_velocity.x);
     let trajectory = if outcome.path.len() >= 2 {
-        Trajectory::through(&outcome.path, &limits, Heading::AlongPath, start_yaw)
-            .segments
-            .iter()
-            .map(|s| TrajectorySegment {
-                duration_s: s.duration_s,
-                x: s.axes[0].c,
-                y: s.axes[1].c,
-                z: s.axes[2].c,
-                yaw: s.yaw.c,
-            })
-            .collect()
+        segments_msg(&Trajectory::through(&outcome.path, &limits, Heading::AlongPath, start_yaw))
     } else {
         Vec::new()
     };

@@ -56,7 +56,34 @@ fn flies_as_the_paper(run: &LockstepRun) {
     assert!(h.moving_s > 10.0, "it flew: {h:?}");
     assert!(h.off_15_s <= 0.01 * h.moving_s, "the heading was off the direction of travel: {h:?}");
     assert_eq!(run.blind.voxels, 0, "flew into unseen space: {:?}", run.blind);
+    // The square in one trajectory: its corners captured in passing (the last as the drone comes
+    // to rest there), each capture with the whole marker in view.
+    let inspected = || run.result.markers.iter().filter(|m| m.status == "inspected");
+    for m in inspected() {
+        let speeds: Vec<String> =
+            m.viewpoints.iter().map(|v| format!("{} {:.3}", v.name, v.speed_m_s.unwrap_or(0.0))).collect();
+        println!("marker {}: m/s at the captures: {}", m.id, speeds.join(", "));
+    }
+    for m in inspected() {
+        for v in &m.viewpoints {
+            assert!(v.marker_in_view, "marker {}: not in view at {}", m.id, v.name);
+            let speed = v.speed_m_s.unwrap_or(0.0);
+            if ["TL", "TR", "BR"].contains(&v.name.as_str()) {
+                assert!(
+                    speed > CORNER_PASSING_M_S,
+                    "marker {}: stopped at {} ({speed:.3} m/s)",
+                    m.id,
+                    v.name
+                );
+            }
+        }
+    }
 }
+
+/// Slower than this at a corner is a stop, m/s: hovering for a capture, the drone drifts at
+/// 0.001-0.004 m/s; the square's first corner, entered from its centre with a 135 degree turn, is
+/// passed at about 0.02 m/s.
+const CORNER_PASSING_M_S: f64 = 0.01;
 
 #[test]
 fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {

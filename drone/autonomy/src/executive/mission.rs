@@ -23,6 +23,7 @@ struct Inspection {
     priority: BTreeMap<String, f64>,
     marker_side_m: Option<f64>,
     marker_sides_m: BTreeMap<String, f64>,
+    corners: Corners,
 }
 
 impl Default for Inspection {
@@ -39,6 +40,7 @@ impl Default for Inspection {
             priority: BTreeMap::new(),
             marker_side_m: None,
             marker_sides_m: BTreeMap::new(),
+            corners: Corners::Pass,
         }
     }
 }
@@ -72,8 +74,11 @@ pub struct Mission {
     pub library: TaskLibrary,
     /// Where the inspection viewpoints go (eqs. 3-4).
     pub viewpoints: ViewpointParams,
-    /// Hold this long at a viewpoint before the capture, s.
+    /// Hold this long at a viewpoint before the capture, s (at the square's corners only when
+    /// they are `Corners::Stop`).
     pub settle_s: f64,
+    /// How the square takes its corners.
+    pub corners: Corners,
     /// Priority of each marker id (the `priority` emphasis source); 0 if absent.
     pub priority: BTreeMap<u32, f64>,
     /// The printed marker sides the operator states.
@@ -88,6 +93,16 @@ pub struct Mission {
     pub idle_limit_s: f64,
     /// The look-around turns a full circle at each of these heights relative to the point, m.
     pub look_heights_m: Vec<f64>,
+}
+
+/// How the inspection square takes its corners.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Corners {
+    /// One trajectory through the four corners, a capture at each as the drone passes it.
+    Pass,
+    /// A leg to each corner, stopping and settling (`settle_s`) there for the capture.
+    Stop,
 }
 
 /// Printed marker sides the operator states in the mission file (`[inspection] marker_side_m`
@@ -168,6 +183,7 @@ impl Mission {
             library,
             viewpoints,
             settle_s: check("inspection.settle_s", inspection.settle_s, 0.0, 10.0)?,
+            corners: inspection.corners,
             priority,
             marker_sides: StatedSides { all_m, by_id_m },
             height_m: check("flight.height_m", flight.height_m, 0.3, 20.0)?,

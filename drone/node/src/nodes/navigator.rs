@@ -21,6 +21,9 @@ use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point,
 use uav_protocol::{Bus, BusError, Clock};
 
 use super::seen_ahead::{SeenReport, unseen_ahead};
+pub use through::Passed;
+
+mod through;
 use uav_planning::mirror::MapMirror;
 use uav_planning::offload::{OffloadConfig, OffloadPolicy};
 

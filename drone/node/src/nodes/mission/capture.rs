@@ -125,6 +125,8 @@ impl Camera {
 
 /// How long to wait between looks for a new image, ns.
 pub const POLL_NS: u64 = 100_000_000;
+/// The same in passing a corner, ns: under a frame period, so the image is the one after the pass.
+pub const PASSING_POLL_NS: u64 = 20_000_000;
 
 /// Patience in ns.
 pub fn patience_ns() -> u64 {

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use nalgebra::{Isometry3, Point3};
 use tokio::sync::watch;
 use uav_autonomy::executive::{
-    Assignment, Behaviour, Context, Decision, Executive, Item, NodeState, Outcome,
+    Assignment, Behaviour, Context, Corners, Decision, Executive, Item, NodeState, Outcome,
 };
 use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
 use uav_autonomy::map::OccupancyMap;
@@ -20,10 +20,10 @@ use uav_protocol::msg::{
     self, FcCommandKind, FcState, InspectionTarget, MissionPhase, PoseStamped, TaskState,
 };
 
-use super::capture::{Camera, POLL_NS, patience_ns};
+use super::capture::{Camera, PASSING_POLL_NS, POLL_NS, patience_ns};
 use super::{Ctx, Progress, fc, lock};
 use crate::nodes::fc::SAFETY_ACTION;
-use crate::nodes::navigator::{NavConfig, NavError, Navigator};
+use crate::nodes::navigator::{NavConfig, NavError, Navigator, Passed};
 
 /// Viewpoints keep this clear of the map's occupied voxels beyond the planning radius (itself the
 /// drone's radius plus a margin), m.
@@ -224,21 +224,53 @@ async fn capture(
     viewpoint: &str,
 ) -> Result<(), NavError> {
     nav.hover(mind.ctx.mission.settle_s).await?;
-    let since = mind.ctx.clock.now_ns();
-    loop {
-        if let Some(c) = camera.take(since, id, viewpoint, &target.world_from_marker, target.side_m) {
-            if !c.marker_in_view {
-                tracing::warn!("marker {id}: not fully in view at {viewpoint}");
-            }
-            camera.publish(&c).await?;
-            return Ok(());
-        }
-        if mind.ctx.clock.now_ns() > since + patience_ns() {
-            lock(&mind.progress).last_error = format!("marker {id}: no image at {viewpoint}");
-            return Ok(());
-        }
+    let since_ns = mind.ctx.clock.now_ns();
+    // Hovering between looks: offboard control needs the setpoints to go on.
+    while !shot(camera, mind, id, target, viewpoint, since_ns).await? {
         nav.hover(POLL_NS as f64 * 1e-9).await?;
     }
+    Ok(())
+}
+
+/// The capture at a corner passed at `since_ns`, while the flight goes on: from the first image
+/// stamped after it.
+async fn capture_passing(
+    camera: &mut Camera,
+    mind: &Mind,
+    id: u32,
+    target: &Target,
+    viewpoint: &str,
+    since_ns: u64,
+) -> Result<(), NavError> {
+    while !shot(camera, mind, id, target, viewpoint, since_ns).await? {
+        mind.ctx.clock.sleep(PASSING_POLL_NS).await;
+    }
+    Ok(())
+}
+
+/// Publishes the capture from the newest image stamped at or after `since_ns` (true); or says
+/// there is none yet (false), or none within the camera's patience (true, noted in the mission's
+/// last error: a missing image is not a failed inspection).
+async fn shot(
+    camera: &mut Camera,
+    mind: &Mind,
+    id: u32,
+    target: &Target,
+    viewpoint: &str,
+    since_ns: u64,
+) -> Result<bool, NavError> {
+    if let Some(c) = camera.take(since_ns, id, viewpoint, &target.world_from_marker, target.side_m) {
+        if !c.marker_in_view {
+            tracing::warn!("marker {id}: not fully in view at {viewpoint}");
+        }
+        camera.publish(&c).await?;
+        return Ok(true);
+    }
+    if mind.ctx.clock.now_ns() > since_ns + patience_ns() {
+        lock(&mind.progress).last_error = format!("marker {id}: no image at {viewpoint}");
+        return Ok(true);
+    }
+    Ok(false)
 }
 
 /// Nearer than this to the take-off place, the drone lands where it is, m.
@@ -287,7 +319,8 @@ async fn approach(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, id:
 }
 
 /// The square TL, TR, BR, BL with the heading locked on the marker (the second trajectory), a
-/// capture at each corner.
+/// capture at each corner: one trajectory through them, captured in passing (`Corners::Pass`;
+/// what a cut flight left is flown corner by corner), or a leg to each, stopping there.
 async fn square(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) -> Result<(), String> {
     let (mut target, mut vps) = mind.place(id, nav.map()).await?;
     // The camera has looked at the marker, not beside the drone: where the map has not seen the
@@ -298,11 +331,36 @@ async fn square(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) 
         nav.look_around().await.map_err(|e| format!("looking around: {e}"))?;
         (target, vps) = mind.place(id, nav.map()).await?;
     }
-    let marker = Point3::from(target.world_from_marker.translation.vector);
-    for v in &vps.square {
-        nav.fly_to_with(&v.position, Heading::LockedOn(marker))
-            .await
-            .map_err(|e| format!("{}: {e}", v.name))?;
+    let heading = Heading::LockedOn(Point3::from(target.world_from_marker.translation.vector));
+    let mut passed = 0;
+    if mind.ctx.mission.corners == Corners::Pass {
+        let corners: Vec<Point3<f64>> = vps.square.iter().map(|v| v.position).collect();
+        // Room for every corner: the flight never waits on the captures.
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<Passed>(corners.len().max(1));
+        let flying = &mut *nav;
+        let fly = async move {
+            // `tx` goes when the flight ends, and with it the captures' wait.
+            let flown = flying.fly_through(&corners, heading, &tx).await;
+            drop(tx);
+            flown
+        };
+        let shoot = async {
+            while let Some((k, at_ns)) = rx.recv().await {
+                capture_passing(camera, mind, id, &target, vps.square[k].name, at_ns).await?;
+            }
+            Ok::<(), NavError>(())
+        };
+        let (flown, shot) = tokio::join!(fly, shoot);
+        passed = flown.map_err(|e| format!("square: {e}"))?;
+        shot.map_err(|e| e.to_string())?;
+        if passed < vps.square.len() {
+            tracing::info!(
+                "marker {id}: the square was cut after {passed} corners: the rest corner by corner"
+            );
+        }
+    }
+    for v in &vps.square[passed..] {
+        nav.fly_to_with(&v.position, heading).await.map_err(|e| format!("{}: {e}", v.name))?;
         capture(nav, camera, mind, id, &target, v.name).await.map_err(|e| e.to_string())?;
     }
     Ok(())
