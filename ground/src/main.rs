@@ -137,7 +137,7 @@ enum Command {
         /// World file in the shared schema.
         #[arg(long, value_name = "FILE", default_value = "config/worlds/plant_20x10.json")]
         world: PathBuf,
-        /// Simulation speed-up (the plant's mission is about 800 simulated seconds).
+        /// Simulation speed-up (the plant's mission is about 750 simulated seconds).
         #[arg(long, value_name = "X", default_value_t = 5.0, value_parser = uav_protocol::cli::positive)]
         speed: f64,
         /// Output folder for logs and results.
