@@ -2,6 +2,7 @@
 //! replay, the Rerun viewer bridge, the inspection report and the ground planner host, plus the
 //! one-command demo that starts simulator, drone and ground together.
 
+pub mod command;
 pub mod config;
 pub mod control;
 pub mod demo;

@@ -10,14 +10,16 @@ use std::fmt::Write as _;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use crate::command::Command;
 use anyhow::Context;
 use uav_protocol::codec::decode;
 use uav_protocol::msg::{
-    InspectionCapture, InspectionTarget, MissionPhase, MissionStatus, PointCloud2, PoseStamped,
+    ExecutiveState, InspectionCapture, InspectionTarget, MissionPhase, MissionStatus, PointCloud2,
+    PoseStamped,
 };
 
 /// Time s, position m, yaw rad and the executive's command then.
-type TrackPoint = (f64, [f64; 3], f64, MissionPhase);
+type TrackPoint = (f64, [f64; 3], f64, Command);
 /// One plotted quantity of a track point.
 type Axis = fn(&TrackPoint) -> f64;
 
@@ -28,6 +30,7 @@ struct Flight {
     track: Vec<TrackPoint>,
     status: Option<MissionStatus>,
     phase: MissionPhase,
+    executive: Option<ExecutiveState>,
     captures: Vec<InspectionCapture>,
     targets: BTreeMap<u32, InspectionTarget>,
     cloud: Vec<[f32; 2]>,
@@ -50,16 +53,6 @@ pub struct Report {
 
 /// Track points closer in time than this are thinned out, s.
 const TRACK_PERIOD_S: f64 = 0.2;
-
-fn command(phase: MissionPhase) -> (&'static str, &'static str) {
-    match phase {
-        MissionPhase::TakingOff => ("take-off", "#e69f00"),
-        MissionPhase::Exploring => ("exploration", "#0072b2"),
-        MissionPhase::Inspecting => ("inspection", "#d55e00"),
-        MissionPhase::Landing => ("landing", "#009e73"),
-        _ => ("idle", "#999999"),
-    }
-}
 
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
@@ -94,13 +87,18 @@ fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
                 {
                     let q = p.pose.position;
                     let yaw = p.pose.orientation.to_unit().map_or(0.0, |u| u.euler_angles().2);
-                    f.track.push((t, [q.x, q.y, q.z], yaw, f.phase));
+                    f.track.push((t, [q.x, q.y, q.z], yaw, Command::of(f.phase, f.executive.as_ref())));
                 }
             }
             "mission/status" => {
                 if let Ok(s) = decode::<MissionStatus>(&m.data) {
                     f.phase = s.phase;
                     f.status = Some(s);
+                }
+            }
+            "executive" => {
+                if let Ok(e) = decode::<ExecutiveState>(&m.data) {
+                    f.executive = Some(e);
                 }
             }
             "capture" => {
@@ -182,12 +180,12 @@ impl Frame {
 }
 
 fn legend(svg: &mut String, x: f64, y: f64) {
-    for (k, phase) in
-        [MissionPhase::TakingOff, MissionPhase::Exploring, MissionPhase::Inspecting, MissionPhase::Landing]
+    for (k, command) in
+        [Command::TakeOff, Command::Exploration, Command::Approach, Command::Square, Command::Landing]
             .into_iter()
             .enumerate()
     {
-        let (name, color) = command(phase);
+        let (name, color) = (command.name(), command.css());
         let dx = x + k as f64 * 110.0;
         let _ = write!(
             svg,
@@ -238,7 +236,7 @@ fn top_view(f: &Flight) -> String {
             frame.y(a.1[1]),
             frame.x(b.1[0]),
             frame.y(b.1[1]),
-            command(b.3).1
+            b.3.css()
         );
     }
     for c in &f.captures {
@@ -295,7 +293,7 @@ fn timeline(f: &Flight) -> String {
                 r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{}"/>"#,
                 frame.x(p.0),
                 frame.y(value(p)),
-                command(p.3).1
+                p.3.css()
             );
         }
         frame.axes(&mut svg, if k == 3 { "time (s)" } else { "" }, label);

@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::command::Command;
 use anyhow::Context;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 use uav_autonomy::world::World;
@@ -61,18 +62,16 @@ struct DroneView {
     last_cloud_ns: Option<u64>,
     last_image_ns: Option<u64>,
     phase: MissionPhase,
+    executive: Option<ExecutiveState>,
+    /// The command the plots are coloured by now.
+    command: Command,
     executive_text: String,
 }
 
-/// The executive's command as the paper's figures colour it.
-fn command(phase: MissionPhase) -> (&'static str, rerun::Color) {
-    match phase {
-        MissionPhase::TakingOff => ("take-off", rerun::Color::from_rgb(230, 159, 0)),
-        MissionPhase::Exploring => ("exploration", rerun::Color::from_rgb(0, 114, 178)),
-        MissionPhase::Inspecting => ("inspection", rerun::Color::from_rgb(213, 94, 0)),
-        MissionPhase::Landing => ("landing", rerun::Color::from_rgb(0, 158, 115)),
-        _ => ("idle", rerun::Color::from_rgb(150, 150, 150)),
-    }
+/// The colour of `command` in the viewer.
+fn color_of(command: Command) -> rerun::Color {
+    let [r, g, b] = command.rgb();
+    rerun::Color::from_rgb(r, g, b)
 }
 
 fn f32s(p: &uav_protocol::msg::Point) -> [f32; 3] {
@@ -177,7 +176,7 @@ impl Viewer {
         }
         d.last_plot_ns = stamp;
         d.trail.push(f32s(&m.pose.position));
-        let (name, _) = command(d.phase);
+        let name = d.command.name();
         let trail = d.trail.clone();
         let yaw = m.pose.orientation.to_unit().map_or(0.0, |u| u.euler_angles().2);
         let p = m.pose.position;
@@ -189,14 +188,22 @@ impl Viewer {
         Ok(())
     }
 
-    /// The mission status: the command that colours the plots.
+    /// The mission status: with the executive's running behaviour, the command that colours the
+    /// plots.
     pub fn status(&mut self, id: &str, m: &MissionStatus) -> anyhow::Result<()> {
+        self.drone(id).phase = m.phase;
+        self.recolour(id)
+    }
+
+    /// Starts the plots' series of the command now, if it changed.
+    fn recolour(&mut self, id: &str) -> anyhow::Result<()> {
         let d = self.drone(id);
-        if d.phase == m.phase {
+        let command = Command::of(d.phase, d.executive.as_ref());
+        if d.command == command {
             return Ok(());
         }
-        d.phase = m.phase;
-        let (name, color) = command(m.phase);
+        d.command = command;
+        let (name, color) = (command.name(), color_of(command));
         for axis in ["x", "y", "z", "yaw"] {
             self.rec.log_static(
                 format!("plots/{id}/{axis}/{name}"),
@@ -390,6 +397,9 @@ impl Viewer {
             let emphasis = if n.concrete { format!(" (emphasis {:.2})", n.emphasis) } else { String::new() };
             let _ = writeln!(text, "{}- {} `{}`{emphasis}{why}", "  ".repeat(depth), state, n.name);
         }
+        let d = self.drone(id);
+        d.executive = Some(m.clone());
+        self.recolour(id)?;
         let d = self.drone(id);
         if d.executive_text == text {
             return Ok(());
