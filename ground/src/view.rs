@@ -8,7 +8,7 @@
 //! - `camera/<id>/image` with `camera/<id>/detections` drawn on it, `captures/<id>/<m>/<viewpoint>`;
 //! - `executive/<id>`: the task tree, the running node and why the others wait;
 //! - `plots/<id>/{x,y,z,yaw}/<command>`: position and yaw coloured by the executive's command
-//!   (take-off, exploration, inspection, landing), like the paper's Figs. 7 and 8.
+//!   (take-off, exploration, approach, square, landing), like the paper's Figs. 7 and 8.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
