@@ -2,6 +2,7 @@
 //! the inspection's two trajectories (the approach, then the square) and landing. One home for the
 //! report's plots and the viewer's.
 
+use uav_autonomy::executive::Behaviour;
 use uav_protocol::msg::{ExecutiveState, MissionPhase};
 
 /// What the executive has the drone do.
@@ -31,7 +32,7 @@ impl Command {
             MissionPhase::Exploring => Self::Exploration,
             MissionPhase::Inspecting => {
                 let behaviour = state.and_then(ExecutiveState::active).map(|n| n.behaviour.as_str());
-                if behaviour == Some("inspect_square") { Self::Square } else { Self::Approach }
+                if behaviour == Some(Behaviour::InspectSquare.name()) { Self::Square } else { Self::Approach }
             }
             MissionPhase::Landing => Self::Landing,
             _ => Self::Idle,

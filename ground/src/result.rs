@@ -373,7 +373,8 @@ impl MissionResult {
         let markers: Vec<MarkerJson> = ids
             .into_iter()
             .map(|id| {
-                let truth = world.markers.iter().find(|m| m.id == id).map(|m| {
+                let true_marker = world.markers.iter().find(|m| m.id == id);
+                let truth = true_marker.map(|m| {
                     PoseJson::from(&marker_frame(
                         nalgebra::Vector3::from(m.center),
                         nalgebra::Vector3::from(m.normal),
@@ -424,7 +425,7 @@ impl MissionResult {
                     estimated_pose: estimated.as_ref().map(PoseJson::from),
                     true_pose: truth,
                     side_m: seen.targets.get(&id).map(|t| t.marker_side_m),
-                    true_side_m: world.markers.iter().find(|m| m.id == id).map(|m| m.side_m),
+                    true_side_m: true_marker.map(|m| m.side_m),
                     viewpoints,
                     drone: drone_id.to_string(),
                 }

@@ -11,7 +11,7 @@ use std::time::Duration;
 use nalgebra::Point3;
 use uav_autonomy::map::MapParams;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
-use uav_autonomy::plan::trajectory::{Heading, Limits, Quintic, Segment, Trajectory};
+use uav_autonomy::plan::trajectory::{Heading, Limits, Quintic, Sample, Segment, Trajectory};
 use uav_autonomy::world::Bounds;
 use uav_fc::frames::wrap_pi;
 use uav_protocol::bus::{Publisher, Subscriber};
@@ -279,6 +279,18 @@ impl CpuWindow {
 
 fn point(p: &Point3<f64>) -> Point {
     Point { x: p.x, y: p.y, z: p.z }
+}
+
+/// The setpoint of trajectory sample `s`, stamped `stamp_ns`.
+fn setpoint_of(s: &Sample, stamp_ns: u64) -> Setpoint {
+    Setpoint {
+        header: Header::new(stamp_ns, "world"),
+        position: point(&s.position),
+        velocity: s.velocity.into(),
+        acceleration: s.acceleration.into(),
+        yaw_rad: s.yaw_rad,
+        yaw_rate_rad_s: s.yaw_rate_rad_s,
+    }
 }
 
 /// Keeps `q` among the unseen points looked at (`flown`: and flown into), the newest
@@ -590,9 +602,14 @@ impl Navigator {
     /// True if the trajectory from `t` on (up to the lookahead: by default all that remains) is free
     /// in the mirror.
     fn ahead_is_free(&self, trajectory: &Trajectory, t: f64) -> bool {
+        self.free_between(trajectory, t, t + self.config.lookahead_s)
+    }
+
+    /// True if the trajectory from `t` to `end_s` (or its end) is free in the mirror.
+    fn free_between(&self, trajectory: &Trajectory, t: f64, end_s: f64) -> bool {
         let env = Environment::map(self.mirror.map().clone(), self.bounds, UnknownPolicy::Free);
         let validity = Validity::new(&env, DroneShape::Sphere { radius_m: self.config.radius_m }, 0.0, 0.05);
-        let end = trajectory.duration_s().min(t + self.config.lookahead_s);
+        let end = trajectory.duration_s().min(end_s);
         let mut u = t;
         let mut previous: Option<Point3<f64>> = None;
         let mut start_clearance_m = None;
@@ -719,15 +736,7 @@ impl Navigator {
                     (from, yaw) = self.last_setpoint.unwrap_or((from, yaw));
                     break;
                 }
-                let sp = Setpoint {
-                    header: Header::new(self.clock.now_ns(), "world"),
-                    position: point(&s.position),
-                    velocity: s.velocity.into(),
-                    acceleration: s.acceleration.into(),
-                    yaw_rad: s.yaw_rad,
-                    yaw_rate_rad_s: s.yaw_rate_rad_s,
-                };
-                self.send(sp).await?;
+                self.send(setpoint_of(&s, self.clock.now_ns())).await?;
                 (from, yaw) = (s.position, s.yaw_rad);
                 if t >= trajectory.duration_s() {
                     let (at, at_yaw) = self.pose_now().await?;

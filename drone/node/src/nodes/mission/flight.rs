@@ -232,22 +232,6 @@ async fn capture(
     Ok(())
 }
 
-/// The capture at a corner passed at `since_ns`, while the flight goes on: from the first image
-/// stamped after it.
-async fn capture_passing(
-    camera: &mut Camera,
-    mind: &Mind,
-    id: u32,
-    target: &Target,
-    viewpoint: &str,
-    since_ns: u64,
-) -> Result<(), NavError> {
-    while !shot(camera, mind, id, target, viewpoint, since_ns).await? {
-        mind.ctx.clock.sleep(PASSING_POLL_NS).await;
-    }
-    Ok(())
-}
-
 /// Publishes the capture from the newest image stamped at or after `since_ns` (true); or says
 /// there is none yet (false), or none within the camera's patience (true, noted in the mission's
 /// last error: a missing image is not a failed inspection).
@@ -345,8 +329,11 @@ async fn square(nav: &mut Navigator, camera: &mut Camera, mind: &Mind, id: u32) 
             flown
         };
         let shoot = async {
+            // Each from the first image after the corner was passed, while the flight goes on.
             while let Some((k, at_ns)) = rx.recv().await {
-                capture_passing(camera, mind, id, &target, vps.square[k].name, at_ns).await?;
+                while !shot(camera, mind, id, &target, vps.square[k].name, at_ns).await? {
+                    mind.ctx.clock.sleep(PASSING_POLL_NS).await;
+                }
             }
             Ok::<(), NavError>(())
         };

@@ -7,17 +7,17 @@ use nalgebra::Point3;
 use tokio::sync::mpsc::Sender;
 use uav_autonomy::plan::trajectory::{Heading, Trajectory};
 use uav_protocol::clock::{NS_PER_S, secs_to_ns};
-use uav_protocol::msg::{Header, PlanReply, PlanStatus, Setpoint};
+use uav_protocol::msg::{Header, PlanReply, PlanStatus};
 
-use super::{NavError, Navigator, point, unseen_ahead};
+use super::{NavError, Navigator, point, setpoint_of, unseen_ahead};
 
 /// A corner passed: its index in the corners flown, and when, ns.
 pub type Passed = (usize, u64);
 
 impl Navigator {
     /// Flies from where the drone is through `corners` in one trajectory with `heading`, sending
-    /// each corner on `passed` (with room for them all) as the setpoint passes it (the last as it comes to rest there).
-    /// Returns how many corners it passed: all, or fewer where it was cut short (the way through
+    /// each corner on `passed` (with room for them all) as the setpoint passes it (the last as it
+    /// comes to rest there). Returns how many corners it passed: all, or fewer where it was cut short (the way through
     /// blocked or unseen in the map, a hold, a map that stopped following), stopped on the
     /// trajectory.
     pub async fn fly_through(
@@ -32,7 +32,7 @@ impl Navigator {
         path.extend_from_slice(corners);
         let trajectory = Trajectory::through(&path, &self.limits(), heading, yaw);
         self.drain().await;
-        if !self.whole_is_free(&trajectory) {
+        if !self.free_between(&trajectory, 0.0, f64::INFINITY) {
             return Ok(0);
         }
         self.publish_plan(&self.reply_of(&path, &trajectory)).await;
@@ -61,15 +61,7 @@ impl Navigator {
                 self.brake(&trajectory, t).await?;
                 break;
             }
-            self.send(Setpoint {
-                header: Header::new(self.clock.now_ns(), "world"),
-                position: point(&s.position),
-                velocity: s.velocity.into(),
-                acceleration: s.acceleration.into(),
-                yaw_rad: s.yaw_rad,
-                yaw_rate_rad_s: s.yaw_rate_rad_s,
-            })
-            .await?;
+            self.send(setpoint_of(&s, self.clock.now_ns())).await?;
             while done < corners.len() && t >= pass_s[done] {
                 // A channel with room for every corner; one whose receiver is gone (the caller
                 // stopped listening) loses only the report.
@@ -80,13 +72,6 @@ impl Navigator {
             self.clock.sleep_until(next).await;
         }
         Ok(done)
-    }
-
-    /// True if all of `trajectory` is free in the mirror (window by window of the lookahead).
-    fn whole_is_free(&self, trajectory: &Trajectory) -> bool {
-        let window_s = self.config.lookahead_s.max(0.5);
-        let windows = (trajectory.duration_s() / window_s).ceil() as usize;
-        (0..=windows).all(|k| self.ahead_is_free(trajectory, k as f64 * window_s))
     }
 
     /// The square as a plan, for the ground and the recording.
