@@ -8,5 +8,6 @@ pub mod campaign;
 pub mod heading;
 pub mod inspection;
 pub mod lockstep;
+pub mod operator;
 pub mod plant_scans;
 pub mod trace;

@@ -52,6 +52,8 @@ pub struct LockstepMission {
     pub marker_sizes: std::collections::BTreeMap<u32, f64>,
     /// Write the flight to this CSV file ([`crate::trace`]).
     pub trace: Option<std::path::PathBuf>,
+    /// An operator holds and resumes once in each of these ([`crate::operator`]).
+    pub hold_in: Vec<String>,
 }
 
 /// When the ground station is away: its liveliness token is undeclared at `from_s` and a new
@@ -79,6 +81,7 @@ impl LockstepMission {
             ground_away: None,
             marker_sizes: std::collections::BTreeMap::new(),
             trace: None,
+            hold_in: Vec::new(),
         }
     }
 }
@@ -102,6 +105,8 @@ pub struct LockstepRun {
     pub blind: crate::blind::BlindReport,
     /// The true heading against the true direction of travel in transit ([`crate::heading`]).
     pub heading: crate::heading::HeadingReport,
+    /// The operator's holds ([`LockstepMission::hold_in`]).
+    pub holds: Vec<crate::operator::HeldIn>,
 }
 
 /// Counts runs in this process, so each registers its own MAVLink link name.
@@ -171,6 +176,17 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     let (held_tx, held) = watch::channel(None);
     let presence =
         tokio::spawn(ground_presence(bus.clone(), clock.clone(), id.clone(), ground, m.ground_away, held_tx));
+    let (holds_tx, holds) = watch::channel(Vec::new());
+    let operator = (!m.hold_in.is_empty()).then(|| {
+        let run = crate::operator::hold_in_each(
+            bus.clone(),
+            clock.clone(),
+            id.clone(),
+            m.hold_in.clone(),
+            holds_tx,
+        );
+        tokio::spawn(run)
+    });
     let (notes_tx, notes) = watch::channel(Vec::new());
     let noting = tokio::spawn(notes_of(bus.subscriber(&keys::mission_status(&id)).await?, notes_tx));
     let tracing = match m.trace.clone() {
@@ -198,6 +214,13 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         return Err(e.context("the ground's presence"));
     }
     let away_hold = *held.borrow();
+    if let Some(operator) = operator {
+        operator.abort();
+        if let Ok(Err(e)) = operator.await {
+            return Err(e.context("the operator"));
+        }
+    }
+    let holds = holds.borrow().clone();
     noting.abort();
     if let Some(t) = tracing {
         t.abort();
@@ -219,6 +242,7 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         notes,
         blind,
         heading,
+        holds,
     })
 }
 

@@ -103,6 +103,50 @@ fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
     );
 }
 
+/// Farthest a held vehicle may move once it has settled, m (the position hold's own wander).
+const HELD_STILL_M: f64 = 0.15;
+
+/// The operator holds once in each phase of the arena mission and resumes: as the take-off starts
+/// (the hold takes effect at its height), in transit, in the approach, in the square, and as a
+/// capture is taken. Each hold is answered, shown as `Holding` throughout, stops the vehicle within
+/// 10 s and keeps it still for 5 s, and resumes into the flight's own phase; the mission still
+/// inspects everything.
+#[test]
+fn holds_and_resumes_in_every_phase_in_lockstep() {
+    use uav_e2e::operator::CAPTURE;
+    use uav_protocol::msg::MissionPhase;
+    let (_, _, mut m) = mission("arena_5x5.json", "arena.toml", 900.0);
+    let triggers = ["takeoff", "fly_to", "approach", "inspect_square", CAPTURE];
+    m.hold_in = triggers.map(String::from).into();
+    let run = fly(&m).unwrap();
+    for h in &run.holds {
+        let (stop_s, moved_m) = (h.stop_s, h.moved_m);
+        println!(
+            "{}: {:?}, shown {:?}, stopped in {stop_s:.1} s, moved {moved_m:.3} m",
+            h.trigger, h.hold, h.shown
+        );
+    }
+    let mut held: Vec<&str> = run.holds.iter().map(|h| h.trigger.as_str()).collect();
+    held.sort_unstable();
+    let mut all = triggers;
+    all.sort_unstable();
+    assert_eq!(held, all, "a hold in each");
+    for h in &run.holds {
+        assert!(h.hold.0, "{}: hold refused: {}", h.trigger, h.hold.1);
+        assert_eq!(h.shown, [MissionPhase::Holding], "{}: the status while held", h.trigger);
+        assert!(h.stop_s.is_finite(), "{}: did not stop", h.trigger);
+        assert!(h.moved_m < HELD_STILL_M, "{}: moved {:.3} m while held", h.trigger, h.moved_m);
+        let (accepted, reason, phase) = &h.resume;
+        assert!(accepted, "{}: resume refused: {reason}", h.trigger);
+        assert!(
+            matches!(phase, MissionPhase::Exploring | MissionPhase::Inspecting),
+            "{}: resumed into {phase:?}",
+            h.trigger
+        );
+    }
+    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+}
+
 /// The paper's real experiment: its arena with 0.1 m markers, the side stated in the mission file
 /// (never read from the world). Each marker is placed by the stated side, so its viewpoints fall
 /// where the true marker puts them.

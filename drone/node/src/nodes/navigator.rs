@@ -367,6 +367,20 @@ impl Navigator {
         Ok(true)
     }
 
+    /// If paused: holds where it was told to be (the last setpoint, or the pose) until released
+    /// (true), else false at once. The flight calls it between behaviours, so a hold that came in
+    /// a take-off or a capture takes effect as that ends.
+    pub async fn hold_while_paused(&mut self) -> Result<bool, NavError> {
+        if !self.pause.as_ref().is_some_and(|p| *p.borrow()) {
+            return Ok(false);
+        }
+        let (at, yaw) = match self.last_setpoint {
+            Some(s) => s,
+            None => self.pose_now().await?,
+        };
+        self.held(&at, yaw).await
+    }
+
     /// How old the map is: since the newest depth frame in it (or, with none yet, forever), s.
     fn map_age_s(&self) -> f64 {
         self.map_stamp_ns

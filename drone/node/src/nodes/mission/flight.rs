@@ -560,6 +560,10 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
                 Behaviour::FlyTo | Behaviour::LookAround | Behaviour::Hover => MissionPhase::Exploring,
             };
         }
+        // A hold that came as the last behaviour ended (a take-off, a capture) holds here.
+        if let Err(e) = nav.hold_while_paused().await {
+            return fail(e.to_string());
+        }
         tracing::info!("mission: {} ({})", mind.exec.nodes()[a.node].name, a.behaviour.name());
         let ended = tokio::select! {
             biased;

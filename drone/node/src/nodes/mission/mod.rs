@@ -2,10 +2,12 @@
 //! built-in explore-and-inspect one): take-off, the exploration points, the inspection of every target
 //! the detection node raises (approach, then the square with the camera locked on the marker, a
 //! capture at each viewpoint), landing. `stop` and `land` end it and land; `hold` stops the flight
-//! where it is and `resume` goes on (replanning from there); `abort` holds, ends the mission and
-//! lands. `mission/status` and the executive's state (`uav/<id>/executive`) go out at 2 Hz.
+//! where it is in any flying phase and `resume` goes on (replanning from there); `abort` holds, ends
+//! the mission and lands. `mission/status` and the executive's state (`uav/<id>/executive`) go out
+//! at 2 Hz. What the node decides itself is [`control::Control`]'s; the flight runs as its own task.
 
 mod capture;
+mod control;
 mod flight;
 
 use std::sync::{Arc, Mutex, PoisonError};
@@ -13,23 +15,27 @@ use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
 use tokio::sync::watch;
+use uav_autonomy::executive::{DEFAULT_MISSION, Mission, StatedSides};
 use uav_autonomy::fleet::Area;
 use uav_autonomy::map::MapParams;
 use uav_autonomy::world::World;
-use uav_protocol::clock::{NS_PER_S, secs_to_ns};
+use uav_protocol::bus::Publisher;
+use uav_protocol::clock::{NS_PER_S, ns_to_secs};
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{
-    self, CommandKind, ExecutiveState, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommandAck,
+    self, ExecutiveState, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommand, MissionCommandAck,
     MissionPhase, MissionStatus,
 };
 use uav_protocol::{Bus, BusError, Clock};
 
 use super::navigator::NavConfig;
 use crate::config_detection::DetectionConfig;
-use crate::config_mission::{GroundLost, MissionConfig};
-use uav_autonomy::executive::{DEFAULT_MISSION, Mission, StatedSides};
+use crate::config_mission::MissionConfig;
+use control::{Control, GroundAction, Verdict};
 
-/// Progress of the running mission, shared by the flight and the command server.
+/// What the running flight reports, read by the node for the status. The flight is the only writer
+/// of `phase` and the counters; the node resets it at a start and notes the ground link's events in
+/// `last_error`.
 #[derive(Debug, Clone, Default)]
 struct Progress {
     phase: MissionPhase,
@@ -37,7 +43,6 @@ struct Progress {
     found: u32,
     inspected: u32,
     skipped: u32,
-    distance_m: f64,
     started_ns: u64,
     last_error: String,
     /// Plans computed onboard and on the ground.
@@ -61,65 +66,6 @@ async fn fc(bus: &Bus, id: &Id, command: FcCommandKind, altitude_m: f64) -> Resu
     let ack: FcCommandAck =
         bus.query(&keys::fc_cmd(id), &cmd, Duration::from_mins(2)).await.map_err(|e| e.to_string())?;
     if ack.accepted { Ok(()) } else { Err(ack.reason) }
-}
-
-/// Ends the running flight, if any, and lands; the phase is `done` once down.
-async fn end_and_land(
-    flight: &mut Option<tokio::task::JoinHandle<()>>,
-    progress: &Mutex<Progress>,
-    bus: &Bus,
-    id: &Id,
-    done: MissionPhase,
-) -> Result<(), String> {
-    if let Some(f) = flight.take() {
-        f.abort();
-    }
-    lock(progress).phase = MissionPhase::Landing;
-    fc(bus, id, FcCommandKind::Land, 0.0).await?;
-    lock(progress).phase = done;
-    Ok(())
-}
-
-/// The ground stations alive, from their liveliness tokens.
-#[derive(Debug, Default)]
-struct GroundLink {
-    alive: std::collections::BTreeSet<Id>,
-    /// When the last one went (none if one is alive, or none was ever seen).
-    lost_since_ns: Option<u64>,
-    /// The lost-link action was taken for this loss.
-    handled: bool,
-    /// The mission holds because of it.
-    held: bool,
-}
-
-impl GroundLink {
-    /// Takes in a liveliness change; if this brought a ground back after a loss, how long it was
-    /// lost, s.
-    fn update(&mut self, event: uav_protocol::bus::Liveliness, now_ns: u64) -> Option<f64> {
-        match event {
-            uav_protocol::bus::Liveliness::Alive(g) => {
-                self.alive.insert(g);
-                self.handled = false;
-                self.lost_since_ns.take().map(|t| now_ns.saturating_sub(t) as f64 / NS_PER_S as f64)
-            }
-            uav_protocol::bus::Liveliness::Gone(g) => {
-                self.alive.remove(&g);
-                if self.alive.is_empty() && self.lost_since_ns.is_none() {
-                    self.lost_since_ns = Some(now_ns);
-                }
-                None
-            }
-        }
-    }
-
-    fn ok(&self) -> bool {
-        !self.alive.is_empty()
-    }
-
-    /// How long every ground has been gone, s.
-    fn lost_for_s(&self, now_ns: u64) -> Option<f64> {
-        self.lost_since_ns.map(|t| now_ns.saturating_sub(t) as f64 / NS_PER_S as f64)
-    }
 }
 
 /// What a flight needs of the node.
@@ -164,193 +110,242 @@ pub async fn run(
     clock: Clock,
     mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
-    let MissionSetup { world, area, map, nav, detection, body_from_rgb, config } = setup;
     let grounds = bus.liveliness_events(&keys::Key::all(&keys::GROUND_ALIVE)).await?;
-    let mut link = GroundLink::default();
     let commands = bus.queryable(&keys::cmd(&id)).await?;
-    let mut status = bus.publisher(&keys::mission_status(&id)).await?;
-    let mut executive = bus.publisher(&keys::executive(&id)).await?;
     let poses = bus.subscriber(&keys::pose(&id)).await?;
-    // Distance flown: the pose at each status tick, steps under 5 cm being noise.
-    let mut anchor: Option<Point3<f64>> = None;
-    let mut mission_name = String::new();
-    // The marker sides the last mission started states: perception reads them from the status.
-    let mut stated = StatedSides::default();
-    let progress = Arc::new(Mutex::new(Progress::default()));
-    let mut flight: Option<tokio::task::JoinHandle<()>> = None;
-    let (pause, pause_rx) = watch::channel(false);
-    let period = secs_to_ns(0.5);
-    let mut next = clock.now_ns();
-    let total = world.exploration_points.len() as u32;
+    let mut node = Shell {
+        status: bus.publisher(&keys::mission_status(&id)).await?,
+        executive: bus.publisher(&keys::executive(&id)).await?,
+        pause: watch::channel(false).0,
+        control: Control::default(),
+        progress: Arc::new(Mutex::new(Progress::default())),
+        flight: None,
+        distance: Distance::default(),
+        mission_name: String::new(),
+        stated: StatedSides::default(),
+        next_status_ns: clock.now_ns(),
+        setup,
+        id,
+        bus,
+        clock,
+    };
     loop {
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             event = grounds.recv() => {
                 let Ok(event) = event else { break };
-                if let Some(lost_s) = link.update(event, clock.now_ns()) && link.held {
-                    // The ground is back: a hold for its sake ends.
-                    link.held = false;
-                    let mut p = lock(&progress);
-                    if p.phase == MissionPhase::Holding {
-                        p.phase = MissionPhase::Exploring;
-                        p.last_error = format!("ground link lost for {lost_s:.1} s: held until a ground station came back");
-                        pause.send_replace(false);
-                        tracing::info!("mission: a ground station is back after {lost_s:.1} s; going on");
-                    }
-                }
+                node.on_ground(event);
             }
             request = commands.recv() => {
                 let Ok((cmd, request)) = request else { break };
-                let phase = lock(&progress).phase;
-                let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
-                let (accepted, reason) = match cmd.command {
-                    CommandKind::Start if busy => (false, format!("a mission is already running ({phase:?})")),
-                    CommandKind::Start => match Mission::parse(if cmd.mission.is_empty() { DEFAULT_MISSION } else { &cmd.mission }, "mission") {
-                        Err(e) => (false, format!("bad mission: {e}")),
-                        Ok(mission) => {
-                            *lock(&progress) = Progress { started_ns: clock.now_ns(), ..Progress::default() };
-                            pause.send_replace(false);
-                            anchor = None;
-                            mission_name = format!("{} in {}", mission.library.name, world.name);
-                            stated = mission.marker_sides.clone();
-                            // The status (and with it the stated sides) goes out now.
-                            next = clock.now_ns();
-                            let ctx = Ctx { id: id.clone(), bus: bus.clone(), clock: clock.clone(), world: world.clone(), area, map: map.clone(), nav: nav.clone(), mission: Arc::new(mission), detection: detection.clone(), body_from_rgb };
-                            flight = Some(tokio::spawn(flight::fly(ctx, progress.clone(), pause_rx.clone())));
-                            (true, format!("running {mission_name}"))
-                        }
-                    },
-                    CommandKind::Stop | CommandKind::Land => match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Landed).await {
-                        Ok(()) => (true, "landed".into()),
-                        Err(e) => (false, format!("landing refused: {e}")),
-                    },
-                    CommandKind::Hold if busy && matches!(phase, MissionPhase::Exploring | MissionPhase::Inspecting) => {
-                        pause.send_replace(true);
-                        lock(&progress).phase = MissionPhase::Holding;
-                        (true, "holding".into())
-                    }
-                    CommandKind::Hold if phase == MissionPhase::Holding => (true, "already holding".into()),
-                    CommandKind::Hold => (false, format!("nothing to hold: the mission is {phase:?}")),
-                    CommandKind::Resume if phase == MissionPhase::Holding => {
-                        lock(&progress).phase = MissionPhase::Exploring;
-                        pause.send_replace(false);
-                        (true, "exploring again".into())
-                    }
-                    CommandKind::Resume => (false, format!("nothing to resume: the mission is {phase:?}")),
-                    CommandKind::Abort if busy => {
-                        pause.send_replace(true);
-                        match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Aborted).await {
-                            Ok(()) => (true, "aborted: held, then landed".into()),
-                            Err(e) => (false, format!("abort: landing refused: {e}")),
-                        }
-                    }
-                    CommandKind::Abort => (false, format!("nothing to abort: the mission is {phase:?}")),
-                };
-                let ack = MissionCommandAck { header: Header::new(clock.now_ns(), ""), sequence: cmd.sequence, command: cmd.command, accepted, reason, phase: lock(&progress).phase };
+                let ack = node.on_command(cmd).await;
                 if let Err(e) = request.reply(&ack).await {
                     tracing::warn!("mission: ack failed: {e}");
                 }
             }
-            () = clock.sleep_until(next) => {
-                next = clock.now_ns() + period;
-                let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
-                if busy && link.lost_for_s(clock.now_ns()).is_some_and(|s| s >= config.ground_lost_after_s) && !link.handled {
-                    link.handled = true;
-                    let phase = lock(&progress).phase;
-                    match config.ground_lost {
-                        GroundLost::Continue => tracing::warn!("mission: every ground station has gone; going on"),
-                        GroundLost::Hold if matches!(phase, MissionPhase::Exploring | MissionPhase::Inspecting) => {
-                            pause.send_replace(true);
-                            link.held = true;
-                            let mut p = lock(&progress);
-                            p.phase = MissionPhase::Holding;
-                            p.last_error = "ground link lost: holding until a ground station is back".into();
-                        }
-                        GroundLost::Hold => {}
-                        GroundLost::Land => {
-                            let why = match end_and_land(&mut flight, &progress, &bus, &id, MissionPhase::Aborted).await {
-                                Ok(()) => "ground link lost: landed".to_string(),
-                                Err(e) => format!("ground link lost; landing refused: {e}"),
-                            };
-                            tracing::warn!("mission: {why}");
-                            lock(&progress).last_error = why;
-                        }
-                    }
-                }
-                let mut p = lock(&progress).clone();
-                let mut newest = None;
+            () = node.clock.sleep_until(node.next_status_ns) => {
                 while let Ok(Some(pose)) = poses.try_recv() {
-                    newest = Some(pose.msg.pose.position);
+                    node.distance.at(pose.msg.pose.position, node.busy());
                 }
-                if let Some(q) = newest {
-                    let here = Point3::new(q.x, q.y, q.z);
-                    let step = anchor.map_or(0.0, |a| (here - a).norm());
-                    if anchor.is_none() || step > 0.05 {
-                        let busy = flight.as_ref().is_some_and(|f| !f.is_finished());
-                        if busy && anchor.is_some() {
-                            lock(&progress).distance_m += step;
-                            p.distance_m += step;
-                        }
-                        anchor = Some(here);
-                    }
-                }
-                let elapsed_s = if p.started_ns == 0 { 0.0 } else { (clock.now_ns() - p.started_ns) as f64 / NS_PER_S as f64 };
-                let msg = MissionStatus {
-                    header: Header::new(clock.now_ns(), ""),
-                    phase: p.phase,
-                    mission_name: mission_name.clone(),
-                    exploration_points_reached: p.reached,
-                    exploration_points_total: total,
-                    spots_found: p.found,
-                    spots_inspected: p.inspected,
-                    spots_skipped: p.skipped,
-                    distance_m: p.distance_m,
-                    elapsed_s,
-                    last_error: p.last_error,
-                    plans_onboard: p.plans,
-                    plans_ground: p.plans_ground,
-                    plan_fallbacks: p.fallbacks,
-                    ground_rtt_ms: p.ground_rtt_ms.unwrap_or(f64::NAN),
-                    unseen_stops: p.unseen.stops,
-                    unseen_looks: p.unseen.looks,
-                    unseen_blind: p.unseen.blind,
-                    stated_marker_side_m: stated.all_m.unwrap_or(0.0),
-                    stated_marker_ids: stated.by_id_m.keys().copied().collect(),
-                    stated_marker_sides_m: stated.by_id_m.values().copied().collect(),
-                    ground_link_ok: link.ok(),
-                };
-                status.put(&msg).await?;
-                let state = ExecutiveState { header: Header::new(clock.now_ns(), ""), nodes: p.nodes, active_node: p.active };
-                executive.put(&state).await?;
+                node.on_tick().await?;
             }
         }
     }
-    if let Some(f) = flight {
+    if let Some(f) = node.flight {
         f.abort();
     }
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use uav_protocol::bus::Liveliness;
+/// Status and executive state go out at this period, ns.
+const STATUS_PERIOD_NS: u64 = NS_PER_S / 2;
 
-    #[test]
-    fn the_ground_link_is_lost_when_the_last_station_goes_and_back_when_one_returns() {
-        let (a, b) = (Id::new("a").unwrap(), Id::new("b").unwrap());
-        let mut link = GroundLink::default();
-        assert!(!link.ok() && link.lost_for_s(5 * NS_PER_S).is_none(), "never seen is not lost");
-        assert_eq!(link.update(Liveliness::Alive(a.clone()), NS_PER_S), None);
-        link.update(Liveliness::Alive(b.clone()), NS_PER_S);
-        link.update(Liveliness::Gone(a.clone()), 2 * NS_PER_S);
-        assert!(link.ok() && link.lost_for_s(3 * NS_PER_S).is_none(), "one station is enough");
-        link.update(Liveliness::Gone(b), 4 * NS_PER_S);
-        assert!(!link.ok());
-        assert_eq!(link.lost_for_s(7 * NS_PER_S), Some(3.0));
-        link.handled = true;
-        assert_eq!(link.update(Liveliness::Alive(a), 8 * NS_PER_S), Some(4.0), "back after 4 s lost");
-        assert!(link.ok() && !link.handled && link.lost_for_s(9 * NS_PER_S).is_none());
+/// Distance flown: the pose at each status tick, steps under this being noise, m.
+const DISTANCE_STEP_M: f64 = 0.05;
+
+/// The distance flown in the running mission.
+#[derive(Debug, Default)]
+struct Distance {
+    anchor: Option<Point3<f64>>,
+    flown_m: f64,
+}
+
+impl Distance {
+    /// The drone is at `q`; it counts while a flight runs (`busy`).
+    fn at(&mut self, q: msg::Point, busy: bool) {
+        let here = Point3::new(q.x, q.y, q.z);
+        let step = self.anchor.map_or(0.0, |a| (here - a).norm());
+        if self.anchor.is_none() || step > DISTANCE_STEP_M {
+            if busy && self.anchor.is_some() {
+                self.flown_m += step;
+            }
+            self.anchor = Some(here);
+        }
+    }
+}
+
+/// The node's loop state and I/O: the decisions are [`Control`]'s, the flight its own task's.
+struct Shell {
+    id: Id,
+    setup: MissionSetup,
+    bus: Bus,
+    clock: Clock,
+    status: Publisher<MissionStatus>,
+    executive: Publisher<ExecutiveState>,
+    /// The flight holds while this is true; it follows `control.paused()`.
+    pause: watch::Sender<bool>,
+    control: Control,
+    /// What the flight reports (its phase has no other writer).
+    progress: Arc<Mutex<Progress>>,
+    flight: Option<tokio::task::JoinHandle<()>>,
+    distance: Distance,
+    mission_name: String,
+    /// The marker sides the last mission started states: perception reads them from the status.
+    stated: StatedSides,
+    next_status_ns: u64,
+}
+
+impl Shell {
+    fn busy(&self) -> bool {
+        self.flight.as_ref().is_some_and(|f| !f.is_finished())
+    }
+
+    fn flight_phase(&self) -> MissionPhase {
+        lock(&self.progress).phase
+    }
+
+    /// The flight's pause follows the control's.
+    fn sync_pause(&self) {
+        let paused = self.control.paused();
+        self.pause.send_if_modified(|p| std::mem::replace(p, paused) != paused);
+    }
+
+    fn on_ground(&mut self, event: uav_protocol::bus::Liveliness) {
+        if let Some(note) = self.control.ground_event(event, self.clock.now_ns()) {
+            lock(&self.progress).last_error = note;
+            self.sync_pause();
+        }
+    }
+
+    async fn on_command(&mut self, cmd: MissionCommand) -> MissionCommandAck {
+        let verdict = self.control.command(cmd.command, self.busy(), self.flight_phase());
+        self.sync_pause();
+        let (accepted, reason) = match verdict {
+            Verdict::Refuse(why) => (false, why),
+            Verdict::Accept(what) => (true, what),
+            Verdict::Start => self.start(&cmd.mission),
+            Verdict::EndAndLand { done } => match self.end_and_land(done).await {
+                Ok(()) if done == MissionPhase::Aborted => (true, "aborted: held, then landed".into()),
+                Ok(()) => (true, "landed".into()),
+                Err(e) => (false, format!("landing refused: {e}")),
+            },
+        };
+        let phase = self.control.phase(self.flight_phase());
+        let header = Header::new(self.clock.now_ns(), "");
+        MissionCommandAck { header, sequence: cmd.sequence, command: cmd.command, accepted, reason, phase }
+    }
+
+    /// Starts the mission in `text` (the built-in one if empty).
+    fn start(&mut self, text: &str) -> (bool, String) {
+        let text = if text.is_empty() { DEFAULT_MISSION } else { text };
+        let mission = match Mission::parse(text, "mission") {
+            Ok(m) => m,
+            Err(e) => return (false, format!("bad mission: {e}")),
+        };
+        *lock(&self.progress) = Progress { started_ns: self.clock.now_ns(), ..Progress::default() };
+        self.control.started();
+        self.sync_pause();
+        self.distance = Distance::default();
+        let s = &self.setup;
+        self.mission_name = format!("{} in {}", mission.library.name, s.world.name);
+        self.stated = mission.marker_sides.clone();
+        // The status (and with it the stated sides) goes out now.
+        self.next_status_ns = self.clock.now_ns();
+        let ctx = Ctx {
+            id: self.id.clone(),
+            bus: self.bus.clone(),
+            clock: self.clock.clone(),
+            world: s.world.clone(),
+            area: s.area,
+            map: s.map.clone(),
+            nav: s.nav.clone(),
+            mission: Arc::new(mission),
+            detection: s.detection.clone(),
+            body_from_rgb: s.body_from_rgb,
+        };
+        let flight = flight::fly(ctx, self.progress.clone(), self.pause.subscribe());
+        self.flight = Some(tokio::spawn(flight));
+        (true, format!("running {}", self.mission_name))
+    }
+
+    /// Ends the running flight, if any, and lands; the phase is `done` once down.
+    async fn end_and_land(&mut self, done: MissionPhase) -> Result<(), String> {
+        if let Some(f) = self.flight.take() {
+            f.abort();
+        }
+        self.control.landing();
+        self.sync_pause();
+        fc(&self.bus, &self.id, FcCommandKind::Land, 0.0).await?;
+        self.control.landed(done);
+        Ok(())
+    }
+
+    async fn on_tick(&mut self) -> Result<(), BusError> {
+        let now = self.clock.now_ns();
+        self.next_status_ns = now + STATUS_PERIOD_NS;
+        let (config, busy, flight) = (self.setup.config, self.busy(), self.flight_phase());
+        match self.control.ground_check(&config, now, busy, flight) {
+            Some(GroundAction::Continue) => {
+                tracing::warn!("mission: every ground station has gone; going on");
+            }
+            Some(GroundAction::Held) => {
+                self.sync_pause();
+                lock(&self.progress).last_error =
+                    "ground link lost: holding until a ground station is back".into();
+            }
+            Some(GroundAction::Land) => {
+                let why = match self.end_and_land(MissionPhase::Aborted).await {
+                    Ok(()) => "ground link lost: landed".to_string(),
+                    Err(e) => format!("ground link lost; landing refused: {e}"),
+                };
+                tracing::warn!("mission: {why}");
+                lock(&self.progress).last_error = why;
+            }
+            None => {}
+        }
+        let p = lock(&self.progress).clone();
+        self.status.put(&self.status_of(&p)).await?;
+        let header = Header::new(self.clock.now_ns(), "");
+        self.executive.put(&ExecutiveState { header, nodes: p.nodes, active_node: p.active }).await
+    }
+
+    fn status_of(&self, p: &Progress) -> MissionStatus {
+        let now = self.clock.now_ns();
+        let elapsed_s = if p.started_ns == 0 { 0.0 } else { ns_to_secs(now - p.started_ns) };
+        MissionStatus {
+            header: Header::new(now, ""),
+            phase: self.control.phase(p.phase),
+            mission_name: self.mission_name.clone(),
+            exploration_points_reached: p.reached,
+            exploration_points_total: self.setup.world.exploration_points.len() as u32,
+            spots_found: p.found,
+            spots_inspected: p.inspected,
+            spots_skipped: p.skipped,
+            distance_m: self.distance.flown_m,
+            elapsed_s,
+            last_error: p.last_error.clone(),
+            plans_onboard: p.plans,
+            plans_ground: p.plans_ground,
+            plan_fallbacks: p.fallbacks,
+            ground_rtt_ms: p.ground_rtt_ms.unwrap_or(f64::NAN),
+            unseen_stops: p.unseen.stops,
+            unseen_looks: p.unseen.looks,
+            unseen_blind: p.unseen.blind,
+            stated_marker_side_m: self.stated.all_m.unwrap_or(0.0),
+            stated_marker_ids: self.stated.by_id_m.keys().copied().collect(),
+            stated_marker_sides_m: self.stated.by_id_m.values().copied().collect(),
+            ground_link_ok: self.control.link.ok(),
+        }
     }
 }
