@@ -159,8 +159,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     };
     let origin =
         opts.mission.as_ref().map_or_else(|| "the built-in mission".to_string(), |f| f.display().to_string());
-    let mission =
-        uav_autonomy::executive::Mission::parse(&mission_text, &origin).map_err(|e| anyhow::anyhow!(e))?;
+    let mission = uav_autonomy::executive::Mission::parse(&mission_text, &origin)?;
     let fleet = fleet(&world, opts.drones)?;
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
     let endpoint = free_tcp_endpoint()?;

@@ -128,7 +128,7 @@ pub fn fly(m: &LockstepMission) -> anyhow::Result<LockstepRun> {
 
 /// The run (all but its wall time).
 async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
-    let mission = Mission::parse(&m.mission, "the lockstep mission").map_err(|e| anyhow::anyhow!(e))?;
+    let mission = Mission::parse(&m.mission, "the lockstep mission")?;
     let bus = Bus::in_memory();
     let id = Id::new("1")?;
     // The simulator as the demo runs it: colour frames at 5 Hz for the detection.

@@ -26,7 +26,9 @@ fn check(path: &Path) -> Result<(), String> {
         }
         ("missions", _) if ext == "toml" => {
             let text = std::fs::read_to_string(path).map_err(|x| e(&x))?;
-            uav_autonomy::executive::Mission::parse(&text, &path.display().to_string()).map(drop)
+            uav_autonomy::executive::Mission::parse(&text, &path.display().to_string())
+                .map(drop)
+                .map_err(|e| e.to_string())
         }
         ("zenoh", _) if ext == "json5" => zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x)),
         _ => Err(format!("no parser knows {}: add one here", path.display())),

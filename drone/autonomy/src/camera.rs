@@ -23,6 +23,22 @@ pub struct CameraModel {
     pub distortion: [f64; 5],
 }
 
+/// Why the values do not make a camera.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    /// An intrinsic or distortion coefficient is NaN or infinite.
+    #[error("camera intrinsics or distortion are not finite")]
+    NotFinite,
+    /// A focal length is not positive.
+    #[error("focal lengths must be positive, got fx {fx} fy {fy}")]
+    FocalLength {
+        /// fx, px.
+        fx: f64,
+        /// fy, px.
+        fy: f64,
+    },
+}
+
 impl CameraModel {
     /// A distortion-free camera.
     pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
@@ -30,14 +46,14 @@ impl CameraModel {
     }
 
     /// Checks the values make a camera.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), CameraError> {
         let finite =
             [self.fx, self.fy, self.cx, self.cy].iter().chain(&self.distortion).all(|v| v.is_finite());
         if !finite {
-            return Err("camera intrinsics or distortion are not finite".into());
+            return Err(CameraError::NotFinite);
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!("focal lengths must be positive, got fx {} fy {}", self.fx, self.fy));
+            return Err(CameraError::FocalLength { fx: self.fx, fy: self.fy });
         }
         Ok(())
     }

@@ -29,6 +29,51 @@ pub struct Area {
     pub world: Bounds,
 }
 
+/// Why an area cannot be.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AreaError {
+    /// Its max is not above its min (or not finite).
+    #[error("the area's max must exceed its min ({lo} .. {hi})")]
+    Inverted {
+        /// The min, m.
+        lo: f64,
+        /// The max, m.
+        hi: f64,
+    },
+    /// It leaves the world.
+    #[error("the area {lo} .. {hi} leaves the world's bounds {min} .. {max} on {axis}")]
+    OutsideWorld {
+        /// The area's min, m.
+        lo: f64,
+        /// The area's max, m.
+        hi: f64,
+        /// The world's min, m.
+        min: f64,
+        /// The world's max, m.
+        max: f64,
+        /// `x` or `y`.
+        axis: &'static str,
+    },
+    /// Too narrow once the gap to its neighbours is kept free.
+    #[error(
+        "the area is too narrow to fly in: {x_m:.2} x {y_m:.2} m once {AREA_GAP_M} m is kept free beside each neighbour"
+    )]
+    TooNarrow {
+        /// Flight width along x, m.
+        x_m: f64,
+        /// Flight width along y, m.
+        y_m: f64,
+    },
+    /// More drones than exploration points (or none).
+    #[error("{drones} drone(s) for {points} exploration point(s): give each drone at least one point")]
+    TooManyDrones {
+        /// Drones asked for.
+        drones: usize,
+        /// Exploration points in the world.
+        points: usize,
+    },
+}
+
 impl Area {
     /// The whole world: a drone alone.
     pub fn whole(world: &Bounds) -> Self {
@@ -36,20 +81,16 @@ impl Area {
     }
 
     /// The strip `[min, max]` (x, y) of `world`, all its heights; an error says why it cannot be.
-    pub fn new(world: &Bounds, min_xy: [f64; 2], max_xy: [f64; 2]) -> Result<Self, String> {
+    pub fn new(world: &Bounds, min_xy: [f64; 2], max_xy: [f64; 2]) -> Result<Self, AreaError> {
         let mut claim = *world;
         for i in 0..2 {
             let (lo, hi) = (min_xy[i], max_xy[i]);
             if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
-                return Err(format!("the area's max must exceed its min ({lo} .. {hi})"));
+                return Err(AreaError::Inverted { lo, hi });
             }
             if lo < world.min[i] - 1e-9 || hi > world.max[i] + 1e-9 {
-                return Err(format!(
-                    "the area {lo} .. {hi} leaves the world's bounds {} .. {} on {}",
-                    world.min[i],
-                    world.max[i],
-                    ["x", "y"][i]
-                ));
+                let axis = ["x", "y"][i];
+                return Err(AreaError::OutsideWorld { lo, hi, min: world.min[i], max: world.max[i], axis });
             }
             claim.min[i] = lo;
             claim.max[i] = hi;
@@ -57,12 +98,8 @@ impl Area {
         let area = Self { claim, world: *world };
         let flight = area.flight_bounds();
         if (0..2).any(|i| flight.max[i] - flight.min[i] < 2.0 * (POINT_CLEARANCE_M - AREA_GAP_M)) {
-            return Err(format!(
-                "the area is too narrow to fly in: {:.2} x {:.2} m once {AREA_GAP_M} m is kept free \
-                 beside each neighbour",
-                flight.max[0] - flight.min[0],
-                flight.max[1] - flight.min[1]
-            ));
+            let (x_m, y_m) = (flight.max[0] - flight.min[0], flight.max[1] - flight.min[1]);
+            return Err(AreaError::TooNarrow { x_m, y_m });
         }
         Ok(area)
     }
@@ -113,12 +150,10 @@ impl Area {
 
 /// Cuts `world` into `n` strips (see the module docs), in order along the longer axis. `n = 1` is
 /// the whole world. Fails if there are more drones than exploration points.
-pub fn split(world: &World, n: usize) -> Result<Vec<Area>, String> {
+pub fn split(world: &World, n: usize) -> Result<Vec<Area>, AreaError> {
     let points = world.exploration_points.len();
     if n == 0 || n > points.max(1) {
-        return Err(format!(
-            "{n} drone(s) for {points} exploration point(s): give each drone at least one point"
-        ));
+        return Err(AreaError::TooManyDrones { drones: n, points });
     }
     let b = &world.bounds;
     // 0 (x) or 1 (y), the longer.
@@ -215,9 +250,11 @@ mod tests {
         assert!(two[1].claims(&beyond) && !two[0].claims(&beyond), "outside the world: the nearest strip");
         assert!(Area::whole(&w.bounds).claims(&beyond), "a drone alone owns everything");
         assert!(split(&w, 0).is_err());
-        assert!(split(&w, 11).unwrap_err().contains("10 exploration point"));
-        assert!(Area::new(&w.bounds, [5.0, 0.0], [4.0, 10.0]).unwrap_err().contains("exceed"));
-        assert!(Area::new(&w.bounds, [5.0, 0.0], [25.0, 10.0]).unwrap_err().contains("world's bounds"));
-        assert!(Area::new(&w.bounds, [5.0, 0.0], [5.8, 10.0]).unwrap_err().contains("too narrow"));
+        assert_eq!(split(&w, 11).unwrap_err(), AreaError::TooManyDrones { drones: 11, points: 10 });
+        assert!(split(&w, 11).unwrap_err().to_string().contains("10 exploration point"));
+        let area = |lo: f64, hi: f64| Area::new(&w.bounds, [lo, 0.0], [hi, 10.0]).unwrap_err();
+        assert!(matches!(area(5.0, 4.0), AreaError::Inverted { .. }));
+        assert!(area(5.0, 25.0).to_string().contains("world's bounds"));
+        assert!(matches!(area(5.0, 5.8), AreaError::TooNarrow { .. }));
     }
 }

@@ -85,7 +85,7 @@ fn parse_camera_yaml(text: &str) -> anyhow::Result<CameraModel> {
         "none" => {}
         other => bail!("distortion model `{other}` is not supported (plumb_bob or none)"),
     }
-    camera.validate().map_err(anyhow::Error::msg)?;
+    camera.validate()?;
     Ok(camera)
 }
 

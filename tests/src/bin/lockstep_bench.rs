@@ -40,8 +40,7 @@ fn main() -> anyhow::Result<()> {
         std::fs::read_to_string(&mission).with_context(|| format!("cannot read {}", mission.display()))?;
     let m =
         LockstepMission::new(uav_autonomy::world::World::load(&world)?, mission_text.clone(), seed, 1800.0);
-    let parsed =
-        Mission::parse(&mission_text, &mission.display().to_string()).map_err(|e| anyhow::anyhow!(e))?;
+    let parsed = Mission::parse(&mission_text, &mission.display().to_string())?;
     let mut results = Vec::new();
     for k in 1..=runs.max(1) {
         let run = fly(&m)?;

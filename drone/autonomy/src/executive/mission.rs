@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::TaskLibrary;
+use super::library::LibraryError;
 use crate::inspection::viewpoints::ViewpointParams;
 use serde::Deserialize;
 
@@ -123,20 +124,45 @@ impl StatedSides {
     }
 }
 
-fn range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64, String> {
-    if (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("{name} = {v} is outside {lo}..={hi}")) }
+/// Why a mission file was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MissionError {
+    /// The task file: its TOML, its tasks or its sections' fields.
+    #[error(transparent)]
+    Library(#[from] LibraryError),
+    /// A setting out of its range or malformed.
+    #[error("{origin}: {reason}")]
+    Setting {
+        /// The file (or what the text came from).
+        origin: String,
+        /// The setting, as `section.key` (`inspection.standoff_m`).
+        key: String,
+        /// What is wrong, naming the setting.
+        reason: String,
+    },
+}
+
+fn range(origin: &str, key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, MissionError> {
+    if (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(setting(origin, key, format!("{key} = {v} is outside {lo}..={hi}")))
+    }
+}
+
+fn setting(origin: &str, key: &str, reason: String) -> MissionError {
+    MissionError::Setting { origin: origin.to_string(), key: key.to_string(), reason }
 }
 
 impl Mission {
     /// Parses a mission file's text; `origin` names it in errors.
-    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let library = TaskLibrary::parse(text, origin).map_err(|e| e.to_string())?;
-        let section = |name: &str| format!("{origin}: [{name}]");
+    pub fn parse(text: &str, origin: &str) -> Result<Self, MissionError> {
+        let library = TaskLibrary::parse(text, origin)?;
+        let section = |name: &str, e: toml::de::Error| setting(origin, name, format!("[{name}]: {e}"));
         let inspection: Inspection =
-            library.inspection.clone().try_into().map_err(|e| format!("{}: {e}", section("inspection")))?;
-        let flight: Flight =
-            library.flight.clone().try_into().map_err(|e| format!("{}: {e}", section("flight")))?;
-        let check = |name: &str, v, lo, hi| range(name, v, lo, hi).map_err(|e| format!("{origin}: {e}"));
+            library.inspection.clone().try_into().map_err(|e| section("inspection", e))?;
+        let flight: Flight = library.flight.clone().try_into().map_err(|e| section("flight", e))?;
+        let check = |key: &str, v, lo, hi| range(origin, key, v, lo, hi);
         let standoff_m = check("inspection.standoff_m", inspection.standoff_m, 0.3, 10.0)?;
         let square_side_m = check("inspection.square_side_m", inspection.square_side_m, 0.1, 5.0)?;
         let viewpoints = ViewpointParams {
@@ -159,11 +185,12 @@ impl Mission {
         };
         let mut priority = BTreeMap::new();
         for (id, p) in inspection.priority {
+            let key = "inspection.priority";
             let id: u32 = id
                 .parse()
-                .map_err(|_| format!("{origin}: [inspection.priority]: `{id}` is not a marker id"))?;
+                .map_err(|_| setting(origin, key, format!("[{key}]: `{id}` is not a marker id")))?;
             if !p.is_finite() {
-                return Err(format!("{origin}: [inspection.priority]: {id} = {p} is not finite"));
+                return Err(setting(origin, key, format!("[{key}]: {id} = {p} is not finite")));
             }
             priority.insert(id, p);
         }
@@ -174,9 +201,10 @@ impl Mission {
         };
         let mut by_id_m = BTreeMap::new();
         for (id, side) in inspection.marker_sides_m {
+            let key = "inspection.marker_sides_m";
             let n: u32 = id
                 .parse()
-                .map_err(|_| format!("{origin}: [inspection.marker_sides_m]: `{id}` is not a marker id"))?;
+                .map_err(|_| setting(origin, key, format!("[{key}]: `{id}` is not a marker id")))?;
             by_id_m.insert(n, check(&format!("inspection.marker_sides_m.{id}"), side, lo, hi)?);
         }
         Ok(Self {
@@ -196,7 +224,10 @@ impl Mission {
                     .iter()
                     .map(|&h| check("flight.look_heights_m", h, -5.0, 5.0))
                     .collect::<Result<_, _>>()?,
-                n => return Err(format!("{origin}: flight.look_heights_m has {n} heights: give 1 to 5")),
+                n => {
+                    let key = "flight.look_heights_m";
+                    return Err(setting(origin, key, format!("{key} has {n} heights: give 1 to 5")));
+                }
             },
         })
     }
@@ -218,10 +249,12 @@ mod tests {
         let base = DEFAULT_MISSION.replace("standoff_m = 2.0", "standoff_m = 40.0");
         assert_ne!(base, DEFAULT_MISSION);
         let e = Mission::parse(&base, "m.toml").unwrap_err();
+        assert!(matches!(&e, MissionError::Setting { key, .. } if key == "inspection.standoff_m"), "{e:?}");
+        let e = e.to_string();
         assert!(e.contains("inspection.standoff_m = 40"), "{e}");
         let typo = DEFAULT_MISSION.replace("cruise_m_s = 0.5", "cruise = 0.5");
         assert_ne!(typo, DEFAULT_MISSION);
-        let e = Mission::parse(&typo, "m.toml").unwrap_err();
+        let e = Mission::parse(&typo, "m.toml").unwrap_err().to_string();
         assert!(e.contains("[flight]") && e.contains("cruise"), "{e}");
     }
 
@@ -236,10 +269,10 @@ mod tests {
         let m = Mission::parse(&stated, "m.toml").unwrap();
         assert_eq!((m.marker_sides.of(7), m.marker_sides.of(1)), (Some(0.15), Some(0.1)));
         let typo = stated.replace("marker_side_m = 0.1", "marker_side_m = 10.5");
-        let e = Mission::parse(&typo, "m.toml").unwrap_err();
+        let e = Mission::parse(&typo, "m.toml").unwrap_err().to_string();
         assert!(e.contains("inspection.marker_side_m = 10.5"), "{e}");
         let bad_id = stated.replace("\"7\" = 0.15", "\"seven\" = 0.15");
-        let e = Mission::parse(&bad_id, "m.toml").unwrap_err();
+        let e = Mission::parse(&bad_id, "m.toml").unwrap_err().to_string();
         assert!(e.contains("`seven` is not a marker id"), "{e}");
     }
 }

@@ -22,4 +22,4 @@ mod tests;
 
 pub use library::{Behaviour, TaskLibrary};
 pub use memory::{Assignment, Context, Decision, Executive, Item, NodeState, Outcome};
-pub use mission::{Corners, DEFAULT_MISSION, Mission, StatedSides};
+pub use mission::{Corners, DEFAULT_MISSION, Mission, MissionError, StatedSides};
