@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use uav_ground::config::RawGroundConfig;
 use uav_ground::{control, demo, status};
+use uav_planning::offload::OffloadPolicy;
 use uav_protocol::Bus;
 use uav_protocol::cli::{CommonArgs, exit_code, init_logging};
 use uav_protocol::config::load_validated;
@@ -161,8 +162,8 @@ enum Command {
         faults: Option<PathBuf>,
         /// Where the drone's plans are computed: auto (on this ground's planner when the drone's
         /// CPU is saturated), always, or never (no ground planner).
-        #[arg(long, value_name = "POLICY", default_value = "auto", value_parser = ["auto", "always", "never"])]
-        offload: String,
+        #[arg(long, value_name = "POLICY", value_enum, default_value_t = OffloadPolicy::Auto)]
+        offload: OffloadPolicy,
         /// With `--offload auto`: the drone's CPU threshold, percent of all cores, above which
         /// it offloads (0 forces offloading, as under saturation).
         #[arg(long, value_name = "PCT")]
@@ -415,8 +416,6 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             ground_planner_s,
             drones,
         } => {
-            // clap has checked the name against the same three.
-            let offload = uav_planning::offload::OffloadPolicy::from_name(&offload).unwrap_or_default();
             let opts = demo::DemoOptions {
                 world,
                 speed,

@@ -4,7 +4,7 @@ use serde::Deserialize;
 use uav_protocol::config::{ConfigError, check_range};
 
 /// When plans go to the ground.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum OffloadPolicy {
     /// When the CPU has been saturated for the window and the ground answers in time.
@@ -24,11 +24,6 @@ impl OffloadPolicy {
     /// Its name in `drone.toml`.
     pub fn name(self) -> &'static str {
         Self::ALL.iter().find(|(p, _)| *p == self).map_or("auto", |(_, n)| n)
-    }
-
-    /// The policy called `name`.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.iter().find(|(_, n)| *n == name).map(|(p, _)| *p)
     }
 }
 

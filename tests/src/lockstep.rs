@@ -165,8 +165,15 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     let drone_task = {
         let (bus, clock, id, world) = (bus.clone(), clock.clone(), id.clone(), m.world.clone());
         tokio::spawn(async move {
-            let nodes: Vec<String> =
-                ["fc", "health", "mapping", "planner", "detection", "mission"].map(String::from).into();
+            use uav_drone::config::NodeKind;
+            let nodes = [
+                NodeKind::Fc,
+                NodeKind::Health,
+                NodeKind::Mapping,
+                NodeKind::Planner,
+                NodeKind::Detection,
+                NodeKind::Mission,
+            ];
             let workspace = uav_drone::Workspace::whole(world);
             uav_drone::run(id, &config, &nodes, Some(workspace), bus, clock, drone_stopped).await
         })

@@ -102,7 +102,8 @@ fn binaries_explain_bad_input() {
     assert!(err.contains("/nonexistent.json") && err.contains("cannot read"), "{err}");
     let out = Command::new(bin("uav-drone")).args(["run", "--nodes", "warp"]).output().unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown node `warp`"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("'warp'") && err.contains("possible values: fc, health"), "{err}");
     let out = Command::new(bin("uav-drone")).args(["run", "--fc-url", "carrier-pigeon"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("udpin://"), "the error lists the URL forms");

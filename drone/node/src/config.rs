@@ -3,15 +3,48 @@
 use serde::Deserialize;
 use uav_protocol::config::{ConfigError, Validate, check_range};
 
-/// Node names `uav-drone run` can host.
-pub const KNOWN_NODES: &[&str] = &["fc", "health", "mapping", "detection", "planner", "mission"];
+/// The nodes `uav-drone run` can host, by their names in `drone.toml` and on `--nodes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeKind {
+    /// The bridge to PX4: pose, state, setpoints, flight commands, safety.
+    Fc,
+    /// CPU, memory and loop times.
+    Health,
+    /// Depth frames into the occupancy map.
+    Mapping,
+    /// Markers in the colour images, inspection targets.
+    Detection,
+    /// The onboard plan service.
+    Planner,
+    /// The mission: the executive, the navigator, the captures.
+    Mission,
+}
+
+impl NodeKind {
+    /// Every node, in the order a drone hosts them by default.
+    pub const ALL: [Self; 6] =
+        [Self::Fc, Self::Health, Self::Mapping, Self::Detection, Self::Planner, Self::Mission];
+
+    /// Its name in `drone.toml`, on `--nodes` and in logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fc => "fc",
+            Self::Health => "health",
+            Self::Mapping => "mapping",
+            Self::Detection => "detection",
+            Self::Planner => "planner",
+            Self::Mission => "mission",
+        }
+    }
+}
 
 /// Raw `drone.toml`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawDroneConfig {
     /// Default node set.
-    pub nodes: Vec<String>,
+    pub nodes: Vec<NodeKind>,
     /// `[health]`.
     pub health: RawHealth,
     /// `[fc]`.
@@ -146,7 +179,7 @@ pub struct RawHealth {
 impl Default for RawDroneConfig {
     fn default() -> Self {
         Self {
-            nodes: vec!["fc".into(), "health".into(), "mapping".into()],
+            nodes: vec![NodeKind::Fc, NodeKind::Health, NodeKind::Mapping],
             health: RawHealth::default(),
             fc: RawFc::default(),
             cameras: crate::config_sensing::RawCameras::default(),
@@ -167,8 +200,8 @@ impl Default for RawHealth {
 /// Checked drone configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DroneConfig {
-    /// Default node set, each in [`KNOWN_NODES`].
-    pub nodes: Vec<String>,
+    /// Default node set.
+    pub nodes: Vec<NodeKind>,
     /// Health report rate, Hz.
     pub health_rate_hz: f64,
     /// The fc node.
@@ -185,17 +218,8 @@ pub struct DroneConfig {
     pub mission: crate::config_mission::MissionConfig,
 }
 
-/// Checks a node list against [`KNOWN_NODES`].
-pub fn check_nodes(file: &str, key: &str, nodes: &[String]) -> Result<Vec<String>, ConfigError> {
-    for n in nodes {
-        if !KNOWN_NODES.contains(&n.as_str()) {
-            return Err(ConfigError::invalid(
-                file,
-                key,
-                format!("unknown node `{n}`; known: {}", KNOWN_NODES.join(", ")),
-            ));
-        }
-    }
+/// Checks a node list: at least one node (names are checked as they are read).
+pub fn check_nodes(file: &str, key: &str, nodes: &[NodeKind]) -> Result<Vec<NodeKind>, ConfigError> {
     if nodes.is_empty() {
         return Err(ConfigError::invalid(file, key, "at least one node is needed"));
     }
@@ -231,12 +255,23 @@ mod tests {
     }
 
     #[test]
+    fn node_names_are_the_same_in_drone_toml_and_on_the_command_line() {
+        use clap::ValueEnum;
+        for node in NodeKind::ALL {
+            let toml: RawDroneConfig =
+                parse_toml(&format!("nodes = [\"{}\"]\n", node.name()), "d.toml").unwrap();
+            assert_eq!(toml.nodes, [node]);
+            assert_eq!(node.to_possible_value().unwrap().get_name(), node.name());
+        }
+    }
+
+    #[test]
     fn bad_values_name_the_key() {
         let raw: RawDroneConfig = parse_toml("[health]\nrate_hz = 50.0\n", "d.toml").unwrap();
         let err = raw.validate("d.toml").unwrap_err().to_string();
         assert!(err.contains("health.rate_hz") && err.contains("0.1..=10"), "{err}");
-        let raw: RawDroneConfig = parse_toml("nodes = [\"warp\"]\n", "d.toml").unwrap();
-        assert!(raw.validate("d.toml").unwrap_err().to_string().contains("unknown node `warp`"));
+        let err = parse_toml::<RawDroneConfig>("nodes = [\"warp\"]\n", "d.toml").unwrap_err().to_string();
+        assert!(err.contains("unknown variant `warp`") && err.contains("`mission`"), "{err}");
         let raw: RawDroneConfig = parse_toml("[fc]\nurl = \"udp:1\"\n", "d.toml").unwrap();
         let err = raw.validate("d.toml").unwrap_err().to_string();
         assert!(err.contains("fc.url") && err.contains("udpin://"), "{err}");

@@ -20,7 +20,7 @@ use uav_protocol::host::ZenohHost;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::{Bus, BusError, Clock};
 
-use crate::config::DroneConfig;
+use crate::config::{DroneConfig, NodeKind};
 
 /// Why the onboard process stopped.
 #[derive(Debug, thiserror::Error)]
@@ -64,7 +64,7 @@ impl Workspace {
 pub async fn run(
     id: Id,
     config: &DroneConfig,
-    nodes: &[String],
+    nodes: &[NodeKind],
     workspace: Option<Workspace>,
     bus: Bus,
     clock: Clock,
@@ -85,9 +85,9 @@ pub async fn run(
             .clone()
             .ok_or_else(|| DroneError::Setup(format!("the {node} node needs the mission area: pass --world")))
     };
-    for name in nodes {
-        match name.as_str() {
-            "fc" => {
+    for node in nodes {
+        match node {
+            NodeKind::Fc => {
                 let task = nodes::fc::run(
                     id.clone(),
                     config.fc.clone(),
@@ -98,21 +98,21 @@ pub async fn run(
                 );
                 fc_task = Some(tokio::spawn(task));
             }
-            "health" => {
+            NodeKind::Health => {
                 let node = nodes::health::HealthNode::new(id.clone(), config.health_rate_hz, host.monitor());
-                let node = if nodes.iter().any(|n| n == "mapping") {
+                let node = if nodes.contains(&NodeKind::Mapping) {
                     node.with_mapping(mapping_stats.clone())
                 } else {
                     node
                 };
-                let node = if nodes.iter().any(|n| n == "detection") {
+                let node = if nodes.contains(&NodeKind::Detection) {
                     node.with_detection(detection_stats.clone())
                 } else {
                     node
                 };
                 host.add(Box::new(node));
             }
-            "planner" => {
+            NodeKind::Planner => {
                 tasks.spawn(uav_planning::service::run(
                     id.clone(),
                     needs_world("planner")?.bounds,
@@ -123,7 +123,7 @@ pub async fn run(
                     shutdown.clone(),
                 ));
             }
-            "mission" => {
+            NodeKind::Mission => {
                 let world = needs_world("mission")?;
                 let area = workspace.as_ref().map_or_else(|| Area::whole(&world.bounds), |w| w.area);
                 let setup = nodes::mission::MissionSetup {
@@ -146,7 +146,7 @@ pub async fn run(
                     shutdown.clone(),
                 ));
             }
-            "detection" => {
+            NodeKind::Detection => {
                 tasks.spawn(nodes::detection::run(
                     id.clone(),
                     config.detection.clone(),
@@ -159,7 +159,7 @@ pub async fn run(
                     detection_stats.clone(),
                 ));
             }
-            "mapping" => {
+            NodeKind::Mapping => {
                 tasks.spawn(nodes::mapping::run(
                     id.clone(),
                     config.mapping.clone(),
@@ -170,11 +170,12 @@ pub async fn run(
                     mapping_stats.clone(),
                 ));
             }
-            // `config::check_nodes` rejects every other name before we get here.
-            other => tracing::error!("unknown node {other}"),
         }
     }
-    tracing::info!("drone {id} up with nodes {}", nodes.join(","));
+    tracing::info!(
+        "drone {id} up with nodes {}",
+        nodes.iter().map(|n| n.name()).collect::<Vec<_>>().join(",")
+    );
     host.run(shutdown).await?;
     while let Some(done) = tasks.join_next().await {
         match done {

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use uav_drone::config::{RawDroneConfig, check_nodes};
+use uav_drone::config::{NodeKind, RawDroneConfig, check_nodes};
 use uav_protocol::cli::{CommonArgs, exit_code, init_logging, shutdown_signal};
 use uav_protocol::config::load_validated;
 use uav_protocol::{Bus, Clock};
@@ -22,9 +22,9 @@ struct Cli {
 enum Command {
     /// Run the onboard nodes until Ctrl-C or SIGTERM; the drone is visible as uav/<id>/alive.
     Run {
-        /// Comma-separated nodes to host (default: the config file's `nodes`). Known: fc, health, mapping, detection, planner, mission.
-        #[arg(long, value_delimiter = ',')]
-        nodes: Vec<String>,
+        /// Comma-separated nodes to host (default: the config file's `nodes`).
+        #[arg(long, value_delimiter = ',', value_enum)]
+        nodes: Vec<NodeKind>,
         /// Follow simulation time published on sim/clock instead of the wall clock.
         #[arg(long)]
         sim_time: bool,

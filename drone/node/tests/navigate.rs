@@ -14,6 +14,7 @@ use std::time::Duration;
 use nalgebra::Point3;
 use tokio::sync::watch;
 use uav_autonomy::world::World;
+use uav_drone::config::NodeKind;
 use uav_drone::config::{DroneConfig, RawDroneConfig};
 use uav_drone::nodes::navigator::{NavConfig, Navigator};
 use uav_drone::nodes::{fc, mapping};
@@ -203,7 +204,7 @@ async fn the_mission_explores_the_arena_holds_and_resumes_on_command() {
         config.fc.url = format!("udpout://127.0.0.1:{port}");
         config.mapping.depth.stride = 2;
         let (stop, stop_rx) = watch::channel(false);
-        let nodes: Vec<String> = ["fc", "mapping", "planner", "mission"].map(String::from).to_vec();
+        let nodes = [NodeKind::Fc, NodeKind::Mapping, NodeKind::Planner, NodeKind::Mission];
         let drone = {
             let (bus, clock, world) = (drone_bus.clone(), clock.clone(), world.clone());
             tokio::spawn(async move {
