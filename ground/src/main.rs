@@ -220,6 +220,7 @@ async fn command(
     Ok(result?)
 }
 
+#[expect(clippy::too_many_lines, reason = "a table: one arm per subcommand, each a few calls")]
 async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawGroundConfig>(cli.common.config.as_deref())?;
     match cli.command {

@@ -107,6 +107,7 @@ impl Px4 {
 
     /// The stream or requested message `msg_id`, or `None` if it cannot be produced now (HOME_POSITION
     /// without a home, GPS messages without a global position).
+    #[expect(clippy::too_many_lines, reason = "a table: one arm per MAVLink message PX4 streams")]
     pub fn build(&self, msg_id: u32, now_ns: StampNs, s: &Sensors) -> Option<MavMessage> {
         let est = s.estimate;
         let p = frames::enu_to_ned(&est.position);
