@@ -137,6 +137,27 @@ impl Envelope {
 }
 
 /// An open Zenoh session with typed helpers, or the same bus in memory for one process.
+///
+/// A publisher and a subscriber on one drone's pose, in memory (`Bus::open` with a Zenoh
+/// configuration gives the same over the network):
+///
+/// ```
+/// use uav_protocol::msg::{Header, Pose, PoseStamped};
+/// use uav_protocol::{Bus, Id, keys};
+///
+/// # #[tokio::main(flavor = "current_thread")]
+/// # async fn main() -> Result<(), uav_protocol::BusError> {
+/// let bus = Bus::in_memory();
+/// let id = Id::new("1").expect("a valid drone id");
+/// let poses = bus.subscriber(&keys::pose(&id)).await?;
+/// let mut publisher = bus.publisher(&keys::pose(&id)).await?;
+/// let here = Pose::new(nalgebra::Vector3::new(1.0, 2.0, 1.5), nalgebra::UnitQuaternion::identity());
+/// publisher.put(&PoseStamped { header: Header::new(5, "world"), pose: here.clone() }).await?;
+/// let got = poses.recv().await?;
+/// assert_eq!((got.key.as_str(), got.msg.pose), ("uav/1/pose", here));
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Clone)]
 pub struct Bus {
     inner: BusInner,

@@ -403,6 +403,21 @@ impl Executive {
     }
 
     /// Evaluates the working memory and decides what runs.
+    ///
+    /// The built-in mission with two exploration points starts with the take-off:
+    ///
+    /// ```
+    /// use nalgebra::Point3;
+    /// use uav_autonomy::executive::{Behaviour, Context, DEFAULT_MISSION, Decision, Executive, Mission};
+    ///
+    /// let mission = Mission::parse(DEFAULT_MISSION, "built-in").unwrap();
+    /// let points = [Point3::new(1.0, 1.0, 1.5), Point3::new(4.0, 4.0, 1.5)];
+    /// let mut exec = Executive::new(mission.library, &points);
+    /// let ctx = Context { position: Point3::new(1.0, 1.0, 0.0), battery: 1.0, now_s: 0.0 };
+    /// let Decision::Start(first) = exec.step(&ctx) else { panic!("something runs") };
+    /// assert_eq!(first.behaviour, Behaviour::Takeoff);
+    /// assert_eq!(exec.step(&ctx), Decision::Continue, "until it ends");
+    /// ```
     pub fn step(&mut self, ctx: &Context) -> Decision {
         self.now_s = ctx.now_s;
         self.settle();

@@ -156,6 +156,17 @@ fn setting(origin: &str, key: &str, reason: String) -> MissionError {
 
 impl Mission {
     /// Parses a mission file's text; `origin` names it in errors.
+    ///
+    /// ```
+    /// use uav_autonomy::executive::{DEFAULT_MISSION, Mission, MissionError};
+    ///
+    /// let mission = Mission::parse(DEFAULT_MISSION, "built-in").unwrap();
+    /// assert_eq!((mission.viewpoints.standoff_m, mission.height_m), (2.0, 1.5));
+    /// let far = DEFAULT_MISSION.replace("standoff_m = 2.0", "standoff_m = 40.0");
+    /// let e = Mission::parse(&far, "far.toml").unwrap_err();
+    /// assert!(matches!(&e, MissionError::Setting { key, .. } if key == "inspection.standoff_m"));
+    /// assert_eq!(e.to_string(), "far.toml: inspection.standoff_m = 40 is outside 0.3..=10");
+    /// ```
     pub fn parse(text: &str, origin: &str) -> Result<Self, MissionError> {
         let library = TaskLibrary::parse(text, origin)?;
         let section = |name: &str, e: toml::de::Error| setting(origin, name, format!("[{name}]: {e}"));

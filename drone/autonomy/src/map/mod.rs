@@ -364,6 +364,22 @@ impl OccupancyMap {
     /// on joining other rays (`image.rs`): as faithful to OctoMap on a shorter run
     /// (`image_merge_run_voxels`).
     /// A `width` that does not divide the points into rows inserts them as `insert_scan` does.
+    ///
+    /// A wall 2 m ahead seen as a 3 x 3 image from the origin:
+    ///
+    /// ```
+    /// use nalgebra::Point3;
+    /// use uav_autonomy::map::{MapParams, Occupancy, OccupancyMap};
+    ///
+    /// let mut map = OccupancyMap::new(MapParams::default()).unwrap();
+    /// let wall: Vec<Point3<f32>> = (0..9)
+    ///     .map(|i| Point3::new(2.0, 0.1 * (i % 3) as f32 - 0.1, 1.4 + 0.1 * (i / 3) as f32))
+    ///     .collect();
+    /// let delta = map.insert_image(&Point3::new(0.0, 0.0, 1.5), &wall, 3);
+    /// assert!(!delta.changes.is_empty() && map.version() == delta.to_version);
+    /// assert_eq!(map.state_at(&Point3::new(2.0, 0.0, 1.5)), Occupancy::Occupied);
+    /// assert_eq!(map.state_at(&Point3::new(1.0, 0.0, 1.5)), Occupancy::Free, "the rays' way");
+    /// ```
     pub fn insert_image(&mut self, origin: &Point3<f32>, points: &[Point3<f32>], width: usize) -> MapDelta {
         let rows = width > 0 && points.len().is_multiple_of(width);
         self.insert(origin, points, rows.then_some(width))

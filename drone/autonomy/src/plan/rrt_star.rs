@@ -134,6 +134,29 @@ impl super::Planner for RrtStarConfig {
 }
 
 /// Solves `problem` with RRT* until `stop`.
+///
+/// Across the paper's arena, keeping a 0.35 m sphere off every box:
+///
+/// ```
+/// use nalgebra::Point3;
+/// use uav_autonomy::plan::env::{DroneShape, Environment, Validity};
+/// use uav_autonomy::plan::rrt_star::{RrtStarConfig, solve};
+/// use uav_autonomy::plan::{Problem, Status, Termination};
+/// use uav_autonomy::world::World;
+///
+/// let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds");
+/// let world = World::load(&dir.join("arena_5x5.json")).unwrap();
+/// let env = Environment::world(&world);
+/// let validity = Validity::new(&env, DroneShape::Sphere { radius_m: 0.35 }, 0.0, 0.05);
+/// let problem = Problem {
+///     start: Point3::new(0.5, 0.5, 1.5),
+///     goal: Point3::new(4.5, 4.5, 1.5),
+///     goal_tolerance_m: 0.1,
+/// };
+/// let solution = solve(&problem, &validity, &RrtStarConfig::default(), &Termination::iterations(2_000));
+/// assert_eq!(solution.status, Status::Exact);
+/// assert!(solution.path.windows(2).all(|s| validity.motion_valid(&s[0], &s[1])));
+/// ```
 pub fn solve(
     problem: &Problem,
     validity: &Validity<'_>,
