@@ -78,7 +78,7 @@ pub async fn send(
     let mut reason = String::from("no reply");
     while start.elapsed() < timeout {
         let left = timeout.saturating_sub(start.elapsed()).max(Duration::from_millis(100));
-        match bus.query::<MissionCommand, MissionCommandAck>(&keys::cmd(id), &msg, left).await {
+        match bus.query(&keys::cmd(id), &msg, left).await {
             Ok(ack) if ack.accepted => return Ok(ack),
             Ok(ack) => return Err(ControlError::Refused { id: id.to_string(), command, reason: ack.reason }),
             Err(e) => {

@@ -34,15 +34,8 @@ pub async fn run(
     let mut tasks = tokio::task::JoinSet::new();
     for id in &host.drones {
         let service = PlanService::ground(id, &host.ground_id, host.budget_factor);
-        tasks.spawn(planner::run(
-            id.clone(),
-            host.bounds,
-            MapMirror::following(),
-            service,
-            bus.clone(),
-            clock.clone(),
-            stop.clone(),
-        ));
+        let ctx = uav_protocol::NodeContext::new(id.clone(), bus.clone(), clock.clone(), stop.clone());
+        tasks.spawn(planner::run(ctx, host.bounds, MapMirror::following(), service));
         tracing::info!(
             "plan host: planning for drone {id} on {}",
             uav_protocol::keys::plan_ground(id).as_str()

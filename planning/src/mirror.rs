@@ -71,11 +71,7 @@ impl MapMirror {
         }
         self.next_snapshot_ns = now_ns.saturating_add(SNAPSHOT_RETRY_NS);
         let snap = bus
-            .query::<msg::MapSnapshot, msg::MapSnapshot>(
-                &keys::map_snapshot(id),
-                &msg::MapSnapshot::default(),
-                std::time::Duration::from_secs(1),
-            )
+            .query(&keys::map_snapshot(id), &msg::MapSnapshot::default(), std::time::Duration::from_secs(1))
             .await;
         let Ok(d) = snap.map_err(|e| e.to_string()).and_then(|s| snapshot_from_msg(&s)) else { return false };
         if (d.resolution_m - self.map.resolution_m()).abs() > 1e-9 {

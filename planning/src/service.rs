@@ -4,7 +4,6 @@
 //! with a larger budget: the same code on both sides.
 
 use nalgebra::Point3;
-use tokio::sync::watch;
 use uav_autonomy::plan::env::UnknownPolicy;
 use uav_autonomy::plan::in_map::{PlanOutcome, PlanSettings, plan_in_map};
 use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
@@ -12,7 +11,7 @@ use uav_autonomy::plan::{Problem, Status, path_length};
 use uav_autonomy::world::Bounds;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{Header, PlanReply, PlanRequest, PlanStatus, Point, TrajectorySegment};
-use uav_protocol::{Bus, BusError, Clock};
+use uav_protocol::{BusError, NodeContext};
 
 use crate::mirror::MapMirror;
 
@@ -115,14 +114,12 @@ pub fn bounds_of(own: &Bounds, request: &PlanRequest) -> Result<Bounds, String> 
 /// map from `uav/<id>/map` (a snapshot first) and answers the service's key against it, unknown
 /// space as the service says, inside `bounds`.
 pub async fn run(
-    id: Id,
+    ctx: NodeContext,
     bounds: Bounds,
     mut mirror: MapMirror,
     service: PlanService,
-    bus: Bus,
-    clock: Clock,
-    mut shutdown: watch::Receiver<bool>,
 ) -> Result<(), BusError> {
+    let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
     let PlanService { key, host, budget_factor, unknown } = service;
     let service = bus.queryable(&key).await?;
@@ -168,7 +165,7 @@ pub async fn run(
 #[derive(Debug, Clone)]
 pub struct PlanService {
     /// The service key (`uav/<id>/plan/onboard` or `plan/ground`).
-    pub key: keys::Key<PlanRequest>,
+    pub key: keys::ServiceKey<PlanRequest, PlanReply>,
     /// Where its replies say they were computed (`onboard`, `ground/<gid>`).
     pub host: String,
     /// Each request's budget is multiplied by this (the ground has the larger computer).

@@ -18,7 +18,7 @@ mod memory;
 use std::sync::Arc;
 
 use crate::codec::{self, CodecError};
-use crate::keys::{Alive, Id, Key, Qos};
+use crate::keys::{Alive, Id, Key, Qos, ServiceKey};
 use crate::msg::Message;
 
 /// Samples kept per latest-wins subscriber: a few, so a slow reader sees the newest.
@@ -266,8 +266,11 @@ impl Bus {
     }
 
     /// Declares a queryable answering requests of type `Req` on `key`.
-    pub async fn queryable<Req: Message>(&self, key: &Key<Req>) -> Result<Queryable<Req>, BusError> {
-        let raw = self.raw_queryable(key.as_str()).await?;
+    pub async fn queryable<Req: Message, Rep: Message>(
+        &self,
+        service: &ServiceKey<Req, Rep>,
+    ) -> Result<Queryable<Req, Rep>, BusError> {
+        let raw = self.raw_queryable(service.as_str()).await?;
         Ok(Queryable { raw, _type: std::marker::PhantomData })
     }
 
@@ -289,13 +292,13 @@ impl Bus {
     /// Sends `request` to the queryable on `key` and waits for the first reply of type `Rep`.
     pub async fn query<Req: Message, Rep: Message>(
         &self,
-        key: &Key<Req>,
+        service: &ServiceKey<Req, Rep>,
         request: &Req,
         timeout: Duration,
     ) -> Result<Rep, BusError> {
-        let payload =
-            codec::encode(request).map_err(|source| BusError::Codec { key: key.as_str().into(), source })?;
-        let envelope = self.raw_query(key.as_str(), Req::TYPE_NAME, payload, timeout).await?;
+        let key = service.as_str();
+        let payload = codec::encode(request).map_err(|source| BusError::Codec { key: key.into(), source })?;
+        let envelope = self.raw_query(key, Req::TYPE_NAME, payload, timeout).await?;
         envelope.decode()
     }
 
@@ -659,23 +662,41 @@ impl RawQueryable {
 }
 
 /// A typed queryable.
-pub struct Queryable<Req> {
+pub struct Queryable<Req, Rep> {
     raw: RawQueryable,
-    _type: std::marker::PhantomData<fn() -> Req>,
+    _type: std::marker::PhantomData<fn() -> (Req, Rep)>,
 }
 
-impl<Req: Message> Queryable<Req> {
-    /// The next request, decoded; answer it through the returned [`Request`].
-    pub async fn recv(&self) -> Result<(Req, Request), BusError> {
+impl<Req: Message, Rep: Message> Queryable<Req, Rep> {
+    /// The next request, decoded; answer it through the returned [`Responder`].
+    pub async fn recv(&self) -> Result<(Req, Responder<Rep>), BusError> {
         let request = self.raw.recv().await?;
         match request.envelope.decode::<Req>() {
-            Ok(req) => Ok((req, request)),
+            Ok(req) => Ok((req, Responder { request, _reply: std::marker::PhantomData })),
             Err(e) => {
                 // Tell the caller why instead of leaving it to time out; the error is returned too.
                 let _ = request.reply_err(&e.to_string()).await;
                 Err(e)
             }
         }
+    }
+}
+
+/// Answers one request to a typed service, with its reply type.
+pub struct Responder<Rep> {
+    request: Request,
+    _reply: std::marker::PhantomData<fn() -> Rep>,
+}
+
+impl<Rep: Message> Responder<Rep> {
+    /// Answers with `reply`.
+    pub async fn reply(&self, reply: &Rep) -> Result<(), BusError> {
+        self.request.reply(reply).await
+    }
+
+    /// Answers with an error text.
+    pub async fn reply_err(&self, reason: &str) -> Result<(), BusError> {
+        self.request.reply_err(reason).await
     }
 }
 

@@ -85,12 +85,12 @@ impl KeySpec {
 }
 
 macro_rules! specs {
-    ($($(#[$doc:meta])* $name:ident: $scope:ident, $suffix:literal, $ty:ty, $reply:literal, $rate:expr, $qos:ident, $kind:ident;)*) => {
+    ($($(#[$doc:meta])* $name:ident: $scope:ident, $suffix:literal, $ty:ty, $reply:ty, $rate:expr, $qos:ident, $kind:ident;)*) => {
         $($(#[$doc])* pub static $name: KeySpec = KeySpec {
             scope: Scope::$scope,
             suffix: $suffix,
             type_name: <$ty as Message>::TYPE_NAME,
-            reply_type: $reply,
+            reply_type: <$reply as Message>::TYPE_NAME,
             rate_hz: $rate,
             qos: Qos::$qos,
             kind: Kind::$kind,
@@ -107,65 +107,72 @@ impl Message for Alive {
     const TYPE_NAME: &'static str = "";
 }
 
+/// The reply type of a row that is not a service.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct NoReply;
+impl Message for NoReply {
+    const TYPE_NAME: &'static str = "";
+}
+
 specs! {
     /// Liveliness token of a drone.
-    DRONE_ALIVE: Drone, "alive", Alive, "", 0.0, Reliable, Liveliness;
+    DRONE_ALIVE: Drone, "alive", Alive, NoReply, 0.0, Reliable, Liveliness;
     /// Estimated body pose in the world frame.
-    POSE: Drone, "pose", msg::PoseStamped, "", 50.0, LatestWins, Topic;
+    POSE: Drone, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic;
     /// Estimated odometry (pose and velocity).
-    ODOM: Drone, "odom", msg::Odometry, "", 50.0, LatestWins, Topic;
+    ODOM: Drone, "odom", msg::Odometry, NoReply, 50.0, LatestWins, Topic;
     /// External VIO odometry to forward to PX4 (real hardware).
-    VIO_ODOM: Drone, "vio/odom", msg::Odometry, "", 30.0, LatestWins, Topic;
+    VIO_ODOM: Drone, "vio/odom", msg::Odometry, NoReply, 30.0, LatestWins, Topic;
     /// Flight-controller state.
-    FC_STATE: Drone, "fc/state", msg::FcState, "", 5.0, LatestWins, Topic;
+    FC_STATE: Drone, "fc/state", msg::FcState, NoReply, 5.0, LatestWins, Topic;
     /// Setpoints from the executive to the fc node.
-    SETPOINT: Drone, "fc/setpoint", msg::Setpoint, "", 50.0, LatestWins, Topic;
+    SETPOINT: Drone, "fc/setpoint", msg::Setpoint, NoReply, 50.0, LatestWins, Topic;
     /// Flight-controller commands for the fc node (arm, take off, land, hold), acked when done.
-    FC_CMD: Drone, "fc/cmd", msg::FcCommand, "uav_msgs/msg/FcCommandAck", 0.0, Reliable, Service;
+    FC_CMD: Drone, "fc/cmd", msg::FcCommand, msg::FcCommandAck, 0.0, Reliable, Service;
     /// RGB image.
-    RGB: Drone, "sensor/rgb", msg::Image, "", 30.0, LatestWins, Topic;
+    RGB: Drone, "sensor/rgb", msg::Image, NoReply, 30.0, LatestWins, Topic;
     /// RGB camera intrinsics.
-    RGB_INFO: Drone, "sensor/rgb/info", msg::CameraInfo, "", 1.0, LatestWins, Topic;
+    RGB_INFO: Drone, "sensor/rgb/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic;
     /// Depth image.
-    DEPTH: Drone, "sensor/depth", msg::Image, "", 15.0, LatestWins, Topic;
+    DEPTH: Drone, "sensor/depth", msg::Image, NoReply, 15.0, LatestWins, Topic;
     /// Depth camera intrinsics.
-    DEPTH_INFO: Drone, "sensor/depth/info", msg::CameraInfo, "", 1.0, LatestWins, Topic;
+    DEPTH_INFO: Drone, "sensor/depth/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic;
     /// Versioned map deltas.
-    MAP_DELTA: Drone, "map", msg::MapDelta, "", 0.0, Reliable, Topic;
+    MAP_DELTA: Drone, "map", msg::MapDelta, NoReply, 0.0, Reliable, Topic;
     /// Full map on request (late joiners).
-    MAP_SNAPSHOT: Drone, "map/snapshot", msg::MapSnapshot, "uav_msgs/msg/MapSnapshot", 0.0, Reliable, Service;
+    MAP_SNAPSHOT: Drone, "map/snapshot", msg::MapSnapshot, msg::MapSnapshot, 0.0, Reliable, Service;
     /// Occupied voxel centres for viewers.
-    MAP_CLOUD: Drone, "map/cloud", msg::PointCloud2, "", 1.0, LatestWins, Topic;
+    MAP_CLOUD: Drone, "map/cloud", msg::PointCloud2, NoReply, 1.0, LatestWins, Topic;
     /// Marker detections per image.
-    DETECTIONS: Drone, "detections", msg::MarkerDetectionArray, "", 0.0, Reliable, Topic;
+    DETECTIONS: Drone, "detections", msg::MarkerDetectionArray, NoReply, 0.0, Reliable, Topic;
     /// Inspection targets (fused markers with viewpoints).
-    TARGETS: Drone, "targets", msg::InspectionTarget, "", 0.0, Reliable, Topic;
+    TARGETS: Drone, "targets", msg::InspectionTarget, NoReply, 0.0, Reliable, Topic;
     /// Operator commands, answered with an ack.
-    CMD: Drone, "cmd", msg::MissionCommand, "uav_msgs/msg/MissionCommandAck", 0.0, Reliable, Service;
+    CMD: Drone, "cmd", msg::MissionCommand, msg::MissionCommandAck, 0.0, Reliable, Service;
     /// Mission phase and progress.
-    MISSION_STATUS: Drone, "mission/status", msg::MissionStatus, "", 2.0, Reliable, Topic;
+    MISSION_STATUS: Drone, "mission/status", msg::MissionStatus, NoReply, 2.0, Reliable, Topic;
     /// Executive working memory.
-    EXECUTIVE: Drone, "executive", msg::ExecutiveState, "", 2.0, Reliable, Topic;
+    EXECUTIVE: Drone, "executive", msg::ExecutiveState, NoReply, 2.0, Reliable, Topic;
     /// Onboard planner service.
-    PLAN_ONBOARD: Drone, "plan/onboard", msg::PlanRequest, "uav_msgs/msg/PlanReply", 0.0, Reliable, Service;
+    PLAN_ONBOARD: Drone, "plan/onboard", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service;
     /// Ground planner service for this drone.
-    PLAN_GROUND: Drone, "plan/ground", msg::PlanRequest, "uav_msgs/msg/PlanReply", 0.0, Reliable, Service;
+    PLAN_GROUND: Drone, "plan/ground", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service;
     /// The trajectory being flown (for viewers and the recording).
-    TRAJECTORY: Drone, "trajectory", msg::PlanReply, "", 0.0, Reliable, Topic;
+    TRAJECTORY: Drone, "trajectory", msg::PlanReply, NoReply, 0.0, Reliable, Topic;
     /// Process health.
-    HEALTH: Drone, "health", msg::Health, "", 1.0, Reliable, Topic;
+    HEALTH: Drone, "health", msg::Health, NoReply, 1.0, Reliable, Topic;
     /// Inspection captures for the report.
-    CAPTURE: Drone, "capture", msg::InspectionCapture, "", 0.0, Reliable, Topic;
+    CAPTURE: Drone, "capture", msg::InspectionCapture, NoReply, 0.0, Reliable, Topic;
     /// Liveliness token of a ground station.
-    GROUND_ALIVE: Ground, "alive", Alive, "", 0.0, Reliable, Liveliness;
+    GROUND_ALIVE: Ground, "alive", Alive, NoReply, 0.0, Reliable, Liveliness;
     /// Simulation time.
-    SIM_CLOCK: Sim, "clock", msg::Clock, "", 100.0, LatestWins, Topic;
+    SIM_CLOCK: Sim, "clock", msg::Clock, NoReply, 100.0, LatestWins, Topic;
     /// True vehicle pose (tests only; the drone never reads it).
-    TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, "", 50.0, LatestWins, Topic;
+    TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic;
     /// Collision events (tests only).
-    TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, "", 0.0, Reliable, Topic;
+    TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, NoReply, 0.0, Reliable, Topic;
     /// The markers truly visible in each RGB frame, with true corners and poses (tests only).
-    TRUTH_MARKERS: SimVehicle, "markers", msg::MarkerDetectionArray, "", 30.0, Reliable, Topic;
+    TRUTH_MARKERS: SimVehicle, "markers", msg::MarkerDetectionArray, NoReply, 30.0, Reliable, Topic;
 }
 
 /// A drone, ground-station or vehicle id: one key chunk of `[A-Za-z0-9_-]`.
@@ -256,6 +263,45 @@ impl<T> Key<T> {
     }
 }
 
+/// A service's key: its request type `Req` and its reply type `Rep` are fixed at compile time, so a
+/// caller cannot expect the wrong reply nor a server send one.
+pub struct ServiceKey<Req, Rep> {
+    key: Key<Req>,
+    _reply: PhantomData<fn() -> Rep>,
+}
+
+impl<Req, Rep> Clone for ServiceKey<Req, Rep> {
+    fn clone(&self) -> Self {
+        Self { key: self.key.clone(), _reply: PhantomData }
+    }
+}
+
+impl<Req, Rep> fmt::Debug for ServiceKey<Req, Rep> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "ServiceKey({})", self.key.as_str())
+    }
+}
+
+impl<Req: Message, Rep: Message> ServiceKey<Req, Rep> {
+    /// The service row's key for one owner.
+    pub fn of(spec: &'static KeySpec, id: &Id) -> Self {
+        debug_assert_eq!(spec.reply_type, Rep::TYPE_NAME, "key table reply type for {}", spec.suffix);
+        Self { key: Key::of(spec, id), _reply: PhantomData }
+    }
+}
+
+impl<Req, Rep> ServiceKey<Req, Rep> {
+    /// The key expression.
+    pub fn as_str(&self) -> &str {
+        self.key.as_str()
+    }
+
+    /// The table row.
+    pub fn spec(&self) -> &'static KeySpec {
+        self.key.spec()
+    }
+}
+
 macro_rules! builders {
     ($($(#[$doc:meta])* $fn:ident => $spec:ident : $ty:ty;)*) => {
         $($(#[$doc])* pub fn $fn(id: &Id) -> Key<$ty> { Key::of(&$spec, id) })*
@@ -273,8 +319,6 @@ builders! {
     fc_state => FC_STATE: msg::FcState;
     /// `uav/<id>/fc/setpoint`.
     setpoint => SETPOINT: msg::Setpoint;
-    /// `uav/<id>/fc/cmd`.
-    fc_cmd => FC_CMD: msg::FcCommand;
     /// `uav/<id>/sensor/rgb`.
     rgb => RGB: msg::Image;
     /// `uav/<id>/sensor/rgb/info`.
@@ -285,24 +329,16 @@ builders! {
     depth_info => DEPTH_INFO: msg::CameraInfo;
     /// `uav/<id>/map`.
     map_delta => MAP_DELTA: msg::MapDelta;
-    /// `uav/<id>/map/snapshot` (service; request and reply are both `MapSnapshot`, the request empty).
-    map_snapshot => MAP_SNAPSHOT: msg::MapSnapshot;
     /// `uav/<id>/map/cloud`.
     map_cloud => MAP_CLOUD: msg::PointCloud2;
     /// `uav/<id>/detections`.
     detections => DETECTIONS: msg::MarkerDetectionArray;
     /// `uav/<id>/targets`.
     targets => TARGETS: msg::InspectionTarget;
-    /// `uav/<id>/cmd` (service).
-    cmd => CMD: msg::MissionCommand;
     /// `uav/<id>/mission/status`.
     mission_status => MISSION_STATUS: msg::MissionStatus;
     /// `uav/<id>/executive`.
     executive => EXECUTIVE: msg::ExecutiveState;
-    /// `uav/<id>/plan/onboard` (service).
-    plan_onboard => PLAN_ONBOARD: msg::PlanRequest;
-    /// `uav/<id>/plan/ground` (service).
-    plan_ground => PLAN_GROUND: msg::PlanRequest;
     /// `uav/<id>/trajectory`.
     trajectory => TRAJECTORY: msg::PlanReply;
     /// `uav/<id>/health`.
@@ -319,6 +355,25 @@ builders! {
     truth_collision => TRUTH_COLLISION: msg::Collision;
     /// `sim/truth/<id>/markers`.
     truth_markers => TRUTH_MARKERS: msg::MarkerDetectionArray;
+}
+
+macro_rules! services {
+    ($($(#[$doc:meta])* $fn:ident => $spec:ident : $req:ty => $rep:ty;)*) => {
+        $($(#[$doc])* pub fn $fn(id: &Id) -> ServiceKey<$req, $rep> { ServiceKey::of(&$spec, id) })*
+    };
+}
+
+services! {
+    /// `uav/<id>/fc/cmd`: a flight command, acked when done.
+    fc_cmd => FC_CMD: msg::FcCommand => msg::FcCommandAck;
+    /// `uav/<id>/map/snapshot`: the whole map (the request is an empty `MapSnapshot`).
+    map_snapshot => MAP_SNAPSHOT: msg::MapSnapshot => msg::MapSnapshot;
+    /// `uav/<id>/cmd`: an operator command, acked.
+    cmd => CMD: msg::MissionCommand => msg::MissionCommandAck;
+    /// `uav/<id>/plan/onboard`: a plan from the onboard planner.
+    plan_onboard => PLAN_ONBOARD: msg::PlanRequest => msg::PlanReply;
+    /// `uav/<id>/plan/ground`: a plan from a ground station's planner.
+    plan_ground => PLAN_GROUND: msg::PlanRequest => msg::PlanReply;
 }
 
 /// `sim/clock`.
@@ -347,6 +402,25 @@ pub fn parse(key: &str) -> Option<(Option<Id>, &'static KeySpec)> {
 mod tests {
     use super::*;
     use zenoh::key_expr::KeyExpr;
+
+    #[test]
+    fn service_keys_carry_their_rows_reply_type() {
+        fn check<Req: Message, Rep: Message>(service: &ServiceKey<Req, Rep>) {
+            let spec = service.spec();
+            assert_eq!(
+                (spec.kind, spec.type_name, spec.reply_type),
+                (Kind::Service, Req::TYPE_NAME, Rep::TYPE_NAME)
+            );
+        }
+        let id = Id::new("1").unwrap();
+        check(&fc_cmd(&id));
+        check(&map_snapshot(&id));
+        check(&cmd(&id));
+        check(&plan_onboard(&id));
+        check(&plan_ground(&id));
+        assert_eq!(TABLE.iter().filter(|s| s.kind == Kind::Service).count(), 5, "a builder for each service");
+        assert!(TABLE.iter().filter(|s| s.kind != Kind::Service).all(|s| s.reply_type.is_empty()));
+    }
 
     fn id(s: &str) -> Id {
         Id::new(s).unwrap()

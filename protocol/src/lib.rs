@@ -12,6 +12,7 @@ pub mod cli;
 pub mod clock;
 pub mod codec;
 pub mod config;
+pub mod context;
 pub mod example;
 pub mod host;
 pub mod keys;
@@ -24,6 +25,7 @@ pub mod testing;
 
 pub use bus::{Bus, BusError, Envelope};
 pub use clock::{Clock, StampNs};
+pub use context::NodeContext;
 pub use keys::{Id, Key};
 pub use msg::Message;
 pub use node::{Input, Node, Outbox, Reply};

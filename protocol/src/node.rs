@@ -8,7 +8,7 @@
 
 use crate::bus::{BusError, Envelope};
 use crate::clock::StampNs;
-use crate::keys::{Key, Qos};
+use crate::keys::{Key, Qos, ServiceKey};
 use crate::msg::Message;
 
 /// A subscription a node asks its host for.
@@ -64,9 +64,15 @@ impl Outbox {
         }
     }
 
-    /// Queues a request to the service on `key`.
-    pub fn query<T: Message>(&mut self, key: &Key<T>, request: &T, token: u64, timeout_ns: u64) {
-        match Envelope::encode(key.as_str(), request) {
+    /// Queues a request to `service`; the reply comes back (as a `Rep`) through [`Node::on_reply`].
+    pub fn query<Req: Message, Rep: Message>(
+        &mut self,
+        service: &ServiceKey<Req, Rep>,
+        request: &Req,
+        token: u64,
+        timeout_ns: u64,
+    ) {
+        match Envelope::encode(service.as_str(), request) {
             Ok(envelope) => self.items.push(Outgoing::Query { envelope, token, timeout_ns }),
             Err(e) => tracing::error!("dropping request: {e}"),
         }

@@ -96,7 +96,7 @@ async fn request_reply_and_timeouts() {
     // machine); until it has, a query finds no server. A bounded retry waits for it.
     let mut answer = None;
     for _ in 0..50 {
-        match b.query::<_, MissionCommandAck>(&key, &cmd, TIMEOUT).await {
+        match b.query(&key, &cmd, TIMEOUT).await {
             Ok(ack) => {
                 answer = Some(ack);
                 break;
@@ -108,7 +108,7 @@ async fn request_reply_and_timeouts() {
     assert_eq!((ack.sequence, ack.accepted), (42, true));
     timeout(TIMEOUT, server).await.unwrap().unwrap();
     // Nobody serves drone 9: a timeout error, not a hang.
-    let err = b.query::<_, MissionCommandAck>(&keys::cmd(&id("9")), &cmd, Duration::from_millis(300)).await;
+    let err = b.query(&keys::cmd(&id("9")), &cmd, Duration::from_millis(300)).await;
     assert!(matches!(err, Err(BusError::Timeout { .. })), "{err:?}");
 }
 
@@ -188,10 +188,10 @@ async fn the_memory_bus_behaves_as_the_zenoh_bus() {
     };
     let ack: MissionCommandAck = bus.query(&keys::cmd(&d1), &cmd, Duration::from_secs(1)).await.unwrap();
     assert_eq!((ack.sequence, ack.accepted), (7, true));
-    let err = bus.query::<_, MissionCommandAck>(&keys::cmd(&d1), &cmd, Duration::from_secs(1)).await;
+    let err = bus.query(&keys::cmd(&d1), &cmd, Duration::from_secs(1)).await;
     assert!(matches!(&err, Err(BusError::Remote { reason, .. }) if reason == "refused"), "{err:?}");
     server.await.unwrap();
-    let err = bus.query::<_, MissionCommandAck>(&keys::cmd(&d2), &cmd, Duration::from_millis(300)).await;
+    let err = bus.query(&keys::cmd(&d2), &cmd, Duration::from_millis(300)).await;
     assert!(matches!(err, Err(BusError::Timeout { .. })), "{err:?}");
     // Liveliness: present tokens first, then changes.
     let pattern = Key::all(&keys::DRONE_ALIVE);

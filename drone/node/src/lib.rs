@@ -18,7 +18,7 @@ use uav_autonomy::fleet::Area;
 use uav_autonomy::world::{Bounds, World};
 use uav_protocol::host::ZenohHost;
 use uav_protocol::keys::{self, Id};
-use uav_protocol::{Bus, BusError, Clock};
+use uav_protocol::{Bus, BusError, Clock, NodeContext};
 
 use crate::config::{DroneConfig, NodeKind};
 
@@ -85,17 +85,11 @@ pub async fn run(
             .clone()
             .ok_or_else(|| DroneError::Setup(format!("the {node} node needs the mission area: pass --world")))
     };
+    let ctx = NodeContext::new(id.clone(), bus.clone(), clock.clone(), shutdown.clone());
     for node in nodes {
         match node {
             NodeKind::Fc => {
-                let task = nodes::fc::run(
-                    id.clone(),
-                    config.fc.clone(),
-                    geofence,
-                    bus.clone(),
-                    clock.clone(),
-                    shutdown.clone(),
-                );
+                let task = nodes::fc::run(ctx.clone(), config.fc.clone(), geofence);
                 fc_task = Some(tokio::spawn(task));
             }
             NodeKind::Health => {
@@ -114,13 +108,10 @@ pub async fn run(
             }
             NodeKind::Planner => {
                 tasks.spawn(uav_planning::service::run(
-                    id.clone(),
+                    ctx.clone(),
                     needs_world("planner")?.bounds,
                     uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
                     uav_planning::service::PlanService::onboard(&id),
-                    bus.clone(),
-                    clock.clone(),
-                    shutdown.clone(),
                 ));
             }
             NodeKind::Mission => {
@@ -138,35 +129,23 @@ pub async fn run(
                     body_from_rgb: config.cameras.body_from_rgb,
                     config: config.mission,
                 };
-                tasks.spawn(nodes::mission::run(
-                    id.clone(),
-                    setup,
-                    bus.clone(),
-                    clock.clone(),
-                    shutdown.clone(),
-                ));
+                tasks.spawn(nodes::mission::run(ctx.clone(), setup));
             }
             NodeKind::Detection => {
                 tasks.spawn(nodes::detection::run(
-                    id.clone(),
+                    ctx.clone(),
                     config.detection.clone(),
                     config.cameras.clone(),
                     needs_world("detection")?,
                     config.mapping.map.clone(),
-                    bus.clone(),
-                    clock.clone(),
-                    shutdown.clone(),
                     detection_stats.clone(),
                 ));
             }
             NodeKind::Mapping => {
                 tasks.spawn(nodes::mapping::run(
-                    id.clone(),
+                    ctx.clone(),
                     config.mapping.clone(),
                     config.cameras.body_from_depth,
-                    bus.clone(),
-                    clock.clone(),
-                    shutdown.clone(),
                     mapping_stats.clone(),
                 ));
             }

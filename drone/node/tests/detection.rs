@@ -104,14 +104,11 @@ async fn the_node_publishes_detections_and_a_target_over_zenoh() {
     let (clock, feed) = Clock::follower();
     let (stop, stop_rx) = watch::channel(false);
     let node = tokio::spawn(detection::run(
-        id.clone(),
+        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), clock.clone(), stop_rx),
         config.detection.clone(),
         config.cameras.clone(),
         world.clone(),
         config.mapping.map.clone(),
-        drone_bus.clone(),
-        clock.clone(),
-        stop_rx,
         std::sync::Arc::new(detection::DetectionStats::default()),
     ));
     let detections = ground.subscriber(&keys::detections(&id)).await.unwrap();

@@ -88,22 +88,15 @@ async fn start(
     let (stop, stop_rx) = watch::channel(false);
     let stats = Arc::new(MappingStats::default());
     let node = tokio::spawn(mapping::run(
-        id.clone(),
+        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), clock.clone(), stop_rx),
         mapping_config.clone(),
         body_from_depth,
-        drone_bus.clone(),
-        clock.clone(),
-        stop_rx,
         stats.clone(),
     ));
     // The node is up once its snapshot service answers (its subscribers were declared before it).
     for _ in 0..50 {
         if ground
-            .query::<MapSnapshot, MapSnapshot>(
-                &keys::map_snapshot(&id),
-                &MapSnapshot::default(),
-                Duration::from_secs(2),
-            )
+            .query(&keys::map_snapshot(&id), &MapSnapshot::default(), Duration::from_secs(2))
             .await
             .is_ok()
         {

@@ -86,32 +86,21 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         let mut config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
         config.fc.url = format!("udpout://127.0.0.1:{port}");
         config.mapping.depth.stride = 2;
-        let fc_task = tokio::spawn(fc::run(
-            id.clone(),
-            config.fc.clone(),
-            Some(world.bounds),
-            drone_bus.clone(),
-            clock.clone(),
-            stop_rx.clone(),
-        ));
+        let ctx =
+            uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), clock.clone(), stop_rx.clone());
+        let fc_task = tokio::spawn(fc::run(ctx.clone(), config.fc.clone(), Some(world.bounds)));
         let stats = Arc::new(mapping::MappingStats::default());
         let map_task = tokio::spawn(mapping::run(
-            id.clone(),
+            ctx.clone(),
             config.mapping.clone(),
             config.cameras.body_from_depth,
-            drone_bus.clone(),
-            clock.clone(),
-            stop_rx.clone(),
             stats.clone(),
         ));
         let plan_task = tokio::spawn(planner::run(
-            id.clone(),
+            ctx.clone(),
             world.bounds,
             uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
             planner::PlanService::onboard(&id),
-            drone_bus.clone(),
-            clock.clone(),
-            stop_rx.clone(),
         ));
         let collisions = sim_bus.subscriber(&keys::truth_collision(&id)).await.unwrap();
         let states = drone_bus.subscriber(&keys::fc_state(&id)).await.unwrap();
@@ -195,7 +184,7 @@ async fn status_until(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_mission_explores_the_arena_holds_and_resumes_on_command() {
-    use uav_protocol::msg::{CommandKind, MissionCommand, MissionCommandAck, MissionPhase};
+    use uav_protocol::msg::{CommandKind, MissionCommand, MissionPhase};
     let run = async {
         let SimRig { sim_bus, drone_bus, port, world, stop_sim, sim_task } = sim_rig(Vec::new()).await;
         let clock = drone_bus.sim_clock().await.unwrap();
@@ -235,14 +224,7 @@ async fn the_mission_explores_the_arena_holds_and_resumes_on_command() {
                     sequence: 1,
                 };
                 for _ in 0..50 {
-                    if let Ok(ack) = ground
-                        .query::<MissionCommand, MissionCommandAck>(
-                            &keys::cmd(&id),
-                            &cmd,
-                            Duration::from_secs(10),
-                        )
-                        .await
-                    {
+                    if let Ok(ack) = ground.query(&keys::cmd(&id), &cmd, Duration::from_secs(10)).await {
                         return ack;
                     }
                     tokio::time::sleep(Duration::from_millis(100)).await;

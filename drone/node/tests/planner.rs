@@ -7,7 +7,7 @@ use tokio::sync::watch;
 use uav_autonomy::map::{MapDelta, MapParams, Occupancy};
 use uav_autonomy::world::Bounds;
 use uav_planning::service as planner;
-use uav_protocol::msg::{PlanReply, PlanRequest, PlanStatus, Point};
+use uav_protocol::msg::{PlanRequest, PlanStatus, Point};
 use uav_protocol::{Clock, Id, keys};
 
 fn request(id: u64) -> PlanRequest {
@@ -32,23 +32,17 @@ async fn the_planner_answers_against_its_map_mirror() {
     let params = MapParams::default();
     let (stop, stop_rx) = watch::channel(false);
     let node = tokio::spawn(planner::run(
-        id.clone(),
+        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), Clock::real(), stop_rx),
         bounds,
         uav_planning::mirror::MapMirror::new(params.clone()),
         planner::PlanService::onboard(&id),
-        drone_bus.clone(),
-        Clock::real(),
-        stop_rx,
     ));
     let ask = |r: PlanRequest| {
         let ground = ground.clone();
         let id = id.clone();
         async move {
             for _ in 0..50 {
-                if let Ok(reply) = ground
-                    .query::<PlanRequest, PlanReply>(&keys::plan_onboard(&id), &r, Duration::from_secs(5))
-                    .await
-                {
+                if let Ok(reply) = ground.query(&keys::plan_onboard(&id), &r, Duration::from_secs(5)).await {
                     return reply;
                 }
                 tokio::time::sleep(Duration::from_millis(20)).await;
@@ -92,10 +86,7 @@ async fn the_planner_answers_against_its_map_mirror() {
     // A malformed request is refused with a reason.
     let mut bad = request(3);
     bad.start.x = f64::NAN;
-    let err = ground
-        .query::<PlanRequest, PlanReply>(&keys::plan_onboard(&id), &bad, Duration::from_secs(5))
-        .await
-        .unwrap_err();
+    let err = ground.query(&keys::plan_onboard(&id), &bad, Duration::from_secs(5)).await.unwrap_err();
     assert!(err.to_string().contains("not finite"), "{err}");
     stop.send_replace(true);
     node.await.unwrap().unwrap();

@@ -52,12 +52,9 @@ async fn rig(faults: Vec<Fault>) -> Rig {
     let id = Id::new("1").unwrap();
     let (stop, stop_rx) = watch::channel(false);
     let node = tokio::spawn(uav_drone::nodes::fc::run(
-        id.clone(),
+        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), paced.clock.clone(), stop_rx),
         config.fc,
         Some(bounds),
-        drone_bus.clone(),
-        paced.clock.clone(),
-        stop_rx,
     ));
     Rig { paced, ground, drone_bus, stop, node, id }
 }
@@ -218,10 +215,7 @@ async fn an_interrupted_command_still_answers() {
         let (ground, id) = (rig.ground.clone(), rig.id.clone());
         let takeoff = tokio::spawn(async move {
             for _ in 0..20 {
-                if let Ok(ack) = ground
-                    .query::<FcCommand, FcCommandAck>(&keys::fc_cmd(&id), &cmd, Duration::from_secs(30))
-                    .await
-                {
+                if let Ok(ack) = ground.query(&keys::fc_cmd(&id), &cmd, Duration::from_secs(30)).await {
                     return ack;
                 }
             }

@@ -136,12 +136,9 @@ async fn main() -> anyhow::Result<()> {
     let id = Id::new("1")?;
     let (stop, stop_rx) = watch::channel(false);
     let node = tokio::spawn(uav_drone::nodes::fc::run(
-        id.clone(),
+        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), Clock::real(), stop_rx),
         config.fc,
         None,
-        drone_bus.clone(),
-        Clock::real(),
-        stop_rx,
     ));
 
     // Up, linked, airborne.
@@ -194,7 +191,7 @@ async fn main() -> anyhow::Result<()> {
     }
     let setpoints = log.lock().map(|l| l.setpoints_s.clone()).unwrap_or_default();
     let _ = ground
-        .query::<FcCommand, FcCommandAck>(
+        .query(
             &keys::fc_cmd(&id),
             &FcCommand { command: FcCommandKind::Land, ..takeoff },
             Duration::from_secs(30),

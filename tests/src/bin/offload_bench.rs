@@ -83,7 +83,7 @@ fn check_path(validity: &Validity<'_>, path: &[msg::Point]) -> bool {
 
 async fn ask(
     bus: &Bus,
-    key: &keys::Key<PlanRequest>,
+    key: &keys::ServiceKey<PlanRequest, PlanReply>,
     request: &PlanRequest,
 ) -> anyhow::Result<(f64, PlanReply)> {
     let watch = Stopwatch::start();
@@ -121,13 +121,10 @@ async fn main() -> anyhow::Result<()> {
     for (bus, service) in services {
         let (id, clock, stopped) = (id.clone(), clock.clone(), stopped.clone());
         hosts.spawn(planner::run(
-            id,
+            uav_protocol::NodeContext::new(id, bus, clock, stopped),
             world.bounds,
             MapMirror::new(params.clone()),
             service,
-            bus,
-            clock,
-            stopped,
         ));
     }
     // The drone's side of the map: the whole map as one delta, and the snapshot for late joiners.

@@ -14,7 +14,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
-use tokio::sync::watch;
 use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, MarkerPose, estimate_pose,
 };
@@ -27,11 +26,11 @@ use uav_autonomy::map::depth::DepthPixels;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::world::World;
 use uav_protocol::clock::secs_to_ns;
-use uav_protocol::keys::{self, Id};
+use uav_protocol::keys::{self};
 use uav_protocol::msg::{
     self, Image, InspectionTarget, MarkerDetection, MarkerDetectionArray, Pose, ViewpointStatus,
 };
-use uav_protocol::{Bus, BusError, Clock};
+use uav_protocol::{BusError, NodeContext};
 
 use crate::config_detection::DetectionConfig;
 use uav_planning::mirror::MapMirror;
@@ -351,16 +350,14 @@ fn stated_sides(status: &msg::MissionStatus) -> Option<StatedSides> {
 /// Runs the detection node for drone `id` until `shutdown`.
 #[allow(clippy::too_many_arguments)]
 pub async fn run(
-    id: Id,
+    ctx: NodeContext,
     config: DetectionConfig,
     cameras: crate::config_sensing::Cameras,
     world: World,
     map_params: uav_autonomy::map::MapParams,
-    bus: Bus,
-    clock: Clock,
-    mut shutdown: watch::Receiver<bool>,
     stats: Arc<DetectionStats>,
 ) -> Result<(), BusError> {
+    let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let images = bus.subscriber(&keys::rgb(&id)).await?;
     let infos = bus.subscriber(&keys::rgb_info(&id)).await?;
     let depths = bus.subscriber(&keys::depth(&id)).await?;

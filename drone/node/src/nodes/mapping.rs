@@ -16,16 +16,16 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use nalgebra::Isometry3;
-use tokio::sync::{Notify, watch};
+use tokio::sync::Notify;
 use uav_autonomy::camera::CameraModel;
 use uav_autonomy::map::depth::{DepthError, DepthPixels, world_points};
 use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
 use uav_autonomy::pose_buffer::{PoseBuffer, PoseLookupError};
 use uav_planning::map_wire::{delta_to_msg, occupied_cloud, snapshot_to_msg};
 use uav_protocol::clock::secs_to_ns;
-use uav_protocol::keys::{self, Id};
+use uav_protocol::keys::{self};
 use uav_protocol::msg::Image;
-use uav_protocol::{Bus, BusError, Clock, StampNs};
+use uav_protocol::{BusError, NodeContext, StampNs};
 
 use crate::config_sensing::MappingConfig;
 
@@ -151,14 +151,12 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 /// Runs the mapping node for drone `id` until `shutdown`.
 pub async fn run(
-    id: Id,
+    ctx: NodeContext,
     config: MappingConfig,
     body_from_depth: Isometry3<f64>,
-    bus: Bus,
-    clock: Clock,
-    mut shutdown: watch::Receiver<bool>,
     stats: Arc<MappingStats>,
 ) -> Result<(), BusError> {
+    let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let depth = bus.subscriber(&keys::depth(&id)).await?;
     let info = bus.subscriber(&keys::depth_info(&id)).await?;
     let pose = bus.subscriber(&keys::pose(&id)).await?;

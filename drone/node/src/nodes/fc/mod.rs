@@ -16,18 +16,17 @@ mod geofence;
 mod guard;
 
 use nalgebra::Vector3;
-use tokio::sync::watch;
 use uav_autonomy::world::Bounds;
 use uav_fc::client::{ClientConfig, FcClient, Telemetry};
 use uav_fc::flight::FlightError;
 use uav_fc::link::{self, Fc};
-use uav_protocol::bus::Request;
-use uav_protocol::keys::{self, Id};
+use uav_protocol::bus::Responder;
+use uav_protocol::keys::{self};
 use uav_protocol::msg::{
     FcCommand, FcCommandAck, FcCommandKind, Header, Odometry, Pose, PoseStamped, PoseWithCovariance, Twist,
     TwistWithCovariance,
 };
-use uav_protocol::{Bus, BusError, Clock};
+use uav_protocol::{BusError, Clock, NodeContext};
 
 use crate::config::{FcConfig, SafetyAction};
 use guard::{FcGuard, flying};
@@ -50,14 +49,8 @@ pub const SAFETY_ACTION: &str = "safety action taken";
 const SHUTDOWN_LAND_TIMEOUT_S: f64 = 60.0;
 
 /// Runs the fc node for drone `id` until `shutdown`.
-pub async fn run(
-    id: Id,
-    config: FcConfig,
-    geofence: Option<Bounds>,
-    bus: Bus,
-    clock: Clock,
-    mut shutdown: watch::Receiver<bool>,
-) -> Result<(), FcNodeError> {
+pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -> Result<(), FcNodeError> {
+    let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let conn = link::open(&config.url, config.signing_key).await?;
     let client = FcClient::new(ClientConfig {
         system_id: config.system_id,
@@ -213,7 +206,7 @@ struct Operation {
 
 impl Operation {
     /// Runs `cmd` to its end, or until interrupted, and answers `request` either way.
-    fn command(fc: Fc, clock: Clock, cmd: FcCommand, request: Request) -> Self {
+    fn command(fc: Fc, clock: Clock, cmd: FcCommand, request: Responder<FcCommandAck>) -> Self {
         let (interrupt, interrupted) = tokio::sync::oneshot::channel::<String>();
         let task = tokio::spawn(async move {
             let ack = tokio::select! {
@@ -253,7 +246,7 @@ impl Operation {
 }
 
 /// Answers a flight command, stamped now.
-async fn answer(request: &Request, clock: &Clock, ack: FcCommandAck) {
+async fn answer(request: &Responder<FcCommandAck>, clock: &Clock, ack: FcCommandAck) {
     let ack = FcCommandAck { header: Header::new(clock.now_ns(), ""), ..ack };
     if let Err(e) = request.reply(&ack).await {
         tracing::warn!("fc: cannot answer {:?}: {e}", ack.command);

@@ -26,7 +26,7 @@ use uav_protocol::msg::{
     self, ExecutiveState, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommand, MissionCommandAck,
     MissionPhase, MissionStatus,
 };
-use uav_protocol::{Bus, BusError, Clock};
+use uav_protocol::{Bus, BusError, Clock, NodeContext};
 
 use super::navigator::NavConfig;
 use crate::config_detection::DetectionConfig;
@@ -103,13 +103,8 @@ pub struct MissionSetup {
 }
 
 /// Runs the mission node for drone `id` in `world` until `shutdown`.
-pub async fn run(
-    id: Id,
-    setup: MissionSetup,
-    bus: Bus,
-    clock: Clock,
-    mut shutdown: watch::Receiver<bool>,
-) -> Result<(), BusError> {
+pub async fn run(ctx: NodeContext, setup: MissionSetup) -> Result<(), BusError> {
+    let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let grounds = bus.liveliness_events(&keys::Key::all(&keys::GROUND_ALIVE)).await?;
     let commands = bus.queryable(&keys::cmd(&id)).await?;
     let poses = bus.subscriber(&keys::pose(&id)).await?;
