@@ -7,8 +7,9 @@ use std::time::Duration;
 
 use nalgebra::Vector3;
 use tokio::sync::watch;
+use uav_ground::control::ControlError;
 use uav_protocol::clock::{Clock, ns_to_secs, secs_to_ns};
-use uav_protocol::msg::{CommandKind, Header, MissionCommand, MissionCommandAck, MissionPhase};
+use uav_protocol::msg::{CommandKind, MissionPhase};
 use uav_protocol::{Bus, Id, keys};
 
 /// A behaviour's hold comes once the vehicle moves faster than this in it, m/s.
@@ -39,15 +40,13 @@ pub struct HeldIn {
     pub resume: (bool, String, MissionPhase),
 }
 
-async fn send(bus: &Bus, id: &Id, command: CommandKind) -> anyhow::Result<MissionCommandAck> {
-    let cmd = MissionCommand {
-        header: Header::default(),
-        command,
-        mission: String::new(),
-        issuer: "operator".into(),
-        sequence: 0,
-    };
-    Ok(bus.query(&keys::cmd(id), &cmd, Duration::from_secs(30)).await?)
+/// The operator's command: its answer (accepted, reason, phase; the phase unknown when refused).
+async fn send(bus: &Bus, id: &Id, command: CommandKind) -> anyhow::Result<(bool, String, MissionPhase)> {
+    match uav_ground::control::send(bus, id, command, String::new(), 0, Duration::from_secs(30)).await {
+        Ok(ack) => Ok((true, ack.reason, ack.phase)),
+        Err(ControlError::Refused { reason, .. }) => Ok((false, reason, MissionPhase::Idle)),
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// Holds once at each of `triggers` (in the order they occur), watches, resumes; the holds done so
@@ -79,8 +78,7 @@ pub async fn hold_in_each(
             biased;
             () = resume => {
                 let Some(Holding { mut held, .. }) = holding.take() else { continue };
-                let ack = send(&bus, &id, CommandKind::Resume).await?;
-                held.resume = (ack.accepted, ack.reason, ack.phase);
+                held.resume = send(&bus, &id, CommandKind::Resume).await?;
                 report.send_modify(|r| r.push(held));
             }
             e = executive.recv() => {
@@ -121,16 +119,16 @@ pub async fn hold_in_each(
         }
         let Some(i) = triggers.iter().position(|w| *w == t) else { continue };
         triggers.remove(i);
-        let ack = send(&bus, &id, CommandKind::Hold).await?;
+        let (accepted, reason, phase) = send(&bus, &id, CommandKind::Hold).await?;
         let held = HeldIn {
             trigger: t,
-            hold: (ack.accepted, ack.reason),
-            shown: vec![ack.phase],
+            hold: (accepted, reason),
+            shown: vec![phase],
             stop_s: f64::INFINITY,
             moved_m: 0.0,
             resume: (false, String::new(), MissionPhase::Idle),
         };
-        holding = Some(Holding { held, since_ns: ack.header.stamp.as_ns(), stopped: None });
+        holding = Some(Holding { held, since_ns: clock.now_ns(), stopped: None });
     }
 }
 

@@ -119,6 +119,10 @@ pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -
             () = clock.sleep_until(guard.wake_ns()) => {}
         }
         let now = clock.now_ns();
+        // Telemetry comes at 100 Hz and more: read it only when a check is due.
+        if now < guard.wake_ns() {
+            continue;
+        }
         let t = fc.telemetry();
         let due = guard.check(now, &t);
         if let Some(action) = due.take {
