@@ -8,8 +8,8 @@ use uav_autonomy::aruco::{
 };
 use uav_autonomy::map::{MapParams, bt, pcd};
 use uav_autonomy::world::World;
-use uav_protocol::codec::{decode, encode};
-use uav_protocol::msg::{self, Message};
+use uav_wire::codec::{decode, encode};
+use uav_wire::msg::{self, Message};
 
 /// Decoding `data` as `T` returns a value or an error; whatever decodes re-encodes to bytes that
 /// decode to the same encoding (the codec is canonical).

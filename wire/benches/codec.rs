@@ -4,8 +4,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
-use uav_protocol::codec::{decode, encode_into};
-use uav_protocol::msg::{Header, Image, Point, Pose, PoseStamped, Quaternion};
+use uav_wire::codec::{decode, encode_into};
+use uav_wire::msg::{Header, Image, Point, Pose, PoseStamped, Quaternion};
 
 fn pose() -> PoseStamped {
     PoseStamped {
