@@ -1,6 +1,8 @@
 //! The mapping node over real Zenoh sessions: depth frames rendered by the simulator's camera go in,
 //! a ground-side mirror follows the deltas, and mirror, snapshot and a map built locally from the
 //! same frames agree voxel for voxel. A burst of frames is bounded by the queue, not queued whole.
+//! That deltas keep their rate while frames flood in is the node's schedule's to decide, tested on
+//! simulated time in `uav_drone::nodes::mapping::Schedule`.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -50,10 +52,6 @@ async fn until(what: &str, f: impl Fn() -> bool) {
     }
     panic!("timed out waiting for {what}");
 }
-
-/// The mapping tests run one at a time: each floods the loopback with depth frames, and at once
-/// the other's poses went missing now and then (samples are dropped under congestion).
-static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// The default mapping configuration integrating up to 60 frames/s, publishing deltas at
 /// `delta_rate_hz`, and the depth camera's mount.
@@ -109,7 +107,6 @@ async fn start(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ground_mirror_follows_the_drone_map_exactly() {
-    let _one = ONE_AT_A_TIME.lock().await;
     let (mapping_config, body_from_depth) = mapping_config(60.0);
     let Rig { id, ground, clock, feed, stop, stats, node } =
         start(&mapping_config, body_from_depth, "7").await;
@@ -218,93 +215,4 @@ async fn a_ground_mirror_follows_the_drone_map_exactly() {
     assert!(integrated + dropped <= 10, "{integrated} integrated, {dropped} dropped");
     stop.send_replace(true);
     node.await.unwrap().unwrap();
-}
-
-/// Frames arriving faster than the node integrates them keep integration always due: the deltas
-/// still go out at their rate while it lasts (a biased select once held them back for 11 s of a
-/// flight, and the navigator flew on a map that had stopped following it).
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn deltas_keep_their_rate_while_frames_flood_in() {
-    let _one = ONE_AT_A_TIME.lock().await;
-    let (mapping_config, body_from_depth) = mapping_config(5.0);
-    let rig = start(&mapping_config, body_from_depth, "8").await;
-    let deltas = rig.ground.subscriber(&keys::map_delta(&rig.id)).await.unwrap();
-    let mut pose_pub = rig.ground.publisher(&keys::pose(&rig.id)).await.unwrap();
-    let mut info_pub = rig.ground.publisher(&keys::depth_info(&rig.id)).await.unwrap();
-    let mut depth_pub = rig.ground.publisher(&keys::depth(&rig.id)).await.unwrap();
-    let scene = Scene::new(&plant(), Dictionary::predefined(Predefined::Dict4x4_50));
-    let cam = Pinhole::from_hfov(424, 240, 87.0);
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let frames = route(40);
-    let (start_ns, step_ns) = (NS_PER_S, NS_PER_S / 100);
-    let images: Vec<_> = (0..8)
-        .map(|i| {
-            let header = Header::new(start_ns, "uav7/depth_optical");
-            render_depth(
-                &scene,
-                &cam,
-                &(frames[i * 5] * body_from_depth),
-                &DepthModel::default(),
-                &mut rng,
-                &header,
-            )
-        })
-        .collect();
-    let pose_at = |k: u64| PoseStamped {
-        header: Header::new(start_ns + k * 25 * step_ns, "world"),
-        pose: Pose::new(
-            frames[k as usize * 40 / 16].translation.vector,
-            frames[k as usize * 40 / 16].rotation,
-        ),
-    };
-    // The first pose and the intrinsics, sent until the node has integrated a frame with them (a
-    // pose sent before its subscriber was matched is lost, and the buffer refuses older ones
-    // later); then the poses for the whole flood, one every 0.25 s of its 4 s.
-    rig.feed.set(start_ns);
-    for attempt in 0.. {
-        assert!(
-            attempt < 100,
-            "no frame integrated before the flood: {} rejected, {} dropped",
-            rig.stats.rejected_frames.load(Ordering::Relaxed),
-            rig.stats.dropped_frames.load(Ordering::Relaxed)
-        );
-        pose_pub.put(&pose_at(0)).await.unwrap();
-        info_pub.put(&cam.info(Header::new(start_ns, "uav7/depth_optical"))).await.unwrap();
-        tokio::time::sleep(Duration::from_millis(20)).await;
-        depth_pub.put(&images[0]).await.unwrap();
-        tokio::time::sleep(Duration::from_millis(50)).await;
-        if rig.stats.integrated_frames.load(Ordering::Relaxed) > 0 {
-            break;
-        }
-    }
-    for k in 1..16 {
-        pose_pub.put(&pose_at(k)).await.unwrap();
-    }
-    while let Ok(Ok(_)) = tokio::time::timeout(Duration::from_millis(300), deltas.recv()).await {}
-    // 400 frames, 10 ms of simulated time apart.
-    let end_ns = start_ns + 399 * step_ns;
-    for k in 0..400u64 {
-        let t = start_ns + k * step_ns;
-        rig.feed.set(t);
-        let mut image = images[k as usize % images.len()].clone();
-        image.header = Header::new(t.min(start_ns + 15 * 25 * step_ns), "uav7/depth_optical");
-        depth_pub.put(&image).await.unwrap();
-        // Faster than the node integrates (tens of milliseconds a frame), slower than Zenoh
-        // delivers: the queue stays full for the whole flood.
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    let mut stamps = Vec::new();
-    while let Ok(Ok(d)) = tokio::time::timeout(Duration::from_millis(500), deltas.recv()).await {
-        stamps.push(d.msg.header.stamp.as_ns());
-    }
-    let integrated = rig.stats.integrated_frames.load(Ordering::Relaxed);
-    let rejected = rig.stats.rejected_frames.load(Ordering::Relaxed);
-    let during = stamps.iter().filter(|&&t| t > start_ns && t < end_ns).count();
-    // 4 s of flood at 5 Hz: 20 due (integration first let 5 of them out).
-    assert!(
-        during >= 15,
-        "{during} deltas during the flood ({stamps:?}), {integrated} frames integrated, {rejected} rejected"
-    );
-    rig.stop.send_replace(true);
-    rig.node.await.unwrap().unwrap();
 }

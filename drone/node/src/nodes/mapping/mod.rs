@@ -9,7 +9,8 @@
 //! snapshot on `map/snapshot` for late joiners; occupied voxel centres go out as a point cloud for
 //! viewers at `cloud_rate_hz`. Frames wait in a queue of `queue_frames`: when integration falls
 //! behind, the oldest is dropped and counted (health's `dropped_frames`), so memory and latency stay
-//! bounded. Integration runs on a blocking thread, off the async runtime.
+//! bounded. Integration runs on a blocking thread, off the async runtime. When each of these is due is
+//! [`Schedule`]'s decision, a state machine on simulated time; `run` is its shell.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -22,12 +23,14 @@ use uav_autonomy::map::depth::{DepthError, DepthPixels, world_points};
 use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
 use uav_autonomy::pose_buffer::{PoseBuffer, PoseLookupError};
 use uav_planning::map_wire::{delta_to_msg, occupied_cloud, snapshot_to_msg};
-use uav_protocol::clock::secs_to_ns;
 use uav_protocol::keys::{self};
 use uav_protocol::msg::Image;
 use uav_protocol::{BusError, NodeContext, StampNs};
 
 use crate::config_sensing::MappingConfig;
+
+mod schedule;
+pub use schedule::{Due, Schedule};
 
 /// Counters the health node reports.
 #[derive(Debug, Default)]
@@ -199,39 +202,51 @@ pub async fn run(
     });
 
     let integrator = Arc::new(Mutex::new(Integrator::new(&config, body_from_depth)));
-    let mut pending = PendingDelta::default();
-    let integrate_period = secs_to_ns(1.0 / config.integrate_rate_hz);
-    let delta_period = secs_to_ns(1.0 / config.delta_rate_hz);
-    let cloud_period = secs_to_ns(1.0 / config.cloud_rate_hz);
-    let (mut next_integrate, mut next_delta, mut next_cloud) = (0, 0, clock.now_ns());
+    let mut schedule = Schedule::new(&config, clock.now_ns());
     // One warning per run for frames that cannot be placed; the count is in the stats.
-    let resolution_m = config.map.resolution_m;
     let mut warned = false;
     loop {
-        let next_publish = if pending.is_due() { next_delta.min(next_cloud) } else { next_cloud };
-        let has_frame = !lock(&shared.frames).is_empty();
-        let integrate_at = async {
-            if has_frame { clock.sleep_until(next_integrate).await } else { std::future::pending().await }
-        };
-        // Publishing and snapshots come before integration: when frames keep integration busy
-        // (a saturated CPU), a biased select starved them, and the navigator flew 11 s on a map
-        // that had stopped following it (into the plant's low pipe rack).
+        let frame_waiting = !lock(&shared.frames).is_empty();
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
-            () = clock.sleep_until(next_publish) => {
+            () = clock.sleep_until(schedule.wake_ns(frame_waiting)) => {
                 let now = clock.now_ns();
-                if now >= next_delta && let Some((delta, stamp)) = pending.take(resolution_m) {
+                let due = schedule.due(now, frame_waiting);
+                if let Some((delta, stamp)) = due.delta {
                     delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
-                    next_delta = now.saturating_add(delta_period);
                 }
-                if now >= next_cloud {
+                if due.cloud {
                     let cloud = occupied_cloud(&lock(&integrator).map, now);
                     cloud_pub.put(&cloud).await?;
-                    next_cloud = now.saturating_add(cloud_period);
+                }
+                if due.integrate {
+                    let Some(frame) = lock(&shared.frames).pop_front() else { continue };
+                    let frame_ns = frame.header.stamp.as_ns();
+                    let (integrator, shared) = (integrator.clone(), shared.clone());
+                    let done = clock.compute(move || {
+                        let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
+                        let poses = lock(&shared.poses).clone();
+                        lock(&integrator).integrate(&frame, &k, &poses)
+                    })
+                    .await;
+                    match done {
+                        Ok(Ok(delta)) => {
+                            stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
+                            schedule.integrated(now, delta, frame_ns);
+                        }
+                        Ok(Err(e)) => {
+                            stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
+                            if !warned {
+                                tracing::warn!("mapping: frame skipped: {e}");
+                                warned = true;
+                            }
+                        }
+                        Err(e) => tracing::error!("mapping: integration task failed: {e}"),
+                    }
                 }
             }
-            () = shared.ready.notified(), if !has_frame => {}
+            () = shared.ready.notified(), if !frame_waiting => {}
             request = snapshots.recv() => {
                 let Ok((_, request)) = request else { break };
                 let snapshot = lock(&integrator).map.snapshot();
@@ -240,37 +255,10 @@ pub async fn run(
                     tracing::warn!("mapping: snapshot reply failed: {e}");
                 }
             }
-            () = integrate_at => {
-                let Some(frame) = lock(&shared.frames).pop_front() else { continue };
-                let (started, frame_ns) = (clock.now_ns(), frame.header.stamp.as_ns());
-                let (integrator, shared) = (integrator.clone(), shared.clone());
-                let done = clock.compute(move || {
-                    let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
-                    let poses = lock(&shared.poses).clone();
-                    lock(&integrator).integrate(&frame, &k, &poses)
-                })
-                .await;
-                match done {
-                    Ok(Ok(delta)) => {
-                        // Only an integrated frame uses up the rate.
-                        next_integrate = started.saturating_add(integrate_period);
-                        stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
-                        pending.merge(delta, frame_ns);
-                    }
-                    Ok(Err(e)) => {
-                        stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
-                        if !warned {
-                            tracing::warn!("mapping: frame skipped: {e}");
-                            warned = true;
-                        }
-                    }
-                    Err(e) => tracing::error!("mapping: integration task failed: {e}"),
-                }
-            }
         }
     }
     // What was integrated is not lost: the last changes go out before the node stops.
-    if let Some((delta, stamp)) = pending.take(resolution_m) {
+    if let Some((delta, stamp)) = schedule.rest() {
         delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
     }
     tasks.abort_all();
