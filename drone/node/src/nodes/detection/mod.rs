@@ -33,6 +33,9 @@ use uav_protocol::msg::{
 use uav_protocol::{BusError, NodeContext};
 
 use crate::config_detection::DetectionConfig;
+
+mod targets;
+pub use targets::{TargetBook, Verdict};
 use uav_planning::mirror::MapMirror;
 
 /// Safety margin around the drone's radius for viewpoints, m.
@@ -251,15 +254,6 @@ fn on_normal(rotation: &UnitQuaternion<f64>, normal: &Vector3<f64>) -> UnitQuate
     UnitQuaternion::rotation_between(&z, normal).map_or(*rotation, |turn| turn * rotation)
 }
 
-/// A target estimate moved this far is published again, m and degrees.
-const REPUBLISH_M: f64 = 0.02;
-const REPUBLISH_DEG: f64 = 1.0;
-
-fn moved(old: &Isometry3<f64>, new: &Isometry3<f64>) -> bool {
-    (old.translation.vector - new.translation.vector).norm() > REPUBLISH_M
-        || old.rotation.angle_to(&new.rotation).to_degrees() > REPUBLISH_DEG
-}
-
 fn viewpoint_msg(v: &viewpoints::Viewpoint, placement: Placement, reason: &str) -> msg::Viewpoint {
     msg::Viewpoint {
         name: v.name.to_string(),
@@ -375,10 +369,7 @@ pub async fn run(
     let mut mirror = MapMirror::new(map_params);
     let mut camera: Option<CameraModel> = None;
     let mut next_frame_ns = 0u64;
-    // The last published estimate of each target, and whether its side was disputed.
-    let mut published: BTreeMap<u32, (Isometry3<f64>, bool)> = BTreeMap::new();
-    // Id conflicts already logged.
-    let mut conflicts = std::collections::BTreeSet::new();
+    let mut book = TargetBook::default();
     let shape = DroneShape::Sphere { radius_m: world.drone.radius_m };
     loop {
         tokio::select! {
@@ -417,8 +408,7 @@ pub async fn run(
                 };
                 if lock(&perception).state_sides(sides.clone()) {
                     tracing::info!("detection: the mission states marker sides {sides:?}: sightings so far dropped");
-                    published.clear();
-                    conflicts.clear();
+                    book.clear();
                 }
             }
             image = images.recv() => {
@@ -462,30 +452,21 @@ pub async fn run(
                     detections_pub.put(&array).await?;
                 }
                 for (marker, f) in fused {
-                    let (verdict, side) = {
+                    let (may_target, side) = {
                         let p = lock(&perception);
-                        (p.may_target(marker, &f, published.iter().map(|(k, (pose, _))| (*k, pose))), p.side_of(marker))
+                        (p.may_target(marker, &f, book.published()), p.side_of(marker))
                     };
-                    let is_target = match verdict {
-                        Ok(t) => t,
-                        Err(conflict) => {
-                            if conflicts.insert(conflict.clone()) {
-                                tracing::warn!("detection: id conflict: {conflict}; one place, one target");
-                            }
-                            false
+                    match book.decide(marker, &f.world_from_marker, may_target, side.dispute.is_some()) {
+                        Verdict::Publish => {}
+                        Verdict::Conflict { reason, first: true } => {
+                            tracing::warn!("detection: id conflict: {reason}; one place, one target");
+                            continue;
                         }
-                    };
-                    // A full window keeps its count while the pose still settles (closer views
-                    // outvote distant ambiguous ones): a target goes out again when it moved.
-                    // A dispute that starts or ends goes out too.
-                    let same = |(p, d): &(Isometry3<f64>, bool)| !moved(p, &f.world_from_marker) && *d == side.dispute.is_some();
-                    if !is_target || published.get(&marker).is_some_and(same) {
-                        continue;
+                        Verdict::Conflict { .. } | Verdict::NotYet | Verdict::Unchanged => continue,
                     }
                     if let Some(why) = &side.dispute {
                         tracing::warn!("marker {marker}: {why}: not inspected from where the stated side puts it");
                     }
-                    published.insert(marker, (f.world_from_marker, side.dispute.is_some()));
                     let params = ViewpointParams { marker_side_m: side.side_m, ..config.viewpoints };
                     let (map, bounds, pose) = (mirror.map().clone(), world.bounds, f.world_from_marker);
                     // Tens of sight lines through the map: off the async runtime.
