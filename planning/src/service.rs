@@ -110,6 +110,33 @@ pub fn bounds_of(own: &Bounds, request: &PlanRequest) -> Result<Bounds, String> 
     Ok(b)
 }
 
+/// The longest budget a request may ask for, ms (before the service's factor): a plan that
+/// takes longer has the drone hovering for it, and an unbounded one (2^32 ms) would hold the
+/// planner for weeks.
+pub const MAX_BUDGET_MS: u32 = 10_000;
+
+/// A request made ready to plan: the problem, the volume and the settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    /// Start, goal and tolerance.
+    pub problem: Problem,
+    /// The volume to plan in.
+    pub bounds: Bounds,
+    /// Radius, budget, seed.
+    pub settings: PlanSettings,
+}
+
+impl Job {
+    /// Plans in `map`, unknown space as `unknown` says.
+    pub fn run(
+        self,
+        map: std::sync::Arc<uav_autonomy::map::OccupancyMap>,
+        unknown: UnknownPolicy,
+    ) -> PlanOutcome {
+        plan_in_map(map, self.bounds, unknown, &self.problem, &self.settings)
+    }
+}
+
 /// Runs a planner service for drone `id` until `shutdown`: it keeps `mirror` following the drone's
 /// map from `uav/<id>/map` (a snapshot first) and answers the service's key against it, unknown
 /// space as the service says, inside `bounds`.
@@ -121,8 +148,7 @@ pub async fn run(
 ) -> Result<(), BusError> {
     let NodeContext { id, bus, clock, mut shutdown } = ctx;
     let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
-    let PlanService { key, host, budget_factor, unknown } = service;
-    let service = bus.queryable(&key).await?;
+    let requests = bus.queryable(&service.key).await?;
     loop {
         tokio::select! {
             biased;
@@ -131,18 +157,14 @@ pub async fn run(
                 let Ok(delta) = delta else { break };
                 mirror.follow(&delta.msg, &bus, &id, clock.now_ns()).await;
             }
-            request = service.recv() => {
+            request = requests.recv() => {
                 let Ok((req, request)) = request else { break };
-                let answer = match problem_of(&req).and_then(|p| Ok((p, bounds_of(&bounds, &req)?))) {
-                    Ok((problem, bounds)) => {
-                        let settings = PlanSettings { radius_m: req.radius_m, margin_m: 0.0, budget_ms: f64::from(req.budget_ms) * budget_factor, seed: req.seed, simplify: true, resolution_m: 0.05, deterministic: clock.is_lockstep() };
-                        let map = mirror.map().clone();
+                let answer = match service.job(&bounds, &req, clock.is_lockstep()) {
+                    Ok(job) => {
+                        let (map, unknown) = (mirror.map().clone(), service.unknown);
                         let version = map.version();
-                        let outcome = clock.compute(move || {
-                            plan_in_map(map, bounds, unknown, &problem, &settings)
-                        }).await;
-                        match outcome {
-                            Ok(o) => Ok(reply(&req, &o, version, &host, clock.now_ns())),
+                        match clock.compute(move || job.run(map, unknown)).await {
+                            Ok(o) => Ok(reply(&req, &o, version, &service.host, clock.now_ns())),
                             Err(e) => Err(format!("planning failed: {e}")),
                         }
                     }
@@ -175,6 +197,30 @@ pub struct PlanService {
 }
 
 impl PlanService {
+    /// The job of `request` inside this planner's `own` volume (budgets counted in checks when
+    /// `deterministic`), or why it is refused: non-finite numbers, a volume outside its own, a
+    /// budget over [`MAX_BUDGET_MS`].
+    pub fn job(&self, own: &Bounds, request: &PlanRequest, deterministic: bool) -> Result<Job, String> {
+        let problem = problem_of(request)?;
+        let bounds = bounds_of(own, request)?;
+        if request.budget_ms > MAX_BUDGET_MS {
+            return Err(format!(
+                "a budget of {} ms is over the {MAX_BUDGET_MS} ms a plan may take",
+                request.budget_ms
+            ));
+        }
+        let settings = PlanSettings {
+            radius_m: request.radius_m,
+            margin_m: 0.0,
+            budget_ms: f64::from(request.budget_ms) * self.budget_factor,
+            seed: request.seed,
+            simplify: true,
+            resolution_m: 0.05,
+            deterministic,
+        };
+        Ok(Job { problem, bounds, settings })
+    }
+
     /// The drone's own planner for drone `id`.
     pub fn onboard(id: &Id) -> Self {
         Self {
@@ -212,5 +258,30 @@ mod tests {
         assert!(bounds_of(&own, &req).unwrap_err().contains("outside"));
         req.bounds_max.x = f64::NAN;
         assert!(bounds_of(&own, &req).unwrap_err().contains("finite"));
+    }
+
+    #[test]
+    fn a_job_carries_the_request_scaled_by_the_service_and_refuses_what_it_cannot_plan() {
+        let own = Bounds { min: [0.0, 0.0, 0.0], max: [20.0, 10.0, 4.0] };
+        let id = Id::new("1").unwrap();
+        let mut req = PlanRequest {
+            start: Point { x: 1.0, y: 1.0, z: 1.5 },
+            goal: Point { x: 5.0, y: 2.0, z: 1.5 },
+            radius_m: 0.45,
+            budget_ms: 300,
+            seed: 9,
+            ..PlanRequest::default()
+        };
+        let job = PlanService::ground(&id, "g", 4.0).job(&own, &req, true).unwrap();
+        assert_eq!((job.settings.budget_ms, job.settings.seed, job.settings.radius_m), (1_200.0, 9, 0.45));
+        assert!(job.settings.deterministic && job.bounds == own);
+        assert_eq!(job.problem.goal, Point3::new(5.0, 2.0, 1.5));
+        let onboard = PlanService::onboard(&id);
+        req.budget_ms = u32::MAX;
+        assert!(onboard.job(&own, &req, false).unwrap_err().contains("budget"), "2^32 ms");
+        req.budget_ms = MAX_BUDGET_MS;
+        assert!(onboard.job(&own, &req, false).is_ok());
+        req.goal.z = f64::INFINITY;
+        assert!(onboard.job(&own, &req, false).unwrap_err().contains("finite"));
     }
 }
