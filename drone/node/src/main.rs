@@ -108,8 +108,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             return Ok(());
         }
         Command::Plan(args) => {
-            print!("{}", uav_drone::plan_tool::run(&args)?);
-            return Ok(());
+            let planned = uav_drone::plan_tool::run(&args)?;
+            print!("{}", planned.printed);
+            // The printout went out first: a script sees the status and the path it has.
+            return planned.failure.map_or(Ok(()), |why| Err(anyhow::anyhow!(why)));
         }
         Command::Map(MapCommand::Info { map }) => {
             print!("{}", uav_drone::map_tool::info(&uav_drone::map_tool::read(&map)?));

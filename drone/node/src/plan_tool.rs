@@ -1,13 +1,16 @@
 //! `uav-drone plan`: one planning problem offline, against a world file or a `.bt` map, printed as
-//! text or JSON. Bad input (a start inside an obstacle, a goal outside the bounds) is a status.
+//! text or JSON. Bad input (a start inside an obstacle, a goal outside the bounds) is a status,
+//! printed with the reason; every status but `exact` makes the command fail (non-zero exit), as a
+//! script that plans and then flies needs.
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
 use nalgebra::Point3;
 use serde_json::json;
 use uav_autonomy::plan::env::{Environment, UnknownPolicy};
-use uav_autonomy::plan::{Problem, path_length};
+use uav_autonomy::plan::{Problem, Status, path_length};
 use uav_autonomy::world::{Bounds, World};
 
 use uav_autonomy::plan::in_map::{PlanSettings, plan, plan_in_map};
@@ -65,8 +68,61 @@ pub fn parse_point(s: &str) -> Result<Point3<f64>, String> {
     }
 }
 
-/// Runs the command and returns what it prints.
-pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
+/// What the command prints, and why it failed if the status is not `exact`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    /// The printout (text or JSON).
+    pub printed: String,
+    /// Why there is no exact path, if there is none.
+    pub failure: Option<String>,
+}
+
+/// Why `status` is not a success, in the terms of the problem; `None` for an exact path.
+fn why_not(
+    status: Status,
+    env: &Environment,
+    problem: &Problem,
+    reach_m: f64,
+    budget_ms: f64,
+    path: &[Point3<f64>],
+) -> Option<String> {
+    let place = |what: &str, p: &Point3<f64>| {
+        let at = format!("the {what} ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z);
+        let b = env.bounds();
+        if !b.contains(p) {
+            return format!(
+                "{at} is outside the flight volume ({:.2}..{:.2}, {:.2}..{:.2}, {:.2}..{:.2})",
+                b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
+            );
+        }
+        let wall_m = (0..3).map(|i| (p[i] - b.min[i]).min(b.max[i] - p[i])).fold(f64::INFINITY, f64::min);
+        let clear_m = env.obstacle_distance(p, reach_m + 1.0).min(wall_m);
+        if clear_m < 0.0 {
+            return format!("{at} is inside an obstacle, {:.2} m deep", -clear_m);
+        }
+        format!(
+            "{at} has {clear_m:.2} m to the nearest obstacle or wall where the drone needs {reach_m:.2} m (radius and margin)"
+        )
+    };
+    match status {
+        Status::Exact => None,
+        Status::InvalidStart => Some(place("start", &problem.start)),
+        Status::InvalidGoal => Some(place("goal", &problem.goal)),
+        Status::Timeout => Some(format!(
+            "no path found within the budget of {budget_ms:.0} ms (a larger --budget-ms may find one)"
+        )),
+        Status::NoSolution => {
+            Some("no path: the goal is not connected to the start through space the drone fits in".into())
+        }
+        Status::Approximate => {
+            let end = path.last().map_or(f64::NAN, |e| (e - problem.goal).norm());
+            Some(format!("no exact path: the nearest the search came ends {end:.2} m from the goal"))
+        }
+    }
+}
+
+/// Runs the command: what it prints, and why it failed.
+pub fn run(args: &PlanArgs) -> anyhow::Result<Planned> {
     let world = args.world.as_ref().map(|w| World::load(w)).transpose()?;
     let problem = Problem { start: args.start, goal: args.goal, goal_tolerance_m: args.goal_tolerance };
     let settings = PlanSettings {
@@ -78,7 +134,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
         resolution_m: 0.05,
         deterministic: false,
     };
-    let out = match (&args.map, &world) {
+    let (out, env) = match (&args.map, &world) {
         (Some(path), _) => {
             let map = crate::map_tool::read(path)?;
             let bounds = if let Some(w) = &world {
@@ -90,17 +146,24 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
             };
             let unknown =
                 if args.unknown == "occupied" { UnknownPolicy::Occupied } else { UnknownPolicy::Free };
+            let map = std::sync::Arc::new(map);
             // As the drone plans: the height band, the unseen backs of seen surfaces.
-            plan_in_map(std::sync::Arc::new(map), bounds, unknown, &problem, &settings)
+            let out = plan_in_map(map.clone(), bounds, unknown, &problem, &settings);
+            (out, Environment::map(map, bounds, unknown))
         }
-        (None, Some(w)) => plan(&Environment::world(w), &problem, &settings),
+        (None, Some(w)) => {
+            let env = Environment::world(w);
+            (plan(&env, &problem, &settings), env)
+        }
         (None, None) => anyhow::bail!("give --world WORLD.json or --map MAP.bt to plan in"),
     };
     let s = &out.solution;
+    let failure = why_not(s.status, &env, &problem, args.radius + args.margin, args.budget_ms, &out.path);
     let length = if out.path.is_empty() { None } else { Some(path_length(&out.path)) };
     if args.json {
         let doc = json!({
             "status": s.status.as_str(),
+            "reason": failure,
             "path": out.path.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
             "length_m": length,
             "raw_length_m": if s.path.is_empty() { None } else { Some(s.cost_m) },
@@ -109,7 +172,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
             "motion_checks": s.motion_checks,
             "time_ms": out.time_ms,
         });
-        return Ok(format!("{doc}\n"));
+        return Ok(Planned { printed: format!("{doc}\n"), failure });
     }
     let mut text = format!(
         "status: {}\niterations: {}\nstate checks: {}\nmotion checks: {}\ntime: {:.1} ms\n",
@@ -119,14 +182,16 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<String> {
         s.motion_checks,
         out.time_ms
     );
+    if let Some(why) = &failure {
+        let _ = writeln!(text, "reason: {why}");
+    }
     if let Some(l) = length {
-        use std::fmt::Write as _;
         let _ = writeln!(text, "length: {l:.3} m ({} waypoints)", out.path.len());
         for p in &out.path {
             let _ = writeln!(text, "  {:.3},{:.3},{:.3}", p.x, p.y, p.z);
         }
     }
-    Ok(text)
+    Ok(Planned { printed: text, failure })
 }
 
 #[cfg(test)]
@@ -154,8 +219,8 @@ mod tests {
         }
     }
 
-    fn status(out: &str) -> serde_json::Value {
-        serde_json::from_str::<serde_json::Value>(out).unwrap()["status"].clone()
+    fn status(out: &Planned) -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(&out.printed).unwrap()["status"].clone()
     }
 
     #[test]
@@ -173,7 +238,8 @@ mod tests {
         a.world = Some(format!("{ROOT}/config/worlds/arena_5x5.json").into());
         let out = run(&a).unwrap();
         let _ = std::fs::remove_file(&path);
-        assert_eq!(status(&out), "exact", "{out}");
+        assert_eq!(status(&out), "exact", "{out:?}");
+        assert_eq!(out.failure, None);
     }
 
     #[test]
@@ -182,6 +248,28 @@ mod tests {
         assert!(e.contains("--world") && e.contains("--map"), "{e}");
         let mut a = args([1.2, 5.0, 1.5], [4.0, 7.5, 1.5]);
         a.world = Some(format!("{ROOT}/config/worlds/plant_20x10.json").into());
-        assert_eq!(status(&run(&a).unwrap()), "invalid_goal", "inside tank A");
+        let inside = run(&a).unwrap();
+        assert_eq!(status(&inside), "invalid_goal", "inside tank A");
+        let why = inside.failure.unwrap();
+        assert_eq!(why, "the goal (4.00, 7.50, 1.50) is inside an obstacle, 1.50 m deep");
+        a.goal = Point3::new(4.0, 5.9, 1.5);
+        let near = run(&a).unwrap().failure.unwrap();
+        assert!(
+            near.ends_with(
+                "has 0.10 m to the nearest obstacle or wall where the drone needs 0.45 m (radius and margin)"
+            ),
+            "{near}"
+        );
+        a.goal = Point3::new(4.0, 7.5, 30.0);
+        assert!(run(&a).unwrap().failure.unwrap().contains("outside the flight volume"));
+        a.json = false;
+        a.goal = Point3::new(10.5, 6.0, 1.5);
+        a.budget_ms = 0.0;
+        let out = run(&a).unwrap();
+        assert!(
+            out.printed.contains("status: timeout\n") && out.printed.contains("reason: no path found within"),
+            "{}",
+            out.printed
+        );
     }
 }
