@@ -1,8 +1,11 @@
 //! `uav-ground watch`: a live terminal view of every drone: a progress bar of the exploration, the
 //! spots inspected of those found, the mission phase, the executive's running task, mode and battery, refreshed about once a second. It ends by itself once every
 //! drone that ran a mission has finished it (completed, failed, aborted or landed), or on Ctrl-C.
+//! Into a pipe or a file it prints plain lines instead, each drone's line when it changes, with no
+//! terminal control codes.
 
 use std::fmt::Write as _;
+use std::io::IsTerminal as _;
 use std::time::Duration;
 
 use uav_protocol::Bus;
@@ -52,10 +55,18 @@ pub fn finished(drones: &[DroneStatus], seen_active: bool) -> bool {
     seen_active && !phases.is_empty() && phases.iter().all(|p| FINAL.contains(p))
 }
 
+/// The lines of `frame` not in `shown` (the lines printed last), in order: what a plain log of the
+/// view prints.
+pub fn changed<'a>(frame: &'a str, shown: &[String]) -> Vec<&'a str> {
+    frame.lines().filter(|l| !shown.iter().any(|s| s == l)).collect()
+}
+
 /// Runs the view until the missions end or `stop` resolves.
 pub async fn run(bus: &Bus, stop: impl Future<Output = ()>) -> anyhow::Result<()> {
     tokio::pin!(stop);
     let mut seen_active = false;
+    let terminal = std::io::stdout().is_terminal();
+    let mut shown: Vec<String> = Vec::new();
     loop {
         let drones = tokio::select! {
             () = &mut stop => return Ok(()),
@@ -63,8 +74,16 @@ pub async fn run(bus: &Bus, stop: impl Future<Output = ()>) -> anyhow::Result<()
         };
         seen_active |=
             drones.iter().any(|d| d.phase.as_deref().is_some_and(|p| !FINAL.contains(&p) && p != "Idle"));
-        // Clear the screen and home the cursor, then draw the frame.
-        print!("\x1b[2J\x1b[H{}", render(&drones));
+        let frame = render(&drones);
+        if terminal {
+            // Clear the screen and home the cursor, then draw the frame.
+            print!("\x1b[2J\x1b[H{frame}");
+        } else {
+            for line in changed(&frame, &shown) {
+                println!("{line}");
+            }
+            shown = frame.lines().map(str::to_string).collect();
+        }
         if finished(&drones, seen_active) {
             println!("all missions ended");
             return Ok(());
@@ -97,5 +116,10 @@ mod tests {
         assert!(finished(&[d("Completed")], true));
         assert!(!finished(&[d("Completed")], false), "a mission that ended before the view began");
         assert!(!finished(&[], true));
+        // Piped: only what changed.
+        let shown: Vec<String> = view.lines().map(str::to_string).collect();
+        assert!(changed(&view, &shown).is_empty());
+        let later = render(&[d("Exploring"), DroneStatus { id: "2".into(), ..d("Idle") }]);
+        assert_eq!(changed(&later, &shown).len(), 1, "drone 2's line only: {later}");
     }
 }

@@ -34,11 +34,18 @@ impl CommonArgs {
     }
 }
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`, with Zenoh's chatter at `warn`).
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`, with Zenoh's chatter at `warn`), in
+/// colour only on a terminal and without `NO_COLOR` (a log file or a pipe gets plain text).
 pub fn init_logging() {
+    use std::io::IsTerminal as _;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(colour)
+        .try_init();
 }
 
 /// A receiver that turns true on Ctrl-C or SIGTERM.

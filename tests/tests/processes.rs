@@ -91,6 +91,11 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         "raw streams are left out"
     );
     assert!(topics.contains(&"uav/1/capture"), "the inspection captures are in");
+    // The children's logs are files, not terminals: plain text, no colour codes.
+    for log in ["uav-sim.log", "uav-drone.log"] {
+        let text = std::fs::read_to_string(out.join(log)).unwrap();
+        assert!(!text.is_empty() && !text.contains('\x1b'), "{log} has terminal control codes");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -111,6 +116,17 @@ fn binaries_explain_bad_input() {
         Command::new(bin("uav-sim")).args(["--world", "x.json", "--profile", "lidar"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("gps or vio"));
+    // A plan with no exact path fails, after printing the status and why.
+    let plant = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/plant_20x10.json");
+    let out = Command::new(bin("uav-drone"))
+        .args(["plan", "--world", plant, "--start", "1.2,5,1.5", "--goal", "4,7.5,1.5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("status: invalid_goal"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("the goal (4.00, 7.50, 1.50) is inside an obstacle")
+    );
     let out = Command::new(bin("uav-ground")).args(["--id", "a/b", "status"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "clap usage errors exit 2");
     // Mission control with no drone around: a clear answer, not a hang. (Peer mode on a test-only
@@ -129,7 +145,8 @@ fn binaries_explain_bad_input() {
         .unwrap();
     assert!(!out.status.success());
     assert!(
-        String::from_utf8_lossy(&out.stderr).contains("drone 9 did not answer Start within 1 s"),
+        String::from_utf8_lossy(&out.stderr)
+            .contains("drone 9 is not on the network (alive: none; waited 3 s"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
