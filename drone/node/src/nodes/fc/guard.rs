@@ -26,7 +26,13 @@ pub(super) struct Due {
     pub take: Option<SafetyAction>,
     /// Publish the state now.
     pub publish_state: bool,
+    /// No PX4 heartbeat for this long, s (since the node began, or since the link was lost): say
+    /// what it is waiting for, as MAVProxy does, every [`SILENT_NOTE_S`].
+    pub silent_s: Option<u64>,
 }
+
+/// How often a node without a PX4 link says it is still waiting, s.
+pub(super) const SILENT_NOTE_S: u64 = 5;
 
 /// The fc node's state: one struct, one writer (the node's loop).
 #[derive(Debug)]
@@ -50,6 +56,9 @@ pub(super) struct FcGuard {
     connected_since_ns: StampNs,
     next_safety_ns: StampNs,
     next_state_ns: StampNs,
+    /// Since when no heartbeat has come (the start, or the loss of the link), and the next note.
+    silent_since_ns: StampNs,
+    next_silent_note_ns: StampNs,
 }
 
 impl FcGuard {
@@ -69,6 +78,8 @@ impl FcGuard {
             connected_since_ns: 0,
             next_safety_ns: now_ns,
             next_state_ns: now_ns,
+            silent_since_ns: now_ns,
+            next_silent_note_ns: now_ns + SILENT_NOTE_S * NS_PER_S,
         }
     }
 
@@ -132,6 +143,8 @@ impl FcGuard {
                     tracing::info!("fc: PX4 connected");
                 } else if self.was_connected {
                     tracing::error!("fc: PX4 link lost (no heartbeat for 3 s)");
+                    self.silent_since_ns = now_ns;
+                    self.next_silent_note_ns = now_ns + SILENT_NOTE_S * NS_PER_S;
                 }
                 self.was_connected = t.connected;
             }
@@ -148,6 +161,10 @@ impl FcGuard {
                 self.next_state_ns = now_ns;
                 due.take = Some(self.stale_action);
             }
+        }
+        if !t.connected && now_ns >= self.next_silent_note_ns {
+            self.next_silent_note_ns = now_ns + SILENT_NOTE_S * NS_PER_S;
+            due.silent_s = Some(now_ns.saturating_sub(self.silent_since_ns) / NS_PER_S);
         }
         if now_ns >= self.next_state_ns {
             self.next_state_ns = now_ns + self.state_period_ns;
@@ -300,6 +317,21 @@ mod tests {
         }
         let link_change = period + period / 2;
         assert_eq!(published, vec![0, period, link_change, link_change + period], "at {period} ns");
+    }
+
+    #[test]
+    fn without_a_heartbeat_it_says_so_every_five_seconds_until_the_link_is_up() {
+        let mut guard = FcGuard::new(&config(), None, 0);
+        let mut t = Telemetry::default();
+        let mut notes = Vec::new();
+        for now in (0..=40 * NS_PER_S).step_by((20 * MS) as usize) {
+            t.connected = (12 * NS_PER_S..25 * NS_PER_S).contains(&now);
+            if let Some(s) = guard.check(now, &t).silent_s {
+                notes.push((now / NS_PER_S, s));
+            }
+        }
+        // 5 and 10 s without a link; none while it is up; again 5 and 10 s after it was lost.
+        assert_eq!(notes, vec![(5, 5), (10, 10), (30, 5), (35, 10), (40, 15)]);
     }
 
     #[test]

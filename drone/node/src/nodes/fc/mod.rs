@@ -131,6 +131,9 @@ pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -
             }
             operation = Some(Operation::safety(fc.clone(), action));
         }
+        if let Some(silent_s) = due.silent_s {
+            tracing::warn!("fc: waiting for a PX4 heartbeat on {} ({silent_s} s so far)", config.url);
+        }
         if due.publish_state {
             state_pub.put(&guard.state(now, &t)).await?;
         }
