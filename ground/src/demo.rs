@@ -66,6 +66,45 @@ pub struct DemoOptions {
 /// Most drones one demo flies (each is a process with its own cameras: the machine sets the limit).
 pub const MAX_DRONES: usize = 4;
 
+impl DemoOptions {
+    /// Every option checked before anything starts: a bad one is refused here, with its name,
+    /// rather than by a child process whose reason would sit in its log.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let (lo, hi) = uav_protocol::clock::SPEED_RANGE;
+        if !(lo..=hi).contains(&self.speed) {
+            bail!("--speed {}: must be within {lo}..={hi} simulated seconds per second", self.speed);
+        }
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
+            bail!("--timeout-s {}: must be a positive number of seconds", self.timeout_s);
+        }
+        if let Some(pct) = self.offload_cpu_pct
+            && !(0.0..=100.0).contains(&pct)
+        {
+            bail!("--offload-cpu-pct {pct}: must be within 0..=100 percent");
+        }
+        if let Some(s) = self.ground_planner_s
+            && !(s.is_finite() && s >= 0.0)
+        {
+            bail!("--ground-planner-s {s}: must be a finite number of seconds, 0 or more");
+        }
+        if let Some(f) = &self.faults {
+            let text = std::fs::read_to_string(f)
+                .with_context(|| format!("--faults: cannot read {}", f.display()))?;
+            text.parse::<toml::Table>().with_context(|| format!("--faults {}: not TOML", f.display()))?;
+        }
+        Ok(())
+    }
+}
+
+/// The last lines of a child's log, where its fatal reason is: printed by the parent, so the
+/// reason is not hidden in a file.
+fn last_words(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let tail = &lines[lines.len().saturating_sub(3)..];
+    if tail.is_empty() { "(its log is empty)".into() } else { tail.join("\n  ") }
+}
+
 /// What the demo saw.
 #[derive(Debug, Clone)]
 pub struct DemoOutcome {
@@ -151,6 +190,7 @@ pub const RECORD_EXCLUDE: [&str; 2] = ["uav/*/sensor/depth", "uav/*/sensor/rgb"]
 /// Runs the demo; `Ok` only if every drone came up and flew its mission, and the mission succeeded
 /// (every exploration point reached, every marker inspected, no collision).
 pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
+    opts.validate()?;
     let world = World::load(&opts.world)?;
     let mission_text = match &opts.mission {
         Some(f) => std::fs::read_to_string(f)
@@ -320,9 +360,11 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             ));
         }
         if let Ok(Some(code)) = sim.try_wait() {
+            let log = opts.out.join("uav-sim.log");
             break Err(anyhow::anyhow!(
-                "uav-sim exited early ({code}); see {}",
-                opts.out.join("uav-sim.log").display()
+                "uav-sim exited early ({code}):\n  {}\n(all of it in {})",
+                last_words(&log),
+                log.display()
             ));
         }
         if let Some((d, code)) = fleet
@@ -330,10 +372,12 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             .zip(&mut children)
             .find_map(|(d, c)| c.try_wait().ok().flatten().map(|code| (d, code)))
         {
+            let log = opts.out.join(format!("{}.log", d.stem));
             break Err(anyhow::anyhow!(
-                "uav-drone {} exited early ({code}); see {}",
+                "uav-drone {} exited early ({code}):\n  {}\n(all of it in {})",
                 d.id,
-                opts.out.join(format!("{}.log", d.stem)).display()
+                last_words(&log),
+                log.display()
             ));
         }
         let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
@@ -649,5 +693,58 @@ fn note_collision(summary: &std::sync::Mutex<FlightSummary>, c: &Collision) {
     tracing::warn!("demo: collision with {} at {:?}", c.obstacle, c.position);
     if let Ok(mut s) = summary.lock() {
         s.collisions = s.collisions.max(c.count);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options() -> DemoOptions {
+        DemoOptions {
+            world: "config/worlds/arena_5x5.json".into(),
+            speed: 5.0,
+            out: std::env::temp_dir(),
+            timeout_s: 900.0,
+            mission: None,
+            seed: 1,
+            headless: true,
+            faults: None,
+            offload: OffloadPolicy::Auto,
+            offload_cpu_pct: None,
+            ground_planner_s: None,
+            drones: 1,
+        }
+    }
+
+    #[test]
+    fn every_option_is_checked_before_anything_starts() {
+        assert!(options().validate().is_ok());
+        let refused = |o: DemoOptions| o.validate().unwrap_err().to_string();
+        assert!(
+            refused(DemoOptions { speed: 0.05, ..options() })
+                .starts_with("--speed 0.05: must be within 0.1..=1000")
+        );
+        assert!(refused(DemoOptions { timeout_s: 0.0, ..options() }).starts_with("--timeout-s 0"));
+        assert!(
+            refused(DemoOptions { offload_cpu_pct: Some(150.0), ..options() })
+                .starts_with("--offload-cpu-pct 150")
+        );
+        assert!(
+            refused(DemoOptions { ground_planner_s: Some(f64::NAN), ..options() })
+                .starts_with("--ground-planner-s NaN")
+        );
+        let missing = refused(DemoOptions { faults: Some("/nonexistent/faults.toml".into()), ..options() });
+        assert!(missing.contains("--faults: cannot read /nonexistent/faults.toml"), "{missing}");
+    }
+
+    #[test]
+    fn a_childs_last_words_are_the_end_of_its_log() {
+        let log = std::env::temp_dir().join(format!("uav-demo-last-words-{}.log", std::process::id()));
+        std::fs::write(&log, "starting\n\nlistening\nuav-sim: --speed 0.05: out of range\n\n").unwrap();
+        assert_eq!(last_words(&log), "starting\n  listening\n  uav-sim: --speed 0.05: out of range");
+        std::fs::write(&log, "").unwrap();
+        assert_eq!(last_words(&log), "(its log is empty)");
+        let _ = std::fs::remove_file(&log);
     }
 }

@@ -23,6 +23,11 @@ pub type StampNs = u64;
 /// One second in nanoseconds.
 pub const NS_PER_S: u64 = 1_000_000_000;
 
+/// The speed-ups a simulated clock may run at, simulated seconds per real second: the
+/// simulator refuses others, and the demo checks its `--speed` against the same range before it
+/// starts anything.
+pub const SPEED_RANGE: (f64, f64) = (0.1, 1000.0);
+
 /// Converts seconds to nanoseconds (negative clamps to 0).
 pub fn secs_to_ns(s: f64) -> u64 {
     (s.max(0.0) * 1e9).round() as u64

@@ -325,8 +325,8 @@ pub struct Cameras {
     pub depth: CameraConfig,
 }
 
-/// Allowed speed-up range.
-pub const SPEED_RANGE: (f64, f64) = (0.1, 1000.0);
+/// Allowed speed-up range (one home: the clock's).
+pub use uav_protocol::clock::SPEED_RANGE;
 
 /// Most vehicles in one simulation (PX4 instance numbers 0..).
 pub const MAX_VEHICLES: u32 = 16;
