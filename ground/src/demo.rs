@@ -191,6 +191,10 @@ pub const RECORD_EXCLUDE: [&str; 2] = ["uav/*/sensor/depth", "uav/*/sensor/rgb"]
 /// (every exploration point reached, every marker inspected, no collision).
 pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     opts.validate()?;
+    // Ctrl-C or SIGTERM ends the flight, not the process: what it started is stopped and the
+    // recording closed below (a terminated demo once left uav-drone waiting forever to land on a
+    // simulator that was gone).
+    let mut interrupted = uav_protocol::cli::shutdown_signal();
     let world = World::load(&opts.world)?;
     let mission_text = match &opts.mission {
         Some(f) => std::fs::read_to_string(f)
@@ -351,80 +355,96 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     println!("demo: simulator and {} drone(s) started; logs in {}", fleet.len(), opts.out.display());
 
     let deadline = tokio::time::Instant::now() + uav_protocol::clock::duration_s(opts.timeout_s);
-    let result = loop {
-        if tokio::time::Instant::now() > deadline {
-            break Err(anyhow::anyhow!(
-                "the drones did not come up within {} s; see the logs in {}",
-                opts.timeout_s,
-                opts.out.display()
-            ));
-        }
-        if let Ok(Some(code)) = sim.try_wait() {
-            let log = opts.out.join("uav-sim.log");
-            break Err(anyhow::anyhow!(
-                "uav-sim exited early ({code}):\n  {}\n(all of it in {})",
-                last_words(&log),
-                log.display()
-            ));
-        }
-        if let Some((d, code)) = fleet
-            .iter()
-            .zip(&mut children)
-            .find_map(|(d, c)| c.try_wait().ok().flatten().map(|code| (d, code)))
-        {
-            let log = opts.out.join(format!("{}.log", d.stem));
-            break Err(anyhow::anyhow!(
-                "uav-drone {} exited early ({code}):\n  {}\n(all of it in {})",
-                d.id,
-                last_words(&log),
-                log.display()
-            ));
-        }
-        let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
-        let ready = fleet.iter().all(|f| {
-            drones.iter().any(|d| {
-                d.id == f.id.as_str() && d.alive && d.cpu_pct.is_some() && d.fc_connected == Some(true)
-            })
-        });
-        if ready && clock.now_ns() > 0 {
-            break Ok(());
+    let flown = async {
+        let result = loop {
+            if tokio::time::Instant::now() > deadline {
+                break Err(anyhow::anyhow!(
+                    "the drones did not come up within {} s; see the logs in {}",
+                    opts.timeout_s,
+                    opts.out.display()
+                ));
+            }
+            if let Ok(Some(code)) = sim.try_wait() {
+                let log = opts.out.join("uav-sim.log");
+                break Err(anyhow::anyhow!(
+                    "uav-sim exited early ({code}):\n  {}\n(all of it in {})",
+                    last_words(&log),
+                    log.display()
+                ));
+            }
+            if let Some((d, code)) = fleet
+                .iter()
+                .zip(&mut children)
+                .find_map(|(d, c)| c.try_wait().ok().flatten().map(|code| (d, code)))
+            {
+                let log = opts.out.join(format!("{}.log", d.stem));
+                break Err(anyhow::anyhow!(
+                    "uav-drone {} exited early ({code}):\n  {}\n(all of it in {})",
+                    d.id,
+                    last_words(&log),
+                    log.display()
+                ));
+            }
+            let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
+            let ready = fleet.iter().all(|f| {
+                drones.iter().any(|d| {
+                    d.id == f.id.as_str() && d.alive && d.cpu_pct.is_some() && d.fc_connected == Some(true)
+                })
+            });
+            if ready && clock.now_ns() > 0 {
+                break Ok(());
+            }
+        };
+        match result {
+            Ok(()) => {
+                println!("demo: {} drone(s) up with their PX4 links; flying", fleet.len());
+                let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
+                let flights = fleet.iter().zip(&children).map(|(d, child)| {
+                    let (bus, clock, text, id, pid) =
+                        (bus.clone(), clock.clone(), mission_text.clone(), d.id.clone(), child.id());
+                    tokio::spawn(async move { fly(&bus, &clock, &id, &text, pid).await })
+                });
+                let flights: Vec<_> = flights.collect();
+                match tokio::time::timeout(remaining, collect_flights(flights)).await {
+                    Ok(Ok(flown)) => {
+                        let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
+                        let parts = fleet
+                            .iter()
+                            .zip(&flown)
+                            .map(|(d, (_, seen))| {
+                                MissionResult::build(
+                                    &world,
+                                    &d.area,
+                                    d.id.as_str(),
+                                    &mission,
+                                    opts.seed,
+                                    seen,
+                                )
+                            })
+                            .collect();
+                        let areas: Vec<_> = fleet.iter().map(|d| d.area).collect();
+                        let result =
+                            MissionResult::fleet(&world, &areas, &mission, parts).context("no drone flew")?;
+                        Ok(DemoOutcome {
+                            drones,
+                            sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()),
+                            flights: flown.into_iter().map(|(f, _)| f).collect(),
+                            result,
+                        })
+                    }
+                    Ok(Err(e)) => Err(e),
+                    Err(_) => Err(anyhow::anyhow!("the flight did not finish within {} s", opts.timeout_s)),
+                }
+            }
+            Err(e) => Err(e),
         }
     };
-    let result = match result {
-        Ok(()) => {
-            println!("demo: {} drone(s) up with their PX4 links; flying", fleet.len());
-            let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
-            let flights = fleet.iter().zip(&children).map(|(d, child)| {
-                let (bus, clock, text, id, pid) =
-                    (bus.clone(), clock.clone(), mission_text.clone(), d.id.clone(), child.id());
-                tokio::spawn(async move { fly(&bus, &clock, &id, &text, pid).await })
-            });
-            let flights: Vec<_> = flights.collect();
-            match tokio::time::timeout(remaining, collect_flights(flights)).await {
-                Ok(Ok(flown)) => {
-                    let drones = status::collect(&bus, Duration::from_millis(1500)).await?;
-                    let parts = fleet
-                        .iter()
-                        .zip(&flown)
-                        .map(|(d, (_, seen))| {
-                            MissionResult::build(&world, &d.area, d.id.as_str(), &mission, opts.seed, seen)
-                        })
-                        .collect();
-                    let areas: Vec<_> = fleet.iter().map(|d| d.area).collect();
-                    let result =
-                        MissionResult::fleet(&world, &areas, &mission, parts).context("no drone flew")?;
-                    Ok(DemoOutcome {
-                        drones,
-                        sim_time_s: uav_protocol::clock::ns_to_secs(clock.now_ns()),
-                        flights: flown.into_iter().map(|(f, _)| f).collect(),
-                        result,
-                    })
-                }
-                Ok(Err(e)) => Err(e),
-                Err(_) => Err(anyhow::anyhow!("the flight did not finish within {} s", opts.timeout_s)),
-            }
+    let result = tokio::select! {
+        r = flown => r,
+        _ = interrupted.wait_for(|stop| *stop) => {
+            println!("demo: interrupted: stopping the drones and the simulator");
+            Err(anyhow::anyhow!("interrupted (Ctrl-C or SIGTERM); every process it started was stopped"))
         }
-        Err(e) => Err(e),
     };
     // The drones first: stopped in flight they land, which needs the simulator running.
     for child in &mut children {

@@ -99,6 +99,61 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|child| {
+            let stat = std::fs::read_to_string(format!("/proc/{child}/stat")).unwrap_or_default();
+            // pid (comm) state ppid ...: the comm may hold spaces, so read after its ')'.
+            stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
+                == Some(pid)
+        })
+        .collect()
+}
+
+/// True while `pid` is a process that has not exited (a zombie has).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| s.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with('Z')))
+}
+
+#[test]
+fn a_terminated_demo_stops_every_process_it_started_and_closes_its_recording() {
+    use std::io::BufRead as _;
+    let _alone = alone();
+    let out = std::env::temp_dir().join(format!("uav-e2e-sigterm-{}", std::process::id()));
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let mut demo = Command::new(bin("uav-ground"))
+        .args(["demo", "--headless", "--speed", "5", "--timeout-s", "300"])
+        .args(["--world", &format!("{root}/config/worlds/arena_5x5.json")])
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Until it flies (bounded by the demo's own timeout).
+    let mut lines = std::io::BufReader::new(demo.stdout.take().unwrap()).lines();
+    let flying = lines.by_ref().map_while(Result::ok).any(|l| l.contains("flying"));
+    assert!(flying, "the demo never flew");
+    let started = children_of(demo.id());
+    assert!(started.len() >= 2, "the simulator and the drone: {started:?}");
+    let term = Command::new("kill").args(["-TERM", &demo.id().to_string()]).status().unwrap();
+    assert!(term.success());
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = demo.wait().unwrap();
+    assert!(!status.success(), "an interrupted demo is not a successful one");
+    assert!(rest.iter().any(|l| l.contains("interrupted")), "{rest:?}");
+    let left: Vec<u32> = started.into_iter().filter(|&p| running(p)).collect();
+    assert!(left.is_empty(), "still running after the demo ended: {left:?}");
+    // What was recorded until then is a whole file.
+    let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
+    assert!(mcap::Summary::read(&bytes).unwrap().is_some(), "the recording was closed");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn binaries_explain_bad_input() {
     let out = Command::new(bin("uav-sim")).args(["--world", "/nonexistent.json"]).output().unwrap();
