@@ -69,6 +69,16 @@ impl<W: Write + Seek> Recorder<W> {
         })
     }
 
+    /// States in the file how its log times read: simulated time plus `utc_anchor_ns`, UTC
+    /// nanoseconds (metadata record `clock`).
+    pub fn anchor(&mut self, utc_anchor_ns: u64) -> Result<(), RecordError> {
+        let metadata = BTreeMap::from([
+            ("log_time".to_string(), "UTC: the simulated clock plus utc_anchor_ns".to_string()),
+            ("utc_anchor_ns".to_string(), utc_anchor_ns.to_string()),
+        ]);
+        Ok(self.writer.write_metadata(&mcap::records::Metadata { name: "clock".into(), metadata })?)
+    }
+
     /// Writes one sample received at `log_time_ns`.
     pub fn write(&mut self, sample: &Envelope, log_time_ns: u64) -> Result<(), RecordError> {
         let channel = if let Some(&id) = self.channels.get(&sample.key) {
@@ -155,6 +165,16 @@ pub fn key_matches(pattern: &str, key: &str) -> bool {
     go(&p, &k)
 }
 
+/// Now, in UTC nanoseconds since the Unix epoch (0 on a clock set before 1970).
+// The one wall-clock read of the recorder: where the simulated clock is anchored, not a time any
+// node runs on.
+#[expect(clippy::disallowed_methods, reason = "the recording's UTC anchor, not a node's time")]
+fn utc_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 /// Records every sample on `keys`, but those matching `exclude`, from `bus` into `out` until
 /// `stop` resolves or `duration` passes, flushing every `flush_every`.
 #[allow(clippy::too_many_arguments)]
@@ -169,6 +189,12 @@ pub async fn record<W: Write + Seek>(
     stop: impl Future<Output = ()>,
 ) -> Result<RecordStats, RecordError> {
     let mut recorder = Recorder::new(out)?;
+    // Log times are UTC, so Foxglove and the mcap tools show the flight's date and hour: the
+    // simulated clock anchored at the wall-clock time the recording began (messages keep their
+    // simulated stamps in their headers; the anchor is in the file).
+    let anchor_ns = utc_now_ns().saturating_sub(clock.now_ns());
+    recorder.anchor(anchor_ns)?;
+    let log_time = || anchor_ns.saturating_add(clock.now_ns());
     let wanted = |key: &str| !exclude.iter().any(|e| key_matches(e, key));
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Envelope>(4096);
     let mut tasks = tokio::task::JoinSet::new();
@@ -202,7 +228,7 @@ pub async fn record<W: Write + Seek>(
             sample = rx.recv() => {
                 let Some(sample) = sample else { break };
                 if wanted(&sample.key) {
-                    recorder.write(&sample, clock.now_ns())?;
+                    recorder.write(&sample, log_time())?;
                 }
             }
         }
@@ -211,7 +237,7 @@ pub async fn record<W: Write + Seek>(
     // What already arrived is written too.
     while let Ok(sample) = rx.try_recv() {
         if wanted(&sample.key) {
-            recorder.write(&sample, clock.now_ns())?;
+            recorder.write(&sample, log_time())?;
         }
     }
     recorder.finish()

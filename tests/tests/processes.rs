@@ -91,6 +91,14 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         "raw streams are left out"
     );
     assert!(topics.contains(&"uav/1/capture"), "the inspection captures are in");
+    // Log times are UTC (the flight's date in Foxglove), the simulated clock anchored in the file.
+    #[expect(clippy::disallowed_methods, reason = "the wall clock is what the file is checked against")]
+    let now_ns =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+    let first_ns = summary.stats.as_ref().unwrap().message_start_time;
+    assert!(now_ns.abs_diff(first_ns) < 3_600_000_000_000, "first log time {first_ns} ns is not today");
+    let clock = summary.metadata_indexes.iter().find(|m| m.name == "clock");
+    assert!(clock.is_some(), "the anchor is in the file");
     // The children's logs are files, not terminals: plain text, no colour codes.
     for log in ["uav-sim.log", "uav-drone.log"] {
         let text = std::fs::read_to_string(out.join(log)).unwrap();
