@@ -131,17 +131,29 @@ mod tests {
 
     #[test]
     fn readings_agree_with_proc_on_this_machine() {
-        // A busy loop of ~0.3 s must show up as process CPU time.
+        // Busy until the kernel has counted 0.3 s of this process's CPU time (bounded in wall
+        // time): a loop timed by the wall clock got 47% of a core on a loaded machine and failed.
         let before = read_cpu();
         let start = crate::clock::Stopwatch::start();
         let mut x = 0u64;
-        while start.elapsed().as_secs_f64() < 0.3 {
-            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+        let wanted_ticks = (0.3 * TICKS_PER_S) as u64;
+        while read_cpu().process_ticks.saturating_sub(before.process_ticks) < wanted_ticks
+            && start.elapsed().as_secs_f64() < 30.0
+        {
+            for _ in 0..100_000 {
+                x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            }
         }
         std::hint::black_box(x);
         let after = read_cpu();
+        assert!(
+            after.process_ticks - before.process_ticks >= wanted_ticks,
+            "the loop's CPU time was counted"
+        );
         let (process, system) = cpu_percent(before, after, start.elapsed().as_secs_f64());
-        assert!(process > 50.0 && process < 110.0, "process {process}%");
+        // Other tests' threads may run meanwhile: at most every core.
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get) as f32;
+        assert!(process > 0.0 && process <= 100.0 * cores + 10.0, "process {process}%");
         assert!(system > 0.0 && system <= 100.0, "system {system}%");
         let mem = read_memory();
         assert!(mem.rss_bytes > 1_000_000 && mem.system_total_bytes > mem.rss_bytes, "{mem:?}");
