@@ -210,40 +210,15 @@ pub async fn run(
         tokio::select! {
             biased;
             _ = shutdown.changed() => if *shutdown.borrow() { break },
-            () = clock.sleep_until(schedule.wake_ns(frame_waiting)) => {
+            () = clock.sleep_until(schedule.publish_wake_ns()) => {
                 let now = clock.now_ns();
-                let due = schedule.due(now, frame_waiting);
+                let due = schedule.due(now, false);
                 if let Some((delta, stamp)) = due.delta {
                     delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
                 }
                 if due.cloud {
                     let cloud = occupied_cloud(&lock(&integrator).map, now);
                     cloud_pub.put(&cloud).await?;
-                }
-                if due.integrate {
-                    let Some(frame) = lock(&shared.frames).pop_front() else { continue };
-                    let frame_ns = frame.header.stamp.as_ns();
-                    let (integrator, shared) = (integrator.clone(), shared.clone());
-                    let done = clock.compute(move || {
-                        let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
-                        let poses = lock(&shared.poses).clone();
-                        lock(&integrator).integrate(&frame, &k, &poses)
-                    })
-                    .await;
-                    match done {
-                        Ok(Ok(delta)) => {
-                            stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
-                            schedule.integrated(now, delta, frame_ns);
-                        }
-                        Ok(Err(e)) => {
-                            stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
-                            if !warned {
-                                tracing::warn!("mapping: frame skipped: {e}");
-                                warned = true;
-                            }
-                        }
-                        Err(e) => tracing::error!("mapping: integration task failed: {e}"),
-                    }
                 }
             }
             () = shared.ready.notified(), if !frame_waiting => {}
@@ -253,6 +228,34 @@ pub async fn run(
                 let reply = snapshot_to_msg(&snapshot, clock.now_ns());
                 if let Err(e) = request.reply(&reply).await {
                     tracing::warn!("mapping: snapshot reply failed: {e}");
+                }
+            }
+            // Integration last, in its own arm: publications and a waiting snapshot request go
+            // first (answering the request after the frame instead changed what the followers
+            // saw, and the lockstep plant mission by 5.6 s).
+            () = clock.sleep_until(schedule.integrate_wake_ns()), if frame_waiting => {
+                let Some(frame) = lock(&shared.frames).pop_front() else { continue };
+                let (started, frame_ns) = (clock.now_ns(), frame.header.stamp.as_ns());
+                let (integrator, shared) = (integrator.clone(), shared.clone());
+                let done = clock.compute(move || {
+                    let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
+                    let poses = lock(&shared.poses).clone();
+                    lock(&integrator).integrate(&frame, &k, &poses)
+                })
+                .await;
+                match done {
+                    Ok(Ok(delta)) => {
+                        stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
+                        schedule.integrated(started, delta, frame_ns);
+                    }
+                    Ok(Err(e)) => {
+                        stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
+                        if !warned {
+                            tracing::warn!("mapping: frame skipped: {e}");
+                            warned = true;
+                        }
+                    }
+                    Err(e) => tracing::error!("mapping: integration task failed: {e}"),
                 }
             }
         }

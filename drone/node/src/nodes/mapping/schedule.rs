@@ -53,13 +53,19 @@ impl Schedule {
         }
     }
 
+    /// When a publication is next due: the delta once a frame was integrated, and the cloud.
+    pub fn publish_wake_ns(&self) -> StampNs {
+        if self.pending.is_due() { self.next_delta_ns.min(self.next_cloud_ns) } else { self.next_cloud_ns }
+    }
+
+    /// When a waiting frame may next be integrated.
+    pub fn integrate_wake_ns(&self) -> StampNs {
+        self.next_integrate_ns
+    }
+
     /// When something is next due: a publication, or an integration if a frame waits.
     pub fn wake_ns(&self, frame_waiting: bool) -> StampNs {
-        let publish = if self.pending.is_due() {
-            self.next_delta_ns.min(self.next_cloud_ns)
-        } else {
-            self.next_cloud_ns
-        };
+        let publish = self.publish_wake_ns();
         if frame_waiting { publish.min(self.next_integrate_ns) } else { publish }
     }
 
