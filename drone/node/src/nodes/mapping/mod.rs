@@ -212,7 +212,7 @@ pub async fn run(
             _ = shutdown.changed() => if *shutdown.borrow() { break },
             () = clock.sleep_until(schedule.publish_wake_ns()) => {
                 let now = clock.now_ns();
-                let due = schedule.due(now, false);
+                let due = schedule.due(now);
                 if let Some((delta, stamp)) = due.delta {
                     delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
                 }

@@ -13,15 +13,13 @@ use uav_protocol::clock::secs_to_ns;
 use super::PendingDelta;
 use crate::config_sensing::MappingConfig;
 
-/// What is due at one instant, in the order the shell does it.
+/// The publications due at one instant.
 #[derive(Debug, Default)]
 pub struct Due {
     /// The merged delta to publish, with the newest frame's stamp in it.
     pub delta: Option<(MapDelta, StampNs)>,
     /// The point cloud for viewers.
     pub cloud: bool,
-    /// Integrate the oldest waiting frame (after the publications).
-    pub integrate: bool,
 }
 
 /// The mapping node's timetable and the changes not yet published.
@@ -58,19 +56,14 @@ impl Schedule {
         if self.pending.is_due() { self.next_delta_ns.min(self.next_cloud_ns) } else { self.next_cloud_ns }
     }
 
-    /// When a waiting frame may next be integrated.
+    /// When a waiting frame may next be integrated (after the publications due then).
     pub fn integrate_wake_ns(&self) -> StampNs {
         self.next_integrate_ns
     }
 
-    /// When something is next due: a publication, or an integration if a frame waits.
-    pub fn wake_ns(&self, frame_waiting: bool) -> StampNs {
-        let publish = self.publish_wake_ns();
-        if frame_waiting { publish.min(self.next_integrate_ns) } else { publish }
-    }
-
-    /// What is due at `now_ns`. A delta taken here is published: the next one is a period later.
-    pub fn due(&mut self, now_ns: StampNs, frame_waiting: bool) -> Due {
+    /// The publications due at `now_ns`. A delta taken here is published: the next one is a
+    /// period later.
+    pub fn due(&mut self, now_ns: StampNs) -> Due {
         let mut due = Due::default();
         if now_ns >= self.next_delta_ns {
             due.delta = self.pending.take(self.resolution_m);
@@ -82,7 +75,6 @@ impl Schedule {
             due.cloud = true;
             self.next_cloud_ns = now_ns.saturating_add(self.cloud_period_ns);
         }
-        due.integrate = frame_waiting && now_ns >= self.next_integrate_ns;
         due
     }
 
@@ -127,21 +119,21 @@ mod tests {
         }
     }
 
-    /// Steps `schedule` over `span_ns` with a frame always waiting, each integration taking
-    /// `integrate_ns` of the node's time: the instants deltas went out.
+    /// Steps `schedule` as the node's shell does, publications first, over `span_ns` with a
+    /// frame always waiting, each integration taking `integrate_ns` of the node's time: the
+    /// instants deltas went out.
     fn flood(schedule: &mut Schedule, span_ns: StampNs, integrate_ns: StampNs) -> Vec<StampNs> {
         let (mut now, mut version, mut published) = (0, 0, Vec::new());
         while now < span_ns {
-            let due = schedule.due(now, true);
-            if due.delta.is_some() {
+            if now >= schedule.publish_wake_ns() && schedule.due(now).delta.is_some() {
                 published.push(now);
             }
-            if due.integrate {
+            if now >= schedule.integrate_wake_ns() {
                 version += 1;
                 schedule.integrated(now, delta(version), now);
                 now += integrate_ns;
             } else {
-                now = now.max(schedule.wake_ns(true));
+                now = schedule.publish_wake_ns().min(schedule.integrate_wake_ns()).max(now);
             }
         }
         published
@@ -161,30 +153,30 @@ mod tests {
     #[test]
     fn integration_keeps_its_cap_and_a_rejected_frame_does_not_use_it() {
         let mut schedule = Schedule::new(&config(10.0, 5.0), 0);
-        assert!(schedule.due(0, true).integrate);
+        assert_eq!(schedule.integrate_wake_ns(), 0, "a first frame at once");
         schedule.integrated(0, delta(1), 0);
-        assert!(!schedule.due(50 * MS, true).integrate, "10 Hz: not again within 100 ms");
-        assert_eq!(schedule.wake_ns(true), 100 * MS);
-        assert!(schedule.due(100 * MS, true).integrate);
-        // Not integrated (rejected): the next frame is due at once.
-        assert!(schedule.due(101 * MS, true).integrate);
+        assert_eq!(schedule.integrate_wake_ns(), 100 * MS, "10 Hz: not again within 100 ms");
+        // A frame at 100 ms not integrated (rejected): the next one is still due at once.
+        assert_eq!(schedule.integrate_wake_ns(), 100 * MS);
+        schedule.integrated(150 * MS, delta(2), 150 * MS);
+        assert_eq!(schedule.integrate_wake_ns(), 250 * MS, "the rate counts from the integrated one");
     }
 
     #[test]
     fn a_delta_goes_out_only_after_a_frame_and_the_rest_before_stopping() {
         let mut schedule = Schedule::new(&config(10.0, 5.0), 0);
-        let first = schedule.due(0, false);
+        let first = schedule.due(0);
         assert!(
             first.delta.is_none() && first.cloud,
             "nothing integrated, nothing to say; the cloud at once"
         );
-        assert_eq!(schedule.wake_ns(false), NS_PER_S, "then only the cloud, at 1 Hz");
+        assert_eq!(schedule.publish_wake_ns(), NS_PER_S, "then only the cloud, at 1 Hz");
         schedule.integrated(0, delta(1), 7);
-        assert_eq!(schedule.wake_ns(false), 0, "a delta is due at once");
-        let (d, stamp) = schedule.due(0, false).delta.unwrap();
+        assert_eq!(schedule.publish_wake_ns(), 0, "a delta is due at once");
+        let (d, stamp) = schedule.due(0).delta.unwrap();
         assert_eq!((d.to_version, stamp), (1, 7));
         schedule.integrated(10 * MS, delta(2), 9);
-        assert!(schedule.due(100 * MS, false).delta.is_none(), "5 Hz: not before 200 ms");
+        assert!(schedule.due(100 * MS).delta.is_none(), "5 Hz: not before 200 ms");
         assert_eq!(schedule.rest().map(|(d, s)| (d.to_version, s)), Some((2, 9)), "the rest, on stopping");
         assert!(schedule.rest().is_none());
     }
