@@ -1,6 +1,6 @@
 //! `.msg` definitions and the full `ros2msg` schema text the MCAP recorder writes.
 //!
-//! The definitions are the files under `protocol/msg/<package>/<Type>.msg`. A full schema is the type's own
+//! The definitions are the files under `wire/msg/<package>/<Type>.msg`. A full schema is the type's own
 //! text followed by every type it uses, each after a line of 80 `=` and `MSG: package/Type`, which is
 //! what rosbag2 and the MCAP `ros2msg` profile expect.
 

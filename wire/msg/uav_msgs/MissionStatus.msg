@@ -18,7 +18,10 @@ uint32 spots_found
 uint32 spots_inspected
 uint32 spots_skipped
 float64 distance_m
+# Mission time: from the accepted start to now, or to the mission's end once it ended (then it stays).
 float64 elapsed_s
+# When the start was accepted, on the header's clock; zero before a start.
+builtin_interfaces/Time started
 string last_error
 bool ground_link_ok
 uint32 plans_onboard

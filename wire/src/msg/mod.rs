@@ -1,7 +1,7 @@
 //! Every message on the wire, shaped like its ROS 2 counterpart.
 //!
 //! Standard ROS 2 types keep their package and field names (`geometry_msgs/msg/PoseStamped`, ...); our
-//! own live in the `uav_msgs` package with a `.msg` definition under `protocol/msg/uav_msgs/`. Enumerations
+//! own live in the `uav_msgs` package with a `.msg` definition under `wire/msg/uav_msgs/`. Enumerations
 //! are `uint8` on the wire (ROS 2 constants) and Rust enums here, so an unknown value fails to decode
 //! instead of being misread.
 

@@ -1,4 +1,4 @@
-//! Our own messages (`uav_msgs`); each mirrors `protocol/msg/uav_msgs/<Name>.msg` field by field.
+//! Our own messages (`uav_msgs`); each mirrors `wire/msg/uav_msgs/<Name>.msg` field by field.
 
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
@@ -376,8 +376,13 @@ pub struct MissionStatus {
     pub spots_skipped: u32,
     /// Distance flown.
     pub distance_m: f64,
-    /// Time since start.
+    /// Mission time: from the accepted start command to now, or to the mission's end once it has
+    /// ended (landed, completed, failed or aborted: then it stays), s. The one definition every
+    /// output uses (mission.json, status.json, the report, `watch`).
     pub elapsed_s: f64,
+    /// When the start command was accepted, on the drone's clock (the header's); zero before a
+    /// start. Mission time of a stamp `t` is `t - started`.
+    pub started: Time,
     /// Last error, empty if none.
     pub last_error: String,
     /// Ground station seen.

@@ -476,10 +476,11 @@ async fn taken_over(fc_state: &Subscriber<FcState>) -> String {
 /// The whole mission: the executive's decisions, each behaviour run to its end (or preempted),
 /// until the root task is accomplished; a low battery ends it with a landing.
 pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::Receiver<bool>) {
+    let end = |phase: MissionPhase| lock(&progress).end(phase, ctx.clock.now_ns());
     let fail = |e: String| {
         let mut p = lock(&progress);
         p.last_error = e;
-        p.phase = MissionPhase::Failed;
+        p.end(MissionPhase::Failed, ctx.clock.now_ns());
     };
     let setup = async {
         let nav_config = NavConfig { cruise_m_s: ctx.mission.cruise_m_s, ..ctx.nav.clone() };
@@ -547,7 +548,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
                 format!("battery at {:.0}%: the mission ends with a landing", mind.battery * 100.0);
             lock(&progress).phase = MissionPhase::Landing;
             return match fc(&ctx.bus, &ctx.id, FcCommandKind::Land, 0.0).await {
-                Ok(()) => lock(&progress).phase = MissionPhase::Landed,
+                Ok(()) => end(MissionPhase::Landed),
                 Err(e) => fail(format!("landing: {e}")),
             };
         }
@@ -573,7 +574,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
                 mind.publish();
                 let mut p = lock(&progress);
                 p.last_error = format!("the flight controller took over: {why}");
-                p.phase = MissionPhase::Aborted;
+                p.end(MissionPhase::Aborted, ctx.clock.now_ns());
                 return;
             }
         };
@@ -626,5 +627,5 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
         seen.looks,
         seen.blind
     );
-    lock(&progress).phase = MissionPhase::Completed;
+    end(MissionPhase::Completed);
 }

@@ -24,7 +24,7 @@ use uav_protocol::clock::{NS_PER_S, ns_to_secs};
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{
     self, ExecutiveState, FcCommand, FcCommandAck, FcCommandKind, Header, MissionCommand, MissionCommandAck,
-    MissionPhase, MissionStatus,
+    MissionPhase, MissionStatus, Time,
 };
 use uav_protocol::{Bus, BusError, Clock, NodeContext};
 
@@ -44,6 +44,8 @@ struct Progress {
     inspected: u32,
     skipped: u32,
     started_ns: u64,
+    /// When the mission ended (landed, completed, failed, aborted): mission time stops there.
+    ended_ns: Option<u64>,
     last_error: String,
     /// Plans computed onboard and on the ground.
     plans: u32,
@@ -55,6 +57,22 @@ struct Progress {
     /// The executive's working memory and its running node (-1 if none).
     nodes: Vec<msg::TaskNode>,
     active: i32,
+}
+
+impl Progress {
+    /// The mission ended at `now_ns` in `phase`; the first end is the one mission time stops at.
+    fn end(&mut self, phase: MissionPhase, now_ns: u64) {
+        self.phase = phase;
+        self.ended_ns.get_or_insert(now_ns);
+    }
+
+    /// Mission time at `now_ns`: from the start to now, or to the end once ended, s.
+    fn mission_s(&self, now_ns: u64) -> f64 {
+        if self.started_ns == 0 {
+            return 0.0;
+        }
+        ns_to_secs(self.ended_ns.unwrap_or(now_ns).saturating_sub(self.started_ns))
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -283,6 +301,8 @@ impl Shell {
         self.sync_pause();
         fc(&self.bus, &self.id, FcCommandKind::Land, 0.0).await?;
         self.control.landed(done);
+        let now = self.clock.now_ns();
+        lock(&self.progress).ended_ns.get_or_insert(now);
         Ok(())
     }
 
@@ -317,7 +337,6 @@ impl Shell {
 
     fn status_of(&self, p: &Progress) -> MissionStatus {
         let now = self.clock.now_ns();
-        let elapsed_s = if p.started_ns == 0 { 0.0 } else { ns_to_secs(now - p.started_ns) };
         MissionStatus {
             header: Header::new(now, ""),
             phase: self.control.phase(p.phase),
@@ -328,7 +347,8 @@ impl Shell {
             spots_inspected: p.inspected,
             spots_skipped: p.skipped,
             distance_m: self.distance.flown_m,
-            elapsed_s,
+            elapsed_s: p.mission_s(now),
+            started: Time::from_ns(p.started_ns),
             last_error: p.last_error.clone(),
             plans_onboard: p.plans,
             plans_ground: p.plans_ground,
