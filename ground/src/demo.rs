@@ -124,9 +124,9 @@ pub struct FlightSummary {
     /// Drone id.
     pub drone: String,
     /// Highest true altitude, m.
-    pub max_altitude_m: f64,
+    pub max_true_altitude_m: f64,
     /// True position at the end, m.
-    pub final_position_m: [f64; 3],
+    pub final_true_position_m: [f64; 3],
     /// Collisions reported by the simulator.
     pub collisions: u64,
     /// Exploration points reached, of the mission's total.
@@ -143,8 +143,8 @@ pub struct FlightSummary {
     pub spots_skipped: u32,
     /// The mission's last error, empty if none.
     pub last_error: String,
-    /// Simulated time from the takeoff command to the landed ack, s.
-    pub flight_time_s: f64,
+    /// Mission time, the drone's (`MissionStatus::elapsed_s`), s.
+    pub mission_time_s: f64,
 }
 
 /// True if `program` is an executable file in a folder of the PATH.
@@ -480,7 +480,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     println!("demo: simulation time {:.1} s", outcome.sim_time_s);
     for f in &outcome.flights {
         println!(
-            "demo: drone {} explored {} of {} points, inspected {} of {} spots found ({} skipped) with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) in {:.1} s of simulated time, {} collision(s)",
+            "demo: drone {} explored {} of {} points, inspected {} of {} spots found ({} skipped) with {} plans, flew to {:.2} m and landed at ({:.2}, {:.2}, {:.2}) after {:.1} s of mission time, {} collision(s)",
             f.drone,
             f.exploration_points_reached,
             f.exploration_points_total,
@@ -488,22 +488,23 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             f.spots_found,
             f.spots_skipped,
             f.plans,
-            f.max_altitude_m,
-            f.final_position_m[0],
-            f.final_position_m[1],
-            f.final_position_m[2],
-            f.flight_time_s,
+            f.max_true_altitude_m,
+            f.final_true_position_m[0],
+            f.final_true_position_m[1],
+            f.final_true_position_m[2],
+            f.mission_time_s,
             f.collisions
         );
     }
     let json = serde_json::json!({
+        "schema_version": crate::json::SCHEMA_VERSION,
         "world": opts.world.display().to_string(),
-        "sim_time_s": outcome.sim_time_s,
+        "sim_clock_s": outcome.sim_time_s,
         "flights": outcome.flights,
         "drones": outcome.drones,
     });
     let path = opts.out.join("status.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&json)?)
+    std::fs::write(&path, crate::json::to_string(&json)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     println!("demo: wrote {}", path.display());
     for m in &outcome.result.markers {
@@ -529,11 +530,11 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         Err(e) => println!("demo: no report: {e:#}"),
     }
     let path = opts.out.join("mission.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&outcome.result)?)
+    std::fs::write(&path, crate::json::to_string(&outcome.result)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     println!("demo: wrote {}", path.display());
     bus.close().await?;
-    let failures = outcome.result.failures();
+    let failures = &outcome.result.failures;
     if !failures.is_empty() {
         bail!("the mission did not succeed: {}", failures.join("; "));
     }
@@ -597,6 +598,7 @@ async fn mission(
             o.status(&s);
         }
         if let Ok(mut f) = summary.lock() {
+            f.mission_time_s = s.elapsed_s;
             f.exploration_points_reached = s.exploration_points_reached;
             f.exploration_points_total = s.exploration_points_total;
             f.plans = s.plans_onboard;
@@ -695,8 +697,7 @@ pub async fn fly(
     tokio::time::sleep(Duration::from_millis(300)).await;
     watcher.abort();
     flown?;
-    let mut s = summary.lock().map_err(|_| anyhow::anyhow!("flight summary poisoned"))?.clone();
-    s.flight_time_s = uav_protocol::clock::ns_to_secs(clock.now_ns().saturating_sub(t0));
+    let s = summary.lock().map_err(|_| anyhow::anyhow!("flight summary poisoned"))?.clone();
     let seen = std::mem::take(&mut *seen.lock().map_err(|_| anyhow::anyhow!("observer poisoned"))?);
     Ok((s, seen))
 }
@@ -704,8 +705,8 @@ pub async fn fly(
 fn record(summary: &std::sync::Mutex<FlightSummary>, pose: &PoseStamped) {
     if let Ok(mut s) = summary.lock() {
         let p = pose.pose.position;
-        s.max_altitude_m = s.max_altitude_m.max(p.z);
-        s.final_position_m = [p.x, p.y, p.z];
+        s.max_true_altitude_m = s.max_true_altitude_m.max(p.z);
+        s.final_true_position_m = [p.x, p.y, p.z];
     }
 }
 

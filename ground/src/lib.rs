@@ -6,6 +6,8 @@ pub mod command;
 pub mod config;
 pub mod control;
 pub mod demo;
+pub mod findings;
+pub mod json;
 pub mod plan_host;
 pub mod record;
 pub mod replay;

@@ -229,7 +229,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let drones =
                 status::collect(&bus, uav_protocol::clock::duration_s(config.status_listen_s)).await?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&drones)?);
+                // The layout of status.json, without the demo's flights.
+                let doc = serde_json::json!({ "schema_version": uav_ground::json::SCHEMA_VERSION, "drones": drones });
+                println!("{}", uav_ground::json::to_string(&doc)?);
             } else {
                 print!("{}", status::render_table(&drones));
             }

@@ -11,6 +11,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use crate::command::Command;
+use crate::findings;
 use anyhow::Context;
 use uav_protocol::codec::decode;
 use uav_protocol::msg::{
@@ -18,7 +19,7 @@ use uav_protocol::msg::{
     PoseStamped,
 };
 
-/// Time s, position m, yaw rad and the executive's command then.
+/// Mission time s, position m, yaw rad and the executive's command then.
 type TrackPoint = (f64, [f64; 3], f64, Command);
 /// One plotted quantity of a track point.
 type Axis = fn(&TrackPoint) -> f64;
@@ -34,6 +35,25 @@ struct Flight {
     captures: Vec<InspectionCapture>,
     targets: BTreeMap<u32, InspectionTarget>,
     cloud: Vec<[f32; 2]>,
+    /// When the drone accepted the start (its status's `started`), ns.
+    started_ns: Option<u64>,
+}
+
+impl Flight {
+    /// Mission time at `stamp_ns`, the definition mission.json uses: the stamp less the start, s.
+    fn mission_s(&self, stamp_ns: u64) -> f64 {
+        (stamp_ns as f64 - self.started_ns.unwrap_or(0) as f64) * 1e-9
+    }
+
+    /// The track in mission time, from the start on (read in stamps, before the start was known).
+    fn track_from_start(&mut self) {
+        let Some(start) = self.started_ns else { return };
+        let start_s = start as f64 * 1e-9;
+        self.track.retain(|p| p.0 >= start_s);
+        for p in &mut self.track {
+            p.0 -= start_s;
+        }
+    }
 }
 
 /// The report written.
@@ -61,7 +81,6 @@ fn html_escape(s: &str) -> String {
 /// Reads the recording: each drone's flight, keyed by id.
 fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
     let mut flights: BTreeMap<String, Flight> = BTreeMap::new();
-    let mut t0: Option<u64> = None;
     let mut cut = None;
     for message in mcap::io::MessageReader::new(input) {
         let m = match message {
@@ -76,13 +95,12 @@ fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
         let (Some("uav"), Some(id), Some(rest)) = (parts.next(), parts.next(), parts.next()) else {
             continue;
         };
-        let start = *t0.get_or_insert(m.log_time);
-        let t = m.log_time.saturating_sub(start) as f64 * 1e-9;
         let f = flights.entry(id.to_string()).or_default();
         // A message that does not decode is left out; the rest of the flight still reports.
         match rest {
             "pose" => {
-                if let Ok(p) = decode::<PoseStamped>(&m.data)
+                let pose = decode::<PoseStamped>(&m.data).ok().map(|p| (p.header.stamp.as_secs_f64(), p));
+                if let Some((t, p)) = pose
                     && f.track.last().is_none_or(|last| t - last.0 >= TRACK_PERIOD_S)
                 {
                     let q = p.pose.position;
@@ -93,6 +111,9 @@ fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
             "mission/status" => {
                 if let Ok(s) = decode::<MissionStatus>(&m.data) {
                     f.phase = s.phase;
+                    if s.started.as_ns() > 0 {
+                        f.started_ns = Some(s.started.as_ns());
+                    }
                     f.status = Some(s);
                 }
             }
@@ -120,6 +141,7 @@ fn read(input: impl Read) -> (BTreeMap<String, Flight>, Option<String>) {
         }
     }
     flights.retain(|_, f| !f.track.is_empty() || f.status.is_some());
+    flights.values_mut().for_each(Flight::track_from_start);
     (flights, cut)
 }
 
@@ -376,6 +398,7 @@ pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Repor
         );
     }
     let (mut spots, mut images) = (0, 0);
+    let mut drones = Vec::new();
     for (id, f) in &flights {
         let _ = write!(html, "<h2>Drone {}</h2>{}", html_escape(id), summary_table(id, f));
         let _ = write!(html, "<h3>Top view: map and flown path</h3>{}", top_view(f));
@@ -388,33 +411,84 @@ pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Repor
         if by_marker.is_empty() {
             html.push_str("<p>None.</p>");
         }
+        let mut spots_of_drone = Vec::new();
         for (marker, captures) in by_marker {
             spots += 1;
-            let position = f.targets.get(&marker).map_or_else(
+            let mut written = Vec::with_capacity(captures.len());
+            for c in captures {
+                let name = capture_png(c, out, id)?;
+                images += usize::from(name.is_some());
+                written.push((c, name));
+            }
+            let target = f.targets.get(&marker);
+            let spot = findings::spot(marker, target, &written, |ns| f.mission_s(ns));
+            let position = spot.estimated_position_m.map_or_else(
                 || "unknown".to_string(),
-                |t| {
-                    let p = t.world_from_marker.position;
-                    format!("({:.2}, {:.2}, {:.2}) m, from {} sightings", p.x, p.y, p.z, t.sightings)
+                |p| {
+                    format!(
+                        "({:.2}, {:.2}, {:.2}) m, from {} sightings",
+                        p[0],
+                        p[1],
+                        p[2],
+                        spot.sightings.unwrap_or(0)
+                    )
                 },
             );
-            let first = captures.iter().map(|c| c.header.stamp.as_ns()).min().unwrap_or(0) as f64 * 1e-9;
             let _ = write!(
                 html,
-                "<h4>Spot {marker}</h4><p>World position {position}; inspected at {first:.1} s of simulated time.</p><div>"
+                "<h4>Spot {marker}</h4><p>World position {position}; inspected at {:.1} s of mission time ({}).</p><div>",
+                spot.inspected_at_s, spot.verdict
             );
-            for c in captures {
-                if let Some(name) = capture_png(c, out, id)? {
-                    images += 1;
-                    let view = html_escape(&c.viewpoint);
-                    let seen = if c.marker_in_view { "" } else { " (marker partly out of view)" };
-                    let _ = write!(
-                        html,
-                        "<figure style=\"display:inline-block\"><img src=\"{name}\" alt=\"{view}\"><figcaption>{view}{seen}</figcaption></figure>"
-                    );
+            for v in &spot.viewpoints {
+                let figures = [
+                    v.distance_m.map(|d| format!("{d:.2} m away")),
+                    v.marker_side_px.map(|px| format!("marker {px:.0} px")),
+                    v.sharpness.map(|s| format!("sharpness {s:.0}")),
+                ];
+                let figures: Vec<String> = figures.into_iter().flatten().collect();
+                let caption = format!(
+                    "{}: {}{}",
+                    v.name,
+                    v.verdict.replace('_', " "),
+                    if figures.is_empty() { String::new() } else { format!("<br>{}", figures.join(", ")) }
+                );
+                match &v.image {
+                    Some(name) => {
+                        let _ = write!(
+                            html,
+                            "<figure style=\"display:inline-block\"><img src=\"{name}\" alt=\"{}\"><figcaption>{caption}</figcaption></figure>",
+                            v.name
+                        );
+                    }
+                    None => {
+                        let _ = write!(
+                            html,
+                            "<figure style=\"display:inline-block\"><figcaption>{caption}</figcaption></figure>"
+                        );
+                    }
                 }
             }
             html.push_str("</div>");
+            spots_of_drone.push(spot);
         }
+        drones.push(findings::DroneFindings {
+            drone: id.clone(),
+            mission: f.status.as_ref().map(|s| s.mission_name.clone()).unwrap_or_default(),
+            outcome: format!("{:?}", f.phase),
+            mission_time_s: f.status.as_ref().map_or(0.0, |s| s.elapsed_s),
+            spots: spots_of_drone,
+        });
+    }
+    let found = findings::Findings {
+        schema_version: crate::json::SCHEMA_VERSION,
+        recording: title.to_string(),
+        drones,
+    };
+    for (name, text) in
+        [("findings.json", crate::json::to_string(&found)?), ("findings.csv", findings::csv(&found))]
+    {
+        let path = out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     html.push_str("</body></html>");
     let path = out.join("index.html");

@@ -1,7 +1,11 @@
 //! `mission.json`: the machine-readable result of a mission, for scripts and CI. What the drone
 //! believed (its targets, its captures' estimated poses, its executive's verdicts) next to the
 //! simulator's truth (the vehicle's true pose at each capture, collisions), in the world frame of
-//! the world file.
+//! the world file. Its schema is `schemas/mission.schema.json`.
+//!
+//! Times: `mission_time_s` is the drone's own mission time (from the accepted start to the
+//! mission's end, `MissionStatus::elapsed_s`), and an event `*_at_s` is mission time at the
+//! event's stamp: the stamp less `MissionStatus::started`. The report and `watch` say the same.
 
 use std::collections::BTreeMap;
 
@@ -34,7 +38,8 @@ pub struct Observer {
     collisions: u64,
     /// Each contact as the simulator reported it.
     contacts: Vec<Collision>,
-    /// Simulated time of the start command, ns.
+    /// When the drone accepted the start (its status's `started`; until one is heard, when the
+    /// start command was sent), ns.
     start_ns: u64,
     /// Stamp of each marker's first detection, ns.
     first_seen_ns: BTreeMap<u32, u64>,
@@ -77,12 +82,18 @@ impl Observer {
 
     /// The mission status (the latest is kept).
     pub fn status(&mut self, status: &MissionStatus) {
+        if status.started.as_ns() > 0 {
+            self.start_ns = status.started.as_ns();
+        }
         self.status = Some(status.clone());
     }
 
-    /// The mission started at `now_ns` (simulated time).
+    /// The start command went out at `now_ns` (simulated time): mission time counts from here
+    /// until the drone's status says when it accepted it.
     pub fn started(&mut self, now_ns: u64) {
-        self.start_ns = now_ns;
+        if self.start_ns == 0 {
+            self.start_ns = now_ns;
+        }
     }
 
     /// The markers of one image from the drone.
@@ -114,9 +125,9 @@ impl Observer {
             .iter()
             .map(|c| ContactJson {
                 obstacle: c.obstacle.clone(),
-                position: [c.position.x, c.position.y, c.position.z],
+                position_m: [c.position.x, c.position.y, c.position.z],
                 penetration_m: c.penetration_m,
-                time_s: c.header.stamp.as_ns().saturating_sub(self.start_ns) as f64 * 1e-9,
+                at_s: self.mission_s(c.header.stamp.as_ns()),
             })
             .collect()
     }
@@ -156,9 +167,9 @@ impl Observer {
 /// A pose as JSON: position and quaternion.
 #[derive(Debug, Clone, Serialize)]
 pub struct PoseJson {
-    /// m.
-    pub position: [f64; 3],
-    /// x, y, z, w.
+    /// Position in the world frame, m.
+    pub position_m: [f64; 3],
+    /// Orientation, x, y, z, w.
     pub quaternion_xyzw: [f64; 4],
 }
 
@@ -166,7 +177,7 @@ impl From<&Isometry3<f64>> for PoseJson {
     fn from(p: &Isometry3<f64>) -> Self {
         let q = p.rotation.quaternion();
         Self {
-            position: [p.translation.x, p.translation.y, p.translation.z],
+            position_m: [p.translation.x, p.translation.y, p.translation.z],
             quaternion_xyzw: [q.i, q.j, q.k, q.w],
         }
     }
@@ -178,13 +189,15 @@ pub struct ViewpointJson {
     /// `approach`, `TL`, `TR`, `BR` or `BL`.
     pub name: String,
     /// The vehicle's true position at the capture (simulator truth), m.
-    pub position: Option<[f64; 3]>,
+    pub true_position_m: Option<[f64; 3]>,
     /// Its true yaw then, rad.
-    pub yaw_rad: Option<f64>,
+    pub true_yaw_rad: Option<f64>,
     /// Its true speed then, m/s (a corner captured in passing is not at rest).
-    pub speed_m_s: Option<f64>,
+    pub true_speed_m_s: Option<f64>,
     /// Where the drone believed it was, m.
-    pub estimated_position: Option<[f64; 3]>,
+    pub estimated_position_m: Option<[f64; 3]>,
+    /// Mission time of the capture, s.
+    pub at_s: f64,
     /// A capture was published there.
     pub captured: bool,
     /// The marker (as the drone estimated it) was entirely in the image.
@@ -211,9 +224,9 @@ pub struct MarkerJson {
     /// Approach and square, in the order flown.
     pub viewpoints: Vec<ViewpointJson>,
     /// Mission time of its first detection, s.
-    pub first_seen_s: Option<f64>,
-    /// Mission time of its last capture, s.
-    pub inspected_s: Option<f64>,
+    pub first_seen_at_s: Option<f64>,
+    /// "Inspected at": mission time of its last capture (the inspection's end), s.
+    pub inspected_at_s: Option<f64>,
     /// The drone whose verdict this is.
     pub drone: String,
 }
@@ -246,6 +259,12 @@ pub struct UnseenJson {
 /// `mission.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct MissionResult {
+    /// The layout's version (`crate::json::SCHEMA_VERSION`).
+    pub schema_version: u32,
+    /// Every point reached, every marker inspected, no collision, the mission completed.
+    pub success: bool,
+    /// Why not, one line each (empty on success).
+    pub failures: Vec<String>,
     /// The world's name.
     pub world: String,
     /// The simulator's seed.
@@ -256,7 +275,7 @@ pub struct MissionResult {
     pub standoff_m: f64,
     /// Configured square side, m.
     pub square_side_m: f64,
-    /// Simulated time from start to the end of the mission, s.
+    /// Mission time: simulated time from the accepted start to the mission's end, s.
     pub mission_time_s: f64,
     /// Length of the true path, m.
     pub distance_m: f64,
@@ -295,11 +314,11 @@ pub struct ContactJson {
     /// `floor` (a hard impact), `bounds`, `uav/<id>` or a box's name.
     pub obstacle: String,
     /// Where the drone was, m.
-    pub position: [f64; 3],
+    pub position_m: [f64; 3],
     /// How deep into it, m.
     pub penetration_m: f64,
-    /// Simulated time since the start command, s.
-    pub time_s: f64,
+    /// Mission time of the contact, s.
+    pub at_s: f64,
 }
 
 /// One drone of the mission.
@@ -307,10 +326,10 @@ pub struct ContactJson {
 pub struct DroneJson {
     /// Drone id.
     pub id: String,
-    /// The strip of the world it owned (x, y), m.
-    pub area_min_xy: [f64; 2],
+    /// The strip of the world it owned: its near corner (x, y), m.
+    pub area_min_xy_m: [f64; 2],
     /// Its far corner, m.
-    pub area_max_xy: [f64; 2],
+    pub area_max_xy_m: [f64; 2],
     /// Its mission's final phase.
     pub phase: String,
     /// Its last error.
@@ -397,16 +416,18 @@ impl MissionResult {
                         let estimate = c.world_from_body.position;
                         ViewpointJson {
                             name: c.viewpoint.clone(),
-                            position: truth.map(|p| [p.translation.x, p.translation.y, p.translation.z]),
-                            yaw_rad: truth.map(|p| yaw(&p.rotation)),
-                            speed_m_s: seen.true_speed_at(c.header.stamp.as_ns()),
-                            estimated_position: Some([estimate.x, estimate.y, estimate.z]),
+                            true_position_m: truth
+                                .map(|p| [p.translation.x, p.translation.y, p.translation.z]),
+                            true_yaw_rad: truth.map(|p| yaw(&p.rotation)),
+                            true_speed_m_s: seen.true_speed_at(c.header.stamp.as_ns()),
+                            estimated_position_m: Some([estimate.x, estimate.y, estimate.z]),
+                            at_s: seen.mission_s(c.header.stamp.as_ns()),
                             captured: true,
                             marker_in_view: c.marker_in_view,
                         }
                     })
                     .collect();
-                let inspected_s = (status == "inspected")
+                let inspected_at_s = (status == "inspected")
                     .then(|| {
                         seen.captures
                             .iter()
@@ -418,8 +439,8 @@ impl MissionResult {
                     .map(|ns| seen.mission_s(ns));
                 MarkerJson {
                     id,
-                    first_seen_s: seen.first_seen_ns.get(&id).map(|&ns| seen.mission_s(ns)),
-                    inspected_s,
+                    first_seen_at_s: seen.first_seen_ns.get(&id).map(|&ns| seen.mission_s(ns)),
+                    inspected_at_s,
                     status: status.to_string(),
                     reason,
                     estimated_pose: estimated.as_ref().map(PoseJson::from),
@@ -443,8 +464,8 @@ impl MissionResult {
         let points_total = area.apply(world).exploration_points.len() as u32;
         let drone = DroneJson {
             id: drone_id.to_string(),
-            area_min_xy: [area.claim.min[0], area.claim.min[1]],
-            area_max_xy: [area.claim.max[0], area.claim.max[1]],
+            area_min_xy_m: [area.claim.min[0], area.claim.min[1]],
+            area_max_xy_m: [area.claim.max[0], area.claim.max[1]],
             phase: format!("{:?}", status.phase),
             last_error: status.last_error.clone(),
             mission_time_s: status.elapsed_s,
@@ -462,6 +483,9 @@ impl MissionResult {
             onboard_cpu_s: seen.onboard_cpu_s,
         };
         Self {
+            schema_version: crate::json::SCHEMA_VERSION,
+            success: false,
+            failures: Vec::new(),
             world: world.name.clone(),
             seed,
             mission: mission.library.name.clone(),
@@ -486,6 +510,7 @@ impl MissionResult {
                 .map(|c| c / status.elapsed_s),
             drones: vec![drone],
         }
+        .judged()
     }
 
     /// One result for several drones, each part built for its own area (`build`): each marker
@@ -522,45 +547,58 @@ impl MissionResult {
         let mission_time_s = parts.iter().map(|p| p.mission_time_s).fold(0.0, f64::max);
         let cpu: Option<f64> = parts.iter().map(|p| p.onboard_cpu_s).sum();
         let first = &parts[0];
-        Some(Self {
-            world: first.world.clone(),
-            seed: first.seed,
-            mission: first.mission.clone(),
-            standoff_m: first.standoff_m,
-            square_side_m: first.square_side_m,
-            mission_time_s,
-            distance_m: parts.iter().map(|p| p.distance_m).sum(),
-            exploration_points_reached: parts.iter().map(|p| p.exploration_points_reached).sum(),
-            exploration_points_total: world.exploration_points.len() as u32,
-            collisions: parts.iter().map(|p| p.collisions).sum(),
-            contacts: parts.iter().flat_map(|p| p.contacts.iter().cloned()).collect(),
-            min_clearance_m: parts.iter().filter_map(|p| p.min_clearance_m).reduce(f64::min),
-            phase,
-            last_error,
-            markers,
-            planner: PlannerJson {
-                onboard: parts.iter().map(|p| p.planner.onboard).sum(),
-                ground: parts.iter().map(|p| p.planner.ground).sum(),
-                fallbacks: parts.iter().map(|p| p.planner.fallbacks).sum(),
-                ground_rtt_ms: parts.iter().filter_map(|p| p.planner.ground_rtt_ms).reduce(f64::max),
-            },
-            unseen: UnseenJson {
-                stops: parts.iter().map(|p| p.unseen.stops).sum(),
-                looks: parts.iter().map(|p| p.unseen.looks).sum(),
-                blind: parts.iter().map(|p| p.unseen.blind).sum(),
-            },
-            onboard_cpu_s: cpu,
-            // The fleet's onboard CPU per second of the mission.
-            onboard_cpu_s_per_sim_s: cpu.filter(|_| mission_time_s > 0.0).map(|c| c / mission_time_s),
-            drones: parts.into_iter().flat_map(|p| p.drones).collect(),
-        })
+        Some(
+            Self {
+                schema_version: crate::json::SCHEMA_VERSION,
+                success: false,
+                failures: Vec::new(),
+                world: first.world.clone(),
+                seed: first.seed,
+                mission: first.mission.clone(),
+                standoff_m: first.standoff_m,
+                square_side_m: first.square_side_m,
+                mission_time_s,
+                distance_m: parts.iter().map(|p| p.distance_m).sum(),
+                exploration_points_reached: parts.iter().map(|p| p.exploration_points_reached).sum(),
+                exploration_points_total: world.exploration_points.len() as u32,
+                collisions: parts.iter().map(|p| p.collisions).sum(),
+                contacts: parts.iter().flat_map(|p| p.contacts.iter().cloned()).collect(),
+                min_clearance_m: parts.iter().filter_map(|p| p.min_clearance_m).reduce(f64::min),
+                phase,
+                last_error,
+                markers,
+                planner: PlannerJson {
+                    onboard: parts.iter().map(|p| p.planner.onboard).sum(),
+                    ground: parts.iter().map(|p| p.planner.ground).sum(),
+                    fallbacks: parts.iter().map(|p| p.planner.fallbacks).sum(),
+                    ground_rtt_ms: parts.iter().filter_map(|p| p.planner.ground_rtt_ms).reduce(f64::max),
+                },
+                unseen: UnseenJson {
+                    stops: parts.iter().map(|p| p.unseen.stops).sum(),
+                    looks: parts.iter().map(|p| p.unseen.looks).sum(),
+                    blind: parts.iter().map(|p| p.unseen.blind).sum(),
+                },
+                onboard_cpu_s: cpu,
+                // The fleet's onboard CPU per second of the mission.
+                onboard_cpu_s_per_sim_s: cpu.filter(|_| mission_time_s > 0.0).map(|c| c / mission_time_s),
+                drones: parts.into_iter().flat_map(|p| p.drones).collect(),
+            }
+            .judged(),
+        )
     }
 }
 
 impl MissionResult {
+    /// With `success` and `failures` filled in from the rest.
+    fn judged(mut self) -> Self {
+        self.failures = self.why_not();
+        self.success = self.failures.is_empty();
+        self
+    }
+
     /// Why the mission did not succeed: a point not reached, a marker not inspected (or one the
     /// world does not have), a collision. Empty if it did.
-    pub fn failures(&self) -> Vec<String> {
+    fn why_not(&self) -> Vec<String> {
         let mut why = Vec::new();
         if self.phase != "Completed" {
             why.push(format!("the mission ended {} ({})", self.phase, self.last_error));
@@ -645,9 +683,12 @@ mod tests {
         let m2 = r.markers.iter().find(|m| m.id == 2).unwrap();
         assert_eq!(m2.status, "inspected");
         let v = &m2.viewpoints[0];
-        assert_eq!(v.position, Some([3.0, 0.0, 1.5]), "the true pose nearest the capture's stamp");
-        assert_eq!(v.estimated_position, Some([3.1, 0.0, 1.5]));
+        assert_eq!(v.true_position_m, Some([3.0, 0.0, 1.5]), "the true pose nearest the capture's stamp");
+        assert_eq!(v.estimated_position_m, Some([3.1, 0.0, 1.5]));
         assert!(m2.true_pose.is_some() && m2.estimated_pose.is_some());
+        assert!(r.success == r.failures.is_empty() && !r.success, "points not reached: {:?}", r.failures);
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(crate::json::unitless_floats(&json), Vec::<String>::new(), "every number names its unit");
     }
 
     #[test]
@@ -683,7 +724,7 @@ mod tests {
         assert_eq!(parts[0].exploration_points_total, 2, "its own area's points");
         assert_eq!(parts[0].markers.iter().find(|m| m.id == 1).unwrap().status, "skipped");
         let r = MissionResult::fleet(&w, &areas, &mission, parts).unwrap();
-        assert!(r.failures().is_empty(), "{:?}", r.failures());
+        assert!(r.failures.is_empty(), "{:?}", r.failures);
         for (id, drone) in [(1, "2"), (2, "1")] {
             let m = r.markers.iter().find(|m| m.id == id).unwrap();
             assert_eq!((m.status.as_str(), m.drone.as_str()), ("inspected", drone));

@@ -24,14 +24,20 @@ pub struct DroneStatus {
     pub mode: Option<String>,
     /// Armed.
     pub armed: Option<bool>,
-    /// Battery 0..1.
-    pub battery: Option<f32>,
+    /// Battery remaining, percent.
+    pub battery_pct: Option<f32>,
     /// Mission phase.
     pub phase: Option<String>,
-    /// Exploration points reached / total.
-    pub exploration: Option<(u32, u32)>,
-    /// Spots inspected / found.
-    pub spots: Option<(u32, u32)>,
+    /// Mission time, the drone's (`MissionStatus::elapsed_s`), s.
+    pub mission_time_s: Option<f64>,
+    /// Exploration points reached (named as in mission.json).
+    pub exploration_points_reached: Option<u32>,
+    /// Exploration points in the mission.
+    pub exploration_points_total: Option<u32>,
+    /// Inspection spots found.
+    pub spots_found: Option<u32>,
+    /// Of them, inspected.
+    pub spots_inspected: Option<u32>,
     /// Process CPU, percent of one core.
     pub cpu_pct: Option<f32>,
     /// Resident memory, bytes.
@@ -44,6 +50,18 @@ pub struct DroneStatus {
     pub ground_rtt_ms: Option<f64>,
     /// The executive's running task (`approach(DMG[2])`), if one runs.
     pub task: Option<String>,
+}
+
+impl DroneStatus {
+    /// `reached/total` exploration points, once a mission status was heard.
+    pub fn exploration(&self) -> Option<String> {
+        Some(format!("{}/{}", self.exploration_points_reached?, self.exploration_points_total?))
+    }
+
+    /// `inspected/found` spots, once a mission status was heard.
+    pub fn spots(&self) -> Option<String> {
+        Some(format!("{}/{}", self.spots_inspected?, self.spots_found?))
+    }
 }
 
 /// Where a drone's plans were computed.
@@ -83,7 +101,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                     d.link_rtt_ms = r.msg.link_rtt_ms.is_finite().then_some(r.msg.link_rtt_ms);
                     d.mode = Some(format!("{:?}", r.msg.mode));
                     d.armed = Some(r.msg.armed);
-                    d.battery = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining);
+                    d.battery_pct = r.msg.battery_remaining.is_finite().then_some(r.msg.battery_remaining * 100.0);
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },
@@ -91,8 +109,11 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     let m = r.msg;
                     d.phase = Some(format!("{:?}", m.phase));
-                    d.exploration = Some((m.exploration_points_reached, m.exploration_points_total));
-                    d.spots = Some((m.spots_inspected, m.spots_found));
+                    d.mission_time_s = Some(m.elapsed_s);
+                    d.exploration_points_reached = Some(m.exploration_points_reached);
+                    d.exploration_points_total = Some(m.exploration_points_total);
+                    d.spots_found = Some(m.spots_found);
+                    d.spots_inspected = Some(m.spots_inspected);
                     d.last_error = (!m.last_error.is_empty()).then_some(m.last_error);
                     d.plans = Some(PlanCounts { onboard: m.plans_onboard, ground: m.plans_ground, fallbacks: m.plan_fallbacks });
                     d.ground_rtt_ms = m.ground_rtt_ms.is_finite().then_some(m.ground_rtt_ms);
@@ -163,10 +184,10 @@ pub fn render_table(drones: &[DroneStatus]) -> String {
             },
             or_dash(d.mode.as_deref()),
             or_dash(d.armed.map(|a| if a { "yes" } else { "no" })),
-            or_dash(d.battery.map(|b| format!("{:.0}%", b * 100.0))),
+            or_dash(d.battery_pct.map(|b| format!("{b:.0}%"))),
             or_dash(d.phase.as_deref()),
-            or_dash(d.exploration.map(|(a, b)| format!("{a}/{b}"))),
-            or_dash(d.spots.map(|(a, b)| format!("{a}/{b}"))),
+            or_dash(d.exploration()),
+            or_dash(d.spots()),
             or_dash(d.cpu_pct.map(|c| format!("{c:.1}"))),
             or_dash(d.memory_rss_bytes.map(|m| format!("{:.1}MB", m as f64 / 1e6))),
             or_dash(d.plans.map(|p| format!("{}+{}g", p.onboard, p.ground))),

@@ -1,8 +1,9 @@
-//! `uav-ground watch`: a live terminal view of every drone: a progress bar of the exploration, the
-//! spots inspected of those found, the mission phase, the executive's running task, mode and battery, refreshed about once a second. It ends by itself once every
-//! drone that ran a mission has finished it (completed, failed, aborted or landed), or on Ctrl-C.
-//! Into a pipe or a file it prints plain lines instead, each drone's line when it changes, with no
-//! terminal control codes.
+//! `uav-ground watch`: a live terminal view of every drone: its mission time (the drone's, as in
+//! `mission.json`), a progress bar of the exploration, the spots inspected of those found, the
+//! mission phase, the executive's running task, mode and battery, refreshed about once a second. It
+//! ends by itself once every drone that ran a mission has finished it (completed, failed, aborted
+//! or landed), or on Ctrl-C. Into a pipe or a file it prints plain lines instead, each drone's line
+//! when anything but its clock changed, with no terminal control codes.
 
 use std::fmt::Write as _;
 use std::io::IsTerminal as _;
@@ -25,6 +26,26 @@ pub fn bar(done: u32, total: u32) -> String {
     format!("[{}{}] {done}/{total}", "#".repeat(filled), ".".repeat(BAR - filled))
 }
 
+/// One drone's line; with `clock`, its mission time first.
+fn line(d: &DroneStatus, clock: bool) -> String {
+    let time = match (clock, d.mission_time_s) {
+        (false, _) => String::new(),
+        (true, Some(t)) => format!("{t:>7.1} s  "),
+        (true, None) => format!("{:>7} s  ", "-"),
+    };
+    format!(
+        "{time}drone {:<6} {} spots {} {:<10} {:<18} mode {:<9} battery {:>4}  {}",
+        d.id,
+        bar(d.exploration_points_reached.unwrap_or(0), d.exploration_points_total.unwrap_or(0)),
+        d.spots().unwrap_or_else(|| "0/0".into()),
+        d.phase.as_deref().unwrap_or("-"),
+        d.task.as_deref().unwrap_or("-"),
+        d.mode.as_deref().unwrap_or("-"),
+        d.battery_pct.map_or_else(|| "-".into(), |b| format!("{b:.0}%")),
+        d.last_error.as_deref().unwrap_or(""),
+    )
+}
+
 /// One frame of the view.
 pub fn render(drones: &[DroneStatus]) -> String {
     let mut out = String::new();
@@ -32,19 +53,7 @@ pub fn render(drones: &[DroneStatus]) -> String {
         out.push_str("waiting for drones on the network...\n");
     }
     for d in drones {
-        let (done, total) = d.exploration.unwrap_or((0, 0));
-        let (inspected, found) = d.spots.unwrap_or((0, 0));
-        let _ = writeln!(
-            out,
-            "drone {:<6} {} spots {inspected}/{found} {:<10} {:<18} mode {:<9} battery {:>4}  {}",
-            d.id,
-            bar(done, total),
-            d.phase.as_deref().unwrap_or("-"),
-            d.task.as_deref().unwrap_or("-"),
-            d.mode.as_deref().unwrap_or("-"),
-            d.battery.map_or_else(|| "-".into(), |b| format!("{:.0}%", b * 100.0)),
-            d.last_error.as_deref().unwrap_or(""),
-        );
+        let _ = writeln!(out, "{}", line(d, true));
     }
     out
 }
@@ -55,10 +64,14 @@ pub fn finished(drones: &[DroneStatus], seen_active: bool) -> bool {
     seen_active && !phases.is_empty() && phases.iter().all(|p| FINAL.contains(p))
 }
 
-/// The lines of `frame` not in `shown` (the lines printed last), in order: what a plain log of the
-/// view prints.
-pub fn changed<'a>(frame: &'a str, shown: &[String]) -> Vec<&'a str> {
-    frame.lines().filter(|l| !shown.iter().any(|s| s == l)).collect()
+/// What a plain log of the view prints: the line (with its clock) of each drone whose line without
+/// the clock is not in `shown` (those printed last), in order; `shown` becomes the new ones.
+pub fn changed(drones: &[DroneStatus], shown: &mut Vec<String>) -> Vec<String> {
+    let now: Vec<String> = drones.iter().map(|d| line(d, false)).collect();
+    let lines =
+        drones.iter().zip(&now).filter(|(_, l)| !shown.contains(l)).map(|(d, _)| line(d, true)).collect();
+    *shown = now;
+    lines
 }
 
 /// Runs the view until the missions end or `stop` resolves.
@@ -74,15 +87,13 @@ pub async fn run(bus: &Bus, stop: impl Future<Output = ()>) -> anyhow::Result<()
         };
         seen_active |=
             drones.iter().any(|d| d.phase.as_deref().is_some_and(|p| !FINAL.contains(&p) && p != "Idle"));
-        let frame = render(&drones);
         if terminal {
             // Clear the screen and home the cursor, then draw the frame.
-            print!("\x1b[2J\x1b[H{frame}");
+            print!("\x1b[2J\x1b[H{}", render(&drones));
         } else {
-            for line in changed(&frame, &shown) {
+            for line in changed(&drones, &mut shown) {
                 println!("{line}");
             }
-            shown = frame.lines().map(str::to_string).collect();
         }
         if finished(&drones, seen_active) {
             println!("all missions ended");
@@ -104,22 +115,29 @@ mod tests {
         let d = |phase: &str| DroneStatus {
             id: "1".into(),
             phase: Some(phase.into()),
-            exploration: Some((2, 4)),
-            spots: Some((1, 2)),
+            exploration_points_reached: Some(2),
+            exploration_points_total: Some(4),
+            spots_inspected: Some(1),
+            spots_found: Some(2),
+            mission_time_s: Some(12.34),
             task: Some("approach(DMG[2])".into()),
             ..DroneStatus::default()
         };
         let view = render(&[d("Exploring")]);
         assert!(view.contains("drone 1") && view.contains("2/4") && view.contains("Exploring"), "{view}");
         assert!(view.contains("spots 1/2") && view.contains("approach(DMG[2])"), "{view}");
+        assert!(view.starts_with("   12.3 s  drone 1"), "mission time first: {view}");
         assert!(!finished(&[d("Exploring")], true));
         assert!(finished(&[d("Completed")], true));
         assert!(!finished(&[d("Completed")], false), "a mission that ended before the view began");
         assert!(!finished(&[], true));
-        // Piped: only what changed.
-        let shown: Vec<String> = view.lines().map(str::to_string).collect();
-        assert!(changed(&view, &shown).is_empty());
-        let later = render(&[d("Exploring"), DroneStatus { id: "2".into(), ..d("Idle") }]);
-        assert_eq!(changed(&later, &shown).len(), 1, "drone 2's line only: {later}");
+        // Piped: only what changed, the clock aside.
+        let mut shown = Vec::new();
+        assert_eq!(changed(&[d("Exploring")], &mut shown).len(), 1);
+        let later = DroneStatus { mission_time_s: Some(13.5), ..d("Exploring") };
+        assert!(changed(std::slice::from_ref(&later), &mut shown).is_empty(), "only the clock moved");
+        let two = changed(&[later, DroneStatus { id: "2".into(), ..d("Idle") }], &mut shown);
+        assert_eq!(two.len(), 1, "drone 2's line only: {two:?}");
+        assert!(two[0].contains("drone 2") && two[0].contains("12.3 s"), "{two:?}");
     }
 }

@@ -188,10 +188,10 @@ pub fn judge(verdict: &mut CaseResult, case: &CaseWorld, mission: &Mission, resu
             .contacts
             .iter()
             .map(|c| {
-                let p = c.position;
+                let p = c.position_m;
                 format!(
                     "{} at ({:.2}, {:.2}, {:.2}) at {:.0} s, {:.2} m deep",
-                    c.obstacle, p[0], p[1], p[2], c.time_s, c.penetration_m
+                    c.obstacle, p[0], p[1], p[2], c.at_s, c.penetration_m
                 )
             })
             .collect();

@@ -120,9 +120,12 @@ fn marker_problems(
     let in_view = ViewpointParams { max_elevation_deg: half_vfov_deg, ..params };
     for (v, want) in flown.iter().zip(std::iter::once(&expected.approach).chain(&expected.square)) {
         let number = |x: &Value| x.as_f64().unwrap_or(f64::NAN);
-        let position =
-            Point3::new(number(&v["position"][0]), number(&v["position"][1]), number(&v["position"][2]));
-        let yaw = number(&v["yaw_rad"]);
+        let position = Point3::new(
+            number(&v["true_position_m"][0]),
+            number(&v["true_position_m"][1]),
+            number(&v["true_position_m"][2]),
+        );
+        let yaw = number(&v["true_yaw_rad"]);
         let off = (position - want.position).norm();
         let turned = uav_fc::frames::wrap_pi(yaw - want.yaw_rad).abs().to_degrees();
         // Where the true geometry needs no adjustment, the viewpoint is where eqs. 3-4 put it;
@@ -179,11 +182,11 @@ mod tests {
             "markers": [
                 {"id": 1, "status": "skipped", "reason": "no way there", "viewpoints": []},
                 {"id": 2, "status": "inspected", "viewpoints": [
-                    {"name": "approach", "position": [0.5, 0.5, 1.5], "yaw_rad": 0.0, "captured": true},
-                    {"name": "TL", "position": [0.5, 0.5, 1.5], "yaw_rad": 0.0, "captured": false},
-                    {"name": "TR", "position": [0.5, 0.5, 1.5], "yaw_rad": 0.0, "captured": true},
-                    {"name": "BR", "position": [0.5, 0.5, 1.5], "yaw_rad": 0.0, "captured": true},
-                    {"name": "BL", "position": [0.5, 0.5, 1.5], "yaw_rad": 3.0, "captured": true}
+                    {"name": "approach", "true_position_m": [0.5, 0.5, 1.5], "true_yaw_rad": 0.0, "captured": true},
+                    {"name": "TL", "true_position_m": [0.5, 0.5, 1.5], "true_yaw_rad": 0.0, "captured": false},
+                    {"name": "TR", "true_position_m": [0.5, 0.5, 1.5], "true_yaw_rad": 0.0, "captured": true},
+                    {"name": "BR", "true_position_m": [0.5, 0.5, 1.5], "true_yaw_rad": 0.0, "captured": true},
+                    {"name": "BL", "true_position_m": [0.5, 0.5, 1.5], "true_yaw_rad": 3.0, "captured": true}
                 ]}
             ]
         });

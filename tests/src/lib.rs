@@ -10,4 +10,5 @@ pub mod inspection;
 pub mod lockstep;
 pub mod operator;
 pub mod plant_scans;
+pub mod schemas;
 pub mod trace;

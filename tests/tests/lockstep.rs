@@ -44,7 +44,7 @@ fn arena_with_the_ground_away(action: GroundLost, from_s: f64, back_s: Option<f6
     m.drone_mission = MissionConfig { ground_lost: action, ground_lost_after_s: 1.0 };
     m.ground_away = Some(GroundAway { from_s, back_s });
     let run = fly(&m).unwrap();
-    println!("{action:?}: {:?}, hold {:?}", run.result.failures(), run.away_hold);
+    println!("{action:?}: {:?}, hold {:?}", run.result.failures, run.away_hold);
     run
 }
 
@@ -60,14 +60,17 @@ fn flies_as_the_paper(run: &LockstepRun) {
     // to rest there), each capture with the whole marker in view.
     let inspected = || run.result.markers.iter().filter(|m| m.status == "inspected");
     for m in inspected() {
-        let speeds: Vec<String> =
-            m.viewpoints.iter().map(|v| format!("{} {:.3}", v.name, v.speed_m_s.unwrap_or(0.0))).collect();
+        let speeds: Vec<String> = m
+            .viewpoints
+            .iter()
+            .map(|v| format!("{} {:.3}", v.name, v.true_speed_m_s.unwrap_or(0.0)))
+            .collect();
         println!("marker {}: m/s at the captures: {}", m.id, speeds.join(", "));
     }
     for m in inspected() {
         for v in &m.viewpoints {
             assert!(v.marker_in_view, "marker {}: not in view at {}", m.id, v.name);
-            let speed = v.speed_m_s.unwrap_or(0.0);
+            let speed = v.true_speed_m_s.unwrap_or(0.0);
             if ["TL", "TR", "BR"].contains(&v.name.as_str()) {
                 assert!(
                     speed > CORNER_PASSING_M_S,
@@ -91,10 +94,15 @@ fn the_arena_mission_in_lockstep_succeeds_and_repeats_exactly() {
     let first = fly(&m).unwrap();
     println!("lockstep: {:.1} s simulated in {:.1} s", first.sim_s, first.wall_s);
     println!("blind: {:?}\nheading: {:?}", first.blind, first.heading);
-    assert!(first.result.failures().is_empty(), "{:?}", first.result.failures());
+    assert!(first.result.failures.is_empty(), "{:?}", first.result.failures);
     flies_as_the_paper(&first);
     let json = serde_json::to_value(&first.result).unwrap();
     crate::processes::check_inspections(&json, &world_file, &mission_file);
+    let written: serde_json::Value =
+        serde_json::from_str(&uav_ground::json::to_string(&first.result).unwrap()).unwrap();
+    let wrong = uav_e2e::schemas::violations("mission", &written);
+    assert!(wrong.is_empty(), "mission.json against its schema: {wrong:#?}");
+    assert_eq!(uav_ground::json::unitless_floats(&written), Vec::<String>::new());
     let second = fly(&m).unwrap();
     assert_eq!(
         serde_json::to_string(&first.result).unwrap(),
@@ -144,7 +152,7 @@ fn holds_and_resumes_in_every_phase_in_lockstep() {
             h.trigger
         );
     }
-    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+    assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
 }
 
 /// The paper's real experiment: its arena with 0.1 m markers, the side stated in the mission file
@@ -155,7 +163,7 @@ fn the_paper_arena_with_its_stated_0_1_m_markers_in_lockstep_succeeds() {
     let (world_file, mission_file, m) = mission("arena_5x5_paper.json", "arena_paper.toml", 900.0);
     let run = fly(&m).unwrap();
     println!("lockstep: {:.1} s simulated in {:.1} s", run.sim_s, run.wall_s);
-    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+    assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
     flies_as_the_paper(&run);
     for marker in &run.result.markers {
         assert_eq!(marker.side_m, Some(0.1), "marker {} placed by the stated side", marker.id);
@@ -170,7 +178,7 @@ fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_mar
     let run = fly(&m).unwrap();
     println!("lockstep: {:.1} s simulated in {:.1} s", run.sim_s, run.wall_s);
     println!("blind: {:?}\nheading: {:?}", run.blind, run.heading);
-    assert!(run.result.failures().is_empty(), "{:?}", run.result.failures());
+    assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
     assert_eq!(run.result.exploration_points_reached, 10);
     flies_as_the_paper(&run);
     let json = serde_json::to_value(&run.result).unwrap();
@@ -181,7 +189,7 @@ fn the_plant_mission_in_lockstep_explores_every_point_and_inspects_all_three_mar
 fn an_estimate_freeze_in_lockstep_hands_the_drone_to_the_safety_action() {
     let (_, _, m) = arena_with_faults("arena_estimate_freeze.toml");
     let r = fly(&m).unwrap().result;
-    assert_eq!(r.phase, "Aborted", "{:?}", r.failures());
+    assert_eq!(r.phase, "Aborted", "{:?}", r.failures);
     assert!(r.last_error.contains("pose stale") && r.last_error.contains("took over"), "{}", r.last_error);
     assert_eq!(r.collisions, 0);
 }
@@ -190,7 +198,7 @@ fn an_estimate_freeze_in_lockstep_hands_the_drone_to_the_safety_action() {
 fn an_obstacle_appearing_in_lockstep_is_flown_around() {
     let (world_file, mission_file, m) = arena_with_faults("arena_obstacle.toml");
     let r = fly(&m).unwrap().result;
-    assert!(r.failures().is_empty(), "{:?}", r.failures());
+    assert!(r.failures.is_empty(), "{:?}", r.failures);
     crate::processes::check_inspections(&serde_json::to_value(&r).unwrap(), &world_file, &mission_file);
 }
 
@@ -200,13 +208,13 @@ const GROUND_LEAVES_S: f64 = 60.0;
 #[test]
 fn with_the_ground_gone_in_lockstep_the_mission_goes_on() {
     let r = arena_with_the_ground_away(GroundLost::Continue, GROUND_LEAVES_S, None).result;
-    assert!(r.failures().is_empty(), "{:?}", r.failures());
+    assert!(r.failures.is_empty(), "{:?}", r.failures);
 }
 
 #[test]
 fn with_the_ground_gone_and_ground_lost_land_in_lockstep_the_drone_lands() {
     let r = arena_with_the_ground_away(GroundLost::Land, GROUND_LEAVES_S, None).result;
-    assert_eq!(r.phase, "Aborted", "{:?}", r.failures());
+    assert_eq!(r.phase, "Aborted", "{:?}", r.failures);
     assert!(r.last_error.contains("ground link lost: landed"), "{}", r.last_error);
     assert!(r.exploration_points_reached < r.exploration_points_total, "it ended early");
     assert_eq!(r.collisions, 0);
@@ -221,7 +229,7 @@ fn with_ground_lost_hold_in_lockstep_the_drone_hovers_until_a_ground_station_is_
     assert!(held_s > away_s - 2.5, "it held while the ground was away: {held_s:.1} s");
     assert!(moved_m < 0.1, "in place: {moved_m:.3} m");
     let r = &run.result;
-    assert!(r.failures().is_empty(), "then went on and finished: {:?}", r.failures());
+    assert!(r.failures.is_empty(), "then went on and finished: {:?}", r.failures);
     assert!(r.last_error.contains("held until a ground station came back"), "{}", r.last_error);
 }
 
@@ -231,7 +239,7 @@ fn when_the_depth_camera_stops_in_lockstep_the_drone_hovers_until_the_map_follow
     let run = fly(&m).unwrap();
     println!("notes: {:?}", run.notes);
     let r = &run.result;
-    assert!(r.failures().is_empty(), "{:?}", r.failures());
+    assert!(r.failures.is_empty(), "{:?}", r.failures);
     crate::processes::check_inspections(&serde_json::to_value(r).unwrap(), &world_file, &mission_file);
     // A 20 s dropout: the map is stale 2 s after the last frame; the drone hovers for it once it
     // flies (a turn in place needs none), at least 4 s of the dropout.

@@ -55,12 +55,12 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     );
     assert_eq!(drone["armed"], false, "disarmed after landing");
     assert!(drone["cpu_pct"].as_f64().unwrap() > 0.0, "the drone measures its CPU");
-    assert!(status["sim_time_s"].as_f64().unwrap() > 0.0);
+    assert!(status["sim_clock_s"].as_f64().unwrap() > 0.0);
     let flight = &status["flights"][0];
     // It took off to 1.5 m; paths may climb over the boxes (below the 3 m ceiling).
-    let top = flight["max_altitude_m"].as_f64().unwrap();
+    let top = flight["max_true_altitude_m"].as_f64().unwrap();
     assert!((1.35..3.0).contains(&top), "{flight}");
-    assert!(flight["final_position_m"][2].as_f64().unwrap().abs() < 1e-6, "landed: {flight}");
+    assert!(flight["final_true_position_m"][2].as_f64().unwrap().abs() < 1e-6, "landed: {flight}");
     assert_eq!(flight["collisions"], 0);
     // The mission explored every point of the arena.
     assert_eq!(flight["exploration_points_total"], 4, "{flight}");
@@ -69,6 +69,24 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     let result: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("mission.json")).unwrap()).unwrap();
     check_inspections(&result, world, mission);
+    // Every JSON output as its schema says, checked by an independent validator.
+    let findings: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report/findings.json")).unwrap()).unwrap();
+    for (name, doc) in [("status", &status), ("mission", &result), ("findings", &findings)] {
+        let wrong = uav_e2e::schemas::violations(name, doc);
+        assert!(wrong.is_empty(), "{name}.json against its schema: {wrong:#?}");
+    }
+    assert_eq!(result["success"], true);
+    // One mission time everywhere: mission.json, status.json, the report's findings.
+    let mission_s = result["mission_time_s"].as_f64().unwrap();
+    assert_eq!(flight["mission_time_s"].as_f64(), Some(mission_s), "status.json's flight");
+    assert_eq!(findings["drones"][0]["mission_time_s"].as_f64(), Some(mission_s), "the report's");
+    for m in result["markers"].as_array().unwrap() {
+        let spot =
+            findings["drones"][0]["spots"].as_array().unwrap().iter().find(|s| s["marker_id"] == m["id"]);
+        let reported = spot.and_then(|s| s["inspected_at_s"].as_f64());
+        assert_eq!(reported, m["inspected_at_s"].as_f64(), "marker {}: inspected at", m["id"]);
+    }
     // The report: the page and the five images of each marker.
     let page = std::fs::read_to_string(out.join("report/index.html")).unwrap();
     for id in [1, 2] {
@@ -83,6 +101,19 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
     let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary: the recorder finished");
     let topics: Vec<&str> = summary.channels.values().map(|c| c.topic.as_str()).collect();
+    // The recording's last mission status says the same mission time, to the millisecond.
+    let last_status = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "uav/1/mission/status")
+        .filter_map(|m| uav_protocol::codec::decode::<uav_protocol::msg::MissionStatus>(&m.data).ok())
+        .last()
+        .expect("mission statuses in the recording");
+    assert!(
+        (last_status.elapsed_s - mission_s).abs() <= 0.0005 + 1e-9,
+        "{} s against {mission_s} s",
+        last_status.elapsed_s
+    );
     for wanted in ["uav/1/pose", "uav/1/mission/status", "sim/clock"] {
         assert!(topics.contains(&wanted), "{wanted} not in {topics:?}");
     }

@@ -118,7 +118,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         // Each result as its run ends: a campaign cut short keeps what it flew.
         if let (Some(dir), Some(result)) = (&a.save, &r.result) {
             let path = dir.join("results").join(format!("{}-seed{}.json", r.world, r.seed));
-            let written = serde_json::to_string_pretty(result)
+            let written = uav_ground::json::to_string(result)
                 .map_err(|e| e.to_string())
                 .and_then(|t| std::fs::write(&path, t).map_err(|e| e.to_string()));
             if let Err(e) = written {

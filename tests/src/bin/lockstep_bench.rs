@@ -58,7 +58,7 @@ fn main() -> anyhow::Result<()> {
             r.markers.len(),
             r.collisions,
             r.phase,
-            if r.failures().is_empty() { String::new() } else { format!(" ({})", r.failures().join("; ")) },
+            if r.failures.is_empty() { String::new() } else { format!(" ({})", r.failures.join("; ")) },
         );
         let json = serde_json::to_value(r)?;
         for p in inspection_problems(&json, &m.world, &parsed) {

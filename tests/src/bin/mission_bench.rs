@@ -158,7 +158,7 @@ fn main() -> anyhow::Result<()> {
         let inspected = markers.iter().filter(|m| m["status"] == "inspected").count();
         let delays: Vec<String> = markers
             .iter()
-            .map(|m| match (m["first_seen_s"].as_f64(), m["inspected_s"].as_f64()) {
+            .map(|m| match (m["first_seen_at_s"].as_f64(), m["inspected_at_s"].as_f64()) {
                 (Some(s), Some(i)) => format!("{}: {:.0}", m["id"], i - s),
                 _ => format!("{}: {}", m["id"], m["status"].as_str().unwrap_or("?")),
             })
@@ -188,7 +188,7 @@ fn main() -> anyhow::Result<()> {
 fn print_paper_table(plant: &(serde_json::Value, f64), arena: &(serde_json::Value, f64), seed: u64) {
     let first_seen = |r: &serde_json::Value| {
         let markers = r["markers"].as_array().cloned().unwrap_or_default();
-        markers.iter().filter_map(|m| m["first_seen_s"].as_f64()).reduce(f64::min)
+        markers.iter().filter_map(|m| m["first_seen_at_s"].as_f64()).reduce(f64::min)
     };
     let inspected = |r: &serde_json::Value| {
         let markers = r["markers"].as_array().cloned().unwrap_or_default();

@@ -1,0 +1,281 @@
+//! The report's findings as data, for a plant's maintenance records: per drone, every inspected
+//! spot with its estimated place, when it was inspected (mission time, as `mission.json` says it)
+//! and a verdict per viewpoint. Written beside the report's page as `findings.json` (schema
+//! `schemas/findings.schema.json`) and `findings.csv` (one row per spot).
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+use uav_protocol::msg::{Image, InspectionCapture, InspectionTarget};
+
+/// The viewpoints of one inspection, in the order they are flown.
+pub const VIEWPOINTS: [&str; 5] = ["approach", "TL", "TR", "BR", "BL"];
+
+/// `findings.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Findings {
+    /// `crate::json::SCHEMA_VERSION`.
+    pub schema_version: u32,
+    /// The recording the findings come from.
+    pub recording: String,
+    /// Each drone's, in id order.
+    pub drones: Vec<DroneFindings>,
+}
+
+/// One drone's findings.
+#[derive(Debug, Clone, Serialize)]
+pub struct DroneFindings {
+    /// Drone id.
+    pub drone: String,
+    /// Its mission's name, as its status gave it.
+    pub mission: String,
+    /// Its mission's last phase.
+    pub outcome: String,
+    /// Its mission time (the drone's: from the accepted start to the end), s.
+    pub mission_time_s: f64,
+    /// Its inspected spots, by marker id.
+    pub spots: Vec<Spot>,
+}
+
+/// One inspected spot.
+#[derive(Debug, Clone, Serialize)]
+pub struct Spot {
+    /// The marker's id.
+    pub marker_id: u32,
+    /// The drone's fused estimate of its place (world frame), if a target was recorded, m.
+    pub estimated_position_m: Option<[f64; 3]>,
+    /// Sightings fused into it.
+    pub sightings: Option<u32>,
+    /// The printed side it was placed by, m.
+    pub side_m: Option<f64>,
+    /// "Inspected at": mission time of the last capture, s.
+    pub inspected_at_s: f64,
+    /// The five viewpoints, in flying order, a missing one included.
+    pub viewpoints: Vec<View>,
+    /// `complete` (every view captured with the marker in it), else `incomplete`.
+    pub verdict: &'static str,
+}
+
+/// One viewpoint of a spot.
+#[derive(Debug, Clone, Serialize)]
+pub struct View {
+    /// `approach`, `TL`, `TR`, `BR` or `BL`.
+    pub name: &'static str,
+    /// `captured`, `marker_cut_off` (a corner outside the image) or `missing`.
+    pub verdict: &'static str,
+    /// The picture beside the report, if one was written.
+    pub image: Option<String>,
+    /// Mission time of the capture, s.
+    pub at_s: Option<f64>,
+    /// Where the drone believed it was, m.
+    pub estimated_position_m: Option<[f64; 3]>,
+    /// From there to the marker's estimated centre, m.
+    pub distance_m: Option<f64>,
+    /// The marker's mean side in the image, px.
+    pub marker_side_px: Option<f64>,
+    /// Variance of the Laplacian of the grey image inside the marker's box (higher: sharper).
+    pub sharpness: Option<f64>,
+}
+
+/// The marker's mean side in pixels, from its corners.
+fn side_px(corners: &[f64; 8]) -> f64 {
+    (0..4)
+        .map(|e| {
+            let (a, b) = (2 * e, (2 * e + 2) % 8);
+            (corners[b] - corners[a]).hypot(corners[b + 1] - corners[a + 1])
+        })
+        .sum::<f64>()
+        / 4.0
+}
+
+/// Variance of the 4-neighbour Laplacian of the grey `image` over the corners' bounding box; `None`
+/// for an image that is not rgb8 or a box under 3 px.
+pub fn sharpness(image: &Image, corners: &[f64; 8]) -> Option<f64> {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if image.encoding != "rgb8" || image.data.len() != w * h * 3 {
+        return None;
+    }
+    let xs = corners.iter().step_by(2);
+    let ys = corners.iter().skip(1).step_by(2);
+    let clamp = |v: f64, n: usize| v.clamp(1.0, n.saturating_sub(2) as f64) as usize;
+    let (x0, x1) = (
+        clamp(xs.clone().copied().fold(f64::INFINITY, f64::min), w),
+        clamp(xs.copied().fold(0.0, f64::max), w),
+    );
+    let (y0, y1) = (
+        clamp(ys.clone().copied().fold(f64::INFINITY, f64::min), h),
+        clamp(ys.copied().fold(0.0, f64::max), h),
+    );
+    if x1 < x0 + 3 || y1 < y0 + 3 {
+        return None;
+    }
+    let grey = |x: usize, y: usize| {
+        let p = &image.data[(y * w + x) * 3..][..3];
+        0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])
+    };
+    let values: Vec<f64> = (y0..=y1)
+        .flat_map(|y| (x0..=x1).map(move |x| (x, y)))
+        .map(|(x, y)| grey(x - 1, y) + grey(x + 1, y) + grey(x, y - 1) + grey(x, y + 1) - 4.0 * grey(x, y))
+        .collect();
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    Some(values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / values.len() as f64)
+}
+
+/// The spot of marker `marker_id` from its captures, with the image names the report wrote for
+/// them (by capture) and `mission_s` turning a stamp into mission time.
+pub fn spot(
+    marker_id: u32,
+    target: Option<&InspectionTarget>,
+    captures: &[(&InspectionCapture, Option<String>)],
+    mission_s: impl Fn(u64) -> f64,
+) -> Spot {
+    let centre = target.map(|t| t.world_from_marker.position);
+    let viewpoints: Vec<View> = VIEWPOINTS
+        .iter()
+        .map(|&name| {
+            let Some((c, image)) = captures.iter().rev().find(|(c, _)| c.viewpoint == name) else {
+                return View {
+                    name,
+                    verdict: "missing",
+                    image: None,
+                    at_s: None,
+                    estimated_position_m: None,
+                    distance_m: None,
+                    marker_side_px: None,
+                    sharpness: None,
+                };
+            };
+            let p = c.world_from_body.position;
+            View {
+                name,
+                verdict: if c.marker_in_view { "captured" } else { "marker_cut_off" },
+                image: image.clone(),
+                at_s: Some(mission_s(c.header.stamp.as_ns())),
+                estimated_position_m: Some([p.x, p.y, p.z]),
+                distance_m: centre.map(|m| (m.x - p.x).hypot(m.y - p.y).hypot(m.z - p.z)),
+                marker_side_px: Some(side_px(&c.marker_corners_px)),
+                sharpness: sharpness(&c.image, &c.marker_corners_px),
+            }
+        })
+        .collect();
+    let last = captures.iter().map(|(c, _)| c.header.stamp.as_ns()).max().unwrap_or(0);
+    Spot {
+        marker_id,
+        estimated_position_m: centre.map(|m| [m.x, m.y, m.z]),
+        sightings: target.map(|t| t.sightings),
+        side_m: target.map(|t| t.marker_side_m),
+        inspected_at_s: mission_s(last),
+        verdict: if viewpoints.iter().all(|v| v.verdict == "captured") { "complete" } else { "incomplete" },
+        viewpoints,
+    }
+}
+
+/// `findings.csv`: one row per spot, the numbers as in `findings.json`.
+pub fn csv(findings: &Findings) -> String {
+    let mut out = String::from(
+        "drone,marker_id,x_m,y_m,z_m,inspected_at_s,verdict,views_captured,views_cut_off,views_missing\n",
+    );
+    let r3 = |v: f64| format!("{v:.3}");
+    for d in &findings.drones {
+        for s in &d.spots {
+            let [x, y, z] =
+                s.estimated_position_m.map_or([String::new(), String::new(), String::new()], |p| p.map(r3));
+            let count = |v: &str| s.viewpoints.iter().filter(|k| k.verdict == v).count();
+            let _ = writeln!(
+                out,
+                "{},{},{x},{y},{z},{},{},{},{},{}",
+                d.drone,
+                s.marker_id,
+                r3(s.inspected_at_s),
+                s.verdict,
+                count("captured"),
+                count("marker_cut_off"),
+                count("missing")
+            );
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use uav_protocol::msg::{Header, Pose};
+
+    use super::*;
+
+    fn capture(view: &str, at_ns: u64, in_view: bool) -> InspectionCapture {
+        InspectionCapture {
+            header: Header::new(at_ns, "world"),
+            marker_id: 4,
+            viewpoint: view.into(),
+            world_from_body: Pose::new(
+                nalgebra::Vector3::new(1.0, 0.0, 1.5),
+                nalgebra::UnitQuaternion::identity(),
+            ),
+            marker_corners_px: [10.0, 10.0, 30.0, 10.0, 30.0, 30.0, 10.0, 30.0],
+            marker_in_view: in_view,
+            ..InspectionCapture::default()
+        }
+    }
+
+    #[test]
+    fn a_spot_has_a_verdict_per_viewpoint_and_its_time_in_mission_time() {
+        let target = InspectionTarget {
+            marker_id: 4,
+            world_from_marker: Pose::new(
+                nalgebra::Vector3::new(3.0, 0.0, 1.5),
+                nalgebra::UnitQuaternion::identity(),
+            ),
+            sightings: 7,
+            ..InspectionTarget::default()
+        };
+        let (a, b, c) = (
+            capture("approach", 12_000_000_000, true),
+            capture("TL", 14_000_000_000, false),
+            capture("BR", 15_500_000_000, true),
+        );
+        let captures = [(&a, Some("a.png".to_string())), (&b, None), (&c, None)];
+        let s = spot(4, Some(&target), &captures, |ns| (ns - 10_000_000_000) as f64 * 1e-9);
+        let verdicts: Vec<&str> = s.viewpoints.iter().map(|v| v.verdict).collect();
+        assert_eq!(verdicts, ["captured", "marker_cut_off", "missing", "captured", "missing"]);
+        assert_eq!(s.verdict, "incomplete");
+        assert!((s.inspected_at_s - 5.5).abs() < 1e-9, "the last capture, less the start");
+        assert_eq!(s.viewpoints[0].distance_m, Some(2.0));
+        assert_eq!(s.viewpoints[0].marker_side_px, Some(20.0));
+        let findings = Findings {
+            schema_version: 1,
+            recording: "r.mcap".into(),
+            drones: vec![DroneFindings {
+                drone: "1".into(),
+                mission: "m".into(),
+                outcome: "Completed".into(),
+                mission_time_s: 20.0,
+                spots: vec![s],
+            }],
+        };
+        let table = csv(&findings);
+        assert_eq!(table.lines().nth(1), Some("1,4,3.000,0.000,1.500,5.500,incomplete,2,1,2"), "{table}");
+    }
+
+    #[test]
+    fn sharpness_is_higher_for_an_edge_than_for_a_flat_patch() {
+        let mut image = Image {
+            width: 20,
+            height: 20,
+            encoding: "rgb8".into(),
+            step: 60,
+            data: vec![128; 1200],
+            ..Image::default()
+        };
+        let corners = [2.0, 2.0, 17.0, 2.0, 17.0, 17.0, 2.0, 17.0];
+        let flat = sharpness(&image, &corners).unwrap();
+        for y in 0..20 {
+            for x in 10..20 {
+                image.data[(y * 20 + x) * 3..][..3].copy_from_slice(&[255, 255, 255]);
+            }
+        }
+        let edge = sharpness(&image, &corners).unwrap();
+        assert!(flat < 1e-9 && edge > 100.0, "{flat} {edge}");
+        assert_eq!(sharpness(&Image::default(), &corners), None);
+    }
+}
