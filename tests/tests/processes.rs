@@ -391,7 +391,7 @@ fn two_drones_share_the_plant_each_in_its_own_area() {
     let drones = result["drones"].as_array().unwrap();
     assert_eq!(drones.len(), 2, "{result}");
     for (d, area) in drones.iter().zip(&areas) {
-        assert_eq!(d["area_max_xy"][0].as_f64().unwrap(), area.claim.max[0], "{d}");
+        assert!((d["area_max_xy_m"][0].as_f64().unwrap() - area.claim.max[0]).abs() < 1e-3, "{d}");
         assert_eq!(d["phase"], "Completed", "{d}");
         assert_eq!(d["collisions"], 0, "{d}");
         let total = area.apply(&world).exploration_points.len();
@@ -406,9 +406,9 @@ fn two_drones_share_the_plant_each_in_its_own_area() {
         let bounds = flight[owner.parse::<usize>().unwrap() - 1];
         for v in m["viewpoints"].as_array().unwrap() {
             let p = nalgebra::Point3::new(
-                v["position"][0].as_f64().unwrap(),
-                v["position"][1].as_f64().unwrap(),
-                v["position"][2].as_f64().unwrap(),
+                v["true_position_m"][0].as_f64().unwrap(),
+                v["true_position_m"][1].as_f64().unwrap(),
+                v["true_position_m"][2].as_f64().unwrap(),
             );
             assert!(bounds.contains(&p), "marker {} {}: {p} outside {bounds:?}", m["id"], v["name"]);
         }
