@@ -218,6 +218,14 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let file = std::fs::File::create(&recording_path)
         .with_context(|| format!("cannot create {}", recording_path.display()))?;
     let (stop_recording, recording_stopped) = tokio::sync::watch::channel(false);
+    // What is flown, for the report's header.
+    let about = std::collections::BTreeMap::from([
+        ("site".to_string(), world.name.clone()),
+        ("world_file".to_string(), opts.world.display().to_string()),
+        ("mission_file".to_string(), origin.clone()),
+        ("seed".to_string(), opts.seed.to_string()),
+        ("drones".to_string(), fleet.iter().map(|d| d.id.to_string()).collect::<Vec<_>>().join(" ")),
+    ]);
     let recording = {
         let (bus, clock) = (bus.clone(), clock.clone());
         tokio::spawn(async move {
@@ -225,6 +233,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
             crate::record::record(
                 &bus,
                 &clock,
+                &about,
                 &["uav/**".to_string(), "sim/**".to_string()],
                 &RECORD_EXCLUDE.map(String::from),
                 std::io::BufWriter::new(file),

@@ -2,6 +2,9 @@
 //! replay, the Rerun viewer bridge, the inspection report and the ground planner host, plus the
 //! one-command demo that starts simulator, drone and ground together.
 
+/// This software's version: the crate's and the commit it was built from (`build.rs`).
+pub const SOFTWARE_VERSION: &str = env!("UAV_SOFTWARE_VERSION");
+
 pub mod command;
 pub mod config;
 pub mod control;
@@ -9,6 +12,7 @@ pub mod demo;
 pub mod findings;
 pub mod json;
 pub mod plan_host;
+pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod report;

@@ -250,6 +250,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let stats = uav_ground::record::record(
                 &bus,
                 &uav_protocol::Clock::real(),
+                &std::collections::BTreeMap::new(),
                 &keys,
                 &exclude,
                 std::io::BufWriter::new(file),

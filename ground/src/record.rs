@@ -79,6 +79,14 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(self.writer.write_metadata(&mcap::records::Metadata { name: "clock".into(), metadata })?)
     }
 
+    /// States in the file what was flown (metadata record `run`: the software's version, and what
+    /// the caller adds: world, seed, mission file, drones), for the report's header.
+    pub fn describe(&mut self, about: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        let mut metadata = about.clone();
+        metadata.insert("software".into(), crate::SOFTWARE_VERSION.into());
+        Ok(self.writer.write_metadata(&mcap::records::Metadata { name: "run".into(), metadata })?)
+    }
+
     /// Writes one sample received at `log_time_ns`.
     pub fn write(&mut self, sample: &Envelope, log_time_ns: u64) -> Result<(), RecordError> {
         let channel = if let Some(&id) = self.channels.get(&sample.key) {
@@ -176,11 +184,13 @@ fn utc_now_ns() -> u64 {
 }
 
 /// Records every sample on `keys`, but those matching `exclude`, from `bus` into `out` until
-/// `stop` resolves or `duration` passes, flushing every `flush_every`.
+/// `stop` resolves or `duration` passes, flushing every `flush_every`; `about` says what is flown
+/// (`Recorder::describe`).
 #[allow(clippy::too_many_arguments)]
 pub async fn record<W: Write + Seek>(
     bus: &Bus,
     clock: &Clock,
+    about: &BTreeMap<String, String>,
     keys: &[String],
     exclude: &[String],
     out: W,
@@ -194,6 +204,7 @@ pub async fn record<W: Write + Seek>(
     // simulated stamps in their headers; the anchor is in the file).
     let anchor_ns = utc_now_ns().saturating_sub(clock.now_ns());
     recorder.anchor(anchor_ns)?;
+    recorder.describe(about)?;
     let log_time = || anchor_ns.saturating_add(clock.now_ns());
     let wanted = |key: &str| !exclude.iter().any(|e| key_matches(e, key));
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Envelope>(4096);

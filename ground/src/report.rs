@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use crate::command::Command;
 use crate::findings;
+use crate::plot::{Frame, unwrapped_deg};
 use anyhow::Context;
 use uav_protocol::codec::decode;
 use uav_protocol::msg::{
@@ -21,8 +22,6 @@ use uav_protocol::msg::{
 
 /// Mission time s, position m, yaw rad and the executive's command then.
 type TrackPoint = (f64, [f64; 3], f64, Command);
-/// One plotted quantity of a track point.
-type Axis = fn(&TrackPoint) -> f64;
 
 /// What one drone did, from its messages in the recording.
 #[derive(Debug, Default)]
@@ -154,53 +153,14 @@ fn cloud_xy(c: &PointCloud2) -> Vec<[f32; 2]> {
     c.data.chunks_exact(step).map(|p| [f(&p[0..4]), f(&p[4..8])]).collect()
 }
 
-/// Maps data coordinates into an SVG box.
-struct Frame {
-    x0: f64,
-    x1: f64,
-    y0: f64,
-    y1: f64,
-    left: f64,
-    top: f64,
-    width: f64,
-    height: f64,
+/// An SVG of `width` x `height` units that scales to the page's width.
+fn svg_open(width: f64, height: f64) -> String {
+    format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width:.0} {height:.0}" style="width:100%;max-width:{width:.0}px;height:auto">"#
+    )
 }
 
-impl Frame {
-    fn x(&self, v: f64) -> f64 {
-        self.left + (v - self.x0) / (self.x1 - self.x0).max(1e-9) * self.width
-    }
-    fn y(&self, v: f64) -> f64 {
-        self.top + self.height - (v - self.y0) / (self.y1 - self.y0).max(1e-9) * self.height
-    }
-    /// Axes with five ticks each and their labels.
-    fn axes(&self, svg: &mut String, x_label: &str, y_label: &str) {
-        let (l, t, w, h) = (self.left, self.top, self.width, self.height);
-        let _ =
-            write!(svg, r##"<rect x="{l}" y="{t}" width="{w}" height="{h}" fill="none" stroke="#444"/>"##);
-        for k in 0..=4 {
-            let u = f64::from(k) / 4.0;
-            let (vx, vy) = (self.x0 + u * (self.x1 - self.x0), self.y0 + u * (self.y1 - self.y0));
-            let (px, py) = (self.x(vx), self.y(vy));
-            let _ = write!(
-                svg,
-                r#"<text x="{px:.1}" y="{:.1}" font-size="11" text-anchor="middle">{vx:.1}</text><text x="{:.1}" y="{:.1}" font-size="11" text-anchor="end">{vy:.2}</text>"#,
-                t + h + 14.0,
-                l - 4.0,
-                py + 4.0
-            );
-        }
-        let _ = write!(
-            svg,
-            r#"<text x="{:.1}" y="{:.1}" font-size="12" text-anchor="middle">{x_label}</text><text x="{:.1}" y="{:.1}" font-size="12">{y_label}</text>"#,
-            l + w / 2.0,
-            t + h + 30.0,
-            l,
-            t - 6.0
-        );
-    }
-}
-
+/// The commands' colours, on one row from (`x`, `y`).
 fn legend(svg: &mut String, x: f64, y: f64) {
     for (k, command) in
         [Command::TakeOff, Command::Exploration, Command::Approach, Command::Square, Command::Landing]
@@ -214,6 +174,26 @@ fn legend(svg: &mut String, x: f64, y: f64) {
             r#"<rect x="{dx}" y="{y}" width="12" height="12" fill="{color}"/><text x="{:.0}" y="{:.0}" font-size="12">{name}</text>"#,
             dx + 16.0,
             y + 11.0
+        );
+    }
+}
+
+/// The top view's symbols, on one row from (`x`, `y`).
+fn symbols(svg: &mut String, x: f64, y: f64) {
+    let items: [(&str, &str); 5] = [
+        (r##"<rect x="0" y="4" width="3" height="3" fill="#bbb"/>"##, "map: occupied voxel"),
+        (r##"<circle cx="5" cy="6" r="4" fill="none" stroke="#000"/>"##, "capture place"),
+        (r##"<rect x="1" y="2" width="8" height="8" fill="#e00"/>"##, "marker (estimate)"),
+        (r##"<polygon points="5,0 10,10 0,10" fill="#0a0"/>"##, "start"),
+        (r##"<polygon points="5,10 10,0 0,0" fill="#00a"/>"##, "landing"),
+    ];
+    for (k, (shape, name)) in items.iter().enumerate() {
+        let dx = x + k as f64 * 140.0;
+        let _ = write!(
+            svg,
+            r#"<g transform="translate({dx},{y})">{shape}</g><text x="{:.0}" y="{:.0}" font-size="12">{name}</text>"#,
+            dx + 16.0,
+            y + 10.0
         );
     }
 }
@@ -236,11 +216,7 @@ fn top_view(f: &Flight) -> String {
     let scale = (760.0 / (x1 - x0)).min(520.0 / (y1 - y0));
     let (width, height) = ((x1 - x0) * scale, (y1 - y0) * scale);
     let frame = Frame { x0, x1, y0, y1, left: 50.0, top: 40.0, width, height };
-    let mut svg = format!(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}">"#,
-        width + 80.0,
-        height + 110.0
-    );
+    let mut svg = svg_open(width.max(700.0) + 80.0, height + 130.0);
     for c in f.cloud.iter().step_by((f.cloud.len() / 20_000).max(1)) {
         let _ = write!(
             svg,
@@ -282,23 +258,41 @@ fn top_view(f: &Flight) -> String {
             y - 6.0
         );
     }
+    for (point, up) in [(f.track.first(), true), (f.track.last(), false)] {
+        let Some(p) = point else { continue };
+        let (x, y) = (frame.x(p.1[0]), frame.y(p.1[1]));
+        let (tip, base, color) = if up { (y - 7.0, y + 5.0, "#0a0") } else { (y + 7.0, y - 5.0, "#00a") };
+        let _ = write!(
+            svg,
+            r#"<polygon points="{x:.1},{tip:.1} {:.1},{base:.1} {:.1},{base:.1}" fill="{color}"/>"#,
+            x + 6.0,
+            x - 6.0
+        );
+    }
     frame.axes(&mut svg, "x (m, world ENU)", "y (m)");
     legend(&mut svg, 50.0, height + 80.0);
+    symbols(&mut svg, 50.0, height + 104.0);
     svg.push_str("</svg>");
     svg
 }
 
-/// Position and yaw over time, one panel each, points coloured by command.
+/// Position and yaw over mission time, one panel each, points coloured by command; the yaw in
+/// degrees, unwrapped, so a turn through south is one curve.
 fn timeline(f: &Flight) -> String {
     let t_end = f.track.last().map_or(1.0, |p| p.0.max(1.0));
-    let mut svg = String::from(r#"<svg xmlns="http://www.w3.org/2000/svg" width="860" height="760">"#);
-    let panels: [(&str, Axis); 4] =
-        [("x (m)", |p| p.1[0]), ("y (m)", |p| p.1[1]), ("z (m)", |p| p.1[2]), ("yaw (rad)", |p| p.2)];
-    for (k, (label, value)) in panels.iter().enumerate() {
-        let vs: Vec<f64> = f.track.iter().map(value).filter(|v| v.is_finite()).collect();
-        let lo = vs.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = vs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let (lo, hi) = if lo.is_finite() { (lo - 0.1, hi + 0.1) } else { (0.0, 1.0) };
+    let mut svg = svg_open(860.0, 760.0);
+    let series: [(&str, Vec<f64>); 4] = [
+        ("x (m)", f.track.iter().map(|p| p.1[0]).collect()),
+        ("y (m)", f.track.iter().map(|p| p.1[1]).collect()),
+        ("z (m)", f.track.iter().map(|p| p.1[2]).collect()),
+        ("yaw (deg, unwrapped)", unwrapped_deg(f.track.iter().map(|p| p.2))),
+    ];
+    for (k, (label, values)) in series.iter().enumerate() {
+        let finite = values.iter().copied().filter(|v| v.is_finite());
+        let lo = finite.clone().fold(f64::INFINITY, f64::min);
+        let hi = finite.fold(f64::NEG_INFINITY, f64::max);
+        let pad = if k == 3 { 5.0 } else { 0.1 };
+        let (lo, hi) = if lo.is_finite() { (lo - pad, hi + pad) } else { (0.0, 1.0) };
         let frame = Frame {
             x0: 0.0,
             x1: t_end,
@@ -309,16 +303,16 @@ fn timeline(f: &Flight) -> String {
             width: 780.0,
             height: 120.0,
         };
-        for p in &f.track {
+        for (p, v) in f.track.iter().zip(values) {
             let _ = write!(
                 svg,
                 r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{}"/>"#,
                 frame.x(p.0),
-                frame.y(value(p)),
+                frame.y(*v),
                 p.3.css()
             );
         }
-        frame.axes(&mut svg, if k == 3 { "time (s)" } else { "" }, label);
+        frame.axes(&mut svg, if k == 3 { "mission time (s)" } else { "" }, label);
     }
     legend(&mut svg, 60.0, 730.0);
     svg.push_str("</svg>");
@@ -380,15 +374,24 @@ fn summary_table(id: &str, f: &Flight) -> String {
 }
 
 /// Reads `input` (an MCAP recording) and writes the report into `out`.
-pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Report> {
+///
+/// The recording is read into memory whole: its metadata (what was flown, the clock's UTC anchor)
+/// is in the summary at its end.
+pub fn report(mut input: impl Read, title: &str, out: &Path) -> anyhow::Result<Report> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let (flights, cut) = read(input);
+    let mut bytes = Vec::new();
+    input.read_to_end(&mut bytes).with_context(|| format!("cannot read {title}"))?;
+    let about = metadata(&bytes);
+    let (flights, cut) = read(bytes.as_slice());
     if flights.is_empty() {
         anyhow::bail!("{title}: no drone's pose or mission status in it: nothing to report");
     }
+    let run = about.get("run");
+    let site = run.and_then(|r| r.get("site")).map_or("unknown site", String::as_str);
     let mut html = format!(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>Inspection report: {t}</title><style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}th{{text-align:left;padding-right:1em}}img{{width:300px;margin:2px}}</style></head><body><h1>Inspection report</h1><p>{t}</p>",
-        t = html_escape(title)
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>Inspection report: {s}</title><style>{STYLE}</style></head><body><h1>Inspection report: {s}</h1>{}",
+        header(title, &about, &flights),
+        s = html_escape(site),
     );
     if let Some(why) = &cut {
         let _ = write!(
@@ -456,7 +459,7 @@ pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Repor
                     Some(name) => {
                         let _ = write!(
                             html,
-                            "<figure style=\"display:inline-block\"><img src=\"{name}\" alt=\"{}\"><figcaption>{caption}</figcaption></figure>",
+                            "<figure style=\"display:inline-block\"><a href=\"{name}\"><img src=\"{name}\" alt=\"{}\"></a><figcaption>{caption}</figcaption></figure>",
                             v.name
                         );
                     }
@@ -496,6 +499,79 @@ pub fn report(input: impl Read, title: &str, out: &Path) -> anyhow::Result<Repor
     Ok(Report { html: path, drones: flights.len(), spots, images, cut })
 }
 
+/// The page's style: readable on a screen, and printed one drone to a page with no figure split.
+const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:auto;padding:0 1em}\
+th{text-align:left;padding-right:1em}img{width:300px;margin:2px}figure{margin:4px}\
+@media print{h2{break-before:page}figure,svg{break-inside:avoid}a{color:inherit;text-decoration:none}}";
+
+/// The recording's metadata records by name (empty for a file without a summary).
+fn metadata(bytes: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
+    let Ok(Some(summary)) = mcap::Summary::read(bytes) else { return BTreeMap::new() };
+    summary
+        .metadata_indexes
+        .iter()
+        .filter_map(|index| mcap::read::metadata(bytes, index).ok())
+        .map(|m| (m.name, m.metadata))
+        .collect()
+}
+
+/// `ns` since the Unix epoch as `2026-12-24 13:05:09 UTC`.
+fn utc_text(ns: u64) -> String {
+    let secs = ns / 1_000_000_000;
+    let (days, rest) = ((secs / 86_400) as i64, secs % 86_400);
+    // Days to a civil date (proleptic Gregorian), after Howard Hinnant's algorithm.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02} UTC", rest / 3600, rest / 60 % 60, rest % 60)
+}
+
+/// The record's header: what was flown, when, by which drones and software, and how it ended.
+fn header(
+    title: &str,
+    about: &BTreeMap<String, BTreeMap<String, String>>,
+    flights: &BTreeMap<String, Flight>,
+) -> String {
+    let run = about.get("run");
+    let get = |k: &str| run.and_then(|r| r.get(k)).cloned().unwrap_or_else(|| "not recorded".into());
+    let anchor_ns =
+        about.get("clock").and_then(|c| c.get("utc_anchor_ns")).and_then(|v| v.parse::<u64>().ok());
+    let started = flights.values().filter_map(|f| f.started_ns).min();
+    let start = match (anchor_ns, started) {
+        (Some(a), Some(s)) => utc_text(a.saturating_add(s)),
+        _ => "not recorded".into(),
+    };
+    let outcomes: Vec<String> = flights
+        .iter()
+        .map(|(id, f)| {
+            let t = f.status.as_ref().map_or(0.0, |s| s.elapsed_s);
+            format!("drone {id}: {:?} after {t:.1} s", f.phase)
+        })
+        .collect();
+    let row = |k: &str, v: &str| format!("<tr><th>{k}</th><td>{}</td></tr>", html_escape(v));
+    [
+        "<table>".to_string(),
+        row("site", &get("site")),
+        row("mission start", &start),
+        row("drones", &flights.keys().cloned().collect::<Vec<_>>().join(", ")),
+        row("outcome", &outcomes.join("; ")),
+        row("mission file", &get("mission_file")),
+        row("world file", &get("world_file")),
+        row("simulator seed", &get("seed")),
+        row("recorded by", &get("software")),
+        row("report by", crate::SOFTWARE_VERSION),
+        row("recording", title),
+        "</table>".to_string(),
+    ]
+    .concat()
+}
+
 /// Where the plans were computed, as the report's summary says it.
 fn plans_text(s: &MissionStatus) -> String {
     let mut text = format!("{} onboard, {} on the ground", s.plans_onboard, s.plans_ground);
@@ -522,6 +598,8 @@ mod tests {
     fn a_recorded_flight_becomes_a_page_with_its_spots_and_images() {
         let mut buf = Cursor::new(Vec::new());
         let mut r = Recorder::new(&mut buf).unwrap();
+        r.anchor(1_798_118_700_000_000_000).unwrap();
+        r.describe(&BTreeMap::from([("site".to_string(), "plant_20x10".to_string())])).unwrap();
         for k in 0..50u64 {
             let t = k * 100_000_000;
             let pose = PoseStamped {
@@ -537,6 +615,8 @@ mod tests {
             phase: MissionPhase::Completed,
             mission_name: "m".into(),
             spots_inspected: 1,
+            started: uav_protocol::msg::Time::from_ns(1_000_000_000),
+            elapsed_s: 3.5,
             ..MissionStatus::default()
         };
         r.write(&Envelope::encode("uav/7/mission/status", &status).unwrap(), 1).unwrap();
@@ -566,13 +646,36 @@ mod tests {
         let done = report(buf.into_inner().as_slice(), "test flight", &dir).unwrap();
         assert_eq!((done.drones, done.spots, done.images, done.cut), (1, 1, 5, None));
         let html = std::fs::read_to_string(&done.html).unwrap();
-        for wanted in ["Drone 7", "Spot 3", "drone7_marker3_TL.png", "Completed", "<svg", "exploration"] {
+        for wanted in [
+            "Drone 7",
+            "Spot 3",
+            "drone7_marker3_TL.png",
+            "Completed",
+            "<svg",
+            "exploration",
+            "Inspection report: plant_20x10",
+            "2026-12-24 13:25:01 UTC",
+            "inspected at 1.0 s of mission time",
+            crate::SOFTWARE_VERSION,
+        ] {
             assert!(html.contains(wanted), "{wanted} missing");
         }
+        let findings: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("findings.json")).unwrap()).unwrap();
+        assert_eq!(findings["drones"][0]["spots"][0]["inspected_at_s"], 1.0);
+        assert_eq!(findings["drones"][0]["mission_time_s"], 3.5);
+        assert!(std::fs::read_to_string(dir.join("findings.csv")).unwrap().contains("\n7,3,"));
         let png = image::open(dir.join("drone7_marker3_BR.png")).unwrap().to_rgb8();
         assert_eq!(png.get_pixel(1, 1).0, [0, 255, 0], "the marker's box is drawn");
         assert_eq!(png.get_pixel(3, 2).0, [90, 90, 90]);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn utc_times_read_as_calendar_dates() {
+        assert_eq!(utc_text(0), "1970-01-01 00:00:00 UTC");
+        assert_eq!(utc_text(951_782_400_000_000_000), "2000-02-29 00:00:00 UTC", "a leap day");
+        assert_eq!(utc_text(1_798_118_709_500_000_000), "2026-12-24 13:25:09 UTC");
     }
 
     #[test]
