@@ -2,13 +2,18 @@
 //!
 //! Entities, all on the `sim_time` timeline (each message's own stamp):
 //! - `world/boxes`, `world/exploration_points`: the world file, when given (static);
-//! - `world/<id>/body` (pose), `world/<id>/trail`, `world/<id>/setpoint`, `world/<id>/path` (the
-//!   latest plan), `world/<id>/map` (occupied voxels), `world/<id>/markers/<m>` (each target's
-//!   estimated pose) and `world/<id>/viewpoints/<m>` (approach and square);
-//! - `camera/<id>/image` with `camera/<id>/detections` drawn on it, `captures/<id>/<m>/<viewpoint>`;
+//! - `world/<id>/body` (pose), `world/<id>/trail/<k>` (the flown path in pieces of 100 points),
+//!   `world/<id>/setpoint`, `world/<id>/path` (the latest plan), `world/<id>/map` (occupied
+//!   voxels, every 20 s and at the end), `world/<id>/markers/<m>` (each target's estimated pose)
+//!   and `world/<id>/viewpoints/<m>` (approach and square);
+//! - `camera/<id>/image` (JPEG) with `camera/<id>/detections` drawn on it,
+//!   `captures/<id>/<m>/<viewpoint>` (JPEG);
 //! - `executive/<id>`: the task tree, the running node and why the others wait;
 //! - `plots/<id>/{x,y,z,yaw}/<command>`: position and yaw coloured by the executive's command
 //!   (take-off, exploration, approach, square, landing), like the paper's Figs. 7 and 8.
+//!
+//! What is logged is thinned where a viewer loses nothing, so the `.rrd` stays under 5 MB per
+//! simulated minute: poses at 5 Hz, the trail logged piece by piece, images as JPEG.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -49,8 +54,14 @@ pub struct ViewOptions {
 
 /// Poses go to the plots and the trail at most this often, ns.
 const PLOT_PERIOD_NS: u64 = 200_000_000;
-/// The map's voxels are drawn at most this often, ns (each cloud is all of them).
-const CLOUD_PERIOD_NS: u64 = 5_000_000_000;
+/// The trail is logged in pieces of this many points, only the growing piece again at each pose:
+/// the whole trail each time would grow the recording with the square of the flight's length.
+const TRAIL_PIECE: usize = 100;
+/// The map's voxels are drawn at most this often, ns (each cloud is all of them), and once more
+/// as the mission ends.
+const CLOUD_PERIOD_NS: u64 = 20_000_000_000;
+/// JPEG quality of the camera stream and the captures in the viewer (the report keeps PNGs).
+const JPEG_QUALITY: u8 = 85;
 /// Setpoints are drawn at most this often, ns.
 const SETPOINT_PERIOD_NS: u64 = 200_000_000;
 
@@ -60,6 +71,10 @@ struct DroneView {
     last_plot_ns: u64,
     last_setpoint_ns: u64,
     last_cloud_ns: Option<u64>,
+    /// The newest cloud not drawn yet (drawn when the mission ends).
+    pending_cloud: Option<PointCloud2>,
+    /// The body's axes are logged (once: they are static).
+    framed: bool,
     last_image_ns: Option<u64>,
     phase: MissionPhase,
     executive: Option<ExecutiveState>,
@@ -76,6 +91,19 @@ fn color_of(command: Command) -> rerun::Color {
 
 fn f32s(p: &uav_protocol::msg::Point) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
+}
+
+/// An rgb8 image as a JPEG for the viewer (a tenth to a twentieth of its raw size); `None` if it
+/// is not a whole rgb8 image.
+fn jpeg(image: &Image) -> Option<rerun::EncodedImage> {
+    if image.encoding != "rgb8" || image.data.len() != (image.width * image.height * 3) as usize {
+        return None;
+    }
+    let mut bytes = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, JPEG_QUALITY)
+        .encode(&image.data, image.width, image.height, image::ExtendedColorType::Rgb8)
+        .ok()?;
+    Some(rerun::EncodedImage::new(bytes).with_media_type(rerun::MediaType::JPEG))
 }
 
 /// Turns the drones' messages into Rerun entities.
@@ -169,7 +197,10 @@ impl Viewer {
                 rerun::Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
             ),
         )?;
-        self.rec.log_static(format!("world/{id}/body/frame"), &rerun::TransformAxes3D::new(0.3))?;
+        if !self.drone(id).framed {
+            self.rec.log_static(format!("world/{id}/body/frame"), &rerun::TransformAxes3D::new(0.3))?;
+            self.drone(id).framed = true;
+        }
         let d = self.drone(id);
         if stamp.saturating_sub(d.last_plot_ns) < PLOT_PERIOD_NS {
             return Ok(());
@@ -177,13 +208,15 @@ impl Viewer {
         d.last_plot_ns = stamp;
         d.trail.push(f32s(&m.pose.position));
         let name = d.command.name();
-        let trail = d.trail.clone();
+        // The growing piece, from the last point of the piece before so the line is unbroken.
+        let piece = (d.trail.len() - 1) / TRAIL_PIECE;
+        let trail = d.trail[(piece * TRAIL_PIECE).saturating_sub(1)..].to_vec();
         let yaw = m.pose.orientation.to_unit().map_or(0.0, |u| u.euler_angles().2);
         let p = m.pose.position;
         for (axis, v) in [("x", p.x), ("y", p.y), ("z", p.z), ("yaw", yaw)] {
             self.rec.log(format!("plots/{id}/{axis}/{name}"), &rerun::Scalars::single(v))?;
         }
-        self.rec.log(format!("world/{id}/trail"), &rerun::LineStrips3D::new([trail]))?;
+        self.rec.log(format!("world/{id}/trail/{piece}"), &rerun::LineStrips3D::new([trail]))?;
         self.logged += 1;
         Ok(())
     }
@@ -192,6 +225,13 @@ impl Viewer {
     /// plots.
     pub fn status(&mut self, id: &str, m: &MissionStatus) -> anyhow::Result<()> {
         self.drone(id).phase = m.phase;
+        let ended = matches!(
+            m.phase,
+            MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed
+        );
+        if ended && let Some(cloud) = self.drone(id).pending_cloud.take() {
+            self.draw_cloud(id, &cloud)?;
+        }
         self.recolour(id)
     }
 
@@ -213,15 +253,21 @@ impl Viewer {
         Ok(())
     }
 
-    /// The occupied voxels.
+    /// The occupied voxels (at most every `CLOUD_PERIOD_NS`, the newest when the mission ends).
     pub fn cloud(&mut self, id: &str, m: &PointCloud2) -> anyhow::Result<()> {
         let stamp = m.header.stamp.as_ns();
         let d = self.drone(id);
         if d.last_cloud_ns.is_some_and(|t| stamp.saturating_sub(t) < CLOUD_PERIOD_NS) {
+            d.pending_cloud = Some(m.clone());
             return Ok(());
         }
         d.last_cloud_ns = Some(stamp);
-        self.at(stamp);
+        d.pending_cloud = None;
+        self.draw_cloud(id, m)
+    }
+
+    fn draw_cloud(&mut self, id: &str, m: &PointCloud2) -> anyhow::Result<()> {
+        self.at(m.header.stamp.as_ns());
         let step = m.point_step as usize;
         if step < 12 || m.is_bigendian {
             return Ok(());
@@ -328,10 +374,9 @@ impl Viewer {
             return Ok(());
         }
         self.at(stamp);
-        self.rec.log(
-            format!("camera/{id}/image"),
-            &rerun::Image::from_rgb24(m.data.clone(), [m.width, m.height]),
-        )?;
+        if let Some(image) = jpeg(m) {
+            self.rec.log(format!("camera/{id}/image"), &image)?;
+        }
         self.logged += 1;
         Ok(())
     }
@@ -362,9 +407,9 @@ impl Viewer {
     pub fn capture(&mut self, id: &str, m: &InspectionCapture) -> anyhow::Result<()> {
         self.at(m.header.stamp.as_ns());
         let i = &m.image;
-        if i.encoding == "rgb8" && i.data.len() == (i.width * i.height * 3) as usize {
+        if let Some(image) = jpeg(i) {
             let path = format!("captures/{id}/{}/{}", m.marker_id, m.viewpoint);
-            self.rec.log(path.as_str(), &rerun::Image::from_rgb24(i.data.clone(), [i.width, i.height]))?;
+            self.rec.log(path.as_str(), &image)?;
             let c = &m.marker_corners_px;
             let quad: Vec<[f32; 2]> =
                 [0, 1, 2, 3, 0].iter().map(|&k| [c[2 * k] as f32, c[2 * k + 1] as f32]).collect();

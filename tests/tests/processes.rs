@@ -95,7 +95,12 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
             assert!(page.contains(&name) && out.join("report").join(&name).is_file(), "{name}");
         }
     }
-    assert!(out.join("mission.rrd").metadata().unwrap().len() > 0);
+    // Recordings that stay small: the .rrd under 5 MB per simulated minute.
+    let minutes = status["sim_clock_s"].as_f64().unwrap() / 60.0;
+    let rrd_mb = out.join("mission.rrd").metadata().unwrap().len() as f64 / 1e6;
+    let mcap_mb = out.join("mission.mcap").metadata().unwrap().len() as f64 / 1e6;
+    println!("recordings: .rrd {rrd_mb:.2} MB, .mcap {mcap_mb:.2} MB for {minutes:.2} simulated minutes");
+    assert!(rrd_mb > 0.0 && rrd_mb / minutes < 5.0, ".rrd: {rrd_mb:.2} MB in {minutes:.2} min");
     // The flight's recording is complete, with the drone's pose and mission status in it.
     assert!(stdout.contains("mission.mcap"), "{stdout}");
     let bytes = std::fs::read(out.join("mission.mcap")).unwrap();
