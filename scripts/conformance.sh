@@ -2,8 +2,9 @@
 # Conformance against independent peers. MAVLink: uav-sim against pymavlink (the reference Python MAVLink
 # implementation) and MAVSDK-Python (mavsdk-grpc with its bundled mavsdk_server), which must fly it as
 # it flies PX4 SITL. Occupancy map: our .bt files against OctoMap's own reader and labels. Markers: the
-# detector against OpenCV's. Recordings: our MCAP files against the Python mcap readers. Installs
-# its own Python environment (PyPI) and OctoMap (Debian) when missing, then runs pytest.
+# detector against OpenCV's. Recordings: our MCAP files against the Python mcap readers. The
+# inspection report: in Chromium. Installs its own Python environment (PyPI), OctoMap and Chromium
+# (Debian) when missing, then runs pytest.
 # Needs the uav-sim binary built (scripts/test.sh builds it first).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,5 +13,10 @@ python=$(scripts/venv.sh)
 # OctoMap itself, for the occupancy map's .bt files and labels (installs liboctomap-dev if missing).
 OCTOMAP_REF=$(scripts/octomap-ref.sh)
 export OCTOMAP_REF
+# A real browser for the inspection report (installs Debian's chromium if missing).
+CHROMIUM=$(scripts/chromium.sh)
+export CHROMIUM
+# Screenshots and PDFs the tests keep, outside the clone.
+export UAV_ARTIFACTS="${UAV_ARTIFACTS:-$CARGO_TARGET_DIR/test-artifacts}"
 UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" UAV_DRONE="$CARGO_TARGET_DIR/debug/uav-drone" UAV_GROUND="$CARGO_TARGET_DIR/debug/uav-ground" \
   "$python" -m pytest -q tests/conformance "$@"

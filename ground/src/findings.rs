@@ -11,6 +11,15 @@ use uav_protocol::msg::{Image, InspectionCapture, InspectionTarget};
 /// The viewpoints of one inspection, in the order they are flown.
 pub const VIEWPOINTS: [&str; 5] = ["approach", "TL", "TR", "BR", "BL"];
 
+/// The pictures of one capture written beside the report.
+#[derive(Debug, Clone)]
+pub struct Pictures {
+    /// The whole image with the marker's box drawn.
+    pub full: String,
+    /// Zoomed on the marker, as taken (no box drawn), if its box is in the image.
+    pub crop: Option<String>,
+}
+
 /// `findings.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Findings {
@@ -65,6 +74,8 @@ pub struct View {
     pub verdict: &'static str,
     /// The picture beside the report, if one was written.
     pub image: Option<String>,
+    /// Its crop zoomed on the marker, if the marker's box is in the image.
+    pub crop: Option<String>,
     /// Mission time of the capture, s.
     pub at_s: Option<f64>,
     /// Where the drone believed it was, m.
@@ -121,23 +132,24 @@ pub fn sharpness(image: &Image, corners: &[f64; 8]) -> Option<f64> {
     Some(values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / values.len() as f64)
 }
 
-/// The spot of marker `marker_id` from its captures, with the image names the report wrote for
-/// them (by capture) and `mission_s` turning a stamp into mission time.
+/// The spot of marker `marker_id` from its captures, with the pictures the report wrote for them
+/// (by capture: the whole image and its crop) and `mission_s` turning a stamp into mission time.
 pub fn spot(
     marker_id: u32,
     target: Option<&InspectionTarget>,
-    captures: &[(&InspectionCapture, Option<String>)],
+    captures: &[(&InspectionCapture, Option<Pictures>)],
     mission_s: impl Fn(u64) -> f64,
 ) -> Spot {
     let centre = target.map(|t| t.world_from_marker.position);
     let viewpoints: Vec<View> = VIEWPOINTS
         .iter()
         .map(|&name| {
-            let Some((c, image)) = captures.iter().rev().find(|(c, _)| c.viewpoint == name) else {
+            let Some((c, pictures)) = captures.iter().rev().find(|(c, _)| c.viewpoint == name) else {
                 return View {
                     name,
                     verdict: "missing",
                     image: None,
+                    crop: None,
                     at_s: None,
                     estimated_position_m: None,
                     distance_m: None,
@@ -149,7 +161,8 @@ pub fn spot(
             View {
                 name,
                 verdict: if c.marker_in_view { "captured" } else { "marker_cut_off" },
-                image: image.clone(),
+                image: pictures.as_ref().map(|p| p.full.clone()),
+                crop: pictures.as_ref().and_then(|p| p.crop.clone()),
                 at_s: Some(mission_s(c.header.stamp.as_ns())),
                 estimated_position_m: Some([p.x, p.y, p.z]),
                 distance_m: centre.map(|m| (m.x - p.x).hypot(m.y - p.y).hypot(m.z - p.z)),
@@ -234,7 +247,8 @@ mod tests {
             capture("TL", 14_000_000_000, false),
             capture("BR", 15_500_000_000, true),
         );
-        let captures = [(&a, Some("a.png".to_string())), (&b, None), (&c, None)];
+        let pictures = Pictures { full: "a.png".into(), crop: Some("a_crop.png".into()) };
+        let captures = [(&a, Some(pictures)), (&b, None), (&c, None)];
         let s = spot(4, Some(&target), &captures, |ns| (ns - 10_000_000_000) as f64 * 1e-9);
         let verdicts: Vec<&str> = s.viewpoints.iter().map(|v| v.verdict).collect();
         assert_eq!(verdicts, ["captured", "marker_cut_off", "missing", "captured", "missing"]);
@@ -242,6 +256,7 @@ mod tests {
         assert!((s.inspected_at_s - 5.5).abs() < 1e-9, "the last capture, less the start");
         assert_eq!(s.viewpoints[0].distance_m, Some(2.0));
         assert_eq!(s.viewpoints[0].marker_side_px, Some(20.0));
+        assert_eq!(s.viewpoints[0].crop.as_deref(), Some("a_crop.png"));
         let findings = Findings {
             schema_version: 1,
             recording: "r.mcap".into(),

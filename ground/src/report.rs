@@ -11,7 +11,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use crate::command::Command;
-use crate::findings;
+use crate::findings::{self, Pictures};
 use crate::plot::{Frame, unwrapped_deg};
 use anyhow::Context;
 use uav_protocol::codec::decode;
@@ -319,13 +319,46 @@ fn timeline(f: &Flight) -> String {
     svg
 }
 
-/// Writes a capture's image as PNG with the marker's box drawn, and returns its file name.
-fn capture_png(c: &InspectionCapture, dir: &Path, drone: &str) -> anyhow::Result<Option<String>> {
+/// The marker's box in `image` padded by half its size each side, enlarged to at least
+/// `CROP_PX` on its longer side with whole pixels kept sharp; `None` if the box is off the image.
+fn crop(image: &image::RgbImage, corners: &[f64; 8]) -> Option<image::RgbImage> {
+    const CROP_PX: f64 = 320.0;
+    let (w, h) = (f64::from(image.width()), f64::from(image.height()));
+    let xs = || corners.iter().step_by(2).copied();
+    let ys = || corners.iter().skip(1).step_by(2).copied();
+    let (x0, x1) = (xs().fold(f64::INFINITY, f64::min), xs().fold(f64::NEG_INFINITY, f64::max));
+    let (y0, y1) = (ys().fold(f64::INFINITY, f64::min), ys().fold(f64::NEG_INFINITY, f64::max));
+    let pad = 0.5 * (x1 - x0).max(y1 - y0);
+    let (x0, x1) = ((x0 - pad).clamp(0.0, w), (x1 + pad).clamp(0.0, w));
+    let (y0, y1) = ((y0 - pad).clamp(0.0, h), (y1 + pad).clamp(0.0, h));
+    if !(x1 - x0 >= 4.0 && y1 - y0 >= 4.0) {
+        return None;
+    }
+    let (cw, ch) = ((x1 - x0) as u32, (y1 - y0) as u32);
+    let part = image::imageops::crop_imm(image, x0 as u32, y0 as u32, cw, ch).to_image();
+    let scale = (CROP_PX / f64::from(cw.max(ch))).floor().max(1.0) as u32;
+    Some(image::imageops::resize(&part, cw * scale, ch * scale, image::imageops::FilterType::Nearest))
+}
+
+/// Writes a capture's image as PNG with the marker's box drawn, and its crop on the marker.
+fn capture_png(c: &InspectionCapture, dir: &Path, drone: &str) -> anyhow::Result<Option<Pictures>> {
     let i = &c.image;
     if i.encoding != "rgb8" || i.data.len() != (i.width * i.height * 3) as usize {
         return Ok(None);
     }
     let Some(mut img) = image::RgbImage::from_raw(i.width, i.height, i.data.clone()) else { return Ok(None) };
+    let stem = format!("drone{drone}_marker{}_{}", c.marker_id, c.viewpoint);
+    let save = |img: &image::RgbImage, name: &str| {
+        img.save(dir.join(name)).with_context(|| format!("cannot write {}", dir.join(name).display()))
+    };
+    let crop_name = match crop(&img, &c.marker_corners_px) {
+        Some(zoomed) => {
+            let name = format!("{stem}_crop.png");
+            save(&zoomed, &name)?;
+            Some(name)
+        }
+        None => None,
+    };
     let k = &c.marker_corners_px;
     for e in 0..4 {
         let (a, b) = ((k[2 * e], k[2 * e + 1]), (k[(2 * e + 2) % 8], k[(2 * e + 3) % 8]));
@@ -333,20 +366,74 @@ fn capture_png(c: &InspectionCapture, dir: &Path, drone: &str) -> anyhow::Result
         for s in 0..=n {
             let u = s as f64 / n as f64;
             let (x, y) = (a.0 + (b.0 - a.0) * u, a.1 + (b.1 - a.1) * u);
-            if x.is_finite()
-                && y.is_finite()
-                && x >= 0.0
-                && y >= 0.0
-                && (x as u32) < i.width
-                && (y as u32) < i.height
-            {
-                img.put_pixel(x as u32, y as u32, image::Rgb([0, 255, 0]));
+            // Two pixels wide, so the box shows in a thumbnail.
+            for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)] {
+                let (x, y) = (x + dx, y + dy);
+                if x.is_finite()
+                    && y.is_finite()
+                    && x >= 0.0
+                    && y >= 0.0
+                    && (x as u32) < i.width
+                    && (y as u32) < i.height
+                {
+                    img.put_pixel(x as u32, y as u32, image::Rgb([0, 255, 0]));
+                }
             }
         }
     }
-    let name = format!("drone{drone}_marker{}_{}.png", c.marker_id, c.viewpoint);
-    img.save(dir.join(&name)).with_context(|| format!("cannot write {}", dir.join(&name).display()))?;
-    Ok(Some(name))
+    let full = format!("{stem}.png");
+    save(&img, &full)?;
+    Ok(Some(Pictures { full, crop: crop_name }))
+}
+
+/// The page of one spot: where it is, when it was inspected, and each viewpoint's crop (the full
+/// picture on click) with its verdict and figures.
+fn spot_page(site: &str, drone: &str, spot: &findings::Spot) -> String {
+    let marker = spot.marker_id;
+    let position = spot.estimated_position_m.map_or_else(
+        || "unknown".to_string(),
+        |p| {
+            format!(
+                "({:.2}, {:.2}, {:.2}) m, from {} sightings",
+                p[0],
+                p[1],
+                p[2],
+                spot.sightings.unwrap_or(0)
+            )
+        },
+    );
+    let side = spot.side_m.map_or_else(String::new, |s| format!("; printed side {s:.2} m"));
+    let mut html = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>Spot {marker}: {s}</title><style>{STYLE}</style></head><body><p><a href=\"index.html\">Inspection report: {s}</a></p><h1>Spot {marker} (drone {d})</h1><p>World position {position}{side}; inspected at {:.1} s of mission time: {}.</p><div>",
+        spot.inspected_at_s,
+        spot.verdict,
+        s = html_escape(site),
+        d = html_escape(drone),
+    );
+    for v in &spot.viewpoints {
+        let figures = [
+            v.distance_m.map(|d| format!("{d:.2} m away")),
+            v.marker_side_px.map(|px| format!("marker {px:.0} px")),
+            v.sharpness.map(|s| format!("sharpness {s:.0}")),
+            v.at_s.map(|t| format!("at {t:.1} s")),
+            v.estimated_position_m.map(|p| format!("from ({:.2}, {:.2}, {:.2}) m", p[0], p[1], p[2])),
+        ];
+        let figures: Vec<String> = figures.into_iter().flatten().collect();
+        let caption = format!("<b>{}</b>: {}<br>{}", v.name, v.verdict.replace('_', " "), figures.join(", "));
+        let picture = match (&v.image, &v.crop) {
+            (Some(full), Some(zoomed)) => {
+                format!("<a href=\"{full}\"><img src=\"{zoomed}\" alt=\"{}\"></a>", v.name)
+            }
+            (Some(full), None) => format!("<a href=\"{full}\"><img src=\"{full}\" alt=\"{}\"></a>", v.name),
+            _ => String::new(),
+        };
+        let _ = write!(
+            html,
+            "<figure style=\"display:inline-block\">{picture}<figcaption>{caption}</figcaption></figure>"
+        );
+    }
+    html.push_str("</div></body></html>");
+    html
 }
 
 fn summary_table(id: &str, f: &Flight) -> String {
@@ -415,64 +502,39 @@ pub fn report(mut input: impl Read, title: &str, out: &Path) -> anyhow::Result<R
             html.push_str("<p>None.</p>");
         }
         let mut spots_of_drone = Vec::new();
+        if !by_marker.is_empty() {
+            html.push_str("<table><tr><th>spot</th><th>world position (m)</th><th>inspected at (s)</th><th>verdict</th><th>views captured</th></tr>");
+        }
         for (marker, captures) in by_marker {
             spots += 1;
             let mut written = Vec::with_capacity(captures.len());
             for c in captures {
-                let name = capture_png(c, out, id)?;
-                images += usize::from(name.is_some());
-                written.push((c, name));
+                let pictures = capture_png(c, out, id)?;
+                images += usize::from(pictures.is_some());
+                written.push((c, pictures));
             }
             let target = f.targets.get(&marker);
             let spot = findings::spot(marker, target, &written, |ns| f.mission_s(ns));
+            let page = format!("spot_drone{id}_marker{marker}.html");
+            let path = out.join(&page);
+            std::fs::write(&path, spot_page(site, id, &spot))
+                .with_context(|| format!("cannot write {}", path.display()))?;
             let position = spot.estimated_position_m.map_or_else(
                 || "unknown".to_string(),
-                |p| {
-                    format!(
-                        "({:.2}, {:.2}, {:.2}) m, from {} sightings",
-                        p[0],
-                        p[1],
-                        p[2],
-                        spot.sightings.unwrap_or(0)
-                    )
-                },
+                |p| format!("({:.2}, {:.2}, {:.2})", p[0], p[1], p[2]),
             );
+            let captured = spot.viewpoints.iter().filter(|v| v.verdict == "captured").count();
             let _ = write!(
                 html,
-                "<h4>Spot {marker}</h4><p>World position {position}; inspected at {:.1} s of mission time ({}).</p><div>",
-                spot.inspected_at_s, spot.verdict
+                "<tr><td><a href=\"{page}\">Spot {marker}</a></td><td>{position}</td><td>{:.1}</td><td>{}</td><td>{captured} of {}</td></tr>",
+                spot.inspected_at_s,
+                spot.verdict,
+                spot.viewpoints.len()
             );
-            for v in &spot.viewpoints {
-                let figures = [
-                    v.distance_m.map(|d| format!("{d:.2} m away")),
-                    v.marker_side_px.map(|px| format!("marker {px:.0} px")),
-                    v.sharpness.map(|s| format!("sharpness {s:.0}")),
-                ];
-                let figures: Vec<String> = figures.into_iter().flatten().collect();
-                let caption = format!(
-                    "{}: {}{}",
-                    v.name,
-                    v.verdict.replace('_', " "),
-                    if figures.is_empty() { String::new() } else { format!("<br>{}", figures.join(", ")) }
-                );
-                match &v.image {
-                    Some(name) => {
-                        let _ = write!(
-                            html,
-                            "<figure style=\"display:inline-block\"><a href=\"{name}\"><img src=\"{name}\" alt=\"{}\"></a><figcaption>{caption}</figcaption></figure>",
-                            v.name
-                        );
-                    }
-                    None => {
-                        let _ = write!(
-                            html,
-                            "<figure style=\"display:inline-block\"><figcaption>{caption}</figcaption></figure>"
-                        );
-                    }
-                }
-            }
-            html.push_str("</div>");
             spots_of_drone.push(spot);
+        }
+        if !spots_of_drone.is_empty() {
+            html.push_str("</table>");
         }
         drones.push(findings::DroneFindings {
             drone: id.clone(),
@@ -649,17 +711,25 @@ mod tests {
         for wanted in [
             "Drone 7",
             "Spot 3",
-            "drone7_marker3_TL.png",
+            "spot_drone7_marker3.html",
             "Completed",
             "<svg",
             "exploration",
             "Inspection report: plant_20x10",
             "2026-12-24 13:25:01 UTC",
-            "inspected at 1.0 s of mission time",
             crate::SOFTWARE_VERSION,
         ] {
             assert!(html.contains(wanted), "{wanted} missing");
         }
+        let spot = std::fs::read_to_string(dir.join("spot_drone7_marker3.html")).unwrap();
+        for wanted in
+            ["drone7_marker3_TL.png", "drone7_marker3_TL_crop.png", "inspected at 1.0 s of mission time"]
+        {
+            assert!(spot.contains(wanted), "{wanted} missing from the spot's page");
+        }
+        let zoomed = image::open(dir.join("drone7_marker3_TL_crop.png")).unwrap().to_rgb8();
+        assert_eq!((zoomed.width(), zoomed.height()), (320, 240), "the marker's box padded, enlarged 40x");
+        assert_eq!(zoomed.get_pixel(60, 60).0, [90, 90, 90], "as taken: no box drawn");
         let findings: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("findings.json")).unwrap()).unwrap();
         assert_eq!(findings["drones"][0]["spots"][0]["inspected_at_s"], 1.0);
@@ -667,7 +737,7 @@ mod tests {
         assert!(std::fs::read_to_string(dir.join("findings.csv")).unwrap().contains("\n7,3,"));
         let png = image::open(dir.join("drone7_marker3_BR.png")).unwrap().to_rgb8();
         assert_eq!(png.get_pixel(1, 1).0, [0, 255, 0], "the marker's box is drawn");
-        assert_eq!(png.get_pixel(3, 2).0, [90, 90, 90]);
+        assert_eq!(png.get_pixel(4, 3).0, [90, 90, 90], "inside the two-pixel box");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -88,11 +88,17 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         assert_eq!(reported, m["inspected_at_s"].as_f64(), "marker {}: inspected at", m["id"]);
     }
     // The report: the page and the five images of each marker.
-    let page = std::fs::read_to_string(out.join("report/index.html")).unwrap();
+    let index = std::fs::read_to_string(out.join("report/index.html")).unwrap();
     for id in [1, 2] {
+        let spot = format!("spot_drone1_marker{id}.html");
+        assert!(index.contains(&spot), "the overview links {spot}");
+        let page = std::fs::read_to_string(out.join("report").join(&spot)).unwrap();
         for view in ["approach", "TL", "TR", "BR", "BL"] {
-            let name = format!("drone1_marker{id}_{view}.png");
-            assert!(page.contains(&name) && out.join("report").join(&name).is_file(), "{name}");
+            for name in
+                [format!("drone1_marker{id}_{view}.png"), format!("drone1_marker{id}_{view}_crop.png")]
+            {
+                assert!(page.contains(&name) && out.join("report").join(&name).is_file(), "{name}");
+            }
         }
     }
     // Recordings that stay small: the .rrd under 5 MB per simulated minute.
