@@ -10,7 +10,8 @@ const FENCE_LOOKAHEAD_S: f64 = 1.5;
 
 /// Refuses a setpoint outside the geofence shrunk by `margin_m`: a position outside it, or a velocity
 /// (without a position) that would carry the vehicle at `here` out of it within the look-ahead;
-/// and any infinite component.
+/// any infinite component; and an axis held by neither a position nor a velocity (acceleration
+/// alone, or nothing), which no fence can bound and PX4 would fly open-loop.
 pub(super) fn check_geofence(
     sp: &Setpoint,
     here: Option<Vector3<f64>>,
@@ -23,6 +24,13 @@ pub(super) fn check_geofence(
     let yaws = [sp.yaw_rad, sp.yaw_rate_rad_s];
     if p.iter().chain(v.iter()).chain(a.iter()).chain(yaws.iter()).any(|x| x.is_infinite()) {
         return Err("a setpoint component is infinite".into());
+    }
+    if let Some(axis) = (0..3).find(|&i| p[i].is_nan() && v[i].is_nan()) {
+        let held = if a[axis].is_nan() { "nothing" } else { "an acceleration alone" };
+        return Err(format!(
+            "axis {} is held by {held}: a position or a velocity is needed",
+            ["x", "y", "z"][axis]
+        ));
     }
     let Some(fence) = fence else { return Ok(()) };
     let inside = |q: &Vector3<f64>| {
@@ -73,7 +81,8 @@ mod tests {
         assert!(
             check_geofence(&at(2.5, 2.5, 2.9), here, Some(&fence), 0.3).unwrap_err().contains("geofence")
         );
-        assert!(check_geofence(&at(f64::NAN, 2.5, 1.5), here, Some(&fence), 0.3).is_ok(), "x not controlled");
+        let open = check_geofence(&at(f64::NAN, 2.5, 1.5), here, Some(&fence), 0.3).unwrap_err();
+        assert!(open.contains("axis x is held by nothing"), "{open}");
         assert!(check_geofence(&at(99.0, 0.0, 0.0), here, None, 0.3).is_ok());
         assert!(check_geofence(&at(f64::INFINITY, 2.5, 1.5), here, None, 0.3).is_err(), "infinite");
         // Velocity only: towards the near wall at 1 m/s leaves the fence within the look-ahead.
@@ -82,5 +91,10 @@ mod tests {
         assert!(check_geofence(&towards_wall, here, Some(&fence), 0.3).unwrap_err().contains("velocity"));
         towards_wall.velocity.x = -1.0;
         assert!(check_geofence(&towards_wall, here, Some(&fence), 0.3).is_ok(), "away from it");
+        // Acceleration only: refused with or without a fence.
+        let mut pushed = at(2.5, 2.5, f64::NAN);
+        pushed.acceleration = uav_protocol::msg::Vector3 { x: 0.0, y: 0.0, z: 3.0 };
+        let why = check_geofence(&pushed, here, None, 0.3).unwrap_err();
+        assert!(why.contains("axis z is held by an acceleration alone"), "{why}");
     }
 }

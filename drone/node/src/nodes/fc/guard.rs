@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use uav_autonomy::world::Bounds;
 use uav_fc::client::Telemetry;
 use uav_protocol::clock::{NS_PER_S, StampNs, secs_to_ns};
-use uav_protocol::msg::{FcState, FlightMode, Header, LandedState, Setpoint};
+use uav_protocol::msg::{FcCommand, FcCommandKind, FcState, FlightMode, Header, LandedState, Setpoint};
 
 use super::SAFETY_ACTION;
 use super::geofence::check_geofence;
@@ -18,6 +18,8 @@ use crate::config::{FcConfig, SafetyAction};
 const SAFETY_RATE_HZ: f64 = 50.0;
 /// After the link comes back, how long fresh poses get to arrive before the stale check resumes, s.
 const RECONNECT_GRACE_S: f64 = 0.2;
+/// Take-off heights accepted at all, m (a geofence lowers the top to its ceiling less its margin).
+const TAKEOFF_RANGE_M: (f64, f64) = (0.3, 50.0);
 
 /// What a check found due.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -117,11 +119,31 @@ impl FcGuard {
         }
     }
 
-    /// Whether a flight command may run: not while a safety action is running. A command that may
-    /// lifts the safety override (the executive or the operator has taken the vehicle back).
-    pub fn admit_command(&mut self, safety_running: bool) -> Result<(), &'static str> {
+    /// Whether flight command `cmd` may run with the vehicle `here`: not while a safety action is
+    /// running, and a take-off only by a height within `TAKEOFF_RANGE_M` that keeps it under the
+    /// geofence's ceiling less its margin. A command that may lifts the safety override (the
+    /// executive or the operator has taken the vehicle back); a refused one leaves it.
+    pub fn admit_command(
+        &mut self,
+        cmd: &FcCommand,
+        here: Option<Vector3<f64>>,
+        safety_running: bool,
+    ) -> Result<(), String> {
         if safety_running {
-            return Err("a safety action is in progress");
+            return Err("a safety action is in progress".into());
+        }
+        if cmd.command == FcCommandKind::Takeoff {
+            let (lo, hi) = TAKEOFF_RANGE_M;
+            // The take-off height is above where the vehicle is.
+            let floor_z = here.map_or(0.0, |p| p.z);
+            let ceiling =
+                self.geofence.as_ref().map_or(hi, |f| hi.min(f.max[2] - self.geofence_margin_m - floor_z));
+            if !(lo..=ceiling).contains(&cmd.altitude_m) {
+                return Err(format!(
+                    "take-off by {} m refused: it must be within {lo}..={ceiling:.2} m (up to the geofence's ceiling less its margin)",
+                    cmd.altitude_m
+                ));
+            }
         }
         if std::mem::take(&mut self.overridden) {
             self.refusal.clear();
@@ -269,8 +291,13 @@ mod tests {
         assert!(state.status_text.contains(SAFETY_ACTION), "{}", state.status_text);
         let sp = uav_fc::flight::hold_setpoint(Vector3::new(2.0, 2.0, 1.5), 0.0, taken);
         assert!(!guard.admit_setpoint(&sp, None), "the executive's setpoints are dropped meanwhile");
-        assert_eq!(guard.admit_command(true), Err("a safety action is in progress"));
-        assert_eq!(guard.admit_command(false), Ok(()), "once it is done a command takes the vehicle back");
+        let land = FcCommand { header: Header::default(), command: FcCommandKind::Land, altitude_m: 0.0 };
+        assert_eq!(guard.admit_command(&land, None, true), Err("a safety action is in progress".to_string()));
+        assert_eq!(
+            guard.admit_command(&land, None, false),
+            Ok(()),
+            "once it is done a command takes the vehicle back"
+        );
         assert!(guard.admit_setpoint(&sp, None));
         assert!(!guard.state(taken, &flying_at(taken, taken)).status_text.contains(SAFETY_ACTION));
     }
@@ -355,5 +382,23 @@ mod tests {
         assert!(text.contains("geofence"), "{text}");
         let inside = uav_fc::flight::hold_setpoint(Vector3::new(2.0, 2.0, 1.5), 0.0, 0);
         assert!(guard.admit_setpoint(&inside, None));
+    }
+
+    #[test]
+    fn a_take_off_above_the_geofence_ceiling_is_refused_with_the_reason() {
+        let fence = Bounds { min: [0.0, 0.0, 0.0], max: [5.0, 5.0, 3.0] };
+        let takeoff =
+            |m: f64| FcCommand { header: Header::default(), command: FcCommandKind::Takeoff, altitude_m: m };
+        let mut guard = FcGuard::new(&config(), Some(fence), 0);
+        let why = guard.admit_command(&takeoff(50.0), None, false).unwrap_err();
+        assert!(why.contains("take-off by 50 m refused") && why.contains("2.70"), "{why}");
+        let up_there = Some(Vector3::new(2.0, 2.0, 2.0));
+        assert!(guard.admit_command(&takeoff(1.5), up_there, false).is_err(), "1.5 m above 2 m is 3.5 m");
+        assert!(guard.admit_command(&takeoff(0.1), None, false).is_err(), "below the lowest");
+        assert!(guard.admit_command(&takeoff(f64::NAN), None, false).is_err(), "not a number");
+        assert_eq!(guard.admit_command(&takeoff(1.5), None, false), Ok(()));
+        let mut unfenced = FcGuard::new(&config(), None, 0);
+        assert_eq!(unfenced.admit_command(&takeoff(50.0), None, false), Ok(()), "no world: PX4's own limit");
+        assert!(unfenced.admit_command(&takeoff(51.0), None, false).is_err());
     }
 }

@@ -105,8 +105,9 @@ pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -
             request = commands.recv() => match request {
                 Ok((cmd, request)) => {
                     let safety_running = operation.as_ref().is_some_and(Operation::is_safety_running);
-                    if let Err(why) = guard.admit_command(safety_running) {
-                        answer(&request, &clock, ack(&cmd, Err(why.into()))).await;
+                    let here = fc.telemetry().position.map(|(p, _)| p);
+                    if let Err(why) = guard.admit_command(&cmd, here, safety_running) {
+                        answer(&request, &clock, ack(&cmd, Err(why))).await;
                     } else {
                         if let Some(op) = operation.take() {
                             op.interrupt(format!("replaced by {:?}", cmd.command));
@@ -183,9 +184,6 @@ async fn execute(fc: &Fc, cmd: &FcCommand) -> FcCommandAck {
     let result = match cmd.command {
         FcCommandKind::Arm => fc.arm().await,
         FcCommandKind::Disarm => fc.disarm().await,
-        FcCommandKind::Takeoff if !(0.3..=50.0).contains(&cmd.altitude_m) => {
-            return ack(cmd, Err(format!("takeoff altitude {} m outside 0.3..=50", cmd.altitude_m)));
-        }
         FcCommandKind::Takeoff => fc.takeoff(cmd.altitude_m, 30.0).await.map(|_| ()),
         FcCommandKind::Land => fc.land(SHUTDOWN_LAND_TIMEOUT_S).await,
         FcCommandKind::Hold => fc.hold().await.map(|_| ()),
