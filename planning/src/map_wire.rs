@@ -1,6 +1,14 @@
 //! The map on the wire: deltas and snapshots (`uav/<id>/map`, `map/snapshot`) to and from the
 //! autonomy library's [`MapDelta`], and the occupied voxels as a point cloud for viewers.
+//!
+//! What comes off the wire is validated before a map takes it: keys inside OctoMap's key space,
+//! a bounded number of 8^3-voxel blocks (each costs a follower 1 KB, so a few kilobytes of keys
+//! spread apart could otherwise allocate megabytes), versions that advance, and by a bounded step
+//! (one delta to `u64::MAX` would make a follower ignore every later one).
 
+use std::collections::HashSet;
+
+use uav_autonomy::map::key::OCTOMAP_KEY_OFFSET;
 use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
 use uav_protocol::StampNs;
 use uav_protocol::msg::{self, Header, PointCloud2, PointField, VoxelState};
@@ -28,9 +36,33 @@ fn flat_keys(delta: &MapDelta) -> (Vec<i32>, Vec<VoxelState>) {
     )
 }
 
-fn changes(keys: &[i32], states: &[VoxelState]) -> Result<Vec<(VoxelKey, Occupancy)>, String> {
+/// Blocks one delta may touch: the drone's merged deltas touch a few hundred.
+pub const MAX_DELTA_BLOCKS: usize = 4_096;
+/// Blocks a snapshot may hold: 64 MB of a follower's memory, the plant's whole hall at 0.1 m is
+/// under 2,000.
+pub const MAX_SNAPSHOT_BLOCKS: usize = 65_536;
+/// Versions one delta may advance: the drone's merge a publication period's frames, a handful.
+pub const MAX_VERSION_STEP: u64 = 10_000;
+
+fn changes(
+    keys: &[i32],
+    states: &[VoxelState],
+    max_blocks: usize,
+) -> Result<Vec<(VoxelKey, Occupancy)>, String> {
     if keys.len() != 3 * states.len() {
         return Err(format!("{} keys for {} states: need three per state", keys.len(), states.len()));
+    }
+    if let Some(k) = keys.iter().find(|k| k.unsigned_abs() >= OCTOMAP_KEY_OFFSET.unsigned_abs()) {
+        return Err(format!(
+            "voxel key {k} is outside the map's key space (below {OCTOMAP_KEY_OFFSET} a side)"
+        ));
+    }
+    let mut blocks = HashSet::new();
+    for k in keys.chunks_exact(3) {
+        blocks.insert([k[0] >> 3, k[1] >> 3, k[2] >> 3]);
+        if blocks.len() > max_blocks {
+            return Err(format!("the voxels span more than {max_blocks} blocks"));
+        }
     }
     Ok(keys.chunks_exact(3).zip(states).map(|(k, s)| ([k[0], k[1], k[2]], map_state(*s))).collect())
 }
@@ -48,13 +80,21 @@ pub fn delta_to_msg(delta: &MapDelta, stamp_ns: StampNs) -> msg::MapDelta {
     }
 }
 
-/// A delta from the wire (malformed key arrays are an error, not a panic).
+/// A delta from the wire; malformed or unbounded ones (key arrays, keys, blocks, versions) are an
+/// error, not a panic or a map taken over.
 pub fn delta_from_msg(m: &msg::MapDelta) -> Result<MapDelta, String> {
+    let step = m.to_version.checked_sub(m.from_version);
+    if step.is_none_or(|s| s > MAX_VERSION_STEP) {
+        return Err(format!(
+            "delta from version {} to {}: versions must advance, by at most {MAX_VERSION_STEP}",
+            m.from_version, m.to_version
+        ));
+    }
     Ok(MapDelta {
         from_version: m.from_version,
         to_version: m.to_version,
         resolution_m: m.resolution_m,
-        changes: changes(&m.keys, &m.states)?,
+        changes: changes(&m.keys, &m.states, MAX_DELTA_BLOCKS)?,
     })
 }
 
@@ -76,7 +116,7 @@ pub fn snapshot_from_msg(m: &msg::MapSnapshot) -> Result<MapDelta, String> {
         from_version: 0,
         to_version: m.version,
         resolution_m: m.resolution_m,
-        changes: changes(&m.keys, &m.states)?,
+        changes: changes(&m.keys, &m.states, MAX_SNAPSHOT_BLOCKS)?,
     })
 }
 
@@ -109,5 +149,39 @@ pub fn occupied_cloud(map: &OccupancyMap, stamp_ns: StampNs) -> PointCloud2 {
         row_step: 12 * n,
         data,
         is_dense: true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn delta(from: u64, to: u64, keys: Vec<i32>) -> msg::MapDelta {
+        let states = vec![VoxelState::Occupied; keys.len() / 3];
+        msg::MapDelta {
+            from_version: from,
+            to_version: to,
+            resolution_m: 0.1,
+            keys,
+            states,
+            ..msg::MapDelta::default()
+        }
+    }
+
+    #[test]
+    fn hostile_deltas_are_refused_with_the_reason() {
+        assert!(delta_from_msg(&delta(4, 5, vec![1, 2, 3])).is_ok());
+        assert!(delta_from_msg(&delta(4, 4, vec![])).is_ok(), "no change, no new version");
+        let jump = delta_from_msg(&delta(4, u64::MAX, vec![1, 2, 3])).unwrap_err();
+        assert!(jump.contains("at most"), "{jump}");
+        assert!(delta_from_msg(&delta(5, 4, vec![1, 2, 3])).is_err(), "backwards");
+        let far = delta_from_msg(&delta(4, 5, vec![1, 2, i32::MAX])).unwrap_err();
+        assert!(far.contains("key space"), "{far}");
+        // Keys 8 voxels apart: each in its own block.
+        let spread: Vec<i32> =
+            (0..=(MAX_DELTA_BLOCKS as i32)).flat_map(|k| [k * 8 % 4096, k / 512 * 8, 0]).collect();
+        let wide = delta_from_msg(&delta(4, 5, spread)).unwrap_err();
+        assert!(wide.contains("blocks"), "{wide}");
+        assert!(delta_from_msg(&delta(4, 5, vec![1, 2])).is_err(), "keys not in threes");
     }
 }

@@ -6,7 +6,7 @@ use uav_autonomy::map::{MapParams, OccupancyMap};
 use uav_protocol::keys::{self, Id};
 use uav_protocol::{Bus, StampNs, msg};
 
-use crate::map_wire::{delta_from_msg, snapshot_from_msg};
+use crate::map_wire::{MAX_VERSION_STEP, delta_from_msg, snapshot_from_msg};
 
 /// Snapshot requests while out of step are at most this often apart, ns of the follower's clock.
 const SNAPSHOT_RETRY_NS: u64 = 500_000_000;
@@ -44,8 +44,22 @@ impl MapMirror {
         &self.map
     }
 
-    /// Applies a delta from the wire; one that does not follow puts the mirror out of step.
+    /// Applies a delta from the wire; one that does not follow, or that the wire's bounds refuse,
+    /// puts the mirror out of step (the map unchanged until a snapshot). A delta far older than
+    /// the mirror's version means the mirror's version is not the drone's (a bogus snapshot, a
+    /// drone restarted): out of step too, rather than ignoring the drone from then on.
     pub fn apply(&mut self, m: &msg::MapDelta) {
+        if m.to_version.saturating_add(MAX_VERSION_STEP) < self.map.version() {
+            if self.synced {
+                tracing::info!(
+                    "map mirror: a delta to version {} behind ours, {}; catching up",
+                    m.to_version,
+                    self.map.version()
+                );
+            }
+            self.synced = false;
+            return;
+        }
         let applied = delta_from_msg(m)
             .and_then(|d| Arc::make_mut(&mut self.map).apply_delta(&d).map_err(|e| e.to_string()));
         if let Err(e) = applied {
