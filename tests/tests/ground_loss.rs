@@ -77,9 +77,12 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str, revive: bool) -> Flown 
     let config = out.join("drone.toml");
     std::fs::write(&config, format!("[offload]\npolicy = \"auto\"\ncpu_threshold_pct = 0.0\n{drone_toml}"))
         .unwrap();
+    // At 4x, not 8x: PX4's command acks are awaited 0.5 s of simulated time, 62 ms of wall time at
+    // 8x, and a take-off failed there once, its arm unacknowledged four times, while the lockstep
+    // and campaign tests held both cores.
     let _sim = spawn(
         "uav-sim",
-        &s(&["--world", &world, "--speed", "8", "--mavlink-port", &port.to_string(), "--no-gcs-link"])
+        &s(&["--world", &world, "--speed", "4", "--mavlink-port", &port.to_string(), "--no-gcs-link"])
             .into_iter()
             .chain(s(&["--rgb-rate", "5", "--listen", &endpoint]))
             .collect::<Vec<_>>(),
