@@ -21,7 +21,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use tokio::process::{Child, Command};
 use uav_protocol::keys;
-use uav_protocol::msg::{Collision, CommandKind, MissionPhase, PoseStamped};
+use uav_protocol::msg::{Collision, CommandKind, PoseStamped};
 use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
 use uav_protocol::{Bus, Clock, Id};
 
@@ -617,10 +617,7 @@ async fn mission(
             f.last_error.clone_from(&s.last_error);
         }
         // Every way a mission ends; mission.json says whether it succeeded.
-        if matches!(
-            s.phase,
-            MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed
-        ) {
+        if s.phase.has_ended() {
             return Ok(());
         }
     }

@@ -99,6 +99,17 @@ fn side_px(corners: &[f64; 8]) -> f64 {
         / 4.0
 }
 
+/// The box around the marker's corners in the image, `[x_min, x_max, y_min, y_max]`, px.
+pub fn corner_box(corners: &[f64; 8]) -> [f64; 4] {
+    let (xs, ys) = (|| corners.iter().step_by(2).copied(), || corners.iter().skip(1).step_by(2).copied());
+    [
+        xs().fold(f64::INFINITY, f64::min),
+        xs().fold(f64::NEG_INFINITY, f64::max),
+        ys().fold(f64::INFINITY, f64::min),
+        ys().fold(f64::NEG_INFINITY, f64::max),
+    ]
+}
+
 /// Variance of the 4-neighbour Laplacian of the grey `image` over the corners' bounding box; `None`
 /// for an image that is not rgb8 or a box under 3 px.
 pub fn sharpness(image: &Image, corners: &[f64; 8]) -> Option<f64> {
@@ -106,17 +117,9 @@ pub fn sharpness(image: &Image, corners: &[f64; 8]) -> Option<f64> {
     if image.encoding != "rgb8" || image.data.len() != w * h * 3 {
         return None;
     }
-    let xs = corners.iter().step_by(2);
-    let ys = corners.iter().skip(1).step_by(2);
+    let [x0, x1, y0, y1] = corner_box(corners);
     let clamp = |v: f64, n: usize| v.clamp(1.0, n.saturating_sub(2) as f64) as usize;
-    let (x0, x1) = (
-        clamp(xs.clone().copied().fold(f64::INFINITY, f64::min), w),
-        clamp(xs.copied().fold(0.0, f64::max), w),
-    );
-    let (y0, y1) = (
-        clamp(ys.clone().copied().fold(f64::INFINITY, f64::min), h),
-        clamp(ys.copied().fold(0.0, f64::max), h),
-    );
+    let (x0, x1, y0, y1) = (clamp(x0, w), clamp(x1, w), clamp(y0, h), clamp(y1, h));
     if x1 < x0 + 3 || y1 < y0 + 3 {
         return None;
     }

@@ -324,10 +324,7 @@ fn timeline(f: &Flight) -> String {
 fn crop(image: &image::RgbImage, corners: &[f64; 8]) -> Option<image::RgbImage> {
     const CROP_PX: f64 = 320.0;
     let (w, h) = (f64::from(image.width()), f64::from(image.height()));
-    let xs = || corners.iter().step_by(2).copied();
-    let ys = || corners.iter().skip(1).step_by(2).copied();
-    let (x0, x1) = (xs().fold(f64::INFINITY, f64::min), xs().fold(f64::NEG_INFINITY, f64::max));
-    let (y0, y1) = (ys().fold(f64::INFINITY, f64::min), ys().fold(f64::NEG_INFINITY, f64::max));
+    let [x0, x1, y0, y1] = findings::corner_box(corners);
     let pad = 0.5 * (x1 - x0).max(y1 - y0);
     let (x0, x1) = ((x0 - pad).clamp(0.0, w), (x1 + pad).clamp(0.0, w));
     let (y0, y1) = ((y0 - pad).clamp(0.0, h), (y1 + pad).clamp(0.0, h));

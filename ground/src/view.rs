@@ -225,11 +225,9 @@ impl Viewer {
     /// plots.
     pub fn status(&mut self, id: &str, m: &MissionStatus) -> anyhow::Result<()> {
         self.drone(id).phase = m.phase;
-        let ended = matches!(
-            m.phase,
-            MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed
-        );
-        if ended && let Some(cloud) = self.drone(id).pending_cloud.take() {
+        if m.phase.has_ended()
+            && let Some(cloud) = self.drone(id).pending_cloud.take()
+        {
             self.draw_cloud(id, &cloud)?;
         }
         self.recolour(id)

@@ -178,7 +178,7 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str, revive: bool) -> Flown 
                             revived = true;
                         }
                     }
-                    let ended = matches!(s.phase, MissionPhase::Completed | MissionPhase::Failed | MissionPhase::Aborted | MissionPhase::Landed);
+                    let ended = s.phase.has_ended();
                     last = Some(s);
                     if ended {
                         break;

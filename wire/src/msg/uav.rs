@@ -336,6 +336,14 @@ pub enum MissionPhase {
     Aborted = 9,
 }
 
+impl MissionPhase {
+    /// The mission is over in this phase (landed, completed, failed or aborted): mission time
+    /// stops, and nothing more will happen until the next start.
+    pub fn has_ended(self) -> bool {
+        matches!(self, Self::Landed | Self::Completed | Self::Failed | Self::Aborted)
+    }
+}
+
 /// `uav_msgs/msg/MissionCommandAck`.
 #[cfg_attr(any(test, feature = "arbitrary"), derive(arbitrary::Arbitrary))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
