@@ -33,6 +33,7 @@ macro_rules! decoders {
         pub const TARGETS: &[(&str, fn(&[u8]))] = &[
             $((stringify!($name), $name),)*
             ("decode_mavlink", decode_mavlink),
+            ("decode_rmw_attachment", decode_rmw_attachment),
             ("detect_markers", detect_markers),
             ("read_bt", read_bt),
             ("read_pcd", read_pcd),
@@ -69,6 +70,15 @@ decoders! {
     decode_path => Path,
     decode_compressed_image => CompressedImage,
     decode_marker_array => MarkerArray,
+    decode_trigger_request => TriggerRequest,
+    decode_trigger_response => TriggerResponse,
+}
+
+/// rmw_zenoh's sample attachment: what decodes encodes back to the same bytes.
+pub fn decode_rmw_attachment(data: &[u8]) {
+    if let Ok(a) = uav_wire::rmw_zenoh::Attachment::decode(data) {
+        assert_eq!(a.encode().as_slice(), data);
+    }
 }
 
 /// MAVLink frames: each decoded frame re-encodes to one that decodes to the same message.

@@ -12,9 +12,11 @@ use uav_autonomy::world::{World, WorldBox};
 use uav_protocol::bus::Envelope;
 use uav_protocol::keys::{self, Id, KeySpec};
 use uav_protocol::msg::{
-    CameraInfo, ColorRGBA, CompressedImage, Header, Image, InspectionCapture, InspectionTarget, Marker,
-    MarkerArray, Message, Path, Point, Pose, PoseStamped, Quaternion, TFMessage, TransformStamped, Vector3,
+    CameraInfo, CompressedImage, Header, Image, InspectionCapture, InspectionTarget, Marker, MarkerArray,
+    Message, Point, Pose, PoseStamped, TFMessage, Vector3,
 };
+use uav_protocol::ros_views::{self, body_transform, marker, rgba};
+pub use uav_protocol::ros_views::{TF, TF_STATIC, topic};
 use uav_protocol::{StampNs, frames};
 
 /// The camera stream's rate in the recording, Hz: enough to follow the flight in an Image panel at a
@@ -31,19 +33,8 @@ const CAPTURE_JPEG_QUALITY: u8 = 95;
 /// within this much of log time.
 const PLANT_PERIOD_NS: u64 = 10_000_000_000;
 
-/// The `/tf` topic.
-pub const TF: &str = "/tf";
-
-/// The `/tf_static` topic.
-pub const TF_STATIC: &str = "/tf_static";
-
 /// The plant's topic: boxes, exploration points, flight bounds.
 pub const PLANT: &str = "/plant";
-
-/// Drone `id`'s topic `/uav<id>/<suffix>`.
-pub fn topic(id: &Id, suffix: &str) -> String {
-    format!("/uav{id}/{suffix}")
-}
 
 /// An rgb8 image as JPEG bytes; `None` if it is not a whole rgb8 image.
 pub fn jpeg(image: &Image, quality: u8) -> Option<Vec<u8>> {
@@ -66,14 +57,6 @@ fn derived<T: Message>(topic: &str, msg: &T) -> Option<Envelope> {
             None
         }
     }
-}
-
-fn rgba(r: f32, g: f32, b: f32, a: f32) -> ColorRGBA {
-    ColorRGBA { r, g, b, a }
-}
-
-fn marker(header: &Header, ns: &str, id: i32, kind: i32) -> Marker {
-    Marker { header: header.clone(), ns: ns.into(), id, kind, action: Marker::ADD, ..Marker::default() }
 }
 
 /// The plant as markers in the world frame: each box, the exploration points (numbered) and the
@@ -173,44 +156,6 @@ pub fn plant_of(markers: &MarkerArray) -> (Vec<WorldBox>, Vec<[f64; 3]>) {
     (boxes, points)
 }
 
-/// An inspection target as markers: the marker's square where it was estimated, its id, and an
-/// arrow at each viewpoint pointing the camera's way (ns `target<marker id>`, so each new estimate
-/// replaces the last).
-pub fn target(t: &InspectionTarget) -> MarkerArray {
-    let header = Header { frame_id: frames::WORLD.into(), ..t.header.clone() };
-    let ns = format!("target{}", t.marker_id);
-    let side = t.marker_side_m.max(0.05);
-    let mut markers = vec![
-        Marker {
-            pose: t.world_from_marker,
-            scale: Vector3 { x: side, y: side, z: 0.01 },
-            color: rgba(1.0, 0.2, 0.2, 0.9),
-            ..marker(&header, &ns, 0, Marker::CUBE)
-        },
-        Marker {
-            pose: Pose {
-                position: Point { z: t.world_from_marker.position.z + side, ..t.world_from_marker.position },
-                orientation: Quaternion::default(),
-            },
-            scale: Vector3 { x: 0.0, y: 0.0, z: 0.25 },
-            color: rgba(1.0, 0.3, 0.3, 1.0),
-            text: format!("marker {}", t.marker_id),
-            ..marker(&header, &ns, 1, Marker::TEXT_VIEW_FACING)
-        },
-    ];
-    for (i, v) in std::iter::once(&t.approach).chain(&t.square).enumerate() {
-        let q = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), v.yaw_rad);
-        let p = v.position;
-        markers.push(Marker {
-            pose: Pose::new(nalgebra::Vector3::new(p.x, p.y, p.z), q),
-            scale: Vector3 { x: 0.4, y: 0.05, z: 0.05 },
-            color: rgba(1.0, 0.85, 0.0, 1.0),
-            ..marker(&header, &ns, 2 + i as i32, Marker::ARROW)
-        });
-    }
-    MarkerArray { markers }
-}
-
 /// What is kept between samples.
 #[derive(Debug, Default)]
 pub struct FoxgloveView {
@@ -287,19 +232,10 @@ impl FoxgloveView {
                 .and_then(|c| derived(&topic(id, "capture/image/compressed"), &c)))
         } else if *spec == keys::TRAJECTORY {
             let plan: uav_protocol::msg::PlanReply = sample.decode()?;
-            let header = Header { frame_id: frames::WORLD.into(), ..plan.header.clone() };
-            let poses = plan
-                .path
-                .iter()
-                .map(|&position| PoseStamped {
-                    header: header.clone(),
-                    pose: Pose { position, orientation: Quaternion::default() },
-                })
-                .collect();
-            one(derived(&topic(id, "path"), &Path { header, poses }))
+            one(derived(&topic(id, "path"), &ros_views::path(&plan)))
         } else if *spec == keys::TARGETS {
             let t: InspectionTarget = sample.decode()?;
-            one(derived(&topic(id, "targets"), &target(&t)))
+            one(derived(&topic(id, "targets"), &ros_views::target(&t)))
         } else {
             Vec::new()
         })
@@ -318,17 +254,6 @@ fn due(last: &mut HashMap<Id, StampNs>, id: &Id, stamp_ns: StampNs) -> bool {
     }
 }
 
-/// `world` to the body frame `child` at the pose's stamp.
-fn body_transform(pose: &PoseStamped, child: String) -> TFMessage {
-    TFMessage {
-        transforms: vec![TransformStamped {
-            header: Header { frame_id: frames::WORLD.into(), ..pose.header.clone() },
-            child_frame_id: child,
-            transform: pose.pose.into(),
-        }],
-    }
-}
-
 /// The image as JPEG in drone `id`'s colour camera frame.
 fn compressed(id: &Id, image: &Image, quality: u8) -> Option<CompressedImage> {
     Some(CompressedImage {
@@ -340,7 +265,7 @@ fn compressed(id: &Id, image: &Image, quality: u8) -> Option<CompressedImage> {
 
 #[cfg(test)]
 mod tests {
-    use uav_protocol::msg::{Viewpoint, ViewpointStatus};
+    use uav_protocol::msg::{Path, Quaternion, Viewpoint, ViewpointStatus};
 
     use super::*;
 

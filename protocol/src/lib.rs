@@ -18,7 +18,7 @@ pub mod node;
 pub mod proc_stats;
 pub mod testing;
 
-pub use uav_wire::{codec, frames, keys, msg, schema};
+pub use uav_wire::{codec, frames, keys, msg, rmw_zenoh, ros_views, schema, type_hash};
 
 pub use bus::{Bus, BusError, Envelope};
 pub use clock::{Clock, StampNs};

@@ -171,12 +171,14 @@ mod tests {
         path => Path,
         compressed_image => CompressedImage,
         marker_array => MarkerArray,
+        trigger_request => TriggerRequest,
+        trigger_response => TriggerResponse,
     }
 
     #[test]
     fn every_message_type_is_covered_by_the_round_trip_tests() {
         // Keep this list in step with `per_type!` above and `impl_message!` in msg/mod.rs.
-        assert_eq!(ALL_TYPE_NAMES.len(), 27);
+        assert_eq!(ALL_TYPE_NAMES.len(), 29);
     }
 
     fn sample_pose() -> PoseStamped {

@@ -29,6 +29,7 @@ pub const DEFINITIONS: &[(&str, &str)] = &[
     ("sensor_msgs/PointCloud2", include_str!("../msg/sensor_msgs/PointCloud2.msg")),
     ("sensor_msgs/PointField", include_str!("../msg/sensor_msgs/PointField.msg")),
     ("sensor_msgs/RegionOfInterest", include_str!("../msg/sensor_msgs/RegionOfInterest.msg")),
+    ("service_msgs/ServiceEventInfo", include_str!("../msg/service_msgs/ServiceEventInfo.msg")),
     ("std_msgs/ColorRGBA", include_str!("../msg/std_msgs/ColorRGBA.msg")),
     ("std_msgs/Header", include_str!("../msg/std_msgs/Header.msg")),
     ("tf2_msgs/TFMessage", include_str!("../msg/tf2_msgs/TFMessage.msg")),
@@ -59,6 +60,19 @@ pub const DEFINITIONS: &[(&str, &str)] = &[
     ("visualization_msgs/MeshFile", include_str!("../msg/visualization_msgs/MeshFile.msg")),
     ("visualization_msgs/UVCoordinate", include_str!("../msg/visualization_msgs/UVCoordinate.msg")),
 ];
+
+/// Every `.srv` file, keyed by `package/Type`: the request's lines, `---`, the response's.
+pub const SERVICES: &[(&str, &str)] = &[("std_srvs/Trigger", include_str!("../srv/std_srvs/Trigger.srv"))];
+
+/// The request and response halves of a `.srv`, by `package/srv/Type` or `package/Type`.
+pub fn service_definition(type_name: &str) -> Option<(&'static str, &'static str)> {
+    let short = type_name.replacen("/srv/", "/", 1);
+    let text = SERVICES.iter().find(|(n, _)| *n == short).map(|(_, d)| *d)?;
+    let at = text.lines().position(|l| l.trim() == "---")?;
+    let split = text.lines().take(at).map(|l| l.len() + 1).sum::<usize>();
+    let response = text[split..].split_once('\n').map_or("", |(_, rest)| rest);
+    Some((&text[..split], response))
+}
 
 const PRIMITIVES: &[&str] = &[
     "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
@@ -94,8 +108,19 @@ pub fn short_name(type_name: &str) -> String {
     type_name.replacen("/msg/", "/", 1)
 }
 
-/// The `.msg` text of a type, by full or short name.
+/// The `.msg` text of a type, by full or short name; for a service's `pkg/srv/Name_Request` or
+/// `_Response`, that half of its `.srv`.
 pub fn definition(type_name: &str) -> Option<&'static str> {
+    if let Some((service, half)) =
+        type_name.split_once("/srv/").and_then(|(p, n)| Some((p, n.rsplit_once('_')?)))
+    {
+        let (request, response) = service_definition(&format!("{service}/{}", half.0))?;
+        return match half.1 {
+            "Request" => Some(request),
+            "Response" => Some(response),
+            _ => None,
+        };
+    }
     let short = short_name(type_name);
     DEFINITIONS.iter().find(|(n, _)| *n == short).map(|(_, d)| *d)
 }
@@ -219,6 +244,16 @@ mod tests {
         {
             assert_eq!(s.matches(&format!("MSG: {dep}\n")).count(), 1, "{dep} in\n{s}");
         }
+    }
+
+    #[test]
+    fn a_service_splits_into_its_request_and_response() {
+        let (request, response) = service_definition("std_srvs/srv/Trigger").unwrap();
+        assert!(parse("std_srvs/Trigger_Request", request).unwrap().is_empty());
+        let names: Vec<String> =
+            parse("std_srvs/Trigger_Response", response).unwrap().into_iter().map(|f| f.name).collect();
+        assert_eq!(names, ["success", "message"]);
+        assert!(service_definition("std_srvs/srv/Nope").is_none());
     }
 
     #[test]

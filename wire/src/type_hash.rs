@@ -38,80 +38,137 @@ fn base_type_id(ty: &str) -> Option<u8> {
 
 /// A nested type's id.
 const NESTED_TYPE: u8 = 1;
+/// Added to an element's id for a bounded sequence (`T[<=N]`).
+const BOUNDED_SEQUENCE: u8 = 96;
 
-/// `pkg/Name` as rosidl names a message type: `pkg/msg/Name`.
-fn full_name(short: &str) -> String {
-    match short.split_once('/') {
-        Some((package, name)) => format!("{package}/msg/{name}"),
-        None => short.to_string(),
+/// rosidl's full name of a type: `pkg/msg/Name` for `pkg/Name` or `pkg/msg/Name`, and
+/// `pkg/srv/Name` (or one of its synthesized `_Request`, `_Response`, `_Event`) as it is.
+fn full_name(type_name: &str) -> String {
+    match type_name.split('/').collect::<Vec<_>>().as_slice() {
+        [package, name] => format!("{package}/msg/{name}"),
+        _ => type_name.to_string(),
     }
 }
 
-/// One field's `FieldType`: `(type_id, capacity, string_capacity, nested_type_name)`.
-fn field_type(package: &str, field: &FieldLine) -> Result<(u8, u64, u64, String), SchemaError> {
-    let nested = schema::resolve(package, &field.ty);
+/// One member of a type description.
+struct Field {
+    name: String,
+    type_id: u8,
+    capacity: u64,
+    /// rosidl's full name of a nested type, empty for primitives.
+    nested: String,
+}
+
+impl Field {
+    fn nested(name: &str, nested: String, type_id: u8, capacity: u64) -> Self {
+        Self { name: name.into(), type_id, capacity, nested }
+    }
+}
+
+/// One `.msg` field line's description.
+fn field(package: &str, line: &FieldLine) -> Result<Field, SchemaError> {
+    let nested = schema::resolve(package, &line.ty);
     let base = match &nested {
         Some(_) => NESTED_TYPE,
-        None => base_type_id(&field.ty)
-            .ok_or_else(|| SchemaError::Unknown(package.to_string(), field.ty.clone()))?,
+        None => base_type_id(&line.ty)
+            .ok_or_else(|| SchemaError::Unknown(package.to_string(), line.ty.clone()))?,
     };
     let bound = |digits: &str| digits.parse::<u64>().ok();
-    let (offset, capacity) = match field.array.as_str() {
+    let (offset, capacity) = match line.array.as_str() {
         "" => (0, 0),
         "[]" => (144, 0),
         a => {
             let inner = &a[1..a.len() - 1];
             match inner.strip_prefix("<=") {
-                Some(n) => (96, bound(n).unwrap_or(0)),
+                Some(n) => (BOUNDED_SEQUENCE, bound(n).unwrap_or(0)),
                 None => (48, bound(inner).unwrap_or(0)),
             }
         }
     };
-    Ok((base + offset, capacity, 0, nested.as_deref().map(full_name).unwrap_or_default()))
+    Ok(Field::nested(
+        &line.name,
+        nested.as_deref().map(full_name).unwrap_or_default(),
+        base + offset,
+        capacity,
+    ))
 }
 
-/// The description of `short` (`pkg/Name`) as JSON, and the types its fields refer to.
-fn description(short: &str) -> Result<(String, Vec<String>), SchemaError> {
-    let text = schema::definition(short).ok_or_else(|| SchemaError::Unknown(short.into(), short.into()))?;
-    let package = short.split('/').next().unwrap_or_default();
-    let mut fields: Vec<(String, (u8, u64, u64, String))> = Vec::new();
-    let mut nested = Vec::new();
-    for field in schema::parse(short, text)?.into_iter().filter(|f| !f.constant) {
-        let ty = field_type(package, &field)?;
-        if let Some(n) = schema::resolve(package, &field.ty) {
-            nested.push(n);
-        }
-        fields.push((field.name, ty));
+/// The members of `.msg` text in `package`, constants left out.
+fn message_fields(package: &str, label: &str, text: &str) -> Result<Vec<Field>, SchemaError> {
+    schema::parse(label, text)?.iter().filter(|f| !f.constant).map(|f| field(package, f)).collect()
+}
+
+/// The members of the type rosidl calls `full` (`pkg/msg/Name`, or a service and its parts).
+fn fields_of(full: &str) -> Result<Vec<Field>, SchemaError> {
+    let unknown = || SchemaError::Unknown(full.to_string(), full.to_string());
+    let [package, kind, name] = full.split('/').collect::<Vec<_>>()[..] else { return Err(unknown()) };
+    if kind == "msg" {
+        let short = format!("{package}/{name}");
+        return message_fields(package, &short, schema::definition(&short).ok_or_else(unknown)?);
     }
+    let part =
+        |suffix: &str| format!("{package}/srv/{}{suffix}", name.rsplit_once('_').map_or(name, |(n, _)| n));
+    let service = |base: &str| schema::service_definition(&format!("{package}/{base}")).ok_or_else(unknown);
+    match name.rsplit_once('_') {
+        Some((base, "Request")) => message_fields(package, full, service(base)?.0),
+        Some((base, "Response")) => message_fields(package, full, service(base)?.1),
+        // What rosidl synthesizes for service introspection, and so hashes with the service.
+        Some((base, "Event")) => {
+            service(base)?;
+            Ok(vec![
+                Field::nested("info", "service_msgs/msg/ServiceEventInfo".into(), NESTED_TYPE, 0),
+                Field::nested("request", part("_Request"), NESTED_TYPE + BOUNDED_SEQUENCE, 1),
+                Field::nested("response", part("_Response"), NESTED_TYPE + BOUNDED_SEQUENCE, 1),
+            ])
+        }
+        _ => {
+            service(name)?;
+            let own = |suffix: &str| format!("{full}{suffix}");
+            Ok(vec![
+                Field::nested("request_message", own("_Request"), NESTED_TYPE, 0),
+                Field::nested("response_message", own("_Response"), NESTED_TYPE, 0),
+                Field::nested("event_message", own("_Event"), NESTED_TYPE, 0),
+            ])
+        }
+    }
+}
+
+/// The description of `full` as JSON, and the types its fields refer to.
+fn description(full: &str) -> Result<(String, Vec<String>), SchemaError> {
+    let mut fields = fields_of(full)?;
     if fields.is_empty() {
         // rosidl gives an empty message one member, as C structs cannot be empty.
-        fields.push(("structure_needs_at_least_one_member".into(), (3, 0, 0, String::new())));
+        fields.push(Field::nested("structure_needs_at_least_one_member", String::new(), 3, 0));
     }
-    let mut json = format!("{{\"type_name\": \"{}\", \"fields\": [", full_name(short));
-    for (i, (name, (id, capacity, string_capacity, nested_name))) in fields.iter().enumerate() {
+    let mut json = format!("{{\"type_name\": \"{full}\", \"fields\": [");
+    for (i, f) in fields.iter().enumerate() {
         let _ = write!(
             json,
-            "{}{{\"name\": \"{name}\", \"type\": {{\"type_id\": {id}, \"capacity\": {capacity}, \"string_capacity\": {string_capacity}, \"nested_type_name\": \"{nested_name}\"}}}}",
-            if i == 0 { "" } else { ", " }
+            "{}{{\"name\": \"{}\", \"type\": {{\"type_id\": {}, \"capacity\": {}, \"string_capacity\": 0, \"nested_type_name\": \"{}\"}}}}",
+            if i == 0 { "" } else { ", " },
+            f.name,
+            f.type_id,
+            f.capacity,
+            f.nested
         );
     }
     json.push_str("]}");
+    let nested = fields.into_iter().map(|f| f.nested).filter(|n| !n.is_empty()).collect();
     Ok((json, nested))
 }
 
-/// The exact text REP-2011 hashes for `type_name` (`pkg/msg/Name` or `pkg/Name`).
+/// The exact text REP-2011 hashes for `type_name` (`pkg/msg/Name`, `pkg/Name` or `pkg/srv/Name`).
 pub fn hashed_text(type_name: &str) -> Result<String, SchemaError> {
-    let root = schema::short_name(type_name);
-    let (root_json, mut queue) = description(&root)?;
+    let (root_json, mut queue) = description(&full_name(type_name))?;
     // Every type referred to, directly or not, once, by rosidl's full name.
     let mut referenced: BTreeMap<String, String> = BTreeMap::new();
     let mut seen = BTreeSet::new();
-    while let Some(short) = queue.pop() {
-        if !seen.insert(short.clone()) {
+    while let Some(full) = queue.pop() {
+        if !seen.insert(full.clone()) {
             continue;
         }
-        let (json, more) = description(&short)?;
-        referenced.insert(full_name(&short), json);
+        let (json, more) = description(&full)?;
+        referenced.insert(full, json);
         queue.extend(more);
     }
     let list: Vec<&str> = referenced.values().map(String::as_str).collect();
@@ -130,9 +187,10 @@ pub fn type_hash(type_name: &str) -> Result<String, SchemaError> {
     }))
 }
 
-/// The type's DDS name, as rmw_zenoh writes it in keys: `geometry_msgs::msg::dds_::PoseStamped_`.
+/// The type's DDS name, as rmw_zenoh writes it in keys: `geometry_msgs::msg::dds_::PoseStamped_`,
+/// `std_srvs::srv::dds_::Trigger_`.
 pub fn dds_type_name(type_name: &str) -> String {
-    let full = full_name(&schema::short_name(type_name));
+    let full = full_name(type_name);
     let mut parts: Vec<&str> = full.split('/').collect();
     let name = parts.pop().unwrap_or_default();
     format!("{}::dds_::{name}_", parts.join("::"))
@@ -199,6 +257,9 @@ mod tests {
             "visualization_msgs/msg/MarkerArray",
             "86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
         ),
+        // Services hash with their synthesized messages (rmw_zenoh puts the service's in its keys).
+        ("std_srvs/srv/Trigger", "eeff2cd6fa5ad9d27cdf4dec64818317839b62f212a91e6b5304b634b2062c5f"),
+        ("std_srvs/srv/Trigger_Event", "ec4a1d26b0575e61906890342aba9523a2360e9845857c5590fa6e23bc39e1c2"),
         // Third-party tables of Jazzy's share/rosgraph_msgs/msg/Clock.json; no generated source found.
         ("rosgraph_msgs/msg/Clock", "692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"),
     ];
@@ -234,5 +295,6 @@ mod tests {
         }
         assert_eq!(dds_type_name("geometry_msgs/msg/PoseStamped"), "geometry_msgs::msg::dds_::PoseStamped_");
         assert_eq!(dds_type_name("uav_msgs/msg/MissionStatus"), "uav_msgs::msg::dds_::MissionStatus_");
+        assert_eq!(dds_type_name("std_srvs/srv/Trigger"), "std_srvs::srv::dds_::Trigger_");
     }
 }

@@ -8,6 +8,7 @@
 mod builtin;
 mod geometry;
 mod sensor;
+mod srv;
 mod uav;
 mod viz;
 
@@ -19,6 +20,7 @@ pub use geometry::{
 pub use sensor::{
     CameraInfo, CompressedImage, Image, Odometry, Path, PointCloud2, PointField, RegionOfInterest,
 };
+pub use srv::{TriggerRequest, TriggerResponse};
 pub use uav::*;
 pub use viz::{Marker, MarkerArray, MeshFile, UVCoordinate};
 
@@ -66,4 +68,6 @@ impl_message! {
     Path => "nav_msgs/msg/Path",
     CompressedImage => "sensor_msgs/msg/CompressedImage",
     MarkerArray => "visualization_msgs/msg/MarkerArray",
+    TriggerRequest => "std_srvs/srv/Trigger_Request",
+    TriggerResponse => "std_srvs/srv/Trigger_Response",
 }
