@@ -4,7 +4,8 @@
 //! here as [`msg`], [`codec`], [`schema`] and [`keys`] so a node needs one import path. [`bus`] is a
 //! typed layer over Zenoh.
 //! Nodes are state machines ([`node`]) run either over Zenoh ([`host`]) or in deterministic lockstep
-//! ([`lockstep`]), with time from a [`clock::Clock`]. [`config`] and [`cli`] are shared by every binary.
+//! ([`lockstep`]), with time from a [`clock::Clock`]. [`config`] and [`cli`] are shared by every binary. [`ros2`] shows
+//! a process to ROS 2 as rmw_zenoh does.
 
 pub mod bus;
 pub mod cli;
@@ -16,6 +17,7 @@ pub mod host;
 pub mod lockstep;
 pub mod node;
 pub mod proc_stats;
+pub mod ros2;
 pub mod testing;
 
 pub use uav_wire::{codec, frames, keys, msg, rmw_zenoh, ros_views, schema, type_hash};

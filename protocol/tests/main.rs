@@ -3,6 +3,7 @@
 
 mod bus;
 mod hosts;
+mod ros2;
 
 /// Every await in these tests is bounded by this.
 pub const TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);

@@ -59,6 +59,8 @@ pub struct RawDroneConfig {
     pub offload: uav_planning::offload::RawOffload,
     /// `[mission]`.
     pub mission: crate::config_mission::RawMissionConfig,
+    /// `[ros2]`.
+    pub ros2: crate::nodes::ros2::RawRos2,
 }
 
 /// Raw `[fc]`.
@@ -187,6 +189,7 @@ impl Default for RawDroneConfig {
             detection: crate::config_detection::RawDetection::default(),
             offload: uav_planning::offload::RawOffload::default(),
             mission: crate::config_mission::RawMissionConfig::default(),
+            ros2: crate::nodes::ros2::RawRos2::default(),
         }
     }
 }
@@ -216,6 +219,8 @@ pub struct DroneConfig {
     pub offload: uav_planning::offload::OffloadConfig,
     /// The mission node's safety behaviour.
     pub mission: crate::config_mission::MissionConfig,
+    /// The drone's ROS 2 face.
+    pub ros2: crate::nodes::ros2::Ros2Config,
 }
 
 /// Checks a node list: at least one node (names are checked as they are read).
@@ -238,6 +243,7 @@ impl Validate for RawDroneConfig {
             detection: self.detection.validate(file)?,
             offload: self.offload.validate(file)?,
             mission: self.mission.validate(file)?,
+            ros2: self.ros2.validate(file)?,
         })
     }
 }
@@ -282,6 +288,11 @@ mod tests {
         let key = "00".repeat(31) + "ff";
         let raw: RawDroneConfig = parse_toml(&format!("[fc]\nsigning_key = \"{key}\"\n"), "d.toml").unwrap();
         assert_eq!(raw.validate("d.toml").unwrap().fc.signing_key.unwrap()[31], 0xff);
+        let raw: RawDroneConfig = parse_toml("[ros2]\ndomain_id = 300\n", "d.toml").unwrap();
+        assert!(raw.validate("d.toml").unwrap_err().to_string().contains("ros2.domain_id"));
+        let err =
+            parse_toml::<RawDroneConfig>("[ros2]\ndistro = \"iron\"\n", "d.toml").unwrap_err().to_string();
+        assert!(err.contains("unknown variant `iron`") && err.contains("`jazzy`"), "{err}");
         let err = parse_toml::<RawDroneConfig>("[health]\nrate = 1\n", "d.toml").unwrap_err().to_string();
         assert!(err.contains("d.toml") && err.contains("rate"), "{err}");
     }

@@ -88,6 +88,17 @@ pub async fn run(
     let ctx = NodeContext::new(id.clone(), bus.clone(), clock.clone(), shutdown.clone());
     // Whatever else runs, viewers learn where the cameras sit.
     host.add(Box::new(nodes::frames::FramesNode::new(id.clone(), &config.cameras)));
+    // One face per drone: the process with the fc node has it (it forwards every process's keys).
+    if config.ros2.enabled && nodes.contains(&NodeKind::Fc) && bus.session().is_some() {
+        let (face, bus, topics) =
+            (nodes::ros2::face(&id, &config.ros2), bus.clone(), nodes::ros2::topics(&id));
+        let services = nodes::ros2::services(&id, &bus, &clock);
+        let stop = shutdown.clone();
+        tasks.spawn(async move {
+            uav_protocol::ros2::serve(&bus, &face, topics, services, stop).await?;
+            Ok(())
+        });
+    }
     for node in nodes {
         match node {
             NodeKind::Fc => {

@@ -7,4 +7,5 @@ pub mod health;
 pub mod mapping;
 pub mod mission;
 pub mod navigator;
+pub mod ros2;
 pub mod seen_ahead;
