@@ -1,8 +1,8 @@
 """ROS 2 sees the drone with no bridge: `ros2-client` (Atostek's ROS 2 client library on its Zenoh
 backend, an rmw_zenoh client written apart from ours; tests/ros2-peer) joins the simulator's Zenoh
-network as a ROS 2 node, finds the drone's node and topics in its graph, reads poses and /tf with
-their attachments, and flies the mission with the drone's ROS 2 services alone: start, hold, resume,
-land. No ground station runs."""
+network as a ROS 2 node, finds the drone's node and topics in its graph, reads poses, /tf and the
+simulator's /clock with their attachments, and flies the mission with the drone's ROS 2 services
+alone: start, hold, resume, land. No ground station runs."""
 
 import json
 import os
@@ -57,7 +57,7 @@ def test_ros2_client_sees_the_drone_and_flies_it_by_service(tmp_path):
     report = json.loads(run.stdout.strip().splitlines()[-1])
     print(json.dumps(report, indent=1))
     assert report["failures"] == [], json.dumps(report, indent=1) + run.stderr[-2000:] + tail("drone.log")
-    assert "/uav1/drone" in report["nodes"]
+    assert "/uav1/drone" in report["nodes"] and "/uav_sim" in report["nodes"], report["nodes"]
 
     # The tokens, byte for byte in rmw_zenoh's layout (its design document's examples).
     tokens = [t.split("/") for t in report["tokens"]]
@@ -82,6 +82,8 @@ def test_ros2_client_sees_the_drone_and_flies_it_by_service(tmp_path):
     assert report["pose"]["gid_matches_token"] and report["pose"]["source_timestamps_fresh"]
     assert report["pose"]["last"]["frame_id"] == "world"
     assert report["tf"] == ["world", "uav1/base_link"]
+    # The simulator's time, for use_sim_time: the stamps' clock.
+    assert report["clock_s"] == sorted(report["clock_s"]) and report["clock_s"][0] > 0
 
     # The mission, by ROS 2 services alone.
     calls = report["calls"]

@@ -56,6 +56,13 @@ struct Cli {
     /// Seed of every random process (overrides physics.seed).
     #[arg(long, value_name = "N")]
     seed: Option<u64>,
+    /// ROS domain in which the simulator shows ROS 2 its time as `/clock` (node `/uav_sim`, as
+    /// rmw_zenoh does; for `use_sim_time`: every stamp is simulation time).
+    #[arg(long, value_name = "ID", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=232))]
+    ros2_domain: u32,
+    /// Do not show `/clock` to ROS 2.
+    #[arg(long)]
+    no_ros2: bool,
 }
 
 #[tokio::main]
@@ -107,9 +114,33 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         sim.set_faults(load_validated::<uav_sim::faults::RawFaults>(Some(path))?);
     }
     let bus = Bus::open(cli.common.zenoh_config()?).await?;
-    let end = uav_sim::run(sim, &config, &bus, shutdown_signal()).await;
+    let shutdown = shutdown_signal();
+    let face =
+        (!cli.no_ros2).then(|| tokio::spawn(clock_face(bus.clone(), cli.ros2_domain, shutdown.clone())));
+    let end = uav_sim::run(sim, &config, &bus, shutdown).await;
+    if let Some(face) = face {
+        face.abort();
+    }
     bus.close().await?;
     let end_ns = end?;
     tracing::info!("simulation ended at t = {:.2} s", uav_protocol::clock::ns_to_secs(end_ns));
     Ok(())
+}
+
+/// `sim/clock` as ROS 2's `/clock` (the same bytes), with rclcpp's clock QoS: best effort, keep last 1.
+async fn clock_face(bus: Bus, domain: u32, shutdown: tokio::sync::watch::Receiver<bool>) {
+    use uav_protocol::msg::{Clock, Message};
+    use uav_protocol::rmw_zenoh::{Distro, Qos};
+    use uav_protocol::ros2::{FaceConfig, Topic, serve};
+    let config = FaceConfig { domain, distro: Distro::Jazzy, namespace: "/".into(), node: "uav_sim".into() };
+    let clock = Topic {
+        key: uav_protocol::keys::sim_clock().as_str().to_string(),
+        name: "/clock".into(),
+        type_name: Clock::TYPE_NAME,
+        qos: Qos { reliable: false, transient_local: false, depth: 1 },
+        derive: None,
+    };
+    if let Err(e) = serve(&bus, &config, vec![clock], Vec::new(), shutdown).await {
+        tracing::warn!("no /clock for ROS 2: {e}");
+    }
 }

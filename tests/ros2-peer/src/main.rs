@@ -71,6 +71,10 @@ struct TransformStamped {
 struct TfMessage {
     transforms: Vec<TransformStamped>,
 }
+#[derive(Debug, Deserialize)]
+struct Clock {
+    clock: Time,
+}
 #[derive(Debug, Serialize)]
 struct TriggerRequest {
     structure_needs_at_least_one_member: u8,
@@ -221,6 +225,7 @@ fn run(
     }
     pose_checks(args, &ctx, &node, &pose_token, deadline, report, failures)?;
     tf_check(args, &node, deadline, report, failures)?;
+    clock_check(&node, deadline, report, failures)?;
     calls(args, &node, deadline, report, failures)
 }
 
@@ -308,6 +313,33 @@ fn tf_check(
     );
     if tf.is_none() {
         failures.push(format!("no /tf from world to {body}"));
+    }
+    Ok(())
+}
+
+/// The simulator's time on `/clock`, for `use_sim_time`: it advances.
+fn clock_check(
+    node: &Node,
+    deadline: Instant,
+    report: &mut serde_json::Map<String, Value>,
+    failures: &mut Vec<String>,
+) -> Result<(), String> {
+    let topic = node.create_topic(
+        &Name::new("/", "clock").map_err(|e| e.to_string())?,
+        MessageTypeName::new("rosgraph_msgs", "Clock"),
+        &QosProfile::subscription_default(),
+    );
+    let sub = node.create_subscription::<Clock>(&topic, None).map_err(|e| format!("subscribe: {e}"))?;
+    let mut times = Vec::new();
+    until(deadline, || {
+        while let Ok(Some((c, _))) = sub.try_take() {
+            times.push(c.clock.sec as f64 + c.clock.nanosec as f64 * 1e-9);
+        }
+        (times.len() >= 3).then_some(())
+    });
+    report.insert("clock_s".into(), json!(times.iter().take(3).collect::<Vec<_>>()));
+    if times.len() < 3 || !times.windows(2).all(|w| w[1] > w[0]) {
+        failures.push(format!("/clock does not advance: {times:?}"));
     }
     Ok(())
 }
