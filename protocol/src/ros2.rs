@@ -22,7 +22,7 @@ use tokio::sync::watch;
 use tokio::task::JoinSet;
 use zenoh::Session;
 use zenoh::bytes::ZBytes;
-use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
+use zenoh::handlers::{FifoChannel, RingChannel, RingChannelHandler};
 use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
@@ -225,37 +225,28 @@ struct Forward {
     sequence: AtomicI64,
 }
 
-/// Latest-wins topics keep the newest few samples; reliable ones queue.
-enum Incoming {
-    Ring(Subscriber<RingChannelHandler<Sample>>),
-    Fifo(Subscriber<FifoChannelHandler<Sample>>),
-}
+/// What a topic's subscriber holds when the forwarding falls behind: the newest samples, never a
+/// wait (a full FIFO would block the drone's own publisher, which hands its samples over in its put).
+type Incoming = Subscriber<RingChannelHandler<Sample>>;
 
-impl Incoming {
-    async fn recv(&self) -> Option<Sample> {
-        match self {
-            Self::Ring(r) => r.recv_async().await.ok(),
-            Self::Fifo(f) => f.recv_async().await.ok(),
-        }
-    }
+/// Samples held per topic: a few of the high-rate state, a deep window of the reliable ones (a burst
+/// of detections or captures passes whole).
+fn ring_depth(qos: Qos) -> usize {
+    if qos.reliable { 64 } else { 2 }
 }
 
 impl Forward {
     async fn declare(session: &Session, topic: &Topic, key: &str, gid: [u8; 16]) -> Result<Self, BusError> {
-        let declare = session.declare_subscriber(topic.key.clone());
-        let subscriber = if topic.qos.reliable {
-            Incoming::Fifo(
-                declare.with(FifoChannel::new(64)).await.map_err(|e| zerr("subscribe", &topic.key, e))?,
-            )
-        } else {
-            Incoming::Ring(
-                declare.with(RingChannel::new(2)).await.map_err(|e| zerr("subscribe", &topic.key, e))?,
-            )
-        };
-        let congestion = if topic.qos.reliable { CongestionControl::Block } else { CongestionControl::Drop };
+        let subscriber: Incoming = session
+            .declare_subscriber(topic.key.clone())
+            .with(RingChannel::new(ring_depth(topic.qos)))
+            .await
+            .map_err(|e| zerr("subscribe", &topic.key, e))?;
+        // Reliable on the wire (Zenoh retransmits), but a congested ROS 2 link drops samples rather
+        // than making the forwarding, and through it the drone, wait on a viewer.
         let publisher = session
             .declare_publisher(key.to_string())
-            .congestion_control(congestion)
+            .congestion_control(CongestionControl::Drop)
             .express(!topic.qos.reliable)
             .await
             .map_err(|e| zerr("declare publisher", key, e))?;
@@ -265,9 +256,9 @@ impl Forward {
     async fn run(self, mut shutdown: watch::Receiver<bool>) {
         loop {
             let sample = tokio::select! {
-                sample = self.subscriber.recv() => match sample {
-                    Some(sample) => sample,
-                    None => break,
+                sample = self.subscriber.recv_async() => match sample {
+                    Ok(sample) => sample,
+                    Err(_) => break,
                 },
                 () = stopped(&mut shutdown) => break,
             };
