@@ -78,7 +78,7 @@ pub enum BusError {
     Closed(String),
 }
 
-fn zerr(what: &'static str, key: &str, e: impl std::fmt::Display) -> BusError {
+pub(crate) fn zerr(what: &'static str, key: &str, e: impl std::fmt::Display) -> BusError {
     BusError::Zenoh { what, key: key.to_string(), reason: e.to_string() }
 }
 

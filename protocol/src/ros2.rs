@@ -28,7 +28,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
 use zenoh::sample::Sample;
 
-use crate::bus::{Bus, BusError};
+use crate::bus::{Bus, BusError, zerr};
 use crate::rmw_zenoh::{self, Attachment, Distro, EntityKind, NodeName, Qos};
 
 /// Where and as what the face appears.
@@ -113,18 +113,17 @@ pub async fn serve(
     let mut held = vec![declare_token(session, node.token()).await?];
     declared.tokens.push(node.token());
     let mut tasks = JoinSet::new();
+    let (topic_count, service_count) = (topics.len(), services.len());
+    // Each entity's number in the node, its type's hash slot and its token.
     let mut entity_id = 0;
-    for topic in topics {
+    let mut announce = |kind, name: &str, type_name, qos| {
         entity_id += 1;
-        let slot = hash_slot(config.distro, topic.type_name)?;
-        let token = node.entity_token(
-            entity_id,
-            EntityKind::Publisher,
-            &topic.name,
-            topic.type_name,
-            &slot,
-            topic.qos,
-        );
+        let slot = hash_slot(config.distro, type_name)?;
+        let token = node.entity_token(entity_id, kind, name, type_name, &slot, qos);
+        Ok::<_, BusError>((slot, token))
+    };
+    for topic in topics {
+        let (slot, token) = announce(EntityKind::Publisher, &topic.name, topic.type_name, topic.qos)?;
         let key = rmw_zenoh::data_key(config.domain, &topic.name, topic.type_name, &slot);
         let forward = Forward::declare(session, &topic, &key, rmw_zenoh::gid(&token)).await?;
         held.push(declare_token(session, token.clone()).await?);
@@ -133,16 +132,7 @@ pub async fn serve(
         tasks.spawn(forward.run(shutdown.clone()));
     }
     for service in services {
-        entity_id += 1;
-        let slot = hash_slot(config.distro, service.type_name)?;
-        let token = node.entity_token(
-            entity_id,
-            EntityKind::ServiceServer,
-            &service.name,
-            service.type_name,
-            &slot,
-            Qos::DEFAULT,
-        );
+        let (_, token) = announce(EntityKind::ServiceServer, &service.name, service.type_name, Qos::DEFAULT)?;
         // Any hash: a Humble client writes none, Jazzy's its own, and the type is in the key anyway.
         let key = rmw_zenoh::data_key(config.domain, &service.name, service.type_name, "*");
         let queryable = session
@@ -174,10 +164,10 @@ pub async fn serve(
         config.node,
         config.domain,
         config.distro,
-        declared.keys.len() - entity_services(&declared),
-        entity_services(&declared)
+        topic_count,
+        service_count
     );
-    let _ = shutdown.wait_for(|s| *s).await;
+    stopped(&mut shutdown).await;
     while tasks.join_next().await.is_some() {}
     drop(held);
     Ok(declared)
@@ -186,14 +176,6 @@ pub async fn serve(
 /// Resolves when `shutdown` turns true (or its sender is gone).
 async fn stopped(shutdown: &mut watch::Receiver<bool>) {
     let _ = shutdown.wait_for(|s| *s).await;
-}
-
-fn entity_services(declared: &Declared) -> usize {
-    declared.tokens.iter().filter(|t| t.contains("/SS/")).count()
-}
-
-fn zerr(what: &'static str, key: &str, e: impl std::fmt::Display) -> BusError {
-    BusError::Zenoh { what, key: key.to_string(), reason: e.to_string() }
 }
 
 fn hash_slot(distro: Distro, type_name: &str) -> Result<String, BusError> {

@@ -223,10 +223,25 @@ fn run(
             failures.push(format!("no publisher of {topic} in the graph"));
         }
     }
-    pose_checks(args, &ctx, &node, &pose_token, deadline, report, failures)?;
+    pose_checks(args, &node, &pose_token, deadline, report, failures)?;
     tf_check(args, &node, deadline, report, failures)?;
     clock_check(&node, deadline, report, failures)?;
     calls(args, &node, deadline, report, failures)
+}
+
+/// A subscription of `namespace`/`name`, of ROS 2 type `(package, type)`, with the default QoS.
+fn subscribe<M: serde::de::DeserializeOwned>(
+    node: &Node,
+    namespace: &str,
+    name: &str,
+    (package, type_name): (&str, &str),
+) -> Result<ros2_client::zenoh::Subscription<M>, String> {
+    let topic = node.create_topic(
+        &Name::new(namespace, name).map_err(|e| e.to_string())?,
+        MessageTypeName::new(package, type_name),
+        &QosProfile::subscription_default(),
+    );
+    node.create_subscription::<M>(&topic, None).map_err(|e| format!("subscribe to {name}: {e}"))
 }
 
 fn mangle(name: &str) -> String {
@@ -235,19 +250,13 @@ fn mangle(name: &str) -> String {
 
 fn pose_checks(
     args: &Args,
-    _ctx: &Context,
     node: &Node,
     pose_token: &str,
     deadline: Instant,
     report: &mut serde_json::Map<String, Value>,
     failures: &mut Vec<String>,
 ) -> Result<(), String> {
-    let topic = node.create_topic(
-        &Name::new(&args.namespace, "pose").map_err(|e| e.to_string())?,
-        MessageTypeName::new("geometry_msgs", "PoseStamped"),
-        &QosProfile::subscription_default(),
-    );
-    let sub = node.create_subscription::<PoseStamped>(&topic, None).map_err(|e| format!("subscribe: {e}"))?;
+    let sub = subscribe::<PoseStamped>(node, &args.namespace, "pose", ("geometry_msgs", "PoseStamped"))?;
     let mut samples = Vec::new();
     until(deadline, || {
         while let Ok(Some((pose, info))) = sub.try_take() {
@@ -296,12 +305,7 @@ fn tf_check(
     report: &mut serde_json::Map<String, Value>,
     failures: &mut Vec<String>,
 ) -> Result<(), String> {
-    let topic = node.create_topic(
-        &Name::new("/", "tf").map_err(|e| e.to_string())?,
-        MessageTypeName::new("tf2_msgs", "TFMessage"),
-        &QosProfile::subscription_default(),
-    );
-    let sub = node.create_subscription::<TfMessage>(&topic, None).map_err(|e| format!("subscribe: {e}"))?;
+    let sub = subscribe::<TfMessage>(node, "/", "tf", ("tf2_msgs", "TFMessage"))?;
     let body = format!("{}/base_link", args.namespace.trim_start_matches('/'));
     let tf = until(deadline, || match sub.try_take() {
         Ok(Some((tf, _))) => tf.transforms.into_iter().find(|t| t.child_frame_id == body),
@@ -324,12 +328,7 @@ fn clock_check(
     report: &mut serde_json::Map<String, Value>,
     failures: &mut Vec<String>,
 ) -> Result<(), String> {
-    let topic = node.create_topic(
-        &Name::new("/", "clock").map_err(|e| e.to_string())?,
-        MessageTypeName::new("rosgraph_msgs", "Clock"),
-        &QosProfile::subscription_default(),
-    );
-    let sub = node.create_subscription::<Clock>(&topic, None).map_err(|e| format!("subscribe: {e}"))?;
+    let sub = subscribe::<Clock>(node, "/", "clock", ("rosgraph_msgs", "Clock"))?;
     let mut times = Vec::new();
     until(deadline, || {
         while let Ok(Some((c, _))) = sub.try_take() {
@@ -382,12 +381,7 @@ fn calls(
 
 /// Waits until the drone's pose is above `--airborne-m`.
 fn airborne(args: &Args, node: &Node, deadline: Instant) -> Result<bool, String> {
-    let topic = node.create_topic(
-        &Name::new(&args.namespace, "pose").map_err(|e| e.to_string())?,
-        MessageTypeName::new("geometry_msgs", "PoseStamped"),
-        &QosProfile::subscription_default(),
-    );
-    let sub = node.create_subscription::<PoseStamped>(&topic, None).map_err(|e| format!("subscribe: {e}"))?;
+    let sub = subscribe::<PoseStamped>(node, &args.namespace, "pose", ("geometry_msgs", "PoseStamped"))?;
     Ok(until(deadline, || match sub.try_take() {
         Ok(Some((p, _))) => (p.pose.position.z > args.airborne_m).then_some(()),
         _ => None,
