@@ -11,6 +11,9 @@ use crate::map_wire::{MAX_VERSION_STEP, delta_from_msg, snapshot_from_msg};
 /// Snapshot requests while out of step are at most this often apart, ns of the follower's clock.
 const SNAPSHOT_RETRY_NS: u64 = 500_000_000;
 
+/// How long a follower waits for a snapshot.
+pub const SNAPSHOT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// A follower's copy of the drone's map (the planner's, the navigator's, the ground's): deltas
 /// applied in order, a snapshot fetched when one was missed or at the start. Shared copy-on-write
 /// (`Arc`), so a plan can keep reading a version while the next delta is applied. A snapshot in
@@ -80,20 +83,38 @@ impl MapMirror {
     /// Out of step: fetches a snapshot from drone `id` (at most every half second); true if the
     /// map changed.
     pub async fn catch_up(&mut self, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
+        if !self.snapshot_due(now_ns) {
+            return false;
+        }
+        let snap = bus.query(&keys::map_snapshot(id), &msg::MapSnapshot::default(), SNAPSHOT_TIMEOUT).await;
+        match snap {
+            Ok(s) => self.take_snapshot(&s),
+            Err(_) => false,
+        }
+    }
+
+    /// True if the mirror is out of step and may ask for a snapshot now (at most every half
+    /// second): the caller then sends the request, with [`SNAPSHOT_TIMEOUT`], and hands the reply
+    /// to [`MapMirror::take_snapshot`]. The same catch-up as [`MapMirror::catch_up`], for a node
+    /// whose host sends its requests.
+    pub fn snapshot_due(&mut self, now_ns: StampNs) -> bool {
         if self.synced || now_ns < self.next_snapshot_ns {
             return false;
         }
         self.next_snapshot_ns = now_ns.saturating_add(SNAPSHOT_RETRY_NS);
-        let snap = bus
-            .query(&keys::map_snapshot(id), &msg::MapSnapshot::default(), std::time::Duration::from_secs(1))
-            .await;
-        let Ok(d) = snap.map_err(|e| e.to_string()).and_then(|s| snapshot_from_msg(&s)) else { return false };
+        true
+    }
+
+    /// Takes a snapshot from the drone; true if the map changed (a snapshot the wire's bounds
+    /// refuse leaves it as it was).
+    pub fn take_snapshot(&mut self, snapshot: &msg::MapSnapshot) -> bool {
+        let Ok(d) = snapshot_from_msg(snapshot) else { return false };
         if (d.resolution_m - self.map.resolution_m()).abs() > 1e-9 {
             let params = MapParams { resolution_m: d.resolution_m, ..self.map.params().clone() };
             match OccupancyMap::new(params) {
                 Ok(map) => self.map = Arc::new(map),
                 Err(e) => {
-                    tracing::warn!("map mirror: drone {id}'s snapshot has {} m voxels: {e}", d.resolution_m);
+                    tracing::warn!("map mirror: a snapshot with {} m voxels: {e}", d.resolution_m);
                     return false;
                 }
             }

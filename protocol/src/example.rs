@@ -1,11 +1,12 @@
 //! A small node pair that shows both hosts: a [`Talker`] publishing a pose on a circle at its tick rate
-//! and a [`Follower`] that turns each pose into a setpoint one metre above it and serves its count.
+//! and a [`Follower`] that turns each pose into a setpoint one metre above it and serves its count
+//! (after work, as a node answers a plan).
 
 use crate::bus::Envelope;
 use crate::clock::{NS_PER_S, StampNs, ns_to_secs};
 use crate::keys::{self, Id};
 use crate::msg::{Header, MissionStatus, Point, Pose, PoseStamped, Setpoint, Vector3};
-use crate::node::{Input, Node, Outbox, Reply};
+use crate::node::{Answer, Computed, Input, Node, Outbox, Reply, RequestId};
 
 /// Publishes `uav/<id>/pose` on a 1 m circle, one turn per 10 s.
 pub struct Talker {
@@ -89,12 +90,22 @@ impl Node for Follower {
         };
         out.publish(&keys::setpoint(&self.id), &setpoint);
     }
-    fn on_query(&mut self, now_ns: StampNs, _request: &Envelope, _out: &mut Outbox) -> Result<Reply, String> {
-        let status = MissionStatus {
-            header: Header::new(now_ns, ""),
-            exploration_points_reached: u32::try_from(self.seen).unwrap_or(u32::MAX),
-            ..MissionStatus::default()
-        };
-        Reply::encode(&status)
+    /// The count is worked out as a [`crate::node::Work`] (standing in for a plan) and answered
+    /// when it is done: the way a node answers what takes long to compute.
+    fn on_query(&mut self, _now_ns: StampNs, _request: &Envelope, id: RequestId, out: &mut Outbox) -> Answer {
+        let seen = self.seen;
+        out.compute(id, move || u32::try_from(seen).unwrap_or(u32::MAX));
+        Answer::Later
+    }
+    fn on_computed(&mut self, now_ns: StampNs, token: u64, result: Computed, out: &mut Outbox) {
+        let answer = result.take::<u32>().and_then(|count| {
+            let status = MissionStatus {
+                header: Header::new(now_ns, ""),
+                exploration_points_reached: count,
+                ..MissionStatus::default()
+            };
+            Reply::encode(&status)
+        });
+        out.answer(token, answer);
     }
 }

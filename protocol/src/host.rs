@@ -3,7 +3,8 @@
 //! Each node's inputs and services are forwarded into one bounded queue, so a node handles one event at
 //! a time and never needs a lock. Latest-wins inputs pass through a short ring first: a node that falls
 //! behind sees the newest samples, not a growing backlog. Ticks follow the node's [`Clock`], so the same
-//! node runs on real or simulated time.
+//! node runs on real or simulated time. A node's [`crate::node::Work`] runs on a blocking thread
+//! (inline under a lockstep clock) while that node waits for it; the other nodes go on.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -14,7 +15,7 @@ use tokio::task::JoinSet;
 use crate::bus::{Bus, BusError, Envelope, RawPublisher, Request};
 use crate::clock::{Clock, Stopwatch};
 use crate::keys::Qos;
-use crate::node::{Node, Outbox, Outgoing, QueryResult};
+use crate::node::{Answer, Computed, Node, Outbox, Outgoing, QueryResult, RequestId};
 
 /// Events queued per node.
 const NODE_QUEUE: usize = 256;
@@ -111,6 +112,9 @@ struct NodeRunner {
     rx: mpsc::Receiver<Event>,
     publishers: HashMap<String, RawPublisher>,
     forwarders: JoinSet<()>,
+    // Requests the node answers later, by the id it was given.
+    pending: HashMap<RequestId, Request>,
+    next_request: RequestId,
 }
 
 impl NodeRunner {
@@ -144,7 +148,18 @@ impl NodeRunner {
                 }
             });
         }
-        Ok(Self { node, bus: bus.clone(), clock, monitor, tx, rx, publishers: HashMap::new(), forwarders })
+        Ok(Self {
+            node,
+            bus: bus.clone(),
+            clock,
+            monitor,
+            tx,
+            rx,
+            publishers: HashMap::new(),
+            forwarders,
+            pending: HashMap::new(),
+            next_request: 0,
+        })
     }
 
     async fn run(mut self, mut shutdown: watch::Receiver<bool>) {
@@ -175,13 +190,14 @@ impl NodeRunner {
                         Event::Message(envelope) => self.node.on_message(now, &envelope, &mut out),
                         Event::Reply(token, result) => self.node.on_reply(now, token, result, &mut out),
                         Event::Query(request) => {
-                            let answer = self.node.on_query(now, &request.envelope, &mut out);
-                            let sent = match answer {
-                                Ok(reply) => request.reply_raw(&reply.type_name, reply.payload).await,
-                                Err(reason) => request.reply_err(&reason).await,
-                            };
-                            if let Err(e) = sent {
-                                tracing::warn!("{name}: reply failed: {e}");
+                            self.next_request += 1;
+                            let id = self.next_request;
+                            match self.node.on_query(now, &request.envelope, id, &mut out) {
+                                Answer::Reply(reply) => send_answer(&name, request, Ok(reply)).await,
+                                Answer::Refuse(reason) => send_answer(&name, request, Err(reason)).await,
+                                Answer::Later => {
+                                    self.pending.insert(id, request);
+                                }
                             }
                         }
                     }
@@ -209,21 +225,42 @@ impl NodeRunner {
         self.forwarders.abort_all();
     }
 
+    /// Sends what the node queued, running its work in order; what the work's results make the
+    /// node queue goes out too, before the next event.
     async fn flush(&mut self, out: &mut Outbox) {
-        let items: Vec<Outgoing> = out.drain().collect();
-        for item in items {
-            match item {
-                Outgoing::Publish { envelope, qos } => self.publish(envelope, qos).await,
-                Outgoing::Query { envelope, token, timeout_ns } => {
-                    let bus = self.bus.clone();
-                    let tx = self.tx.clone();
-                    tokio::spawn(async move {
-                        let timeout = std::time::Duration::from_nanos(timeout_ns);
-                        let result = bus
-                            .raw_query(&envelope.key, &envelope.type_name, envelope.payload, timeout)
-                            .await;
-                        let _ = tx.send(Event::Reply(token, result)).await;
-                    });
+        while !out.is_empty() {
+            let items: Vec<Outgoing> = out.drain().collect();
+            for item in items {
+                self.send(item, out).await;
+            }
+        }
+    }
+
+    async fn send(&mut self, item: Outgoing, out: &mut Outbox) {
+        match item {
+            Outgoing::Publish { envelope, qos } => self.publish(envelope, qos).await,
+            Outgoing::Query { envelope, token, timeout_ns } => {
+                let bus = self.bus.clone();
+                let tx = self.tx.clone();
+                tokio::spawn(async move {
+                    let timeout = std::time::Duration::from_nanos(timeout_ns);
+                    let result =
+                        bus.raw_query(&envelope.key, &envelope.type_name, envelope.payload, timeout).await;
+                    let _ = tx.send(Event::Reply(token, result)).await;
+                });
+            }
+            Outgoing::Compute { token, work } => {
+                let watch = Stopwatch::start();
+                let result = Computed::new(self.clock.compute(work.into_inner()).await);
+                let now = self.clock.now_ns();
+                self.node.on_computed(now, token, result, out);
+                self.monitor.record(self.node.name(), watch.elapsed_ms());
+            }
+            Outgoing::Answer { request, answer } => {
+                if let Some(r) = self.pending.remove(&request) {
+                    send_answer(self.node.name(), r, answer).await;
+                } else {
+                    tracing::warn!("{}: an answer to no pending request {request}", self.node.name());
                 }
             }
         }
@@ -246,5 +283,15 @@ impl NodeRunner {
         {
             tracing::warn!("{}: {e}", self.node.name());
         }
+    }
+}
+
+async fn send_answer(node: &str, request: Request, answer: Result<crate::node::Reply, String>) {
+    let sent = match answer {
+        Ok(reply) => request.reply_raw(&reply.type_name, reply.payload).await,
+        Err(reason) => request.reply_err(&reason).await,
+    };
+    if let Err(e) = sent {
+        tracing::warn!("{node}: reply failed: {e}");
     }
 }

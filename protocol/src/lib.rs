@@ -27,4 +27,4 @@ pub use clock::{Clock, StampNs};
 pub use context::NodeContext;
 pub use keys::{Id, Key};
 pub use msg::Message;
-pub use node::{Input, Node, Outbox, Reply};
+pub use node::{Answer, Computed, Input, Node, Outbox, Reply, RequestId};

@@ -3,6 +3,7 @@
 //! Time only moves when every message produced at the current instant has been delivered; then it jumps
 //! to the earliest pending tick or delayed delivery. Ties are broken by node order, so a run depends
 //! only on the nodes and their inputs: two runs with the same seed give the same result. Nothing sleeps.
+//! A node's work runs inline and takes no simulated time.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 
@@ -11,7 +12,7 @@ use zenoh::key_expr::OwnedKeyExpr;
 use crate::bus::{BusError, Envelope};
 use crate::clock::StampNs;
 use crate::msg::Message;
-use crate::node::{Node, Outbox, Outgoing};
+use crate::node::{Answer, Node, Outbox, Outgoing, Reply, RequestId};
 
 /// Most deliveries allowed at one instant before the run is declared livelocked.
 const MAX_DELIVERIES_PER_INSTANT: usize = 1_000_000;
@@ -69,6 +70,11 @@ pub struct Lockstep {
     routes: HashMap<String, Vec<usize>>,
     taps: Vec<(OwnedKeyExpr, Tap)>,
     started: bool,
+    // Requests answered later: who asked (a node and its token, or `None` from outside).
+    pending: HashMap<RequestId, (String, Option<(usize, u64)>)>,
+    // Answers to outside requests, taken by `query`.
+    answered: HashMap<RequestId, Result<Reply, String>>,
+    next_request: RequestId,
     /// Latency added to every delivery: models the network (0 = same instant).
     pub latency_ns: u64,
     delivered: u64,
@@ -97,6 +103,9 @@ impl Lockstep {
             routes: HashMap::new(),
             taps: Vec::new(),
             started: false,
+            pending: HashMap::new(),
+            answered: HashMap::new(),
+            next_request: 0,
             latency_ns: 0,
             delivered: 0,
         }
@@ -141,10 +150,13 @@ impl Lockstep {
         Ok(())
     }
 
-    /// Sends a request to the node serving `key` and returns its answer at once.
+    /// Sends a request to the node serving `key` and returns its answer at once (a timeout if the
+    /// node does not answer at this instant).
     pub fn query(&mut self, envelope: &Envelope) -> Result<Envelope, BusError> {
         self.start();
-        let result = self.serve(envelope);
+        let result = self.serve(envelope, None).and_then(|answer| {
+            answer.ok_or_else(|| BusError::Timeout { key: envelope.key.clone(), timeout_ms: 0 })
+        });
         // Deliver what the server published while answering, without advancing time. Livelock here
         // would show up on the next run_until as well, so the answer is returned regardless.
         let _ = self.settle();
@@ -258,7 +270,12 @@ impl Lockstep {
         }
     }
 
-    fn serve(&mut self, request: &Envelope) -> Result<Envelope, BusError> {
+    /// Asks the server of `request`'s key; `Ok(None)` when it answers later (to `from`).
+    fn serve(
+        &mut self,
+        request: &Envelope,
+        from: Option<(usize, u64)>,
+    ) -> Result<Option<Envelope>, BusError> {
         let Ok(key) = keyexpr("bus", &request.key) else {
             return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
         };
@@ -267,15 +284,23 @@ impl Lockstep {
         else {
             return Err(BusError::Timeout { key: request.key.clone(), timeout_ms: 0 });
         };
+        self.next_request += 1;
+        let id = self.next_request;
         let mut out = Outbox::default();
-        let answer = self.slots[server].node.on_query(self.now_ns, request, &mut out);
-        self.flush(server, &mut out);
-        match answer {
-            Ok(reply) => {
-                Ok(Envelope { key: request.key.clone(), type_name: reply.type_name, payload: reply.payload })
-            }
-            Err(reason) => Err(BusError::Remote { key: request.key.clone(), reason }),
+        let answer = self.slots[server].node.on_query(self.now_ns, request, id, &mut out);
+        if answer == Answer::Later {
+            self.pending.insert(id, (request.key.clone(), from));
         }
+        self.flush(server, &mut out);
+        let answer = match answer {
+            Answer::Reply(reply) => Ok(reply),
+            Answer::Refuse(reason) => Err(reason),
+            Answer::Later => match self.answered.remove(&id) {
+                Some(answer) => answer,
+                None => return Ok(None),
+            },
+        };
+        reply_envelope(&request.key, answer).map(Some)
     }
 
     fn schedule(&mut self, event: Event, delay_ns: u64) {
@@ -295,7 +320,12 @@ impl Lockstep {
                     self.schedule(Event::Deliver(envelope), self.latency_ns);
                 }
                 Outgoing::Query { envelope, token, timeout_ns } => {
-                    let result = self.serve(&envelope);
+                    let result = match self.serve(&envelope, Some((from, token))) {
+                        Ok(Some(reply)) => Ok(reply),
+                        // Answered later: the answer is routed to the caller then.
+                        Ok(None) => continue,
+                        Err(e) => Err(e),
+                    };
                     let delay = match &result {
                         // Nobody serves the key: the caller learns it when its timeout expires.
                         Err(BusError::Timeout { .. }) => timeout_ns,
@@ -309,7 +339,32 @@ impl Lockstep {
                     });
                     self.schedule(Event::Reply { node: from, token, result }, delay);
                 }
+                Outgoing::Compute { token, work } => {
+                    let result = work.run();
+                    let mut more = Outbox::default();
+                    self.slots[from].node.on_computed(self.now_ns, token, result, &mut more);
+                    self.flush(from, &mut more);
+                }
+                Outgoing::Answer { request, answer } => match self.pending.remove(&request) {
+                    Some((_, None)) => {
+                        self.answered.insert(request, answer);
+                    }
+                    Some((key, Some((node, token)))) => {
+                        let result = reply_envelope(&key, answer);
+                        self.schedule(Event::Reply { node, token, result }, 2 * self.latency_ns);
+                    }
+                    None => tracing::warn!("lockstep: an answer to no pending request {request}"),
+                },
             }
         }
+    }
+}
+
+fn reply_envelope(key: &str, answer: Result<Reply, String>) -> Result<Envelope, BusError> {
+    match answer {
+        Ok(reply) => {
+            Ok(Envelope { key: key.to_string(), type_name: reply.type_name, payload: reply.payload })
+        }
+        Err(reason) => Err(BusError::Remote { key: key.to_string(), reason }),
     }
 }

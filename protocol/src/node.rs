@@ -1,10 +1,16 @@
 //! Nodes are state machines: messages and time in, messages out.
 //!
 //! A node never touches the network or the clock. It declares its [`Input`]s and services, and each
-//! call hands it the current time and an [`Outbox`] to fill. Two hosts run the same nodes:
+//! call hands it the current time and an [`Outbox`] to fill. CPU-heavy work (a search through an
+//! image, a plan) is an effect too: the node hands the host a [`Work`] and gets its result back
+//! through [`Node::on_computed`] before any other event, so a node never sees the world change
+//! between asking for work and its result, and never blocks the async threads. A request that needs
+//! such work is answered later ([`Answer::Later`], then [`Outbox::answer`]). Two hosts run the same nodes:
 //! [`crate::host::ZenohHost`] over real Zenoh sessions (deployment, one or many nodes per process), and
 //! [`crate::lockstep::Lockstep`] in-process on a simulated bus with simulated time, no sleeping and a
 //! deterministic order, so whole missions run far faster than real time and repeat exactly.
+
+use std::any::Any;
 
 use crate::bus::{BusError, Envelope};
 use crate::clock::StampNs;
@@ -27,8 +33,72 @@ impl Input {
     }
 }
 
-/// Something a node wants sent.
+/// CPU-heavy work a node hands its host: run off the async threads (or inline, in lockstep).
+pub struct Work(Box<dyn FnOnce() -> Box<dyn Any + Send> + Send>);
+
+impl Work {
+    /// Runs the work, catching a panic as an error: a bad input must not take the process down.
+    pub fn run(self) -> Computed {
+        Computed(
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(self.0))
+                .map_err(|_| "the work panicked".into()),
+        )
+    }
+
+    /// The work itself, for a host that runs it elsewhere (a blocking thread).
+    pub fn into_inner(self) -> Box<dyn FnOnce() -> Box<dyn Any + Send> + Send> {
+        self.0
+    }
+}
+
+impl std::fmt::Debug for Work {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Work")
+    }
+}
+
+/// The result of a [`Work`]: the value it returned, or why there is none.
+#[derive(Debug)]
+pub struct Computed(Result<Box<dyn Any + Send>, String>);
+
+impl Computed {
+    /// A result the host obtained some other way (a blocking thread that ended).
+    pub fn new(result: Result<Box<dyn Any + Send>, String>) -> Self {
+        Self(result)
+    }
+
+    /// The value as the type the work returned; an error if it panicked or is of another type.
+    pub fn take<T: 'static>(self) -> Result<T, String> {
+        let value = self.0?;
+        value
+            .downcast::<T>()
+            .map(|b| *b)
+            .map_err(|_| format!("the work returned no {}", std::any::type_name::<T>()))
+    }
+}
+
+/// Identifies a request a node answers later, within one host.
+pub type RequestId = u64;
+
+/// How a node answers a request.
 #[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Answer {
+    /// The reply, now.
+    Reply(Reply),
+    /// Refused, with the reason the caller sees.
+    Refuse(String),
+    /// Through [`Outbox::answer`] with the request's id, once work it queued is done.
+    Later,
+}
+
+impl From<Result<Reply, String>> for Answer {
+    fn from(r: Result<Reply, String>) -> Self {
+        r.map_or_else(Answer::Refuse, Answer::Reply)
+    }
+}
+
+/// Something a node wants sent.
+#[derive(Debug)]
 pub enum Outgoing {
     /// Publish a sample.
     Publish {
@@ -45,6 +115,20 @@ pub enum Outgoing {
         token: u64,
         /// Give up after this long.
         timeout_ns: u64,
+    },
+    /// Run CPU-heavy work; its result comes back through [`Node::on_computed`] before any other event.
+    Compute {
+        /// Caller's token echoed with the result.
+        token: u64,
+        /// The work.
+        work: Work,
+    },
+    /// Answer a request the node took with [`Answer::Later`].
+    Answer {
+        /// The request.
+        request: RequestId,
+        /// The reply, or the reason for refusing.
+        answer: Result<Reply, String>,
     },
 }
 
@@ -76,6 +160,27 @@ impl Outbox {
             Ok(envelope) => self.items.push(Outgoing::Query { envelope, token, timeout_ns }),
             Err(e) => tracing::error!("dropping request: {e}"),
         }
+    }
+
+    /// Queues a request already encoded, on a key outside the table (an example's, a test's).
+    pub fn query_raw(&mut self, envelope: Envelope, token: u64, timeout_ns: u64) {
+        self.items.push(Outgoing::Query { envelope, token, timeout_ns });
+    }
+
+    /// Queues CPU-heavy `work`; its value comes back, with `token`, through [`Node::on_computed`].
+    pub fn compute<R: Send + 'static>(&mut self, token: u64, work: impl FnOnce() -> R + Send + 'static) {
+        let work = Work(Box::new(move || Box::new(work()) as Box<dyn Any + Send>));
+        self.items.push(Outgoing::Compute { token, work });
+    }
+
+    /// Answers `request`, which the node took with [`Answer::Later`].
+    pub fn answer(&mut self, request: RequestId, answer: Result<Reply, String>) {
+        self.items.push(Outgoing::Answer { request, answer });
+    }
+
+    /// True if nothing is queued.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
     }
 
     /// Takes everything queued so far.
@@ -132,14 +237,47 @@ pub trait Node: Send {
     /// The tick period elapsed.
     fn on_tick(&mut self, _now_ns: StampNs, _out: &mut Outbox) {}
 
-    /// A request arrived on one of the services; the reply or an error text goes back to the caller.
-    fn on_query(&mut self, _now_ns: StampNs, request: &Envelope, _out: &mut Outbox) -> Result<Reply, String> {
-        Err(format!("{} serves no requests on {}", self.name(), request.key))
+    /// A request arrived on one of the services: answered now, refused, or later through
+    /// [`Outbox::answer`] with `id`.
+    fn on_query(
+        &mut self,
+        _now_ns: StampNs,
+        request: &Envelope,
+        _id: RequestId,
+        _out: &mut Outbox,
+    ) -> Answer {
+        Answer::Refuse(format!("{} serves no requests on {}", self.name(), request.key))
     }
+
+    /// The result of work this node queued with `token`.
+    fn on_computed(&mut self, _now_ns: StampNs, _token: u64, _result: Computed, _out: &mut Outbox) {}
 
     /// The reply to a query this node sent with `token`.
     fn on_reply(&mut self, _now_ns: StampNs, _token: u64, _reply: QueryResult, _out: &mut Outbox) {}
 
     /// Called once when the host stops (Ctrl-C, end of test): the last chance to publish.
     fn on_stop(&mut self, _now_ns: StampNs, _out: &mut Outbox) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn work_of(out: &mut Outbox) -> Work {
+        match out.drain().next() {
+            Some(Outgoing::Compute { work, .. }) => work,
+            other => unreachable!("queued {other:?}"),
+        }
+    }
+
+    #[test]
+    fn work_returns_its_value_and_a_panic_or_another_type_is_an_error() {
+        let mut out = Outbox::default();
+        out.compute(1, || 41_u32 + 1);
+        assert_eq!(work_of(&mut out).run().take::<u32>(), Ok(42));
+        out.compute(2, || 7_u8);
+        assert!(work_of(&mut out).run().take::<u32>().unwrap_err().contains("u32"));
+        out.compute(3, || -> u32 { std::panic::panic_any("a bad image") });
+        assert_eq!(work_of(&mut out).run().take::<u32>(), Err("the work panicked".to_string()));
+    }
 }

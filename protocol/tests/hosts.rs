@@ -100,3 +100,51 @@ async fn zenoh_host_runs_the_same_pair_across_sessions() {
     timeout(TIMEOUT, h1).await.unwrap().unwrap().unwrap();
     timeout(TIMEOUT, h2).await.unwrap().unwrap().unwrap();
 }
+
+/// Asks the follower for its count at its first tick and publishes the answer as its own status.
+struct Asker;
+
+impl uav_protocol::Node for Asker {
+    fn name(&self) -> &'static str {
+        "asker"
+    }
+    fn period_ns(&self) -> Option<u64> {
+        Some(NS_PER_S / 2)
+    }
+    fn on_tick(&mut self, now_ns: u64, out: &mut uav_protocol::Outbox) {
+        if now_ns == NS_PER_S / 2 {
+            let request =
+                Envelope { key: Follower::service_key(&id()), type_name: String::new(), payload: Vec::new() };
+            out.query_raw(request, 7, NS_PER_S);
+        }
+    }
+    fn on_reply(
+        &mut self,
+        _now_ns: u64,
+        token: u64,
+        reply: uav_protocol::node::QueryResult,
+        out: &mut uav_protocol::Outbox,
+    ) {
+        assert_eq!(token, 7);
+        if let Ok(status) = reply.unwrap().decode::<MissionStatus>() {
+            out.publish(&keys::mission_status(&id()), &status);
+        }
+    }
+}
+
+#[test]
+fn lockstep_routes_an_answer_given_later_to_the_asking_node() {
+    let mut host = Lockstep::new();
+    host.latency_ns = 1_000;
+    host.add(Box::new(Talker::new(id(), 10.0))).unwrap();
+    host.add(Box::new(Follower::new(id()))).unwrap();
+    host.add(Box::new(Asker)).unwrap();
+    let tap = host.tap(keys::mission_status(&id()).as_str()).unwrap();
+    host.run_until(NS_PER_S, |_| false).unwrap();
+    let answers = host.tapped(tap).decoded::<MissionStatus>();
+    // Asked at 0.5 s, when the follower has seen the poses of 0 to 0.4 s (the one of 0.5 s is 1 us
+    // on its way); answered a round trip later.
+    assert_eq!(answers.len(), 1);
+    assert_eq!(answers[0].0, NS_PER_S / 2 + 3_000, "a round trip and the publication's latency");
+    assert_eq!(answers[0].1.exploration_points_reached, 5);
+}

@@ -145,14 +145,15 @@ pub async fn run(
                 tasks.spawn(nodes::mission::run(ctx.clone(), setup));
             }
             NodeKind::Detection => {
-                tasks.spawn(nodes::detection::run(
-                    ctx.clone(),
+                let world = needs_world("detection")?;
+                host.add(Box::new(nodes::detection::DetectionNode::new(
+                    id.clone(),
                     config.detection.clone(),
                     config.cameras.clone(),
-                    needs_world("detection")?,
+                    (world.bounds, world.drone.radius_m),
                     config.mapping.map.clone(),
                     detection_stats.clone(),
-                ));
+                )));
             }
             NodeKind::Mapping => {
                 tasks.spawn(nodes::mapping::run(

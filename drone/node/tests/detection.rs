@@ -1,23 +1,21 @@
 //! The detection node: images the simulator renders of the plant's first marker become detections
 //! with world poses (eq. 2), a fused target, and viewpoints (eqs. 3-4) within the acceptance
-//! tolerances of the ideal ones computed from the true marker pose; the same over real Zenoh
-//! sessions.
-
-use std::time::Duration;
+//! tolerances of the ideal ones computed from the true marker pose; the same from the node on the
+//! deterministic host.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tokio::sync::watch;
 use uav_autonomy::aruco::{Dictionary, Predefined};
 use uav_autonomy::inspection::viewpoints;
 use uav_autonomy::world::{World, marker_frame};
 use uav_drone::config::{DroneConfig, RawDroneConfig};
-use uav_drone::nodes::detection::{self, Perception};
+use uav_drone::nodes::detection::{self, DetectionNode, Perception};
 use uav_protocol::clock::NS_PER_S;
 use uav_protocol::config::load_validated;
-use uav_protocol::msg::{Header, Pose, PoseStamped};
-use uav_protocol::{Clock, Id, keys};
+use uav_protocol::lockstep::Lockstep;
+use uav_protocol::msg::{Header, InspectionTarget, MarkerDetectionArray, Pose, PoseStamped};
+use uav_protocol::{Id, keys};
 use uav_sim::camera::{ColourModel, Pinhole, Scene, render};
 
 fn plant() -> World {
@@ -95,68 +93,60 @@ fn images_become_a_target_with_viewpoints_within_tolerance() {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_node_publishes_detections_and_a_target_over_zenoh() {
+#[test]
+fn the_node_publishes_detections_and_a_target_in_lockstep() {
     let world = plant();
     let config: DroneConfig = load_validated::<RawDroneConfig>(None).unwrap();
-    let (drone_bus, ground, _) = uav_protocol::testing::loopback_pair().await.unwrap();
     let id = Id::new("4").unwrap();
-    let (clock, feed) = Clock::follower();
-    let (stop, stop_rx) = watch::channel(false);
-    let node = tokio::spawn(detection::run(
-        uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), clock.clone(), stop_rx),
+    let stats = std::sync::Arc::new(detection::DetectionStats::default());
+    let mut host = Lockstep::new();
+    host.add(Box::new(DetectionNode::new(
+        id.clone(),
         config.detection.clone(),
         config.cameras.clone(),
-        world.clone(),
+        (world.bounds, world.drone.radius_m),
         config.mapping.map.clone(),
-        std::sync::Arc::new(detection::DetectionStats::default()),
-    ));
-    let detections = ground.subscriber(&keys::detections(&id)).await.unwrap();
-    let targets = ground.subscriber(&keys::targets(&id)).await.unwrap();
-    let mut pose_pub = ground.publisher(&keys::pose(&id)).await.unwrap();
-    let mut info_pub = ground.publisher(&keys::rgb_info(&id)).await.unwrap();
-    let mut image_pub = ground.publisher(&keys::rgb(&id)).await.unwrap();
+        stats.clone(),
+    )))
+    .unwrap();
+    let detections = host.tap(keys::detections(&id).as_str()).unwrap();
+    let targets = host.tap(keys::targets(&id).as_str()).unwrap();
     let scene = Scene::new(&world, Dictionary::predefined(Predefined::Dict4x4_50));
     let cam = Pinhole::from_hfov(640, 480, 69.0);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let mut seen = 0;
-    let mut target = None;
-    // Declarations propagate asynchronously: keep feeding views (bounded) until the target comes.
-    'feed: for round in 0..60u64 {
-        for (k, body) in views().iter().enumerate() {
-            let t = (round * 10 + k as u64 + 1) * NS_PER_S;
-            feed.set(t);
-            pose_pub
-                .put(&PoseStamped {
-                    header: Header::new(t, "world"),
-                    pose: Pose::new(body.translation.vector, body.rotation),
-                })
-                .await
-                .unwrap();
-            info_pub.put(&cam.info(Header::new(t, "uav4/rgb_optical"))).await.unwrap();
-            let header = Header::new(t, "uav4/rgb_optical");
-            let frame = render(
-                &scene,
-                &cam,
-                &(body * config.cameras.body_from_rgb),
-                &ColourModel::default(),
-                &mut rng,
-                &header,
-            );
-            image_pub.put(&frame.image).await.unwrap();
-            tokio::time::sleep(Duration::from_millis(30)).await;
-            while let Some(d) = detections.try_recv().unwrap() {
-                assert!(d.msg.detections.iter().all(|m| m.marker_id == 1));
-                seen += 1;
-            }
-            if let Some(t) = targets.try_recv().unwrap() {
-                target = Some(t.msg);
-                break 'feed;
-            }
+    // One view a second, round the four places, until the target comes (bounded).
+    for (k, body) in views().iter().cycle().take(40).enumerate() {
+        let t = (k as u64 + 1) * NS_PER_S;
+        host.run_until(t, |_| false).unwrap();
+        let pose = PoseStamped {
+            header: Header::new(t, "world"),
+            pose: Pose::new(body.translation.vector, body.rotation),
+        };
+        host.publish(keys::pose(&id).as_str(), &pose).unwrap();
+        host.publish(keys::rgb_info(&id).as_str(), &cam.info(Header::new(t, "uav4/rgb_optical"))).unwrap();
+        let header = Header::new(t, "uav4/rgb_optical");
+        let frame = render(
+            &scene,
+            &cam,
+            &(body * config.cameras.body_from_rgb),
+            &ColourModel::default(),
+            &mut rng,
+            &header,
+        );
+        host.publish(keys::rgb(&id).as_str(), &frame.image).unwrap();
+        host.run_until(t, |_| false).unwrap();
+        if !host.tapped(targets).samples.is_empty() {
+            break;
         }
     }
-    let target = target.expect("no target within the bounded feed");
-    assert!(seen >= 1, "no detections arrived");
+    let seen = host.tapped(detections).decoded::<MarkerDetectionArray>();
+    assert!(!seen.is_empty(), "no detections");
+    assert!(seen.iter().all(|(_, d)| d.detections.iter().all(|m| m.marker_id == 1)));
+    let processed = stats.processed_frames.load(std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(processed as usize, seen.len(), "every image searched, each had the marker");
+    let (at, target) =
+        host.tapped(targets).decoded::<InspectionTarget>().into_iter().next().expect("no target");
+    assert!(at <= 8 * NS_PER_S, "the target took {} views", at / NS_PER_S);
     assert_eq!(target.marker_id, 1);
     assert!(target.feasible, "{}", target.reason);
     assert_eq!(target.square.map(|v| v.name), ["TL", "TR", "BR", "BL"].map(String::from));
@@ -165,8 +155,6 @@ async fn the_node_publishes_detections_and_a_target_over_zenoh() {
     let a = &target.approach.position;
     let dp = (nalgebra::Point3::new(a.x, a.y, a.z) - want.position).norm();
     assert!(dp < 0.2, "approach {dp:.3} m from the ideal");
-    stop.send(true).unwrap();
-    node.await.unwrap().unwrap();
 }
 
 /// Body poses from which the plant route sees marker 2 (on wall_W2 at (12.85, 6, 1.5), facing

@@ -10,8 +10,7 @@
 //! time the estimate gains a sighting.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::atomic::AtomicU64;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use uav_autonomy::aruco::{
@@ -20,23 +19,18 @@ use uav_autonomy::aruco::{
 use uav_autonomy::executive::StatedSides;
 use uav_autonomy::inspection::fusion::{Fused, MarkerFusion, Sighting};
 use uav_autonomy::inspection::size::{DepthView, SideEstimate, face_normal, measure_side};
-use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, ViewpointParams};
+use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints};
 use uav_autonomy::inspection::world_from_marker;
-use uav_autonomy::map::depth::DepthPixels;
-use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
-use uav_autonomy::world::World;
-use uav_protocol::clock::secs_to_ns;
-use uav_protocol::keys::{self};
 use uav_protocol::msg::{
     self, Image, InspectionTarget, MarkerDetection, MarkerDetectionArray, Pose, ViewpointStatus,
 };
-use uav_protocol::{BusError, NodeContext};
 
 use crate::config_detection::DetectionConfig;
 
+mod node;
 mod targets;
+pub use node::DetectionNode;
 pub use targets::{TargetBook, Verdict};
-use uav_planning::mirror::MapMirror;
 
 /// Safety margin around the drone's radius for viewpoints, m.
 const VIEWPOINT_MARGIN_M: f64 = 0.1;
@@ -297,215 +291,9 @@ pub fn target_msg(
     }
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
-/// Depth frames kept to pair with colour ones.
-const DEPTH_FRAMES: usize = 4;
-/// A depth frame farther than this from a colour frame's stamp is not paired with it, ns. The
-/// marker stands still and each frame is placed with the body pose at its own stamp, so the two
-/// need not be simultaneous: 1.5 periods of a 15 Hz stream, whichever arrives first.
-const DEPTH_PAIRING_NS: u64 = 100_000_000;
-
-/// The depth frame nearest `stamp_ns`, with the depth camera's pose at its stamp.
-fn paired_depth(
-    frames: &std::collections::VecDeque<Arc<Image>>,
-    stamp_ns: u64,
-    poses: &uav_autonomy::pose_buffer::PoseBuffer,
-    body_from_depth: &Isometry3<f64>,
-) -> Option<(Arc<Image>, Isometry3<f64>)> {
-    let nearest = frames.iter().min_by_key(|f| f.header.stamp.as_ns().abs_diff(stamp_ns))?;
-    let at = nearest.header.stamp.as_ns();
-    if at.abs_diff(stamp_ns) > DEPTH_PAIRING_NS {
-        return None;
-    }
-    let body = poses.at(at as i64).ok()?;
-    Some((nearest.clone(), body * body_from_depth))
-}
-
-/// The marker sides a mission status states; `None` if its lists do not pair up or a side is not
-/// a positive finite length.
-fn stated_sides(status: &msg::MissionStatus) -> Option<StatedSides> {
-    let side = |s: f64| (s.is_finite() && s > 0.0).then_some(s);
-    if status.stated_marker_ids.len() != status.stated_marker_sides_m.len() {
-        return None;
-    }
-    let by_id_m = status
-        .stated_marker_ids
-        .iter()
-        .zip(&status.stated_marker_sides_m)
-        .map(|(&id, &s)| side(s).map(|s| (id, s)))
-        .collect::<Option<_>>()?;
-    let all_m =
-        if status.stated_marker_side_m == 0.0 { None } else { Some(side(status.stated_marker_side_m)?) };
-    Some(StatedSides { all_m, by_id_m })
-}
-
-/// Runs the detection node for drone `id` until `shutdown`.
-#[allow(clippy::too_many_arguments)]
-pub async fn run(
-    ctx: NodeContext,
-    config: DetectionConfig,
-    cameras: crate::config_sensing::Cameras,
-    world: World,
-    map_params: uav_autonomy::map::MapParams,
-    stats: Arc<DetectionStats>,
-) -> Result<(), BusError> {
-    let NodeContext { id, bus, clock, mut shutdown } = ctx;
-    let images = bus.subscriber(&keys::rgb(&id)).await?;
-    let infos = bus.subscriber(&keys::rgb_info(&id)).await?;
-    let depths = bus.subscriber(&keys::depth(&id)).await?;
-    let depth_infos = bus.subscriber(&keys::depth_info(&id)).await?;
-    let poses = bus.subscriber(&keys::pose(&id)).await?;
-    let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
-    let statuses = bus.subscriber(&keys::mission_status(&id)).await?;
-    let mut detections_pub = bus.publisher(&keys::detections(&id)).await?;
-    let mut targets_pub = bus.publisher(&keys::targets(&id)).await?;
-    let period_ns = secs_to_ns(1.0 / config.rate_hz);
-    let perception = Arc::new(Mutex::new(Perception::new(config.clone(), cameras.body_from_rgb)));
-    let mut depth_frames = std::collections::VecDeque::with_capacity(DEPTH_FRAMES + 1);
-    let mut depth_camera: Option<CameraModel> = None;
-    let mut pose_buffer = crate::camera_info::frame_poses();
-    let mut mirror = MapMirror::new(map_params);
-    let mut camera: Option<CameraModel> = None;
-    let mut next_frame_ns = 0u64;
-    let mut book = TargetBook::default();
-    let shape = DroneShape::Sphere { radius_m: world.drone.radius_m };
-    loop {
-        tokio::select! {
-            biased;
-            _ = shutdown.changed() => if *shutdown.borrow() { break },
-            pose = poses.recv() => {
-                let Ok(m) = pose else { break };
-                if let Some(p) = m.msg.pose.to_isometry() {
-                    pose_buffer.push(m.msg.header.stamp.as_ns() as i64, p);
-                }
-            }
-            info = infos.recv() => {
-                let Ok(m) = info else { break };
-                camera = Some(crate::camera_info::camera_model(&m.msg));
-            }
-            info = depth_infos.recv() => {
-                let Ok(m) = info else { break };
-                depth_camera = Some(crate::camera_info::camera_model(&m.msg));
-            }
-            depth = depths.recv() => {
-                let Ok(m) = depth else { break };
-                depth_frames.push_back(Arc::new(m.msg));
-                if depth_frames.len() > DEPTH_FRAMES {
-                    depth_frames.pop_front();
-                }
-            }
-            delta = deltas.recv() => {
-                let Ok(d) = delta else { break };
-                mirror.follow(&d.msg, &bus, &id, clock.now_ns()).await;
-            }
-            status = statuses.recv() => {
-                let Ok(m) = status else { break };
-                let Some(sides) = stated_sides(&m.msg) else {
-                    tracing::warn!("detection: a mission status with {} marker ids and {} sides: ignored", m.msg.stated_marker_ids.len(), m.msg.stated_marker_sides_m.len());
-                    continue;
-                };
-                if lock(&perception).state_sides(sides.clone()) {
-                    tracing::info!("detection: the mission states marker sides {sides:?}: sightings so far dropped");
-                    book.clear();
-                }
-            }
-            image = images.recv() => {
-                let Ok(m) = image else { break };
-                let stamp = m.msg.header.stamp.as_ns();
-                let Some(cam) = camera else { continue };
-                if stamp < next_frame_ns {
-                    stats.skipped_frames.fetch_add(1, Ordering::Relaxed);
-                    continue;
-                }
-                next_frame_ns = stamp.saturating_add(period_ns);
-                let body = pose_buffer.at(stamp as i64).ok();
-                let depth = paired_depth(&depth_frames, stamp, &pose_buffer, &cameras.body_from_depth);
-                let (p, depth_cam, noise) = (perception.clone(), depth_camera, config.depth_noise_per_m);
-                let done = clock
-                    .compute(move || {
-                        let view = match (&depth, &depth_cam) {
-                            (Some((image, world_from_depth)), Some(k)) => DepthPixels::from_encoding(&image.encoding, &image.data)
-                                .ok()
-                                .map(|pixels| DepthView { pixels, camera: k, world_from_depth: *world_from_depth, noise_per_m: noise }),
-                            _ => None,
-                        };
-                        lock(&p).process(&m.msg, &cam, body.as_ref(), view.as_ref())
-                    })
-                    .await;
-                let (array, fused) = match done {
-                    Ok(Ok(r)) => r,
-                    Ok(Err(e)) => {
-                        tracing::warn!("detection: bad image: {e}");
-                        continue;
-                    }
-                    Err(e) => {
-                        tracing::error!("detection: {e}");
-                        continue;
-                    }
-                };
-                stats.processed_frames.fetch_add(1, Ordering::Relaxed);
-                stats.markers.fetch_add(array.detections.len() as u64, Ordering::Relaxed);
-                let header = msg::Header::new(stamp, "world");
-                if !array.detections.is_empty() {
-                    detections_pub.put(&array).await?;
-                }
-                for (marker, f) in fused {
-                    let (may_target, side) = {
-                        let p = lock(&perception);
-                        (p.may_target(marker, &f, book.published()), p.side_of(marker))
-                    };
-                    match book.decide(marker, &f.world_from_marker, may_target, side.dispute.is_some()) {
-                        Verdict::Publish => {}
-                        Verdict::Conflict { reason, first: true } => {
-                            tracing::warn!("detection: id conflict: {reason}; one place, one target");
-                            continue;
-                        }
-                        Verdict::Conflict { .. } | Verdict::NotYet | Verdict::Unchanged => continue,
-                    }
-                    if let Some(why) = &side.dispute {
-                        tracing::warn!("marker {marker}: {why}: not inspected from where the stated side puts it");
-                    }
-                    let params = ViewpointParams { marker_side_m: side.side_m, ..config.viewpoints };
-                    let (map, bounds, pose) = (mirror.map().clone(), world.bounds, f.world_from_marker);
-                    // Tens of sight lines through the map: off the async runtime.
-                    let placed = clock.compute(move || {
-                        let env = Environment::map(map, bounds, UnknownPolicy::Free);
-                        viewpoints::place(&pose, &params, &Validity::new(&env, shape, VIEWPOINT_MARGIN_M, 0.1))
-                    })
-                    .await;
-                    let Ok(v) = placed else { continue };
-                    if v.placement == Placement::Infeasible {
-                        tracing::warn!("marker {marker}: no feasible viewpoints: {}", v.reason);
-                    }
-                    targets_pub.put(&target_msg(marker, &f, &side, &v, header.clone())).await?;
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn stated_sides_come_from_the_status_and_bad_lists_are_refused() {
-        let mut status = msg::MissionStatus::default();
-        assert_eq!(stated_sides(&status), Some(StatedSides::default()), "none stated");
-        status.stated_marker_side_m = 0.1;
-        status.stated_marker_ids = vec![7];
-        status.stated_marker_sides_m = vec![0.15];
-        let sides = stated_sides(&status).unwrap();
-        assert_eq!((sides.of(7), sides.of(1)), (Some(0.15), Some(0.1)));
-        status.stated_marker_sides_m.push(0.2);
-        assert_eq!(stated_sides(&status), None, "ids and sides unpaired");
-        status.stated_marker_sides_m = vec![f64::NAN];
-        assert_eq!(stated_sides(&status), None, "a side that is not a length");
-    }
 
     #[test]
     fn the_missions_side_wins_and_a_new_statement_drops_the_sightings() {
