@@ -4,7 +4,8 @@ use std::sync::Arc;
 
 use uav_autonomy::map::{MapParams, OccupancyMap};
 use uav_protocol::keys::{self, Id};
-use uav_protocol::{Bus, StampNs, msg};
+use uav_protocol::node::QueryResult;
+use uav_protocol::{Bus, Outbox, StampNs, msg};
 
 use crate::map_wire::{MAX_VERSION_STEP, delta_from_msg, snapshot_from_msg};
 
@@ -103,6 +104,27 @@ impl MapMirror {
         }
         self.next_snapshot_ns = now_ns.saturating_add(SNAPSHOT_RETRY_NS);
         true
+    }
+
+    /// [`MapMirror::follow`] for a [`uav_protocol::Node`]: applies the delta and, out of step, queues
+    /// drone `id`'s snapshot request with `token`; the reply goes to [`MapMirror::on_snapshot`].
+    pub fn follow_in(&mut self, m: &msg::MapDelta, id: &Id, now_ns: StampNs, token: u64, out: &mut Outbox) {
+        self.apply(m);
+        if self.snapshot_due(now_ns) {
+            let timeout_ns = u64::try_from(SNAPSHOT_TIMEOUT.as_nanos()).unwrap_or(u64::MAX);
+            out.query(&keys::map_snapshot(id), &msg::MapSnapshot::default(), token, timeout_ns);
+        }
+    }
+
+    /// Takes the reply to the request [`MapMirror::follow_in`] queued; true if the map changed.
+    pub fn on_snapshot(&mut self, reply: QueryResult) -> bool {
+        match reply.map_err(|e| e.to_string()).and_then(|e| e.decode().map_err(|e| e.to_string())) {
+            Ok(snapshot) => self.take_snapshot(&snapshot),
+            Err(e) => {
+                tracing::debug!("map mirror: no snapshot: {e}");
+                false
+            }
+        }
     }
 
     /// Takes a snapshot from the drone; true if the map changed (a snapshot the wire's bounds

@@ -9,9 +9,14 @@ use uav_autonomy::plan::in_map::{PlanOutcome, PlanSettings, plan_in_map};
 use uav_autonomy::plan::trajectory::{Heading, Limits, Trajectory};
 use uav_autonomy::plan::{Problem, Status, path_length};
 use uav_autonomy::world::Bounds;
+use uav_protocol::clock::StampNs;
+use uav_protocol::host::ZenohHost;
 use uav_protocol::keys::{self, Id};
-use uav_protocol::msg::{Header, PlanReply, PlanRequest, PlanStatus, Point, TrajectorySegment};
-use uav_protocol::{BusError, NodeContext};
+use uav_protocol::msg::{self, Header, PlanReply, PlanRequest, PlanStatus, Point, TrajectorySegment};
+use uav_protocol::node::QueryResult;
+use uav_protocol::{
+    Answer, BusError, Computed, Envelope, Input, Node, NodeContext, Outbox, Reply, RequestId,
+};
 
 use crate::mirror::MapMirror;
 
@@ -137,50 +142,97 @@ impl Job {
     }
 }
 
-/// Runs a planner service for drone `id` until `shutdown`: it keeps `mirror` following the drone's
-/// map from `uav/<id>/map` (a snapshot first) and answers the service's key against it, unknown
-/// space as the service says, inside `bounds`.
+/// The planner node of one drone: it keeps its mirror following the drone's map from
+/// `uav/<id>/map` (a snapshot first) and answers the service's key against it, unknown space as
+/// the service says, inside its volume. Each plan is work the host runs off the async threads.
+pub struct PlannerNode {
+    id: Id,
+    bounds: Bounds,
+    mirror: MapMirror,
+    service: PlanService,
+    deterministic: bool,
+}
+
+/// The token of the mirror's snapshot requests (work tokens are request ids).
+const SNAPSHOT: u64 = 0;
+
+/// What a plan's work gives back: the request, the map version it planned in, the outcome.
+type Planned = (PlanRequest, u64, PlanOutcome);
+
+impl PlannerNode {
+    /// The node for drone `id` in `bounds`, with budgets counted in checks when `deterministic`
+    /// (a lockstep run).
+    pub fn new(id: Id, bounds: Bounds, mirror: MapMirror, service: PlanService, deterministic: bool) -> Self {
+        Self { id, bounds, mirror, service, deterministic }
+    }
+}
+
+impl Node for PlannerNode {
+    fn name(&self) -> &'static str {
+        "planner"
+    }
+
+    fn inputs(&self) -> Vec<Input> {
+        vec![Input::of(&keys::map_delta(&self.id))]
+    }
+
+    fn services(&self) -> Vec<String> {
+        vec![self.service.key.as_str().to_string()]
+    }
+
+    fn period_ns(&self) -> Option<u64> {
+        None
+    }
+
+    fn on_message(&mut self, now_ns: StampNs, envelope: &Envelope, out: &mut Outbox) {
+        match envelope.decode::<msg::MapDelta>() {
+            Ok(delta) => self.mirror.follow_in(&delta, &self.id, now_ns, SNAPSHOT, out),
+            Err(e) => tracing::warn!("planner: {}: {e}", envelope.key),
+        }
+    }
+
+    fn on_reply(&mut self, _now_ns: StampNs, token: u64, reply: QueryResult, _out: &mut Outbox) {
+        if token == SNAPSHOT {
+            self.mirror.on_snapshot(reply);
+        }
+    }
+
+    fn on_query(&mut self, _now_ns: StampNs, request: &Envelope, id: RequestId, out: &mut Outbox) -> Answer {
+        let req = match request.decode::<PlanRequest>() {
+            Ok(r) => r,
+            Err(e) => return Answer::Refuse(format!("not a plan request: {e}")),
+        };
+        let job = match self.service.job(&self.bounds, &req, self.deterministic) {
+            Ok(job) => job,
+            Err(reason) => return Answer::Refuse(reason),
+        };
+        let (map, unknown) = (self.mirror.map().clone(), self.service.unknown);
+        let version = map.version();
+        out.compute(id, move || -> Planned { (req, version, job.run(map, unknown)) });
+        Answer::Later
+    }
+
+    fn on_computed(&mut self, now_ns: StampNs, token: u64, result: Computed, out: &mut Outbox) {
+        let answer = result.take::<Planned>().map_err(|e| format!("planning failed: {e}")).and_then(
+            |(req, version, o)| Reply::encode(&reply(&req, &o, version, &self.service.host, now_ns)),
+        );
+        out.answer(token, answer);
+    }
+}
+
+/// Runs a [`PlannerNode`] for drone `id` on its own host until `shutdown` (a ground station's
+/// planner, a bench's).
 pub async fn run(
     ctx: NodeContext,
     bounds: Bounds,
-    mut mirror: MapMirror,
+    mirror: MapMirror,
     service: PlanService,
 ) -> Result<(), BusError> {
-    let NodeContext { id, bus, clock, mut shutdown } = ctx;
-    let deltas = bus.subscriber(&keys::map_delta(&id)).await?;
-    let requests = bus.queryable(&service.key).await?;
-    loop {
-        tokio::select! {
-            biased;
-            _ = shutdown.changed() => if *shutdown.borrow() { break },
-            delta = deltas.recv() => {
-                let Ok(delta) = delta else { break };
-                mirror.follow(&delta.msg, &bus, &id, clock.now_ns()).await;
-            }
-            request = requests.recv() => {
-                let Ok((req, request)) = request else { break };
-                let answer = match service.job(&bounds, &req, clock.is_lockstep()) {
-                    Ok(job) => {
-                        let (map, unknown) = (mirror.map().clone(), service.unknown);
-                        let version = map.version();
-                        match clock.compute(move || job.run(map, unknown)).await {
-                            Ok(o) => Ok(reply(&req, &o, version, &service.host, clock.now_ns())),
-                            Err(e) => Err(format!("planning failed: {e}")),
-                        }
-                    }
-                    Err(reason) => Err(reason),
-                };
-                let sent = match answer {
-                    Ok(r) => request.reply(&r).await,
-                    Err(reason) => request.reply_err(&reason).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("planner: reply failed: {e}");
-                }
-            }
-        }
-    }
-    Ok(())
+    let NodeContext { id, bus, clock, shutdown } = ctx;
+    let deterministic = clock.is_lockstep();
+    let mut host = ZenohHost::new(bus, clock);
+    host.add(Box::new(PlannerNode::new(id, bounds, mirror, service, deterministic)));
+    host.run(shutdown).await
 }
 
 /// Which planning service a planner node answers.

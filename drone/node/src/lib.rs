@@ -120,12 +120,13 @@ pub async fn run(
                 host.add(Box::new(node));
             }
             NodeKind::Planner => {
-                tasks.spawn(uav_planning::service::run(
-                    ctx.clone(),
+                host.add(Box::new(uav_planning::service::PlannerNode::new(
+                    id.clone(),
                     needs_world("planner")?.bounds,
                     uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
                     uav_planning::service::PlanService::onboard(&id),
-                ));
+                    clock.is_lockstep(),
+                )));
             }
             NodeKind::Mission => {
                 let world = needs_world("mission")?;

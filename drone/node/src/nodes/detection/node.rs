@@ -15,7 +15,7 @@ use uav_autonomy::map::depth::DepthPixels;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::pose_buffer::PoseBuffer;
 use uav_autonomy::world::Bounds;
-use uav_planning::mirror::{MapMirror, SNAPSHOT_TIMEOUT};
+use uav_planning::mirror::MapMirror;
 use uav_protocol::clock::{StampNs, secs_to_ns};
 use uav_protocol::keys::{self, Id, Key};
 use uav_protocol::msg::{self, CameraInfo, Image, MarkerDetectionArray, PoseStamped};
@@ -270,11 +270,7 @@ impl Node for DetectionNode {
                 self.depth_frames.pop_front();
             }
         } else if let Some(delta) = on(&self.keys.map_delta, envelope) {
-            self.mirror.apply(&delta);
-            if self.mirror.snapshot_due(now_ns) {
-                let timeout_ns = SNAPSHOT_TIMEOUT.as_nanos() as u64;
-                out.query(&keys::map_snapshot(&self.id), &msg::MapSnapshot::default(), SNAPSHOT, timeout_ns);
-            }
+            self.mirror.follow_in(&delta, &self.id, now_ns, SNAPSHOT, out);
         } else if let Some(status) = on(&self.keys.status, envelope) {
             self.on_status(&status);
         } else if let Some(image) = on(&self.keys.rgb, envelope) {
@@ -289,14 +285,8 @@ impl Node for DetectionNode {
         reply: uav_protocol::node::QueryResult,
         _out: &mut Outbox,
     ) {
-        if token != SNAPSHOT {
-            return;
-        }
-        match reply.map_err(|e| e.to_string()).and_then(|e| e.decode().map_err(|e| e.to_string())) {
-            Ok(snapshot) => {
-                self.mirror.take_snapshot(&snapshot);
-            }
-            Err(e) => tracing::debug!("detection: no map snapshot: {e}"),
+        if token == SNAPSHOT {
+            self.mirror.on_snapshot(reply);
         }
     }
 
