@@ -169,7 +169,12 @@ impl NodeRunner {
         self.flush(&mut out).await;
         let period = self.node.period_ns();
         let mut next_tick = period.map(|_| self.clock.now_ns());
+        let mut last_tick: Option<u64> = None;
         loop {
+            // A node with its own timetable says when it next wakes (never twice at one instant).
+            if let Some(wake) = self.node.wake_ns() {
+                next_tick = Some(wake.max(last_tick.map_or(0, |t| t + 1)));
+            }
             if *shutdown.borrow() {
                 break;
             }
@@ -207,6 +212,7 @@ impl NodeRunner {
                 () = tick => {
                     let watch = Stopwatch::start();
                     let now = self.clock.now_ns();
+                    last_tick = Some(now);
                     self.node.on_tick(now, &mut out);
                     self.monitor.record(&name, watch.elapsed_ms());
                     // Skip missed ticks instead of bursting to catch up.

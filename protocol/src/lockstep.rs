@@ -43,6 +43,7 @@ struct Slot {
     inputs: Vec<OwnedKeyExpr>,
     services: Vec<OwnedKeyExpr>,
     next_tick_ns: Option<StampNs>,
+    last_tick_ns: Option<StampNs>,
 }
 
 /// A recorder of every sample matching a pattern, for tests and benchmarks.
@@ -117,7 +118,7 @@ impl Lockstep {
         let inputs = node.inputs().iter().map(|i| keyexpr(&name, &i.key)).collect::<Result<_, _>>()?;
         let services = node.services().iter().map(|k| keyexpr(&name, k)).collect::<Result<_, _>>()?;
         let next_tick_ns = node.period_ns().map(|_| self.now_ns);
-        self.slots.push(Slot { node, inputs, services, next_tick_ns });
+        self.slots.push(Slot { node, inputs, services, next_tick_ns, last_tick_ns: None });
         self.routes.clear();
         Ok(self.slots.len() - 1)
     }
@@ -185,7 +186,8 @@ impl Lockstep {
                 self.now_ns = end_ns;
                 return Ok(());
             }
-            self.now_ns = next;
+            // A node may ask to wake at once (wake_ns); time never goes back.
+            self.now_ns = next.max(self.now_ns);
             while let Some(entry) = self.delayed.first_entry() {
                 if entry.key().0 > self.now_ns {
                     break;
@@ -197,6 +199,7 @@ impl Lockstep {
                 if self.slots[i].next_tick_ns.is_some_and(|t| t <= self.now_ns) {
                     let period = self.slots[i].node.period_ns().unwrap_or(u64::MAX).max(1);
                     self.slots[i].next_tick_ns = self.slots[i].next_tick_ns.map(|t| t.saturating_add(period));
+                    self.slots[i].last_tick_ns = Some(self.now_ns);
                     let mut out = Outbox::default();
                     self.slots[i].node.on_tick(self.now_ns, &mut out);
                     self.flush(i, &mut out);
@@ -313,6 +316,10 @@ impl Lockstep {
     }
 
     fn flush(&mut self, from: usize, out: &mut Outbox) {
+        let slot = &mut self.slots[from];
+        if let Some(wake) = slot.node.wake_ns() {
+            slot.next_tick_ns = Some(wake.max(slot.last_tick_ns.map_or(0, |t| t + 1)));
+        }
         let items: Vec<Outgoing> = out.drain().collect();
         for item in items {
             match item {

@@ -228,6 +228,13 @@ pub trait Node: Send {
     /// Tick period; `None` for purely reactive nodes.
     fn period_ns(&self) -> Option<u64>;
 
+    /// When the node next wants a tick, for a node with a timetable of its own rather than one
+    /// period (the host asks after every call); `None` leaves it to the period. A time not after
+    /// the last tick means one nanosecond after it: a node cannot hold its host at one instant.
+    fn wake_ns(&self) -> Option<StampNs> {
+        None
+    }
+
     /// Called once before anything else.
     fn on_start(&mut self, _now_ns: StampNs, _out: &mut Outbox) {}
 

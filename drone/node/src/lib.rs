@@ -157,12 +157,13 @@ pub async fn run(
                 )));
             }
             NodeKind::Mapping => {
-                tasks.spawn(nodes::mapping::run(
-                    ctx.clone(),
-                    config.mapping.clone(),
+                host.add(Box::new(nodes::mapping::MappingNode::new(
+                    id.clone(),
+                    &config.mapping,
                     config.cameras.body_from_depth,
+                    clock.now_ns(),
                     mapping_stats.clone(),
-                ));
+                )));
             }
         }
     }

@@ -90,18 +90,22 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
             uav_protocol::NodeContext::new(id.clone(), drone_bus.clone(), clock.clone(), stop_rx.clone());
         let fc_task = tokio::spawn(fc::run(ctx.clone(), config.fc.clone(), Some(world.bounds)));
         let stats = Arc::new(mapping::MappingStats::default());
-        let map_task = tokio::spawn(mapping::run(
-            ctx.clone(),
-            config.mapping.clone(),
+        let mut host = uav_protocol::host::ZenohHost::new(drone_bus.clone(), clock.clone());
+        host.add(Box::new(mapping::MappingNode::new(
+            id.clone(),
+            &config.mapping,
             config.cameras.body_from_depth,
+            clock.now_ns(),
             stats.clone(),
-        ));
-        let plan_task = tokio::spawn(planner::run(
-            ctx.clone(),
+        )));
+        host.add(Box::new(planner::PlannerNode::new(
+            id.clone(),
             world.bounds,
             uav_planning::mirror::MapMirror::new(config.mapping.map.clone()),
             planner::PlanService::onboard(&id),
-        ));
+            false,
+        )));
+        let nodes_task = tokio::spawn(host.run(stop_rx.clone()));
         let collisions = sim_bus.subscriber(&keys::truth_collision(&id)).await.unwrap();
         let states = drone_bus.subscriber(&keys::fc_state(&id)).await.unwrap();
         // Linked to PX4, then take off.
@@ -159,8 +163,7 @@ async fn the_drone_flies_across_the_arena_replanning_around_what_it_maps() {
         }
         stop.send_replace(true);
         fc_task.await.unwrap().unwrap();
-        map_task.await.unwrap().unwrap();
-        plan_task.await.unwrap().unwrap();
+        nodes_task.await.unwrap().unwrap();
         stop_sim.send_replace(true);
         sim_task.await.unwrap().unwrap();
     };

@@ -9,23 +9,22 @@
 //! snapshot on `map/snapshot` for late joiners; occupied voxel centres go out as a point cloud for
 //! viewers at `cloud_rate_hz`. Frames wait in a queue of `queue_frames`: when integration falls
 //! behind, the oldest is dropped and counted (health's `dropped_frames`), so memory and latency stay
-//! bounded. Integration runs on a blocking thread, off the async runtime. When each of these is due is
-//! [`Schedule`]'s decision, a state machine on simulated time; `run` is its shell.
+//! bounded. Integration is work the host runs off the async threads. When each of these is due is
+//! [`Schedule`]'s decision, a state machine on simulated time; [`MappingNode`] is the node around it.
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
 
 use nalgebra::Isometry3;
-use tokio::sync::Notify;
 use uav_autonomy::camera::CameraModel;
 use uav_autonomy::map::depth::{DepthError, DepthPixels, world_points};
 use uav_autonomy::map::{MapDelta, Occupancy, OccupancyMap, VoxelKey};
 use uav_autonomy::pose_buffer::{PoseBuffer, PoseLookupError};
 use uav_planning::map_wire::{delta_to_msg, occupied_cloud, snapshot_to_msg};
-use uav_protocol::keys::{self};
-use uav_protocol::msg::Image;
-use uav_protocol::{BusError, NodeContext, StampNs};
+use uav_protocol::keys::{self, Id, Key};
+use uav_protocol::msg::{self, Image};
+use uav_protocol::{Answer, BusError, Computed, Envelope, Input, Node, Outbox, Reply, RequestId, StampNs};
 
 use crate::config_sensing::MappingConfig;
 
@@ -140,132 +139,197 @@ impl PendingDelta {
     }
 }
 
-/// What the subscriber tasks share with the integration loop.
-struct Shared {
-    poses: Mutex<PoseBuffer>,
-    intrinsics: Mutex<Option<CameraModel>>,
-    frames: Mutex<VecDeque<Image>>,
-    ready: Notify,
-}
+/// Work tokens.
+const INTEGRATE: u64 = 0;
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
-}
+/// What integrating one frame gives back: the integrator (moved into the work and out again, so
+/// no lock is needed), when the work started, the frame's stamp, and its delta.
+type Integrated = (Integrator, StampNs, StampNs, Result<MapDelta, FrameError>);
 
-/// Runs the mapping node for drone `id` until `shutdown`.
-pub async fn run(
-    ctx: NodeContext,
+/// The mapping node of one drone (see the module docs).
+pub struct MappingNode {
+    id: Id,
+    depth: Key<Image>,
+    depth_info: Key<msg::CameraInfo>,
+    pose: Key<msg::PoseStamped>,
+    /// `None` only while a frame's integration runs.
+    integrator: Option<Integrator>,
+    schedule: Schedule,
+    poses: PoseBuffer,
+    intrinsics: Option<CameraModel>,
+    frames: VecDeque<Image>,
     config: MappingConfig,
     body_from_depth: Isometry3<f64>,
     stats: Arc<MappingStats>,
-) -> Result<(), BusError> {
-    let NodeContext { id, bus, clock, mut shutdown } = ctx;
-    let depth = bus.subscriber(&keys::depth(&id)).await?;
-    let info = bus.subscriber(&keys::depth_info(&id)).await?;
-    let pose = bus.subscriber(&keys::pose(&id)).await?;
-    let snapshots = bus.queryable(&keys::map_snapshot(&id)).await?;
-    let mut delta_pub = bus.publisher(&keys::map_delta(&id)).await?;
-    let mut cloud_pub = bus.publisher(&keys::map_cloud(&id)).await?;
-    let shared = Arc::new(Shared {
-        poses: Mutex::new(crate::camera_info::frame_poses()),
-        intrinsics: Mutex::new(None),
-        frames: Mutex::new(VecDeque::new()),
-        ready: Notify::new(),
-    });
-    let mut tasks = tokio::task::JoinSet::new();
-    let s = shared.clone();
-    tasks.spawn(async move {
-        while let Ok(m) = pose.recv().await {
-            if let Some(p) = m.msg.pose.to_isometry() {
-                lock(&s.poses).push(m.msg.header.stamp.as_ns() as i64, p);
-            }
-        }
-    });
-    let s = shared.clone();
-    tasks.spawn(async move {
-        while let Ok(m) = info.recv().await {
-            *lock(&s.intrinsics) = Some(crate::camera_info::camera_model(&m.msg));
-        }
-    });
-    let (s, st, queue_frames) = (shared.clone(), stats.clone(), config.queue_frames);
-    tasks.spawn(async move {
-        while let Ok(m) = depth.recv().await {
-            let mut frames = lock(&s.frames);
-            frames.push_back(m.msg);
-            while frames.len() > queue_frames {
-                frames.pop_front();
-                st.dropped_frames.fetch_add(1, Ordering::Relaxed);
-            }
-            drop(frames);
-            s.ready.notify_one();
-        }
-    });
-
-    let integrator = Arc::new(Mutex::new(Integrator::new(&config, body_from_depth)));
-    let mut schedule = Schedule::new(&config, clock.now_ns());
     // One warning per run for frames that cannot be placed; the count is in the stats.
-    let mut warned = false;
-    loop {
-        let frame_waiting = !lock(&shared.frames).is_empty();
-        tokio::select! {
-            biased;
-            _ = shutdown.changed() => if *shutdown.borrow() { break },
-            () = clock.sleep_until(schedule.publish_wake_ns()) => {
-                let now = clock.now_ns();
-                let due = schedule.due(now);
-                if let Some((delta, stamp)) = due.delta {
-                    delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
-                }
-                if due.cloud {
-                    let cloud = occupied_cloud(&lock(&integrator).map, now);
-                    cloud_pub.put(&cloud).await?;
-                }
+    warned: bool,
+}
+
+impl MappingNode {
+    /// The node of drone `id` with the depth camera at `body_from_depth`, starting at `now_ns`;
+    /// it counts what it does into `stats`.
+    pub fn new(
+        id: Id,
+        config: &MappingConfig,
+        body_from_depth: Isometry3<f64>,
+        now_ns: StampNs,
+        stats: Arc<MappingStats>,
+    ) -> Self {
+        Self {
+            depth: keys::depth(&id),
+            depth_info: keys::depth_info(&id),
+            pose: keys::pose(&id),
+            id,
+            integrator: Some(Integrator::new(config, body_from_depth)),
+            schedule: Schedule::new(config, now_ns),
+            poses: crate::camera_info::frame_poses(),
+            intrinsics: None,
+            frames: VecDeque::new(),
+            config: config.clone(),
+            body_from_depth,
+            stats,
+            warned: false,
+        }
+    }
+
+    fn integrate_next(&mut self, now_ns: StampNs, out: &mut Outbox) {
+        if now_ns < self.schedule.integrate_wake_ns() {
+            return;
+        }
+        let Some(mut integrator) = self.integrator.take() else { return };
+        let Some(frame) = self.frames.pop_front() else {
+            self.integrator = Some(integrator);
+            return;
+        };
+        let (k, poses) = (self.intrinsics, self.poses.clone());
+        out.compute(INTEGRATE, move || -> Integrated {
+            let frame_ns = frame.header.stamp.as_ns();
+            let delta = match k {
+                Some(k) => integrator.integrate(&frame, &k, &poses),
+                None => Err(FrameError::NoIntrinsics),
+            };
+            (integrator, now_ns, frame_ns, delta)
+        });
+    }
+
+    fn on_integrated(&mut self, (integrator, started_ns, frame_ns, delta): Integrated) {
+        self.integrator = Some(integrator);
+        match delta {
+            Ok(delta) => {
+                self.stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
+                self.schedule.integrated(started_ns, delta, frame_ns);
             }
-            () = shared.ready.notified(), if !frame_waiting => {}
-            request = snapshots.recv() => {
-                let Ok((_, request)) = request else { break };
-                let snapshot = lock(&integrator).map.snapshot();
-                let reply = snapshot_to_msg(&snapshot, clock.now_ns());
-                if let Err(e) = request.reply(&reply).await {
-                    tracing::warn!("mapping: snapshot reply failed: {e}");
-                }
-            }
-            // Integration last, in its own arm: publications and a waiting snapshot request go
-            // first (answering the request after the frame instead changed what the followers
-            // saw, and the lockstep plant mission by 5.6 s).
-            () = clock.sleep_until(schedule.integrate_wake_ns()), if frame_waiting => {
-                let Some(frame) = lock(&shared.frames).pop_front() else { continue };
-                let (started, frame_ns) = (clock.now_ns(), frame.header.stamp.as_ns());
-                let (integrator, shared) = (integrator.clone(), shared.clone());
-                let done = clock.compute(move || {
-                    let k = (*lock(&shared.intrinsics)).ok_or(FrameError::NoIntrinsics)?;
-                    let poses = lock(&shared.poses).clone();
-                    lock(&integrator).integrate(&frame, &k, &poses)
-                })
-                .await;
-                match done {
-                    Ok(Ok(delta)) => {
-                        stats.integrated_frames.fetch_add(1, Ordering::Relaxed);
-                        schedule.integrated(started, delta, frame_ns);
-                    }
-                    Ok(Err(e)) => {
-                        stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
-                        if !warned {
-                            tracing::warn!("mapping: frame skipped: {e}");
-                            warned = true;
-                        }
-                    }
-                    Err(e) => tracing::error!("mapping: integration task failed: {e}"),
+            Err(e) => {
+                self.stats.rejected_frames.fetch_add(1, Ordering::Relaxed);
+                if !self.warned {
+                    tracing::warn!("mapping: frame skipped: {e}");
+                    self.warned = true;
                 }
             }
         }
     }
-    // What was integrated is not lost: the last changes go out before the node stops.
-    if let Some((delta, stamp)) = schedule.rest() {
-        delta_pub.put(&delta_to_msg(&delta, stamp)).await?;
+}
+
+impl Node for MappingNode {
+    fn name(&self) -> &'static str {
+        "mapping"
     }
-    tasks.abort_all();
-    Ok(())
+
+    fn inputs(&self) -> Vec<Input> {
+        vec![Input::of(&self.pose), Input::of(&self.depth_info), Input::of(&self.depth)]
+    }
+
+    fn services(&self) -> Vec<String> {
+        vec![keys::map_snapshot(&self.id).as_str().to_string()]
+    }
+
+    fn period_ns(&self) -> Option<u64> {
+        None
+    }
+
+    fn wake_ns(&self) -> Option<StampNs> {
+        let publish = self.schedule.publish_wake_ns();
+        Some(if self.frames.is_empty() { publish } else { publish.min(self.schedule.integrate_wake_ns()) })
+    }
+
+    fn on_message(&mut self, _now_ns: StampNs, envelope: &Envelope, _out: &mut Outbox) {
+        let key = envelope.key.as_str();
+        let bad = |e: BusError| tracing::warn!("mapping: {key}: {e}");
+        if key == self.pose.as_str() {
+            match envelope.decode::<msg::PoseStamped>() {
+                Ok(m) => {
+                    if let Some(p) = m.pose.to_isometry() {
+                        self.poses.push(m.header.stamp.as_ns() as i64, p);
+                    }
+                }
+                Err(e) => bad(e),
+            }
+        } else if key == self.depth_info.as_str() {
+            match envelope.decode::<msg::CameraInfo>() {
+                Ok(info) => self.intrinsics = Some(crate::camera_info::camera_model(&info)),
+                Err(e) => bad(e),
+            }
+        } else if key == self.depth.as_str() {
+            match envelope.decode::<Image>() {
+                Ok(frame) => {
+                    self.frames.push_back(frame);
+                    while self.frames.len() > self.config.queue_frames {
+                        self.frames.pop_front();
+                        self.stats.dropped_frames.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(e) => bad(e),
+            }
+        }
+    }
+
+    fn on_tick(&mut self, now_ns: StampNs, out: &mut Outbox) {
+        // Publications first: a loop that integrated first held the deltas back under load.
+        let due = self.schedule.due(now_ns);
+        if let Some((delta, stamp)) = due.delta {
+            out.publish(&keys::map_delta(&self.id), &delta_to_msg(&delta, stamp));
+        }
+        if due.cloud
+            && let Some(integrator) = &self.integrator
+        {
+            out.publish(&keys::map_cloud(&self.id), &occupied_cloud(&integrator.map, now_ns));
+        }
+        self.integrate_next(now_ns, out);
+    }
+
+    fn on_computed(&mut self, _now_ns: StampNs, token: u64, result: Computed, _out: &mut Outbox) {
+        if token != INTEGRATE {
+            return;
+        }
+        match result.take::<Integrated>() {
+            Ok(integrated) => self.on_integrated(integrated),
+            Err(e) => {
+                // The map went with the work; followers resynchronise from the next snapshot.
+                tracing::error!("mapping: integration failed: {e}; the map starts again");
+                self.integrator = Some(Integrator::new(&self.config, self.body_from_depth));
+            }
+        }
+    }
+
+    fn on_query(
+        &mut self,
+        now_ns: StampNs,
+        _request: &Envelope,
+        _id: RequestId,
+        _out: &mut Outbox,
+    ) -> Answer {
+        match &self.integrator {
+            Some(integrator) => Reply::encode(&snapshot_to_msg(&integrator.map.snapshot(), now_ns)).into(),
+            None => Answer::Refuse("the map is being rebuilt".into()),
+        }
+    }
+
+    fn on_stop(&mut self, _now_ns: StampNs, out: &mut Outbox) {
+        // What was integrated is not lost: the last changes go out before the node stops.
+        if let Some((delta, stamp)) = self.schedule.rest() {
+            out.publish(&keys::map_delta(&self.id), &delta_to_msg(&delta, stamp));
+        }
+    }
 }
 
 #[cfg(test)]
