@@ -12,9 +12,9 @@ pub mod config;
 pub mod craft;
 pub mod estimator;
 pub mod faults;
-pub mod lockstep;
 pub mod net;
 pub mod px4;
+pub mod stepped;
 pub mod testing;
 pub mod vehicle;
 
@@ -134,7 +134,7 @@ impl Simulation {
     }
 
     /// The same simulation with each vehicle's onboard link in memory instead of on UDP (no GCS
-    /// link), for a lockstep host ([`lockstep::Lockstep`]).
+    /// link), for a lockstep host or [`stepped::SteppedFlight`].
     pub fn in_memory(world: World, config: &SimConfig) -> Result<Self, SimError> {
         Self::build(world, config, true)
     }

@@ -3,4 +3,4 @@
 
 mod cameras;
 mod flight;
-mod lockstep;
+mod stepped;

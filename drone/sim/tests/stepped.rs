@@ -6,7 +6,7 @@ use uav_fc::client::{ClientConfig, CommandOutcome};
 use uav_fc::flight::hold_setpoint;
 use uav_fc::modes::Px4Mode;
 use uav_protocol::clock::Stopwatch;
-use uav_sim::lockstep::Lockstep;
+use uav_sim::stepped::SteppedFlight;
 use uav_sim::px4::Profile;
 
 /// Streams a hold point, switches to offboard, arms, climbs to 1.5 m and hovers; returns the true
@@ -14,7 +14,7 @@ use uav_sim::px4::Profile;
 fn flight(seed: u64) -> Vec<Vector3<f64>> {
     let mut config = super::flight::config(Profile::Gps);
     config.seed = seed;
-    let mut ls = Lockstep::new(super::flight::arena(), &config, ClientConfig::default()).unwrap();
+    let mut ls = SteppedFlight::new(super::flight::arena(), &config, ClientConfig::default()).unwrap();
     let mut track = Vec::new();
     ls.run_for(0.5, |_| {});
     let ground = ls.client.telemetry().position.unwrap().0;
@@ -46,7 +46,7 @@ fn the_same_seed_flies_the_same_flight() {
     let last = a.last().unwrap();
     assert!((last.z - 1.5).abs() < 0.1, "climbed and holds: {last:?}");
     // 10.7 s of flight; reported, not asserted (timing is not a test).
-    eprintln!("lockstep: 10.7 simulated seconds in {elapsed_s:.2} s of wall time");
+    eprintln!("stepped: 10.7 simulated seconds in {elapsed_s:.2} s of wall time");
 }
 
 #[test]

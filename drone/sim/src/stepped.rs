@@ -1,7 +1,9 @@
 //! The simulation and a PX4 client stepped together in one thread: the client's MAVLink goes to the
 //! vehicle's in-memory link and back within each physics step, with no sockets, no clock but the
 //! simulation's and no sleeping. The same seed gives the same flight, bit for bit, far faster than
-//! real time; this is the deterministic mode the lockstep node host builds on.
+//! real time. (Whole missions run deterministically otherwise: the drone's fc node opens a
+//! `memory://` link to the vehicle, see `uav_e2e::lockstep`; this pairs the simulator with the bare
+//! client, for tests of the two alone.)
 
 use uav_autonomy::world::World;
 use uav_fc::client::{ClientConfig, FcClient};
@@ -13,14 +15,14 @@ use crate::{SimError, Simulation};
 
 /// A simulation with the client of vehicle 0.
 #[derive(Debug)]
-pub struct Lockstep {
+pub struct SteppedFlight {
     /// The simulation (vehicle 0's onboard link in memory).
     pub sim: Simulation,
     /// The client flying vehicle 0.
     pub client: FcClient,
 }
 
-impl Lockstep {
+impl SteppedFlight {
     /// The world and configuration of `config`, with an in-memory link to vehicle 0.
     pub fn new(world: World, config: &SimConfig, client: ClientConfig) -> Result<Self, SimError> {
         Ok(Self { sim: Simulation::in_memory(world, config)?, client: FcClient::new(client) })
