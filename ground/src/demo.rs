@@ -644,7 +644,7 @@ async fn mission(
     }
     println!("demo: drone {id}: mission started: {}", ack.reason);
     loop {
-        let s = status.recv().await?.msg;
+        let s = status.recv_valid().await?.msg;
         if let Ok(mut o) = seen.lock() {
             o.status(&s);
         }
@@ -696,33 +696,33 @@ pub async fn fly(
         tokio::spawn(async move {
             loop {
                 tokio::select! {
-                    pose = truth.recv() => match pose {
+                    pose = truth.recv_valid() => match pose {
                         Ok(r) => {
                             record(&summary, &r.msg);
                             observe(&|o| o.truth(&r.msg));
                         }
                         Err(e) => tracing::warn!("demo: truth pose: {e}"),
                     },
-                    c = collisions.recv() => match c {
+                    c = collisions.recv_valid() => match c {
                         Ok(r) => {
                             note_collision(&summary, &r.msg);
                             observe(&|o| o.collision(&r.msg));
                         }
                         Err(e) => tracing::warn!("demo: collision: {e}"),
                     },
-                    c = captures.recv() => match c {
+                    c = captures.recv_valid() => match c {
                         Ok(r) => observe(&|o| o.capture(&r.msg)),
                         Err(e) => tracing::warn!("demo: capture: {e}"),
                     },
-                    t = targets.recv() => match t {
+                    t = targets.recv_valid() => match t {
                         Ok(r) => observe(&|o| o.target(&r.msg)),
                         Err(e) => tracing::warn!("demo: target: {e}"),
                     },
-                    x = executive.recv() => match x {
+                    x = executive.recv_valid() => match x {
                         Ok(r) => observe(&|o| o.executive(&r.msg)),
                         Err(e) => tracing::warn!("demo: executive: {e}"),
                     },
-                    d = detections.recv() => match d {
+                    d = detections.recv_valid() => match d {
                         Ok(r) => observe(&|o| o.detections(&r.msg)),
                         Err(e) => tracing::warn!("demo: detections: {e}"),
                     },

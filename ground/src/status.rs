@@ -88,14 +88,14 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
         // A bad sample is logged and skipped; the subscription stays live for the rest of the window.
         tokio::select! {
             () = &mut deadline => break,
-            r = health.recv() => match r {
+            r = health.recv_valid() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     d.cpu_pct = Some(r.msg.cpu_process_pct);
                     d.memory_rss_bytes = Some(r.msg.memory_rss_bytes);
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },
-            r = fc.recv() => match r {
+            r = fc.recv_valid() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     d.fc_connected = Some(r.msg.connected);
                     d.link_rtt_ms = r.msg.link_rtt_ms.is_finite().then_some(r.msg.link_rtt_ms);
@@ -105,7 +105,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },
-            r = mission.recv() => match r {
+            r = mission.recv_valid() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     let m = r.msg;
                     d.phase = Some(format!("{:?}", m.phase));
@@ -120,7 +120,7 @@ pub async fn collect(bus: &Bus, listen: Duration) -> Result<Vec<DroneStatus>, Bu
                 },
                 Err(e) => tracing::warn!("status: {e}"),
             },
-            r = executive.recv() => match r {
+            r = executive.recv_valid() => match r {
                 Ok(r) => if let Some(d) = drone(&mut drones, &r.key) {
                     d.task = r.msg.active().map(|n| n.name.clone());
                 },

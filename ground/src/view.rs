@@ -485,16 +485,16 @@ pub async fn run(bus: &Bus, opts: &ViewOptions, stop: impl Future<Output = ()>) 
     loop {
         let logged = tokio::select! {
             () = &mut stop => break,
-            r = poses.recv() => r.map(|r| viewer.pose(&drone_of(&r.key), &r.msg)),
-            r = status.recv() => r.map(|r| viewer.status(&drone_of(&r.key), &r.msg)),
-            r = clouds.recv() => r.map(|r| viewer.cloud(&drone_of(&r.key), &r.msg)),
-            r = plans.recv() => r.map(|r| viewer.trajectory(&drone_of(&r.key), &r.msg)),
-            r = setpoints.recv() => r.map(|r| viewer.setpoint(&drone_of(&r.key), &r.msg)),
-            r = targets.recv() => r.map(|r| viewer.target(&drone_of(&r.key), &r.msg)),
-            r = images.recv() => r.map(|r| viewer.image(&drone_of(&r.key), &r.msg)),
-            r = detections.recv() => r.map(|r| viewer.detections(&drone_of(&r.key), &r.msg)),
-            r = captures.recv() => r.map(|r| viewer.capture(&drone_of(&r.key), &r.msg)),
-            r = executive.recv() => r.map(|r| viewer.executive(&drone_of(&r.key), &r.msg)),
+            r = poses.recv_valid() => r.map(|r| viewer.pose(&drone_of(&r.key), &r.msg)),
+            r = status.recv_valid() => r.map(|r| viewer.status(&drone_of(&r.key), &r.msg)),
+            r = clouds.recv_valid() => r.map(|r| viewer.cloud(&drone_of(&r.key), &r.msg)),
+            r = plans.recv_valid() => r.map(|r| viewer.trajectory(&drone_of(&r.key), &r.msg)),
+            r = setpoints.recv_valid() => r.map(|r| viewer.setpoint(&drone_of(&r.key), &r.msg)),
+            r = targets.recv_valid() => r.map(|r| viewer.target(&drone_of(&r.key), &r.msg)),
+            r = images.recv_valid() => r.map(|r| viewer.image(&drone_of(&r.key), &r.msg)),
+            r = detections.recv_valid() => r.map(|r| viewer.detections(&drone_of(&r.key), &r.msg)),
+            r = captures.recv_valid() => r.map(|r| viewer.capture(&drone_of(&r.key), &r.msg)),
+            r = executive.recv_valid() => r.map(|r| viewer.executive(&drone_of(&r.key), &r.msg)),
         };
         match logged {
             Ok(Ok(())) => {}

@@ -567,11 +567,37 @@ impl<T: Message> Subscriber<T> {
         Ok(Received { key: envelope.key, msg })
     }
 
+    /// The next well-formed message: malformed samples (anyone on the network may put one) are
+    /// logged and skipped. An error only when the subscription is closed.
+    pub async fn recv_valid(&self) -> Result<Received<T>, BusError> {
+        loop {
+            match self.recv().await {
+                Err(e @ BusError::Closed(_)) => return Err(e),
+                Err(e) => tracing::warn!("{}: {e}", self.raw.key()),
+                ok => return ok,
+            }
+        }
+    }
+
     /// The next message if one is already waiting (never waits).
     pub fn try_recv(&self) -> Result<Option<Received<T>>, BusError> {
         let Some(envelope) = self.raw.try_recv()? else { return Ok(None) };
         let msg = envelope.decode()?;
         Ok(Some(Received { key: envelope.key, msg }))
+    }
+
+    /// Every message already waiting, in order; malformed samples (anyone on the network may put
+    /// one) are logged and skipped rather than ending the drain.
+    pub fn drain(&self) -> impl Iterator<Item = Received<T>> + '_ {
+        std::iter::from_fn(move || {
+            loop {
+                match self.try_recv() {
+                    Ok(next) => return next,
+                    Err(BusError::Closed(_)) => return None,
+                    Err(e) => tracing::warn!("{}: {e}", self.raw.key()),
+                }
+            }
+        })
     }
 }
 

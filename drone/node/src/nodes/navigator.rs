@@ -415,13 +415,13 @@ impl Navigator {
 
     /// Takes in the pose and map deltas waiting; true if the map changed.
     async fn drain(&mut self) -> bool {
-        while let Ok(Some(p)) = self.pose.try_recv() {
+        for p in self.pose.drain() {
             let q = p.msg.pose.orientation.to_unit().map_or(0.0, |q| q.euler_angles().2);
             self.last =
                 Some((Point3::new(p.msg.pose.position.x, p.msg.pose.position.y, p.msg.pose.position.z), q));
         }
         let mut changed = false;
-        while let Ok(Some(d)) = self.deltas.try_recv() {
+        for d in self.deltas.drain() {
             self.mirror.apply(&d.msg);
             let stamp = d.msg.header.stamp.as_ns();
             self.map_stamp_ns = Some(self.map_stamp_ns.map_or(stamp, |s| s.max(stamp)));

@@ -74,15 +74,15 @@ impl Camera {
 
     /// Takes in what arrived; the newest image stamped at or after `since_ns`, if any.
     fn poll(&mut self, since_ns: u64) -> Option<&Image> {
-        while let Ok(Some(p)) = self.poses.try_recv() {
+        for p in self.poses.drain() {
             if let Some(pose) = p.msg.pose.to_isometry() {
                 self.buffer.push(p.msg.header.stamp.as_ns() as i64, pose);
             }
         }
-        while let Ok(Some(i)) = self.infos.try_recv() {
+        for i in self.infos.drain() {
             self.model = Some(camera_model(&i.msg));
         }
-        while let Ok(Some(i)) = self.images.try_recv() {
+        for i in self.images.drain() {
             self.newest = Some(i.msg);
         }
         self.newest.as_ref().filter(|i| i.header.stamp.as_ns() >= since_ns)

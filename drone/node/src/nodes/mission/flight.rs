@@ -14,6 +14,7 @@ use uav_autonomy::inspection::viewpoints::{self, Placement, TargetViewpoints, Vi
 use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::plan::trajectory::Heading;
+use uav_protocol::BusError;
 use uav_protocol::bus::Subscriber;
 use uav_protocol::keys;
 use uav_protocol::msg::{
@@ -87,16 +88,17 @@ impl Mind {
     }
 
     fn take_in(&mut self) {
-        while let Ok(Some(p)) = self.pose.try_recv() {
+        for p in self.pose.drain() {
             let q = p.msg.pose.position;
             self.position = Point3::new(q.x, q.y, q.z);
         }
-        while let Ok(Some(s)) = self.fc_state.try_recv() {
+        for s in self.fc_state.drain() {
             if s.msg.battery_remaining.is_finite() {
                 self.battery = f64::from(s.msg.battery_remaining);
             }
         }
-        while let Ok(Some(t)) = self.targets_in.try_recv() {
+        let targets: Vec<_> = self.targets_in.drain().collect();
+        for t in targets {
             self.add_target(&t.msg);
         }
     }
@@ -369,7 +371,14 @@ async fn preemptible(
             biased;
             r = &mut behaviour => return Ok(r.into()),
             t = mind.targets_in.recv() => {
-                let Ok(t) = t else { continue };
+                let t = match t {
+                    Ok(t) => t,
+                    Err(BusError::Closed(_)) => return Ok((&mut behaviour).await.into()),
+                    Err(e) => {
+                        tracing::warn!("mission: targets: {e}");
+                        continue;
+                    }
+                };
                 mind.add_target(&t.msg);
                 if let Decision::Start(b) = mind.step() {
                     return Err(b);
@@ -468,7 +477,9 @@ async fn taken_over(fc_state: &Subscriber<FcState>) -> String {
             Ok(s) if s.msg.status_text.contains(SAFETY_ACTION) => return s.msg.status_text,
             Ok(_) => {}
             // Without the fc node's state there is nothing to watch; the flight goes on.
-            Err(_) => std::future::pending::<()>().await,
+            Err(BusError::Closed(_)) => std::future::pending::<()>().await,
+            // A malformed sample (anyone may put one) must not end the watch.
+            Err(e) => tracing::warn!("mission: fc state: {e}"),
         }
     }
 }
@@ -511,7 +522,7 @@ pub(super) async fn fly(ctx: Ctx, progress: Arc<Mutex<Progress>>, pause: watch::
             progress: progress.clone(),
             ctx: ctx.clone(),
         };
-        Ok::<_, uav_protocol::BusError>((nav, camera, mind))
+        Ok::<_, BusError>((nav, camera, mind))
     };
     let safety = match ctx.bus.subscriber(&keys::fc_state(&ctx.id)).await {
         Ok(s) => s,

@@ -150,15 +150,19 @@ pub async fn run(ctx: NodeContext, setup: MissionSetup) -> Result<(), BusError> 
                 let Ok(event) = event else { break };
                 node.on_ground(event);
             }
-            request = commands.recv() => {
-                let Ok((cmd, request)) = request else { break };
-                let ack = node.on_command(cmd).await;
-                if let Err(e) = request.reply(&ack).await {
-                    tracing::warn!("mission: ack failed: {e}");
+            request = commands.recv() => match request {
+                Ok((cmd, request)) => {
+                    let ack = node.on_command(cmd).await;
+                    if let Err(e) = request.reply(&ack).await {
+                        tracing::warn!("mission: ack failed: {e}");
+                    }
                 }
-            }
+                Err(BusError::Closed(_)) => break,
+                // Refused to the caller already, with the reason; the mission goes on.
+                Err(e) => tracing::warn!("mission: a request that is no command: {e}"),
+            },
             () = node.clock.sleep_until(node.next_status_ns) => {
-                while let Ok(Some(pose)) = poses.try_recv() {
+                for pose in poses.drain() {
                     node.distance.at(pose.msg.pose.position, node.busy());
                 }
                 node.on_tick().await?;
