@@ -49,14 +49,14 @@ pub async fn start(
         loop {
             tokio::select! {
                 biased;
-                d = deltas.recv() => match d {
+                d = deltas.recv_valid() => match d {
                     Ok(d) => w.delta(&d.msg),
                     Err(e) => {
                         eprintln!("blind: map deltas: {e}");
                         break;
                     }
                 },
-                s = setpoints.recv() => match s {
+                s = setpoints.recv_valid() => match s {
                     Ok(s) => {
                         w.setpoint(&s.msg);
                         tx.send_replace(w.report.clone());

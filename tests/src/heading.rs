@@ -43,11 +43,11 @@ pub async fn start(
         loop {
             tokio::select! {
                 biased;
-                e = executive.recv() => {
+                e = executive.recv_valid() => {
                     let Ok(e) = e else { break };
                     transit = e.msg.active().is_some_and(|n| in_transit(&n.name));
                 }
-                p = truth.recv() => {
+                p = truth.recv_valid() => {
                     let Ok(p) = p else { break };
                     let p = p.msg;
                     let t = p.header.stamp.as_ns() as f64 * 1e-9;

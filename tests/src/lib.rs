@@ -6,6 +6,7 @@ pub mod bench_args;
 pub mod blind;
 pub mod campaign;
 pub mod heading;
+pub mod hostile;
 pub mod inspection;
 pub mod lockstep;
 pub mod operator;

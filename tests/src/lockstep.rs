@@ -54,6 +54,8 @@ pub struct LockstepMission {
     pub trace: Option<std::path::PathBuf>,
     /// An operator holds and resumes once in each of these ([`crate::operator`]).
     pub hold_in: Vec<String>,
+    /// A hostile peer sends malformed input from this simulated second on ([`crate::hostile`]).
+    pub hostile_from_s: Option<f64>,
 }
 
 /// When the ground station is away: its liveliness token is undeclared at `from_s` and a new
@@ -82,6 +84,7 @@ impl LockstepMission {
             marker_sizes: std::collections::BTreeMap::new(),
             trace: None,
             hold_in: Vec::new(),
+            hostile_from_s: None,
         }
     }
 }
@@ -107,6 +110,8 @@ pub struct LockstepRun {
     pub heading: crate::heading::HeadingReport,
     /// The operator's holds ([`LockstepMission::hold_in`]).
     pub holds: Vec<crate::operator::HeldIn>,
+    /// What the hostile peer sent ([`LockstepMission::hostile_from_s`]).
+    pub hostile: crate::hostile::Sent,
 }
 
 /// Counts runs in this process, so each registers its own MAVLink link name.
@@ -194,6 +199,10 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         );
         tokio::spawn(run)
     });
+    let (hostile_tx, hostile) = watch::channel(crate::hostile::Sent::default());
+    let pestering = m.hostile_from_s.map(|from_s| {
+        tokio::spawn(crate::hostile::pester(bus.clone(), clock.clone(), id.clone(), from_s, hostile_tx))
+    });
     let (notes_tx, notes) = watch::channel(Vec::new());
     let noting = tokio::spawn(notes_of(bus.subscriber(&keys::mission_status(&id)).await?, notes_tx));
     let tracing = match m.trace.clone() {
@@ -205,13 +214,19 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
     let (facing, heading) = crate::heading::start(&bus, &id).await?;
     let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
     tokio::time::timeout(Duration::from_mins(1), async {
-        while !fc_state.recv().await.is_ok_and(|s| s.msg.connected) {}
+        while !fc_state.recv_valid().await.is_ok_and(|s| s.msg.connected) {}
     })
     .await
     .context("the drone's PX4 link did not come up within 60 simulated seconds")?;
     let limit = uav_protocol::clock::duration_s(m.limit_s);
     let flown = tokio::time::timeout(limit, uav_ground::demo::fly(&bus, &clock, &id, &m.mission, None)).await;
     let end_ns = clock.now_ns();
+    if let Some(p) = pestering {
+        p.abort();
+        if let Ok(Err(e)) = p.await {
+            return Err(e.context("the hostile peer"));
+        }
+    }
     let _ = stop_drone.send(true);
     let drone = tokio::time::timeout(Duration::from_mins(2), drone_task).await;
     let _ = stop_sim.send(true);
@@ -250,12 +265,13 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         blind,
         heading,
         holds,
+        hostile: *hostile.borrow(),
     })
 }
 
 /// Keeps in `notes` every distinct `last_error` on `status`, in order.
 async fn notes_of(status: Subscriber<MissionStatus>, notes: watch::Sender<Vec<String>>) {
-    while let Ok(s) = status.recv().await {
+    while let Ok(s) = status.recv_valid().await {
         let e = s.msg.last_error;
         notes.send_if_modified(|n| {
             let new = !e.is_empty() && n.last() != Some(&e);
@@ -299,7 +315,7 @@ async fn ground_presence(
         tokio::select! {
             biased;
             () = &mut back => break,
-            s = status.recv() => {
+            s = status.recv_valid() => {
                 let s = s?.msg;
                 if s.phase == MissionPhase::Holding {
                     let now = s.header.stamp.as_ns();
@@ -307,7 +323,7 @@ async fn ground_presence(
                     held.send_replace(Some((ns_to_secs(now - from), moved_m)));
                 }
             }
-            p = truth.recv() => if hold_from_ns.is_some() {
+            p = truth.recv_valid() => if hold_from_ns.is_some() {
                 let q = p?.msg.pose.position;
                 let here = Vector3::new(q.x, q.y, q.z);
                 moved_m = moved_m.max((here - *at.get_or_insert(here)).norm());

@@ -81,15 +81,15 @@ pub async fn hold_in_each(
                 held.resume = send(&bus, &id, CommandKind::Resume).await?;
                 report.send_modify(|r| r.push(held));
             }
-            e = executive.recv() => {
+            e = executive.recv_valid() => {
                 let e = e?.msg;
                 active = usize::try_from(e.active_node).ok().and_then(|i| e.nodes.get(i)).map(|n| n.behaviour.clone());
             }
-            c = captures.recv() => {
+            c = captures.recv_valid() => {
                 c?;
                 trigger = Some(CAPTURE.to_string());
             }
-            s = status.recv() => {
+            s = status.recv_valid() => {
                 let s = s?.msg;
                 // Statuses sent before the hold may still be on their way.
                 if let Some(h) = holding.as_mut() && s.header.stamp.as_ns() > h.since_ns
@@ -98,7 +98,7 @@ pub async fn hold_in_each(
                     h.held.shown.push(s.phase);
                 }
             }
-            p = truth.recv() => {
+            p = truth.recv_valid() => {
                 let p = p?.msg;
                 let (t, q) = (p.header.stamp.as_ns(), p.pose.position);
                 let here = Vector3::new(q.x, q.y, q.z);

@@ -56,26 +56,26 @@ async fn write_rows(i: Inputs, out: &mut impl Write) -> anyhow::Result<()> {
     loop {
         tokio::select! {
             biased;
-            p = i.estimate.recv() => {
+            p = i.estimate.recv_valid() => {
                 let q = p?.msg.pose.position;
                 est = [q.x, q.y, q.z];
             }
-            s = i.setpoint.recv() => {
+            s = i.setpoint.recv_valid() => {
                 let s = s?.msg;
                 sp = [s.position.x, s.position.y, s.position.z, s.velocity.x, s.velocity.y, s.velocity.z];
                 sp_yaw = uav_fc::frames::wrap_pi(s.yaw_rad).to_degrees();
             }
-            s = i.status.recv() => phase = format!("{:?}", s?.msg.phase),
-            e = i.executive.recv() => {
+            s = i.status.recv_valid() => phase = format!("{:?}", s?.msg.phase),
+            e = i.executive.recv_valid() => {
                 let e = e?.msg;
                 task = e.active().map_or(String::new(), |n| n.name.replace(',', ";"));
             }
-            r = i.plan.recv() => {
+            r = i.plan.recv_valid() => {
                 let path: Vec<String> =
                     r?.msg.path.iter().map(|p| format!("{:.3} {:.3} {:.3}", p.x, p.y, p.z)).collect();
                 plan = path.join("|");
             }
-            p = i.truth.recv() => {
+            p = i.truth.recv_valid() => {
                 let p = p?.msg;
                 let now = p.header.stamp.as_ns();
                 if last_ns.is_some_and(|l| now.saturating_sub(l) < PERIOD_NS) {

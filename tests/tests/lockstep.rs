@@ -155,6 +155,26 @@ fn holds_and_resumes_in_every_phase_in_lockstep() {
     assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
 }
 
+/// Issue 27's attack on the nodes: from 20 s of the arena mission on, a hostile peer puts malformed
+/// samples on every key of the drone's table and malformed or bare requests to every service, once
+/// a simulated second. Every node logs, refuses and goes on: the mission inspects everything as it
+/// does undisturbed (it froze the mission node for good before).
+#[test]
+fn malformed_input_on_every_key_and_service_leaves_the_mission_flying_in_lockstep() {
+    let (world_file, mission_file, mut m) = mission("arena_5x5.json", "arena.toml", 900.0);
+    m.hostile_from_s = Some(20.0);
+    let run = fly(&m).unwrap();
+    let sent = run.hostile;
+    println!("lockstep: {:.1} s simulated in {:.1} s; hostile: {sent:?}", run.sim_s, run.wall_s);
+    assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
+    let json = serde_json::to_value(&run.result).unwrap();
+    crate::processes::check_inspections(&json, &world_file, &mission_file);
+    let rounds = (run.sim_s - 20.0).floor() as u64;
+    assert!(sent.samples >= 100 * rounds && sent.requests >= 12 * rounds, "it pestered: {sent:?}");
+    // Every request but the snapshot's (which carries nothing to read) is refused or unanswered.
+    assert!(sent.refused >= sent.requests - sent.requests / 5, "{sent:?}");
+}
+
 /// The paper's real experiment: its arena with 0.1 m markers, the side stated in the mission file
 /// (never read from the world). Each marker is placed by the stated side, so its viewpoints fall
 /// where the true marker puts them.

@@ -6,8 +6,8 @@ use uav_fc::client::{ClientConfig, CommandOutcome};
 use uav_fc::flight::hold_setpoint;
 use uav_fc::modes::Px4Mode;
 use uav_protocol::clock::Stopwatch;
-use uav_sim::stepped::SteppedFlight;
 use uav_sim::px4::Profile;
+use uav_sim::stepped::SteppedFlight;
 
 /// Streams a hold point, switches to offboard, arms, climbs to 1.5 m and hovers; returns the true
 /// position after every step.
