@@ -208,9 +208,15 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let mission = uav_autonomy::executive::Mission::parse(&mission_text, &origin)?;
     let fleet = fleet(&world, opts.drones)?;
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
+    // The flight's own network: its processes meet at the demo's endpoint with scouting off, so
+    // two demos on one host (or a stranger on it) never hear each other. The file stays beside the
+    // recording: it says how the flight's processes met.
+    let zenoh_file = opts.out.join("zenoh.json5");
+    std::fs::write(&zenoh_file, uav_protocol::config::LOOPBACK_ZENOH_JSON5)
+        .with_context(|| format!("cannot write {}", zenoh_file.display()))?;
     let endpoint = free_tcp_endpoint()?;
-    let bus =
-        Bus::open(uav_protocol::config::zenoh_config(None, &[], std::slice::from_ref(&endpoint))?).await?;
+    let config = uav_protocol::config::zenoh_config(Some(&zenoh_file), &[], std::slice::from_ref(&endpoint))?;
+    let bus = Bus::open(config).await?;
     let _ground_token = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
     let clock = bus.sim_clock().await?;
     // Everything the flight puts on the network goes into the recording, from before the
@@ -307,7 +313,12 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         }
         None => None,
     };
-    let connect = ["--connect".to_string(), endpoint.clone()];
+    let connect = [
+        "--zenoh-config".to_string(),
+        zenoh_file.display().to_string(),
+        "--connect".to_string(),
+        endpoint.clone(),
+    ];
     let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![
         "--world".to_string(),

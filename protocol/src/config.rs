@@ -8,6 +8,10 @@ use serde::de::DeserializeOwned;
 /// Zenoh configuration every binary uses unless told otherwise.
 pub const DEFAULT_ZENOH_JSON5: &str = include_str!("../../config/zenoh/default.json5");
 
+/// Zenoh configuration of a closed flight on one machine: loopback, no multicast scouting, so
+/// only processes given each other's endpoint meet (`config/zenoh/loopback.json5`).
+pub const LOOPBACK_ZENOH_JSON5: &str = include_str!("../../config/zenoh/loopback.json5");
+
 /// A configuration that could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {

@@ -18,13 +18,15 @@ pub fn free_udp_port() -> std::io::Result<u16> {
 
 /// A loopback-only Zenoh configuration listening on `listen` and connecting to `connect`.
 pub fn loopback_config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, ConfigError> {
-    let test_json5 = include_str!("../../config/zenoh/test.json5");
-    let mut config = zenoh::Config::from_json5(test_json5)
-        .map_err(|e| ConfigError::Parse { file: "config/zenoh/test.json5".into(), reason: e.to_string() })?;
+    let loopback_json5 = crate::config::LOOPBACK_ZENOH_JSON5;
+    let mut config = zenoh::Config::from_json5(loopback_json5).map_err(|e| ConfigError::Parse {
+        file: "config/zenoh/loopback.json5".into(),
+        reason: e.to_string(),
+    })?;
     let set = |config: &mut zenoh::Config, key: &str, v: &[String]| {
         config
             .insert_json5(key, &serde_json::to_string(v).unwrap_or_default())
-            .map_err(|e| ConfigError::invalid("config/zenoh/test.json5", key, e.to_string()))
+            .map_err(|e| ConfigError::invalid("config/zenoh/loopback.json5", key, e.to_string()))
     };
     set(&mut config, "listen/endpoints", listen)?;
     set(&mut config, "connect/endpoints", connect)?;

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from conftest import ROOT, free_tcp_port, free_udp_port
 
-ZENOH = str(ROOT / "config/zenoh/test.json5")
+ZENOH = str(ROOT / "config/zenoh/loopback.json5")
 WORLD = str(ROOT / "config/worlds/arena_5x5.json")
 TRIGGER_HASH = "RIHS01_eeff2cd6fa5ad9d27cdf4dec64818317839b62f212a91e6b5304b634b2062c5f"
 

@@ -18,9 +18,48 @@ pub(crate) fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// A stranger on this host with the embedded default configuration (multicast scouting on), as a
+/// second demo or a curious peer would be: it listens on `uav/**` and `sim/**` until `stop`, and
+/// returns how many samples it heard.
+fn stranger(stop: std::sync::mpsc::Receiver<()>) -> std::thread::JoinHandle<u64> {
+    std::thread::Builder::new()
+        .name("stranger".into())
+        .spawn(move || {
+            let runtime =
+                tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+            runtime.block_on(async move {
+                let config = uav_protocol::config::zenoh_config(None, &[], &[]).unwrap();
+                let bus = uav_protocol::Bus::open(config).await.unwrap();
+                let qos = uav_protocol::keys::Qos::Reliable;
+                let (uav, sim) = (
+                    bus.raw_subscriber("uav/**", qos).await.unwrap(),
+                    bus.raw_subscriber("sim/**", qos).await.unwrap(),
+                );
+                let mut heard = 0;
+                // Bounded by the demo's own timeout; the test ends it sooner.
+                for _ in 0..3_000 {
+                    if stop.try_recv().is_ok() {
+                        break;
+                    }
+                    while let Ok(Some(_)) = uav.try_recv() {
+                        heard += 1;
+                    }
+                    while let Ok(Some(_)) = sim.try_recv() {
+                        heard += 1;
+                    }
+                    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                }
+                heard
+            })
+        })
+        .unwrap()
+}
+
 #[test]
 fn demo_runs_sim_drone_and_ground_as_processes() {
     let _alone = alone();
+    let (stop_stranger, stopped) = std::sync::mpsc::sync_channel(1);
+    let stranger = stranger(stopped);
     let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/missions/arena.toml");
@@ -42,6 +81,10 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(output.status.success(), "demo failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    stop_stranger.send(()).unwrap();
+    // The demo's processes meet by the endpoint the demo gives them, and nobody else does: two
+    // demos on one host must not fly on each other's battery.
+    assert_eq!(stranger.join().unwrap(), 0, "a peer found by scouting heard the demo");
     let status: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
     let drone = &status["drones"][0];
@@ -236,7 +279,7 @@ fn binaries_explain_bad_input() {
     assert_eq!(out.status.code(), Some(2), "clap usage errors exit 2");
     // Mission control with no drone around: a clear answer, not a hang. (Peer mode on a test-only
     // config: nothing else on this machine can answer.)
-    let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/test.json5");
+    let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/loopback.json5");
     let out = Command::new(bin("uav-ground")).args(["--zenoh-config", zenoh, "stop"]).output().unwrap();
     assert!(!out.status.success());
     assert!(
