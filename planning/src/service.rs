@@ -187,7 +187,7 @@ impl Node for PlannerNode {
     fn on_message(&mut self, now_ns: StampNs, envelope: &Envelope, out: &mut Outbox) {
         match envelope.decode::<msg::MapDelta>() {
             Ok(delta) => self.mirror.follow_in(&delta, &self.id, now_ns, SNAPSHOT, out),
-            Err(e) => tracing::warn!("planner: {}: {e}", envelope.key),
+            Err(e) => uav_protocol::bus::note_malformed(&envelope.key, &e),
         }
     }
 
@@ -200,7 +200,10 @@ impl Node for PlannerNode {
     fn on_query(&mut self, _now_ns: StampNs, request: &Envelope, id: RequestId, out: &mut Outbox) -> Answer {
         let req = match request.decode::<PlanRequest>() {
             Ok(r) => r,
-            Err(e) => return Answer::Refuse(format!("not a plan request: {e}")),
+            Err(e) => {
+                uav_protocol::bus::note_malformed(&request.key, &e);
+                return Answer::Refuse(format!("not a plan request: {e}"));
+            }
         };
         let job = match self.service.job(&self.bounds, &req, self.deterministic) {
             Ok(job) => job,

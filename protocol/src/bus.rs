@@ -544,6 +544,22 @@ impl RawSubscriber {
     }
 }
 
+/// Samples and requests that did not decode, in this process.
+static MALFORMED_INPUTS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How many samples and requests this process's nodes received that did not decode (health
+/// reports it).
+pub fn malformed_inputs() -> u64 {
+    MALFORMED_INPUTS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Logs a sample or request on `key` that did not decode and counts it ([`malformed_inputs`]): the
+/// one thing to do with bad input, besides skipping or refusing it.
+pub fn note_malformed(key: &str, error: &dyn std::fmt::Display) {
+    MALFORMED_INPUTS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tracing::warn!("malformed input on {key}: {error}");
+}
+
 /// A received message with the key it came on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Received<T> {
@@ -573,7 +589,7 @@ impl<T: Message> Subscriber<T> {
         loop {
             match self.recv().await {
                 Err(e @ BusError::Closed(_)) => return Err(e),
-                Err(e) => tracing::warn!("{}: {e}", self.raw.key()),
+                Err(e) => note_malformed(self.raw.key(), &e),
                 ok => return ok,
             }
         }
@@ -594,7 +610,7 @@ impl<T: Message> Subscriber<T> {
                 match self.try_recv() {
                     Ok(next) => return next,
                     Err(BusError::Closed(_)) => return None,
-                    Err(e) => tracing::warn!("{}: {e}", self.raw.key()),
+                    Err(e) => note_malformed(self.raw.key(), &e),
                 }
             }
         })
@@ -701,6 +717,7 @@ impl<Req: Message, Rep: Message> Queryable<Req, Rep> {
             Ok(req) => Ok((req, Responder { request, _reply: std::marker::PhantomData })),
             Err(e) => {
                 // Tell the caller why instead of leaving it to time out; the error is returned too.
+                note_malformed(&request.envelope.key, &e);
                 let _ = request.reply_err(&e.to_string()).await;
                 Err(e)
             }

@@ -163,14 +163,21 @@ fn holds_and_resumes_in_every_phase_in_lockstep() {
 fn malformed_input_on_every_key_and_service_leaves_the_mission_flying_in_lockstep() {
     let (world_file, mission_file, mut m) = mission("arena_5x5.json", "arena.toml", 900.0);
     m.hostile_from_s = Some(20.0);
+    let before = uav_protocol::bus::malformed_inputs();
     let run = fly(&m).unwrap();
     let sent = run.hostile;
-    println!("lockstep: {:.1} s simulated in {:.1} s; hostile: {sent:?}", run.sim_s, run.wall_s);
+    // Counted as health reports it (this process's nodes, the drone's and the observers' alike).
+    let counted = uav_protocol::bus::malformed_inputs() - before;
+    println!(
+        "lockstep: {:.1} s simulated in {:.1} s; hostile: {sent:?}; counted {counted}",
+        run.sim_s, run.wall_s
+    );
     assert!(run.result.failures.is_empty(), "{:?}", run.result.failures);
     let json = serde_json::to_value(&run.result).unwrap();
     crate::processes::check_inspections(&json, &world_file, &mission_file);
     let rounds = (run.sim_s - 20.0).floor() as u64;
     assert!(sent.samples >= 100 * rounds && sent.requests >= 12 * rounds, "it pestered: {sent:?}");
+    assert!(counted >= 10 * rounds, "malformed input counted: {counted}");
     // Every request but the snapshot's (which carries nothing to read) is refused or unanswered.
     assert!(sent.refused >= sent.requests - sent.requests / 5, "{sent:?}");
 }

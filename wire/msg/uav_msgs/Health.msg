@@ -17,3 +17,6 @@ uint64 dropped_frames
 uint64 detection_frames
 uint64 detection_skipped_frames
 uint64 markers_detected
+# Samples and requests this process's nodes received that did not decode: logged, skipped or
+# refused, and counted here (anyone on the network may send them).
+uint64 malformed_inputs

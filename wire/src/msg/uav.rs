@@ -616,6 +616,8 @@ pub struct Health {
     pub detection_skipped_frames: u64,
     /// Markers it found, all images together.
     pub markers_detected: u64,
+    /// Samples and requests the process's nodes received that did not decode.
+    pub malformed_inputs: u64,
 }
 
 /// `uav_msgs/msg/InspectionCapture`.

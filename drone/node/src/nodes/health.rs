@@ -96,6 +96,7 @@ impl HealthNode {
             detection_frames: self.detection.as_ref().map_or(0, |d| d.processed_frames.load(Relaxed)),
             detection_skipped_frames: self.detection.as_ref().map_or(0, |d| d.skipped_frames.load(Relaxed)),
             markers_detected: self.detection.as_ref().map_or(0, |d| d.markers.load(Relaxed)),
+            malformed_inputs: uav_protocol::bus::malformed_inputs(),
         }
     }
 }

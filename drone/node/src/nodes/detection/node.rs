@@ -16,6 +16,7 @@ use uav_autonomy::plan::env::{DroneShape, Environment, UnknownPolicy, Validity};
 use uav_autonomy::pose_buffer::PoseBuffer;
 use uav_autonomy::world::Bounds;
 use uav_planning::mirror::MapMirror;
+use uav_protocol::bus::note_malformed;
 use uav_protocol::clock::{StampNs, secs_to_ns};
 use uav_protocol::keys::{self, Id, Key};
 use uav_protocol::msg::{self, CameraInfo, Image, MarkerDetectionArray, PoseStamped};
@@ -230,7 +231,7 @@ fn on<T: Message>(key: &Key<T>, envelope: &Envelope) -> Option<T> {
     if envelope.key != key.as_str() {
         return None;
     }
-    envelope.decode().map_err(|e| tracing::warn!("detection: {}: {e}", envelope.key)).ok()
+    envelope.decode().map_err(|e| note_malformed(&envelope.key, &e)).ok()
 }
 
 impl Node for DetectionNode {

@@ -96,11 +96,11 @@ pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -
                         fc.set_setpoint(Some(s.msg)).await.map_err(FcNodeError::Link)?;
                     }
                 }
-                Err(e) => tracing::warn!("fc: bad setpoint sample: {e}"),
+                Err(e) => uav_protocol::bus::note_malformed(keys::setpoint(&id).as_str(), &e),
             },
             sample = vision.recv() => match sample {
                 Ok(s) => fc.send_vision(s.msg).await.map_err(FcNodeError::Link)?,
-                Err(e) => tracing::warn!("fc: bad VIO sample: {e}"),
+                Err(e) => uav_protocol::bus::note_malformed(keys::vio_odom(&id).as_str(), &e),
             },
             request = commands.recv() => match request {
                 Ok((cmd, request)) => {

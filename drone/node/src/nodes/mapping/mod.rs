@@ -254,7 +254,7 @@ impl Node for MappingNode {
 
     fn on_message(&mut self, _now_ns: StampNs, envelope: &Envelope, _out: &mut Outbox) {
         let key = envelope.key.as_str();
-        let bad = |e: BusError| tracing::warn!("mapping: {key}: {e}");
+        let bad = |e: BusError| uav_protocol::bus::note_malformed(key, &e);
         if key == self.pose.as_str() {
             match envelope.decode::<msg::PoseStamped>() {
                 Ok(m) => {
