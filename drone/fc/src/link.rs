@@ -1,10 +1,11 @@
 //! The MAVLink connection by URL and the task that runs an [`FcClient`] on it.
 //!
-//! URLs as MAVSDK and PX4 users write them: `udpin://0.0.0.0:14540` (listen; replies go to the last
-//! sender), `udpout://127.0.0.1:14580`, `tcp://127.0.0.1:5760`, `serial:///dev/ttyACM0:921600`;
+//! URLs as MAVSDK and PX4 users write them: `udpin://0.0.0.0:14540` (listen; pinned to the first
+//! sender, [`udpin`]), `udpout://127.0.0.1:14580`, `tcp://127.0.0.1:5760`, `serial:///dev/ttyACM0:921600`;
 //! and `memory://NAME`, a link a lockstep host registered in this process ([`memory`]).
 
 pub mod memory;
+pub mod udpin;
 
 use std::sync::Arc;
 
@@ -73,6 +74,7 @@ pub struct Connection(Transport);
 enum Transport {
     Mavlink(Box<mavlink::AsyncConnection<MavMessage>>),
     Memory(memory::ClientEnd),
+    UdpIn(Box<udpin::PinnedUdp>),
 }
 
 impl Connection {
@@ -80,6 +82,7 @@ impl Connection {
         match &self.0 {
             Transport::Mavlink(c) => c.recv().await,
             Transport::Memory(c) => Ok(c.recv().await),
+            Transport::UdpIn(c) => c.recv().await,
         }
     }
 
@@ -91,6 +94,15 @@ impl Connection {
         match &self.0 {
             Transport::Mavlink(c) => c.send(header, msg).await,
             Transport::Memory(c) => Ok(c.send(*header, msg)),
+            Transport::UdpIn(c) => c.send(header, msg).await,
+        }
+    }
+
+    /// The pinned listening link, if this is one (for its counters).
+    pub fn udpin(&self) -> Option<&udpin::PinnedUdp> {
+        match &self.0 {
+            Transport::UdpIn(c) => Some(c),
+            _ => None,
         }
     }
 }
@@ -106,6 +118,12 @@ pub async fn open(url: &str, signing_key: Option<[u8; 32]>) -> Result<Arc<Connec
         return Ok(Arc::new(Connection(Transport::Memory(end))));
     }
     let address = to_mavlink_address(url)?;
+    if let Some(listen) = address.strip_prefix("udpin:") {
+        let link = udpin::PinnedUdp::bind(listen, signing_key)
+            .await
+            .map_err(|source| LinkError::Open { url: url.to_string(), source })?;
+        return Ok(Arc::new(Connection(Transport::UdpIn(Box::new(link)))));
+    }
     let mut conn = mavlink::connect_async::<MavMessage>(&address)
         .await
         .map_err(|source| LinkError::Open { url: url.to_string(), source })?;
