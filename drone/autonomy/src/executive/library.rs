@@ -256,26 +256,55 @@ impl TaskLibrary {
         if !(0.0..=3600.0).contains(&self.retry_delay_s) {
             return Err(("retry_delay_s".into(), "retry_delay_s must be within 0..=3600".into()));
         }
-        // No task may contain itself.
-        let mut path = Vec::new();
-        self.acyclic(&self.root, &mut path)
+        // No task may contain itself, and the tree it expands to is bounded.
+        let mut sizes = BTreeMap::new();
+        let (instances, depth) = self.expanded(&self.root, &mut Vec::new(), &mut sizes)?;
+        if instances > MAX_INSTANCES || depth > MAX_DEPTH {
+            return Err((
+                format!("[task.{}]", self.root),
+                format!(
+                    "the mission expands to {instances} task instances, {depth} deep: at most {MAX_INSTANCES} and {MAX_DEPTH} (do tasks list each other more than once?)"
+                ),
+            ));
+        }
+        Ok(())
     }
 
-    fn acyclic<'a>(&'a self, name: &'a str, path: &mut Vec<&'a str>) -> Result<(), (String, String)> {
+    /// The size of the tree `name` expands to (instances, depth, saturating), each task's
+    /// computed once: a walk of the expanded tree itself would take 2^40 steps for 40 tasks that
+    /// each list the next twice. `path` is the walk's current branch, for the cycle it finds.
+    fn expanded<'a>(
+        &'a self,
+        name: &'a str,
+        path: &mut Vec<&'a str>,
+        sizes: &mut BTreeMap<&'a str, (u64, usize)>,
+    ) -> Result<(u64, usize), (String, String)> {
+        if let Some(&size) = sizes.get(name) {
+            return Ok(size);
+        }
         if path.contains(&name) {
             return Err((
                 format!("[task.{name}]"),
-                format!("task `{name}` contains itself: {}", path.join(" > ")),
+                format!("task `{name}` contains itself: {} > {name}", path.join(" > ")),
             ));
         }
         path.push(name);
+        let (mut instances, mut depth) = (1u64, 1usize);
         for sub in &self.tasks[name].subtasks {
-            self.acyclic(sub, path)?;
+            let (n, d) = self.expanded(sub, path, sizes)?;
+            instances = instances.saturating_add(n);
+            depth = depth.max(d.saturating_add(1));
         }
         path.pop();
-        Ok(())
+        sizes.insert(name, (instances, depth));
+        Ok((instances, depth))
     }
 }
+
+/// Most task instances a mission may expand to (each a node of the executive's tree).
+pub const MAX_INSTANCES: u64 = 10_000;
+/// Deepest a mission's task tree may be.
+pub const MAX_DEPTH: usize = 32;
 
 fn valid_char(c: char) -> bool {
     c.is_ascii_alphanumeric() || c == '_'

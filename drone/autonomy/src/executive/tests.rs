@@ -212,3 +212,27 @@ fn bad_files_name_the_line_and_the_reason() {
         assert!(e.to_string().starts_with(&format!("m.toml:{line}: ")), "{e}");
     }
 }
+
+/// Forty tasks that each list the next twice expand to 2^40 instances: refused at once (the
+/// check itself walked all of them before), with the size and the limit; a chain 40 deep is too.
+#[test]
+fn a_mission_that_expands_without_bound_is_refused() {
+    use std::fmt::Write as _;
+
+    use crate::executive::library::{MAX_DEPTH, MAX_INSTANCES};
+    let file = |subtasks: &dyn Fn(usize) -> String| {
+        let mut text = String::from("name = \"x\"\nroot = \"t0\"\n");
+        for i in 0..40 {
+            let _ = writeln!(text, "[task.t{i}]\nsubtasks = [{}]", subtasks(i + 1));
+        }
+        text.push_str("[task.t40]\nbehaviour = \"land\"\n");
+        text
+    };
+    let doubled = file(&|next| format!("\"t{next}\", \"t{next}\""));
+    let e = TaskLibrary::parse(&doubled, "m.toml").unwrap_err();
+    assert!(e.reason.contains(&format!("at most {MAX_INSTANCES}")), "{e}");
+    assert!(e.reason.contains("2199023255551 task instances"), "{e}");
+    let deep = file(&|next| format!("\"t{next}\""));
+    let e = TaskLibrary::parse(&deep, "m.toml").unwrap_err();
+    assert!(e.reason.contains(&format!("41 deep: at most {MAX_INSTANCES} and {MAX_DEPTH}")), "{e}");
+}
