@@ -74,13 +74,6 @@ impl MapMirror {
         }
     }
 
-    /// Applies a delta from the wire and, if that left the mirror out of step, catches up; true if
-    /// a snapshot changed the map.
-    pub async fn follow(&mut self, m: &msg::MapDelta, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
-        self.apply(m);
-        self.catch_up(bus, id, now_ns).await
-    }
-
     /// Out of step: fetches a snapshot from drone `id` (at most every half second); true if the
     /// map changed.
     pub async fn catch_up(&mut self, bus: &Bus, id: &Id, now_ns: StampNs) -> bool {
@@ -96,8 +89,8 @@ impl MapMirror {
 
     /// True if the mirror is out of step and may ask for a snapshot now (at most every half
     /// second): the caller then sends the request, with [`SNAPSHOT_TIMEOUT`], and hands the reply
-    /// to [`MapMirror::take_snapshot`]. The same catch-up as [`MapMirror::catch_up`], for a node
-    /// whose host sends its requests.
+    /// to [`MapMirror::take_snapshot`]. [`MapMirror::catch_up`] and [`MapMirror::follow_in`] are
+    /// built on it.
     pub fn snapshot_due(&mut self, now_ns: StampNs) -> bool {
         if self.synced || now_ns < self.next_snapshot_ns {
             return false;
@@ -106,7 +99,7 @@ impl MapMirror {
         true
     }
 
-    /// [`MapMirror::follow`] for a [`uav_protocol::Node`]: applies the delta and, out of step, queues
+    /// For a [`uav_protocol::Node`]: applies the delta and, out of step, queues
     /// drone `id`'s snapshot request with `token`; the reply goes to [`MapMirror::on_snapshot`].
     pub fn follow_in(&mut self, m: &msg::MapDelta, id: &Id, now_ns: StampNs, token: u64, out: &mut Outbox) {
         self.apply(m);

@@ -126,16 +126,13 @@ impl DetectionNode {
     fn on_image(&mut self, image: Image, out: &mut Outbox) {
         let stamp = image.header.stamp.as_ns();
         let Some(camera) = self.camera else { return };
-        let Some(mut perception) = self.perception.take() else {
-            // Hosts return the work's result before the next event; counted, never expected.
-            self.stats.skipped_frames.fetch_add(1, Ordering::Relaxed);
-            return;
-        };
-        if stamp < self.next_frame_ns {
-            self.perception = Some(perception);
+        // Over the rate, or (never expected: hosts return the work's result before the next event)
+        // while the last image's search still holds the perception.
+        if stamp < self.next_frame_ns || self.perception.is_none() {
             self.stats.skipped_frames.fetch_add(1, Ordering::Relaxed);
             return;
         }
+        let Some(mut perception) = self.perception.take() else { return };
         self.next_frame_ns = stamp.saturating_add(self.period_ns);
         let body = self.poses.at(stamp as i64).ok();
         let depth = paired_depth(&self.depth_frames, stamp, &self.poses, &self.cameras.body_from_depth);

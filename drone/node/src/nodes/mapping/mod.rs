@@ -193,14 +193,11 @@ impl MappingNode {
     }
 
     fn integrate_next(&mut self, now_ns: StampNs, out: &mut Outbox) {
-        if now_ns < self.schedule.integrate_wake_ns() {
+        if now_ns < self.schedule.integrate_wake_ns() || self.integrator.is_none() {
             return;
         }
+        let Some(frame) = self.frames.pop_front() else { return };
         let Some(mut integrator) = self.integrator.take() else { return };
-        let Some(frame) = self.frames.pop_front() else {
-            self.integrator = Some(integrator);
-            return;
-        };
         let (k, poses) = (self.intrinsics, self.poses.clone());
         out.compute(INTEGRATE, move || -> Integrated {
             let frame_ns = frame.header.stamp.as_ns();

@@ -370,15 +370,9 @@ async fn preemptible(
         tokio::select! {
             biased;
             r = &mut behaviour => return Ok(r.into()),
-            t = mind.targets_in.recv() => {
-                let t = match t {
-                    Ok(t) => t,
-                    Err(BusError::Closed(_)) => return Ok((&mut behaviour).await.into()),
-                    Err(e) => {
-                        tracing::warn!("mission: targets: {e}");
-                        continue;
-                    }
-                };
+            t = mind.targets_in.recv_valid() => {
+                // Closed: no more targets; the behaviour runs to its end.
+                let Ok(t) = t else { return Ok((&mut behaviour).await.into()) };
                 mind.add_target(&t.msg);
                 if let Decision::Start(b) = mind.step() {
                     return Err(b);
@@ -473,13 +467,11 @@ async fn run(nav: &mut Navigator, camera: &mut Camera, mind: &mut Mind, a: &Assi
 /// says so until a new command).
 async fn taken_over(fc_state: &Subscriber<FcState>) -> String {
     loop {
-        match fc_state.recv().await {
+        match fc_state.recv_valid().await {
             Ok(s) if s.msg.status_text.contains(SAFETY_ACTION) => return s.msg.status_text,
             Ok(_) => {}
             // Without the fc node's state there is nothing to watch; the flight goes on.
-            Err(BusError::Closed(_)) => std::future::pending::<()>().await,
-            // A malformed sample (anyone may put one) must not end the watch.
-            Err(e) => tracing::warn!("mission: fc state: {e}"),
+            Err(_) => std::future::pending::<()>().await,
         }
     }
 }
