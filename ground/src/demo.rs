@@ -22,7 +22,8 @@ use nix::unistd::Pid;
 use tokio::process::{Child, Command};
 use uav_protocol::keys;
 use uav_protocol::msg::{Collision, CommandKind, PoseStamped};
-use uav_protocol::testing::{free_tcp_endpoint, free_udp_port};
+use uav_protocol::security::{self, Transport};
+use uav_protocol::testing::free_udp_port;
 use uav_protocol::{Bus, Clock, Id};
 
 use uav_autonomy::fleet::Area;
@@ -63,6 +64,8 @@ pub struct DemoOptions {
     pub drones: usize,
     /// Also serve the flight live to Foxglove on this port (`crate::foxglove_live`).
     pub foxglove_port: Option<u16>,
+    /// Plain TCP on loopback instead of mutual TLS with keys made for the flight.
+    pub insecure: bool,
 }
 
 /// Most drones one demo flies (each is a process with its own cameras: the machine sets the limit).
@@ -186,6 +189,16 @@ async fn stop(child: &mut Child, grace: Duration) {
     }
 }
 
+/// The flight's Zenoh configuration for its processes: the closed loopback one, connecting to the
+/// demo's `endpoint`.
+fn flight_zenoh_json5(endpoint: &str) -> String {
+    let base = uav_protocol::config::LOOPBACK_ZENOH_JSON5.trim_end();
+    let body = base.strip_suffix('}').unwrap_or(base);
+    format!(
+        "{body}  // The demo's endpoint, where every process of this flight meets.\n  connect: {{ endpoints: [\"{endpoint}\"] }},\n}}\n"
+    )
+}
+
 /// Left out of the demo's recording (see `run`).
 pub const RECORD_EXCLUDE: [&str; 2] = ["uav/*/sensor/depth", "uav/*/sensor/rgb"];
 
@@ -208,14 +221,30 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let mission = uav_autonomy::executive::Mission::parse(&mission_text, &origin)?;
     let fleet = fleet(&world, opts.drones)?;
     std::fs::create_dir_all(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
-    // The flight's own network: its processes meet at the demo's endpoint with scouting off, so
-    // two demos on one host (or a stranger on it) never hear each other. The file stays beside the
-    // recording: it says how the flight's processes met.
+    // The flight's own network: its processes meet at the demo's endpoint with scouting off, over
+    // mutual TLS with keys made for this flight (unless --insecure), so two demos on one host (or a
+    // stranger on it) never hear each other. The file stays beside the recording: it says how the
+    // flight's processes met.
+    let endpoint = format!("quic/127.0.0.1:{}", free_udp_port()?);
     let zenoh_file = opts.out.join("zenoh.json5");
-    std::fs::write(&zenoh_file, uav_protocol::config::LOOPBACK_ZENOH_JSON5)
+    std::fs::write(&zenoh_file, flight_zenoh_json5(&endpoint))
         .with_context(|| format!("cannot write {}", zenoh_file.display()))?;
-    let endpoint = free_tcp_endpoint()?;
-    let config = uav_protocol::config::zenoh_config(Some(&zenoh_file), &[], std::slice::from_ref(&endpoint))?;
+    let keys_dir = opts.out.join("keys");
+    let transport = if opts.insecure {
+        Transport::Insecure
+    } else {
+        let mut members = vec![security::GROUND.to_string(), security::SIM.to_string()];
+        members.extend(fleet.iter().map(|d| security::drone_identity(d.id.as_str())));
+        crate::keys::ensure(&keys_dir, &members)?;
+        Transport::Secure { keys: keys_dir.clone(), identity: security::GROUND.to_string() }
+    };
+    let config = uav_protocol::config::zenoh_config_from(
+        uav_protocol::config::LOOPBACK_ZENOH_JSON5,
+        "the demo's zenoh configuration",
+        &[],
+        std::slice::from_ref(&endpoint),
+        &transport,
+    )?;
     let bus = Bus::open(config).await?;
     let _ground_token = bus.liveliness_token(&keys::ground_alive(&Id::new("ground")?)).await?;
     let clock = bus.sim_clock().await?;
@@ -313,12 +342,11 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
         }
         None => None,
     };
-    let connect = [
-        "--zenoh-config".to_string(),
-        zenoh_file.display().to_string(),
-        "--connect".to_string(),
-        endpoint.clone(),
-    ];
+    let mut connect = vec!["--zenoh-config".to_string(), zenoh_file.display().to_string()];
+    match &transport {
+        Transport::Insecure => connect.push("--insecure".into()),
+        Transport::Secure { keys, .. } => connect.extend(["--keys".to_string(), keys.display().to_string()]),
+    }
     let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![
         "--world".to_string(),
@@ -795,6 +823,7 @@ mod tests {
             ground_planner_s: None,
             drones: 1,
             foxglove_port: None,
+            insecure: false,
         }
     }
 

@@ -14,6 +14,7 @@ pub mod findings;
 pub mod foxglove;
 pub mod foxglove_live;
 pub mod json;
+pub mod keys;
 pub mod plan_host;
 pub mod plot;
 pub mod record;

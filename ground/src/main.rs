@@ -11,6 +11,7 @@ use uav_protocol::Bus;
 use uav_protocol::cli::{CommonArgs, exit_code, init_logging};
 use uav_protocol::config::load_validated;
 use uav_protocol::msg::CommandKind;
+use uav_protocol::security;
 
 /// Ground station of the inspection drones: status, mission control, recording, viewing, demo.
 #[derive(Debug, Parser)]
@@ -165,6 +166,12 @@ enum Command {
         /// The repaired file.
         out: PathBuf,
     },
+    /// The fleet's keys for mutual TLS: its certificate authority and one identity per member.
+    /// Every process proves who it is with them; --insecure goes without, on loopback only.
+    Keys {
+        #[command(subcommand)]
+        action: KeysAction,
+    },
     /// Start the simulator and a drone on loopback, fly the exploration mission, stop them.
     Demo {
         /// World file in the shared schema.
@@ -214,6 +221,34 @@ enum Command {
     },
 }
 
+/// What `keys` does. The folder is --keys (default `$UAV_KEYS`, else ~/.config/uav-inspection/keys).
+#[derive(Debug, Subcommand)]
+enum KeysAction {
+    /// A new fleet: its authority, the ground station (`ground`), the simulator (`sim`) and drones
+    /// `uav1`..`uavN`. A drone needs ca.crt and its own uav<ID>.crt and uav<ID>.key; ca.key stays here.
+    Init {
+        /// Drones to make identities for (ids 1..=N).
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        drones: u32,
+    },
+    /// One more drone, `uav<ID>`, signed by the fleet's authority.
+    AddDrone {
+        /// The drone's id.
+        id: uav_protocol::keys::Id,
+        /// Replace an identity of that name (a renewal, or a lost key).
+        #[arg(long)]
+        force: bool,
+    },
+    /// Any other member (an observer, a second ground station), signed by the fleet's authority.
+    Add {
+        /// The member's name (its certificate's common name, which access control matches).
+        name: String,
+        /// Replace an identity of that name.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
 /// Which drone, and how long to wait for its answer.
 #[derive(Debug, Clone, clap::Args)]
 struct Target {
@@ -242,7 +277,7 @@ async fn command(
     if !(target.timeout_s.is_finite() && target.timeout_s > 0.0) {
         anyhow::bail!("--timeout-s {}: must be a positive number of seconds", target.timeout_s);
     }
-    let bus = Bus::open(common.zenoh_config()?).await?;
+    let bus = Bus::open(common.zenoh_config(security::GROUND)?).await?;
     let result = async {
         let id = control::pick_drone(&bus, target.drone.as_deref()).await?;
         let ack =
@@ -261,7 +296,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let config = load_validated::<RawGroundConfig>(cli.common.config.as_deref())?;
     match cli.command {
         Command::Status { json } => {
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             let drones =
                 status::collect(&bus, uav_protocol::clock::duration_s(config.status_listen_s)).await?;
             if json {
@@ -287,7 +322,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let world = world.map(|w| uav_autonomy::world::World::load(&w)).transpose()?;
             let file = std::fs::File::create(&out)
                 .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             // A ground station while it records or shows: the drones see their link to it.
             let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&cli.common.id)).await?;
             let stats = uav_ground::record::record(
@@ -319,7 +354,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let file = std::fs::File::open(&input)
                 .map_err(|e| anyhow::anyhow!("{}: cannot open: {e}", input.display()))?;
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             let done = uav_ground::replay::replay(&bus, std::io::BufReader::new(file), &keys, speed, async {
                 let mut signal = uav_protocol::cli::shutdown_signal();
                 let _ = signal.wait_for(|stop| *stop).await;
@@ -364,7 +399,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let world = world.map(|w| uav_autonomy::world::World::load(&w)).transpose()?;
             let opts = uav_ground::view::ViewOptions { sink, world, image_rate_hz };
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             // A ground station while it records or shows: the drones see their link to it.
             let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&cli.common.id)).await?;
             let logged = uav_ground::view::run(&bus, &opts, stopped_or_after(duration_s)).await;
@@ -373,7 +408,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Foxglove { host, port, keys, world, duration_s } => {
             let world = world.map(|w| uav_autonomy::world::World::load(&w)).transpose()?;
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&cli.common.id)).await?;
             let opts = uav_ground::foxglove_live::LiveOptions { host: host.clone(), port, keys, world };
             let served = uav_ground::foxglove_live::serve(
@@ -413,7 +448,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let world = uav_autonomy::world::World::load(&world)?;
             let drones =
                 drones.iter().map(|d| uav_protocol::Id::new(d.clone())).collect::<Result<Vec<_>, _>>()?;
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             let gid = cli.common.id.clone();
             let _token = bus.liveliness_token(&uav_protocol::keys::ground_alive(&gid)).await?;
             let clock = uav_protocol::Clock::real();
@@ -432,7 +467,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             served.await??;
         }
         Command::Watch => {
-            let bus = Bus::open(cli.common.zenoh_config()?).await?;
+            let bus = Bus::open(cli.common.zenoh_config(security::GROUND)?).await?;
             let result = uav_ground::watch::run(&bus, async {
                 let _ = tokio::signal::ctrl_c().await;
             })
@@ -454,6 +489,23 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Hold(t) => command(&cli.common, CommandKind::Hold, String::new(), &t).await?,
         Command::Resume(t) => command(&cli.common, CommandKind::Resume, String::new(), &t).await?,
         Command::Land(t) => command(&cli.common, CommandKind::Land, String::new(), &t).await?,
+        Command::Keys { action } => {
+            let dir = cli.common.keys_dir();
+            let written = match action {
+                KeysAction::Init { drones } => {
+                    let mut members = vec![security::GROUND.to_string(), security::SIM.to_string()];
+                    members.extend((1..=drones).map(|id| security::drone_identity(&id.to_string())));
+                    uav_ground::keys::init(&dir, &members)?
+                }
+                KeysAction::AddDrone { id, force } => {
+                    uav_ground::keys::add(&dir, &security::drone_identity(id.as_str()), force)?
+                }
+                KeysAction::Add { name, force } => uav_ground::keys::add(&dir, &name, force)?,
+            };
+            for path in written {
+                println!("{}", path.display());
+            }
+        }
         Command::Demo {
             world,
             speed,
@@ -483,6 +535,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 ground_planner_s,
                 drones,
                 foxglove_port,
+                insecure: cli.common.insecure,
             };
             demo::run(&opts).await?;
         }

@@ -6,6 +6,7 @@ use tokio::sync::watch;
 
 use crate::config::{self, ConfigError};
 use crate::keys::Id;
+use crate::security::Transport;
 
 /// Arguments every binary accepts.
 #[derive(Debug, Clone, clap::Args)]
@@ -25,13 +26,56 @@ pub struct CommonArgs {
     /// This process's id in the key space: the drone id (`uav/<id>/...`) or the ground id.
     #[arg(long, value_name = "ID", default_value = "1", global = true)]
     pub id: Id,
+    /// The fleet's keys folder (`uav-ground keys init`); default `$UAV_KEYS`, else
+    /// `~/.config/uav-inspection/keys`.
+    #[arg(long, value_name = "DIR", env = "UAV_KEYS", global = true)]
+    pub keys: Option<PathBuf>,
+    /// The member of the fleet this process is (its certificate in --keys); default: `ground` for
+    /// the ground station, `sim` for the simulator, `uav<id>` for a drone.
+    #[arg(long, value_name = "NAME", global = true)]
+    pub identity: Option<String>,
+    /// Plain TCP instead of mutual TLS, on loopback only: for development, never for a flight.
+    #[arg(long, global = true)]
+    pub insecure: bool,
 }
 
 impl CommonArgs {
-    /// The Zenoh configuration these arguments describe.
-    pub fn zenoh_config(&self) -> Result<zenoh::Config, ConfigError> {
-        config::zenoh_config(self.zenoh_config.as_deref(), &self.connect, &self.listen)
+    /// The Zenoh configuration these arguments describe, for a process that is fleet member
+    /// `member` unless `--identity` says otherwise.
+    pub fn zenoh_config(&self, member: &str) -> Result<zenoh::Config, ConfigError> {
+        config::zenoh_config(
+            self.zenoh_config.as_deref(),
+            &self.connect,
+            &self.listen,
+            &self.transport(member),
+        )
     }
+
+    /// How this process meets its peers: mutual TLS as `member` (or `--identity`), or `--insecure`.
+    pub fn transport(&self, member: &str) -> Transport {
+        if self.insecure {
+            return Transport::Insecure;
+        }
+        Transport::Secure {
+            keys: self.keys_dir(),
+            identity: self.identity.clone().unwrap_or_else(|| member.to_string()),
+        }
+    }
+
+    /// The fleet's keys folder: --keys, `$UAV_KEYS`, else `~/.config/uav-inspection/keys`.
+    pub fn keys_dir(&self) -> PathBuf {
+        self.keys.clone().unwrap_or_else(default_keys_dir)
+    }
+}
+
+/// Where the fleet's keys are when neither `--keys` nor `$UAV_KEYS` says.
+fn default_keys_dir() -> PathBuf {
+    let config_home = std::env::var_os("XDG_CONFIG_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    config_home.join("uav-inspection").join("keys")
 }
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`, with Zenoh's chatter at `warn`), in
@@ -39,7 +83,13 @@ impl CommonArgs {
 pub fn init_logging() {
     use std::io::IsTerminal as _;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
+        // The fleet's links skip name verification on purpose (`security::apply`): not worth a
+        // warning on every connection.
+        .unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new(
+                "info,zenoh=warn,zenoh_transport=warn,zenoh_link_commons=error,zenoh_link_tls=error",
+            )
+        });
     let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)

@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
+use crate::security::Transport;
+
 /// Zenoh configuration every binary uses unless told otherwise.
 pub const DEFAULT_ZENOH_JSON5: &str = include_str!("../../config/zenoh/default.json5");
 
@@ -95,11 +97,13 @@ where
 }
 
 /// Builds the Zenoh configuration: the file given (or the embedded default), then `connect` and
-/// `listen` endpoints from the command line replacing the file's.
+/// `listen` endpoints from the command line replacing the file's, then the transport's security
+/// (`crate::security::apply`).
 pub fn zenoh_config(
     file: Option<&Path>,
     connect: &[String],
     listen: &[String],
+    transport: &Transport,
 ) -> Result<zenoh::Config, ConfigError> {
     let (text, origin) = match file {
         Some(p) => (
@@ -109,8 +113,19 @@ pub fn zenoh_config(
         ),
         None => (DEFAULT_ZENOH_JSON5.to_string(), "<embedded zenoh default>".to_string()),
     };
-    let mut config = zenoh::Config::from_json5(&text)
-        .map_err(|e| ConfigError::Parse { file: origin.clone(), reason: e.to_string() })?;
+    zenoh_config_from(&text, &origin, connect, listen, transport)
+}
+
+/// [`zenoh_config`] from JSON5 `text`; `origin` names it in errors.
+pub fn zenoh_config_from(
+    text: &str,
+    origin: &str,
+    connect: &[String],
+    listen: &[String],
+    transport: &Transport,
+) -> Result<zenoh::Config, ConfigError> {
+    let mut config = zenoh::Config::from_json5(text)
+        .map_err(|e| ConfigError::Parse { file: origin.to_string(), reason: e.to_string() })?;
     let mut set = |key: &str, endpoints: &[String]| -> Result<(), ConfigError> {
         if endpoints.is_empty() {
             return Ok(());
@@ -118,10 +133,11 @@ pub fn zenoh_config(
         let json = serde_json::to_string(endpoints).unwrap_or_default();
         config
             .insert_json5(key, &json)
-            .map_err(|e| ConfigError::invalid(&origin, key, format!("{e} (endpoints {json})")))
+            .map_err(|e| ConfigError::invalid(origin, key, format!("{e} (endpoints {json})")))
     };
     set("connect/endpoints", connect)?;
     set("listen/endpoints", listen)?;
+    crate::security::apply(&mut config, transport, origin)?;
     Ok(config)
 }
 
@@ -157,8 +173,9 @@ mod tests {
 
     #[test]
     fn embedded_zenoh_config_parses_and_takes_endpoints() {
-        zenoh_config(None, &["tcp/127.0.0.1:7447".into()], &["tcp/127.0.0.1:0".into()]).unwrap();
-        let err = zenoh_config(None, &["not an endpoint".into()], &[]).unwrap_err();
+        let insecure = &Transport::Insecure;
+        zenoh_config(None, &["tcp/127.0.0.1:7447".into()], &["tls/127.0.0.1:0".into()], insecure).unwrap();
+        let err = zenoh_config(None, &["not an endpoint".into()], &[], insecure).unwrap_err();
         assert!(err.to_string().contains("connect/endpoints"), "{err}");
     }
 
@@ -167,7 +184,7 @@ mod tests {
         let dir = source_config_dir().unwrap().join("zenoh");
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();
-            zenoh_config(Some(&path), &[], &[]).unwrap_or_else(|e| panic!("{e}"));
+            zenoh_config(Some(&path), &[], &[], &Transport::Insecure).unwrap_or_else(|e| panic!("{e}"));
         }
     }
 }

@@ -18,6 +18,7 @@ pub mod lockstep;
 pub mod node;
 pub mod proc_stats;
 pub mod ros2;
+pub mod security;
 pub mod testing;
 
 pub use uav_wire::{codec, frames, keys, msg, rmw_zenoh, ros_views, schema, type_hash};

@@ -4,6 +4,7 @@ use std::time::Duration;
 
 use crate::bus::{Bus, BusError};
 use crate::config::ConfigError;
+use crate::security::Transport;
 
 /// An endpoint on a free loopback port (the port is probed, then released for Zenoh to bind).
 pub fn free_tcp_endpoint() -> std::io::Result<String> {
@@ -16,20 +17,32 @@ pub fn free_udp_port() -> std::io::Result<u16> {
     Ok(std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
-/// A loopback-only Zenoh configuration listening on `listen` and connecting to `connect`.
+/// A loopback-only Zenoh configuration over plain TCP (`--insecure`), listening on `listen` (none:
+/// not listening) and connecting to `connect`.
 pub fn loopback_config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, ConfigError> {
-    let loopback_json5 = crate::config::LOOPBACK_ZENOH_JSON5;
-    let mut config = zenoh::Config::from_json5(loopback_json5).map_err(|e| ConfigError::Parse {
-        file: "config/zenoh/loopback.json5".into(),
-        reason: e.to_string(),
-    })?;
-    let set = |config: &mut zenoh::Config, key: &str, v: &[String]| {
+    loopback_config_as(listen, connect, &Transport::Insecure)
+}
+
+/// A loopback-only Zenoh configuration speaking `transport`.
+pub fn loopback_config_as(
+    listen: &[String],
+    connect: &[String],
+    transport: &Transport,
+) -> Result<zenoh::Config, ConfigError> {
+    let origin = "config/zenoh/loopback.json5";
+    let mut config = crate::config::zenoh_config_from(
+        crate::config::LOOPBACK_ZENOH_JSON5,
+        origin,
+        connect,
+        listen,
+        transport,
+    )?;
+    if listen.is_empty() {
+        // The file listens by default; a session given no listen endpoint must not.
         config
-            .insert_json5(key, &serde_json::to_string(v).unwrap_or_default())
-            .map_err(|e| ConfigError::invalid("config/zenoh/loopback.json5", key, e.to_string()))
-    };
-    set(&mut config, "listen/endpoints", listen)?;
-    set(&mut config, "connect/endpoints", connect)?;
+            .insert_json5("listen/endpoints", "[]")
+            .map_err(|e| ConfigError::invalid(origin, "listen", e.to_string()))?;
+    }
     Ok(config)
 }
 

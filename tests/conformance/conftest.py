@@ -31,7 +31,7 @@ def uav_sim(port, profile="gps"):
         [
             os.environ.get("UAV_SIM", str(ROOT / "target/debug/uav-sim")),
             "--world", str(ROOT / "config/worlds/arena_5x5.json"),
-            "--zenoh-config", str(ROOT / "config/zenoh/loopback.json5"),
+            "--zenoh-config", str(ROOT / "config/zenoh/loopback.json5"), "--insecure",
             "--mavlink-port", str(port),
             "--no-gcs-link",
             "--profile", profile,

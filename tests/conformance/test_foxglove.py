@@ -125,9 +125,9 @@ def test_live_channels_reach_a_foxglove_websocket_client(tmp_path):
     sim_bin = os.environ.get("UAV_SIM", str(ROOT / "target/debug/uav-sim"))
     endpoint, ws_port = f"tcp/127.0.0.1:{free_port()}", free_port()
     world = str(ROOT / "config/worlds/arena_5x5.json")
-    server = subprocess.Popen([ground, "--listen", endpoint, "foxglove", "--port", str(ws_port), "--world", world,
+    server = subprocess.Popen([ground, "--insecure", "--listen", endpoint, "foxglove", "--port", str(ws_port), "--world", world,
                                "--duration-s", "60"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    sim = subprocess.Popen([sim_bin, "--connect", endpoint, "--world", world, "--rgb-rate", "5",
+    sim = subprocess.Popen([sim_bin, "--insecure", "--connect", endpoint, "--world", world, "--rgb-rate", "5",
                             "--mavlink-port", str(free_port()), "--no-gcs-link"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wanted = {"/tf": "tf2_msgs/msg/TFMessage", "/plant": "visualization_msgs/msg/MarkerArray",

@@ -32,10 +32,10 @@ def free_port():
 def record_sim(out, recorder_args, sim_seconds, kill_after=None):
     """Runs the recorder listening on a free port and the simulator connected to it."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    rec = subprocess.Popen([GROUND, "--listen", endpoint, "record", str(out), *recorder_args],
+    rec = subprocess.Popen([GROUND, "--insecure", "--listen", endpoint, "record", str(out), *recorder_args],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     time.sleep(0.5)
-    sim = subprocess.Popen([SIM, "--connect", endpoint, "--world", str(ROOT / "config/worlds/plant_20x10.json"),
+    sim = subprocess.Popen([SIM, "--insecure", "--connect", endpoint, "--world", str(ROOT / "config/worlds/plant_20x10.json"),
                             "--rgb-rate", "2", "--mavlink-port", str(free_port()), "--no-gcs-link"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

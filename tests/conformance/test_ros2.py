@@ -29,11 +29,11 @@ def test_ros2_client_sees_the_drone_and_flies_it_by_service(tmp_path):
     logs = [open(tmp_path / n, "w") for n in ("sim.log", "drone.log")]
     sim = subprocess.Popen(
         [os.environ.get("UAV_SIM", str(ROOT / "target/debug/uav-sim")), "--world", WORLD,
-         "--zenoh-config", ZENOH, "--listen", endpoint, "--mavlink-port", str(mavlink),
+         "--zenoh-config", ZENOH, "--insecure", "--listen", endpoint, "--mavlink-port", str(mavlink),
          "--no-gcs-link", "--speed", "2", "--rgb-rate", "5"],
         stdout=logs[0], stderr=subprocess.STDOUT)
     drone = subprocess.Popen(
-        [os.environ.get("UAV_DRONE", str(ROOT / "target/debug/uav-drone")), "--zenoh-config", ZENOH,
+        [os.environ.get("UAV_DRONE", str(ROOT / "target/debug/uav-drone")), "--zenoh-config", ZENOH, "--insecure",
          "--connect", endpoint, "run", "--sim-time", "--id", "1",
          "--fc-url", f"udpin://127.0.0.1:{mavlink}", "--world", WORLD,
          "--nodes", "fc,health,mapping,planner,detection,mission"],

@@ -35,14 +35,14 @@ def test_a_saved_view_verifies_and_loads(tmp_path):
     out = tmp_path / "view.rrd"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     mavlink = free_port(socket.SOCK_DGRAM)
-    view = subprocess.Popen([GROUND, "--listen", endpoint, "view", "--save", str(out), "--world", WORLD,
+    view = subprocess.Popen([GROUND, "--insecure", "--listen", endpoint, "view", "--save", str(out), "--world", WORLD,
                              "--duration-s", "12", "--image-rate-hz", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     time.sleep(0.5)
-    sim = subprocess.Popen([SIM, "--connect", endpoint, "--world", WORLD, "--rgb-rate", "2",
+    sim = subprocess.Popen([SIM, "--insecure", "--connect", endpoint, "--world", WORLD, "--rgb-rate", "2",
                             "--mavlink-port", str(mavlink), "--no-gcs-link"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    drone = subprocess.Popen([DRONE, "--connect", endpoint, "run", "--sim-time", "--id", "1",
+    drone = subprocess.Popen([DRONE, "--insecure", "--connect", endpoint, "run", "--sim-time", "--id", "1",
                               "--fc-url", f"udpin://127.0.0.1:{mavlink}", "--world", WORLD, "--nodes", "fc"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

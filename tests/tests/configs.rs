@@ -30,7 +30,11 @@ fn check(path: &Path) -> Result<(), String> {
                 .map(drop)
                 .map_err(|e| e.to_string())
         }
-        ("zenoh", _) if ext == "json5" => zenoh_config(Some(path), &[], &[]).map(drop).map_err(|x| e(&x)),
+        ("zenoh", _) if ext == "json5" => {
+            zenoh_config(Some(path), &[], &[], &uav_protocol::security::Transport::Insecure)
+                .map(drop)
+                .map_err(|x| e(&x))
+        }
         ("foxglove", "layout.json") => foxglove_layout(path),
         _ => Err(format!("no parser knows {}: add one here", path.display())),
     }

@@ -36,6 +36,9 @@ fn spawn(name: &str, args: &[String], log: &std::path::Path) -> Process {
     let log = std::fs::File::create(log).unwrap();
     Process(
         Command::new(bin(name))
+            // Plain TCP on loopback: this test is about the ground going away, not its keys
+            // (the demo's processes test flies over mutual TLS).
+            .arg("--insecure")
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -138,7 +141,7 @@ fn fly_and_kill_the_ground(name: &str, drone_toml: &str, revive: bool) -> Flown 
         for _ in 0..10 {
             let start = Command::new(bin("uav-ground"))
                 .args(["start", "--drone", "1", "--mission", &format!("{ROOT}/config/missions/arena.toml")])
-                .args(["--connect", &endpoint])
+                .args(["--insecure", "--connect", &endpoint])
                 .output()
                 .unwrap();
             if start.status.success() {

@@ -18,34 +18,82 @@ pub(crate) fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A stranger on this host with the embedded default configuration (multicast scouting on), as a
-/// second demo or a curious peer would be: it listens on `uav/**` and `sim/**` until `stop`, and
-/// returns how many samples it heard.
-fn stranger(stop: std::sync::mpsc::Receiver<()>) -> std::thread::JoinHandle<u64> {
+/// A peer on this host that listens to the demo, and how it tries to get in.
+enum Listener {
+    /// The embedded default over plain TCP (`--insecure`, multicast scouting on), as a second
+    /// demo or a curious peer would be.
+    Scout,
+    /// A fleet of its own, named `ground` like the demo's operator, at the demo's endpoint (read
+    /// from the demo's zenoh.json5): the right address and name, the wrong authority.
+    Foreign(PathBuf),
+    /// The demo's own `ground` identity at the same endpoint: what the foreign peer would hear
+    /// if certificates did not matter.
+    Member,
+}
+
+/// Runs `who` beside the demo writing to `out` until `stop`, and returns how many samples it
+/// heard on `keys`.
+fn listen(
+    who: Listener,
+    out: PathBuf,
+    keys: &'static [&'static str],
+    stop: std::sync::mpsc::Receiver<()>,
+) -> std::thread::JoinHandle<u64> {
+    use uav_protocol::security::{GROUND, Transport};
+    let name = match &who {
+        Listener::Scout => "scout",
+        Listener::Foreign(_) => "foreign",
+        Listener::Member => "member",
+    };
     std::thread::Builder::new()
-        .name("stranger".into())
+        .name(name.into())
         .spawn(move || {
             let runtime =
                 tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
             runtime.block_on(async move {
-                let config = uav_protocol::config::zenoh_config(None, &[], &[]).unwrap();
-                let bus = uav_protocol::Bus::open(config).await.unwrap();
-                let qos = uav_protocol::keys::Qos::Reliable;
-                let (uav, sim) = (
-                    bus.raw_subscriber("uav/**", qos).await.unwrap(),
-                    bus.raw_subscriber("sim/**", qos).await.unwrap(),
-                );
+                let flight = out.join("zenoh.json5");
+                let transport = match &who {
+                    Listener::Scout => None,
+                    Listener::Foreign(dir) => {
+                        Some(Transport::Secure { keys: dir.clone(), identity: GROUND.into() })
+                    }
+                    Listener::Member => {
+                        Some(Transport::Secure { keys: out.join("keys"), identity: GROUND.into() })
+                    }
+                };
+                let mut bus = None;
                 let mut heard = 0;
                 // Bounded by the demo's own timeout; the test ends it sooner.
                 for _ in 0..3_000 {
                     if stop.try_recv().is_ok() {
                         break;
                     }
-                    while let Ok(Some(_)) = uav.try_recv() {
-                        heard += 1;
+                    if bus.is_none() {
+                        let config = match &transport {
+                            None => {
+                                uav_protocol::config::zenoh_config(None, &[], &[], &Transport::Insecure).ok()
+                            }
+                            // The demo writes its keys, then its network's file.
+                            Some(t) if flight.exists() => {
+                                uav_protocol::config::zenoh_config(Some(&flight), &[], &[], t).ok()
+                            }
+                            Some(_) => None,
+                        };
+                        if let Some(config) = config {
+                            let b = uav_protocol::Bus::open(config).await.unwrap();
+                            let mut subs = Vec::new();
+                            for key in keys {
+                                subs.push(
+                                    b.raw_subscriber(key, uav_protocol::keys::Qos::Reliable).await.unwrap(),
+                                );
+                            }
+                            bus = Some((b, subs));
+                        }
                     }
-                    while let Ok(Some(_)) = sim.try_recv() {
-                        heard += 1;
+                    for sub in bus.iter().flat_map(|(_, subs)| subs) {
+                        while let Ok(Some(_)) = sub.try_recv() {
+                            heard += 1;
+                        }
                     }
                     tokio::time::sleep(std::time::Duration::from_millis(100)).await;
                 }
@@ -58,9 +106,24 @@ fn stranger(stop: std::sync::mpsc::Receiver<()>) -> std::thread::JoinHandle<u64>
 #[test]
 fn demo_runs_sim_drone_and_ground_as_processes() {
     let _alone = alone();
-    let (stop_stranger, stopped) = std::sync::mpsc::sync_channel(1);
-    let stranger = stranger(stopped);
     let out = std::env::temp_dir().join(format!("uav-e2e-demo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let foreign = std::env::temp_dir().join(format!("uav-e2e-foreign-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&foreign);
+    uav_ground::keys::init(&foreign, &[uav_protocol::security::GROUND.to_string()]).unwrap();
+    let everything: &[&str] = &["uav/**", "sim/**"];
+    let (stops, listeners): (Vec<_>, Vec<_>) = [
+        (Listener::Scout, everything),
+        (Listener::Foreign(foreign.clone()), everything),
+        // Poses only: a control, light enough not to slow the flight.
+        (Listener::Member, &["uav/*/pose"][..]),
+    ]
+    .into_iter()
+    .map(|(who, keys)| {
+        let (stop, stopped) = std::sync::mpsc::sync_channel(1);
+        (stop, listen(who, out.clone(), keys, stopped))
+    })
+    .unzip();
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/arena_5x5.json");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/missions/arena.toml");
     let output = Command::new(bin("uav-ground"))
@@ -81,10 +144,18 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(output.status.success(), "demo failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
-    stop_stranger.send(()).unwrap();
-    // The demo's processes meet by the endpoint the demo gives them, and nobody else does: two
-    // demos on one host must not fly on each other's battery.
-    assert_eq!(stranger.join().unwrap(), 0, "a peer found by scouting heard the demo");
+    for stop in stops {
+        stop.send(()).unwrap();
+    }
+    let heard: Vec<u64> = listeners.into_iter().map(|l| l.join().unwrap()).collect();
+    eprintln!("heard: scout {}, another fleet {}, a member (poses) {}", heard[0], heard[1], heard[2]);
+    // The demo's processes meet by the endpoint the demo gives them, with the keys it made for
+    // them, and nobody else does: two demos on one host must not fly on each other's battery,
+    // and a peer with the right address and name but another authority hears nothing.
+    assert_eq!(heard[0], 0, "a peer found by scouting heard the demo");
+    assert_eq!(heard[1], 0, "a peer of another fleet heard the demo");
+    assert!(heard[2] > 1_000, "a member heard the poses: {} samples", heard[2]);
+    std::fs::remove_dir_all(&foreign).unwrap();
     let status: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
     let drone = &status["drones"][0];
@@ -280,7 +351,18 @@ fn binaries_explain_bad_input() {
     // Mission control with no drone around: a clear answer, not a hang. (Peer mode on a test-only
     // config: nothing else on this machine can answer.)
     let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/loopback.json5");
-    let out = Command::new(bin("uav-ground")).args(["--zenoh-config", zenoh, "stop"]).output().unwrap();
+    // Without the fleet's keys, the secure default says where they should be and how to make them.
+    let out = Command::new(bin("uav-ground"))
+        .args(["--zenoh-config", zenoh, "--keys", "/nonexistent/keys", "stop"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("/nonexistent/keys/ca.crt") && said.contains("keys init"), "{said}");
+    let out = Command::new(bin("uav-ground"))
+        .args(["--zenoh-config", zenoh, "--insecure", "stop"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("no drone is alive"),
@@ -288,7 +370,7 @@ fn binaries_explain_bad_input() {
         String::from_utf8_lossy(&out.stderr)
     );
     let out = Command::new(bin("uav-ground"))
-        .args(["--zenoh-config", zenoh, "start", "--drone", "9", "--timeout-s", "1"])
+        .args(["--zenoh-config", zenoh, "--insecure", "start", "--drone", "9", "--timeout-s", "1"])
         .output()
         .unwrap();
     assert!(!out.status.success());

@@ -137,7 +137,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let nodes =
         if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
-    let bus = Bus::open(cli.common.zenoh_config()?).await?;
+    let member = uav_protocol::security::drone_identity(cli.common.id.as_str());
+    let bus = Bus::open(cli.common.zenoh_config(&member)?).await?;
     let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
     let result = uav_drone::run(
         cli.common.id.clone(),

@@ -113,7 +113,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(path) = &cli.faults {
         sim.set_faults(load_validated::<uav_sim::faults::RawFaults>(Some(path))?);
     }
-    let bus = Bus::open(cli.common.zenoh_config()?).await?;
+    let bus = Bus::open(cli.common.zenoh_config(uav_protocol::security::SIM)?).await?;
     let shutdown = shutdown_signal();
     let face =
         (!cli.no_ros2).then(|| tokio::spawn(clock_face(bus.clone(), cli.ros2_domain, shutdown.clone())));

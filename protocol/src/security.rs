@@ -1,0 +1,239 @@
+//! Who may join a fleet's network.
+//!
+//! By default every process proves who it is with a certificate signed by the fleet's own
+//! certificate authority, and talks only to peers that do the same: Zenoh's TLS transport with
+//! mutual authentication. A process without the fleet's keys cannot connect, listen or be heard,
+//! whatever network it is on. `--insecure` drops TLS for development, and only on loopback.
+//!
+//! A fleet's keys are files in one folder (`uav-ground keys init` writes them):
+//! `ca.crt` (the authority, which every member trusts), `ca.key` (which signs new members: keep
+//! it on the ground station, never on a drone), and `<name>.crt` with `<name>.key` for each member:
+//! `ground` (the operator), `sim` (the simulator), `uav<id>` (a drone), or any other name given
+//! (an observer). Private keys must be readable by their owner only (mode 0600), as ssh insists.
+
+use std::path::{Path, PathBuf};
+
+use crate::config::ConfigError;
+
+/// The fleet's certificate authority (trusted by every member).
+pub const CA_CERT: &str = "ca.crt";
+/// The authority's private key (signs new members; stays off the drones).
+pub const CA_KEY: &str = "ca.key";
+
+/// The ground station's member name (the operator).
+pub const GROUND: &str = "ground";
+/// The simulator's member name (it stands for the vehicles' own hardware).
+pub const SIM: &str = "sim";
+
+/// The certificate of member `name` in `dir`.
+pub fn cert_file(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!("{name}.crt"))
+}
+
+/// The private key of member `name` in `dir`.
+pub fn key_file(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!("{name}.key"))
+}
+
+/// The member name of drone `id`: its certificate's common name, which access control matches.
+pub fn drone_identity(id: &str) -> String {
+    format!("uav{id}")
+}
+
+/// The transports that carry the fleet's mutual TLS: QUIC (TLS 1.3 inside, the default) and TLS
+/// over TCP.
+const SECURE_SCHEMES: [&str; 2] = ["quic", "tls"];
+
+/// How a process meets its peers.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Transport {
+    /// Mutual TLS as member `identity` of the fleet whose keys are in `keys`.
+    Secure {
+        /// The fleet's keys folder.
+        keys: PathBuf,
+        /// This process's member name.
+        identity: String,
+    },
+    /// Plain TCP and UDP on loopback: development only.
+    Insecure,
+}
+
+/// Makes `config` speak `transport`. Secure: every endpoint must be `tls/`, and the identity's
+/// certificate and key, and the fleet's authority, are set for both listening and connecting.
+/// Insecure: `tls/` endpoints become `tcp/` on the same address, and every endpoint must be on
+/// loopback. `origin` names the configuration in errors.
+pub fn apply(config: &mut zenoh::Config, transport: &Transport, origin: &str) -> Result<(), ConfigError> {
+    let Transport::Secure { keys, identity } = transport else {
+        return endpoints(config, transport, origin);
+    };
+    let ca = readable(&keys.join(CA_CERT), identity)?;
+    let cert = readable(&cert_file(keys, identity), identity)?;
+    let key = private(&key_file(keys, identity), identity)?;
+    let tls = serde_json::json!({
+        "root_ca_certificate": ca,
+        "listen_certificate": cert,
+        "listen_private_key": key,
+        "connect_certificate": cert,
+        "connect_private_key": key,
+        "enable_mtls": true,
+        // Members are found by address (scouting, a given endpoint), not by name; who a peer is
+        // is its certificate, signed by the fleet's authority and checked both ways.
+        "verify_name_on_connect": false,
+    });
+    config
+        .insert_json5("transport/link/tls", &tls.to_string())
+        .map_err(|e| ConfigError::invalid(origin, "transport/link/tls", e.to_string()))?;
+    endpoints(config, transport, origin)
+}
+
+/// Every listen and connect endpoint of `config` as `transport` speaks it.
+fn endpoints(config: &mut zenoh::Config, transport: &Transport, origin: &str) -> Result<(), ConfigError> {
+    for key in ["listen/endpoints", "connect/endpoints"] {
+        let json = config.get_json(key).map_err(|e| ConfigError::invalid(origin, key, e.to_string()))?;
+        let mut endpoints: serde_json::Value =
+            serde_json::from_str(&json).map_err(|e| ConfigError::invalid(origin, key, e.to_string()))?;
+        for_each_string(&mut endpoints, &mut |endpoint| {
+            *endpoint =
+                endpoint_for(endpoint, transport).map_err(|why| ConfigError::invalid(origin, key, why))?;
+            Ok(())
+        })?;
+        config
+            .insert_json5(key, &endpoints.to_string())
+            .map_err(|e| ConfigError::invalid(origin, key, e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// `endpoint` as `transport` speaks it, or why it cannot.
+fn endpoint_for(endpoint: &str, transport: &Transport) -> Result<String, String> {
+    let (scheme, address) =
+        endpoint.split_once('/').ok_or_else(|| format!("`{endpoint}` is not an endpoint"))?;
+    match transport {
+        Transport::Secure { .. } if SECURE_SCHEMES.contains(&scheme) => Ok(endpoint.to_string()),
+        Transport::Secure { .. } => Err(format!(
+            "`{endpoint}`: the secure default speaks only tls/ (tls/{address}); pass --insecure for plain \
+             {scheme}/ on loopback during development"
+        )),
+        Transport::Insecure => {
+            let host = host_of(address);
+            if !is_loopback(host) {
+                return Err(format!(
+                    "`{endpoint}`: --insecure is for loopback only ({host} is not); drop --insecure and use \
+                     the fleet's keys (uav-ground keys init)"
+                ));
+            }
+            Ok(if SECURE_SCHEMES.contains(&scheme) { format!("tcp/{address}") } else { endpoint.to_string() })
+        }
+    }
+}
+
+/// The host of `address` (`host:port`, `[v6]:port`, with optional `?config` or `#metadata`).
+fn host_of(address: &str) -> &str {
+    let address = address.split(['?', '#']).next().unwrap_or(address);
+    if let Some(v6) = address.strip_prefix('[') {
+        return v6.split(']').next().unwrap_or(v6);
+    }
+    address.rsplit_once(':').map_or(address, |(host, _)| host)
+}
+
+fn is_loopback(host: &str) -> bool {
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
+/// Applies `f` to every string in `value` (endpoints are a list, or a list per mode).
+fn for_each_string(
+    value: &mut serde_json::Value,
+    f: &mut impl FnMut(&mut String) -> Result<(), ConfigError>,
+) -> Result<(), ConfigError> {
+    match value {
+        serde_json::Value::String(s) => f(s),
+        serde_json::Value::Array(items) => items.iter_mut().try_for_each(|v| for_each_string(v, f)),
+        serde_json::Value::Object(modes) => modes.values_mut().try_for_each(|v| for_each_string(v, f)),
+        _ => Ok(()),
+    }
+}
+
+/// `path` as a string, if the file is there; else how to make it.
+fn readable(path: &Path, identity: &str) -> Result<String, ConfigError> {
+    if !path.is_file() {
+        return Err(missing(path, identity));
+    }
+    Ok(path.display().to_string())
+}
+
+/// A private key's path, if it is there and only its owner can read it.
+fn private(path: &Path, identity: &str) -> Result<String, ConfigError> {
+    use std::os::unix::fs::PermissionsExt as _;
+    let meta = std::fs::metadata(path).map_err(|_| missing(path, identity))?;
+    let mode = meta.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(ConfigError::Io {
+            file: path.display().to_string(),
+            reason: format!("a private key readable by others (mode {mode:o}): `chmod 600` it"),
+        });
+    }
+    Ok(path.display().to_string())
+}
+
+fn missing(path: &Path, identity: &str) -> ConfigError {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    ConfigError::Io {
+        file: path.display().to_string(),
+        reason: format!(
+            "no such file: create the fleet's keys with `uav-ground keys init --out {}` and this member's \
+             with `uav-ground keys add {identity} --keys {}`, or pass --insecure for development on loopback",
+            dir.display(),
+            dir.display()
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn insecure_is_loopback_tcp_only() {
+        let t = Transport::Insecure;
+        assert_eq!(endpoint_for("tls/127.0.0.1:7447", &t).unwrap(), "tcp/127.0.0.1:7447");
+        assert_eq!(endpoint_for("tcp/[::1]:0", &t).unwrap(), "tcp/[::1]:0");
+        assert_eq!(endpoint_for("udp/localhost:7447#iface=lo", &t).unwrap(), "udp/localhost:7447#iface=lo");
+        let err = endpoint_for("tcp/0.0.0.0:7447", &t).unwrap_err();
+        assert!(err.contains("loopback only") && err.contains("0.0.0.0"), "{err}");
+        assert!(endpoint_for("tls/192.168.1.4:7447", &t).is_err());
+    }
+
+    #[test]
+    fn secure_refuses_plain_endpoints_and_says_why() {
+        let t = Transport::Secure { keys: "k".into(), identity: "ground".into() };
+        assert_eq!(endpoint_for("tls/10.0.0.2:7447", &t).unwrap(), "tls/10.0.0.2:7447");
+        let err = endpoint_for("tcp/10.0.0.2:7447", &t).unwrap_err();
+        assert!(err.contains("tls/10.0.0.2:7447") && err.contains("--insecure"), "{err}");
+    }
+
+    #[test]
+    fn missing_keys_say_how_to_make_them() {
+        let t = Transport::Secure { keys: "/nonexistent/keys".into(), identity: "uav1".into() };
+        let err = apply(&mut zenoh::Config::default(), &t, "test").unwrap_err().to_string();
+        assert!(err.contains("/nonexistent/keys/ca.crt") && err.contains("keys init"), "{err}");
+    }
+
+    #[test]
+    fn a_key_others_can_read_is_refused() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = std::env::temp_dir().join(format!("uav-security-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in [CA_CERT, "ground.crt", "ground.key"] {
+            std::fs::write(dir.join(f), "x").unwrap();
+        }
+        std::fs::set_permissions(dir.join("ground.key"), std::fs::Permissions::from_mode(0o644)).unwrap();
+        let t = Transport::Secure { keys: dir.clone(), identity: "ground".into() };
+        let mut config =
+            zenoh::Config::from_json5(r#"{ listen: { endpoints: ["tls/127.0.0.1:0"] } }"#).unwrap();
+        let err = apply(&mut config, &t, "test").unwrap_err().to_string();
+        assert!(err.contains("mode 644") && err.contains("chmod 600"), "{err}");
+        std::fs::set_permissions(dir.join("ground.key"), std::fs::Permissions::from_mode(0o600)).unwrap();
+        apply(&mut config, &t, "test").unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
