@@ -345,7 +345,9 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let mut connect = vec!["--zenoh-config".to_string(), zenoh_file.display().to_string()];
     match &transport {
         Transport::Insecure => connect.push("--insecure".into()),
-        Transport::Secure { keys, .. } => connect.extend(["--keys".to_string(), keys.display().to_string()]),
+        Transport::Secure { keys, .. } => {
+            connect.extend(["--keys-dir".to_string(), keys.display().to_string()]);
+        }
     }
     let mavlink_port = free_udp_port()?;
     let mut sim_args = vec![

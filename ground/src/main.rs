@@ -221,7 +221,7 @@ enum Command {
     },
 }
 
-/// What `keys` does. The folder is --keys (default `$UAV_KEYS`, else ~/.config/uav-inspection/keys).
+/// What `keys` does. The folder is --keys-dir (default `$UAV_KEYS`, else ~/.config/uav-inspection/keys).
 #[derive(Debug, Subcommand)]
 enum KeysAction {
     /// A new fleet: its authority, the ground station (`ground`), the simulator (`sim`) and drones
@@ -576,5 +576,16 @@ mod tests {
             assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation, "{args:?}: {e}");
         }
         assert!(Cli::try_parse_from(["uav-ground", "demo", "--timeout-s", "30"]).is_ok());
+    }
+
+    #[test]
+    fn every_subcommand_is_well_formed_beside_the_common_arguments() {
+        use clap::CommandFactory as _;
+        // A subcommand's own argument of a common argument's name panicked at parse time once
+        // (`record --keys` against the fleet's keys folder).
+        Cli::command().debug_assert();
+        let record = ["uav-ground", "--keys-dir", "/k", "record", "o.mcap", "--keys", "uav/**"];
+        assert!(Cli::try_parse_from(record).is_ok());
+        assert!(Cli::try_parse_from(["uav-ground", "keys", "init", "--drones", "2"]).is_ok());
     }
 }

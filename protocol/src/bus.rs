@@ -701,6 +701,29 @@ impl RawQueryable {
         };
         Ok(Request { query: RequestInner::Zenoh(query), envelope })
     }
+
+    /// The next request that names one service: a wildcard query (`uav/**`) that reaches this
+    /// queryable is refused with the reason and counted, since access control judges a query by
+    /// its key expression and a command must be addressed to its key. An error only when closed.
+    pub async fn recv_named(&self) -> Result<Request, BusError> {
+        loop {
+            let request = self.recv().await?;
+            if !is_wild(&request.envelope.key) {
+                return Ok(request);
+            }
+            let why = format!(
+                "a wildcard query ({}) names no service: ask {} itself",
+                request.envelope.key, self.key
+            );
+            note_malformed(&self.key, &why);
+            let _ = request.reply_err(&why).await;
+        }
+    }
+}
+
+/// A key expression with wildcards (`*`, `**`, `$*`).
+pub(crate) fn is_wild(key: &str) -> bool {
+    key.contains('*')
 }
 
 /// A typed queryable.
@@ -712,7 +735,7 @@ pub struct Queryable<Req, Rep> {
 impl<Req: Message, Rep: Message> Queryable<Req, Rep> {
     /// The next request, decoded; answer it through the returned [`Responder`].
     pub async fn recv(&self) -> Result<(Req, Responder<Rep>), BusError> {
-        let request = self.raw.recv().await?;
+        let request = self.raw.recv_named().await?;
         match request.envelope.decode::<Req>() {
             Ok(req) => Ok((req, Responder { request, _reply: std::marker::PhantomData })),
             Err(e) => {

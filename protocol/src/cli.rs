@@ -29,8 +29,8 @@ pub struct CommonArgs {
     /// The fleet's keys folder (`uav-ground keys init`); default `$UAV_KEYS`, else
     /// `~/.config/uav-inspection/keys`.
     #[arg(long, value_name = "DIR", env = "UAV_KEYS", global = true)]
-    pub keys: Option<PathBuf>,
-    /// The member of the fleet this process is (its certificate in --keys); default: `ground` for
+    pub keys_dir: Option<PathBuf>,
+    /// The member of the fleet this process is (its certificate in --keys-dir); default: `ground` for
     /// the ground station, `sim` for the simulator, `uav<id>` for a drone.
     #[arg(long, value_name = "NAME", global = true)]
     pub identity: Option<String>,
@@ -62,13 +62,13 @@ impl CommonArgs {
         }
     }
 
-    /// The fleet's keys folder: --keys, `$UAV_KEYS`, else `~/.config/uav-inspection/keys`.
+    /// The fleet's keys folder: --keys-dir, `$UAV_KEYS`, else `~/.config/uav-inspection/keys`.
     pub fn keys_dir(&self) -> PathBuf {
-        self.keys.clone().unwrap_or_else(default_keys_dir)
+        self.keys_dir.clone().unwrap_or_else(default_keys_dir)
     }
 }
 
-/// Where the fleet's keys are when neither `--keys` nor `$UAV_KEYS` says.
+/// Where the fleet's keys are when neither `--keys-dir` nor `$UAV_KEYS` says.
 fn default_keys_dir() -> PathBuf {
     let config_home = std::env::var_os("XDG_CONFIG_HOME")
         .filter(|v| !v.is_empty())

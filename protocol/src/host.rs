@@ -141,7 +141,7 @@ impl NodeRunner {
             let queryable = bus.raw_queryable(&key).await?;
             let tx = tx.clone();
             forwarders.spawn(async move {
-                while let Ok(request) = queryable.recv().await {
+                while let Ok(request) = queryable.recv_named().await {
                     if tx.send(Event::Query(request)).await.is_err() {
                         break;
                     }

@@ -262,6 +262,11 @@ impl Forward {
 
 /// Answers one request; a request without rmw_zenoh's attachment has no id to answer under.
 async fn answer(query: &Query, handler: &Handler) {
+    // Access control judges a query by its key expression: a command is addressed to its key.
+    if crate::bus::is_wild(query.key_expr().as_str()) {
+        crate::bus::note_malformed(query.key_expr().as_str(), &"a wildcard query names no service");
+        return reply_err(query, "a wildcard query names no service").await;
+    }
     let request = match query.attachment().map(|a| Attachment::decode(&a.to_bytes())) {
         Some(Ok(request)) => request,
         Some(Err(e)) => return reply_err(query, &e.to_string()).await,

@@ -181,7 +181,7 @@ fn missing(path: &Path, identity: &str) -> ConfigError {
         file: path.display().to_string(),
         reason: format!(
             "no such file: create the fleet's keys with `uav-ground keys init --out {}` and this member's \
-             with `uav-ground keys add {identity} --keys {}`, or pass --insecure for development on loopback",
+             with `uav-ground keys add {identity} --keys-dir {}`, or pass --insecure for development on loopback",
             dir.display(),
             dir.display()
         ),

@@ -353,7 +353,7 @@ fn binaries_explain_bad_input() {
     let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/loopback.json5");
     // Without the fleet's keys, the secure default says where they should be and how to make them.
     let out = Command::new(bin("uav-ground"))
-        .args(["--zenoh-config", zenoh, "--keys", "/nonexistent/keys", "stop"])
+        .args(["--zenoh-config", zenoh, "--keys-dir", "/nonexistent/keys", "stop"])
         .output()
         .unwrap();
     assert!(!out.status.success());

@@ -153,3 +153,12 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     bus.close().await?;
     Ok(result?)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_subcommand_is_well_formed_beside_the_common_arguments() {
+        use clap::CommandFactory as _;
+        super::Cli::command().debug_assert();
+    }
+}

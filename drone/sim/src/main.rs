@@ -144,3 +144,12 @@ async fn clock_face(bus: Bus, domain: u32, shutdown: tokio::sync::watch::Receive
         tracing::warn!("no /clock for ROS 2: {e}");
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_subcommand_is_well_formed_beside_the_common_arguments() {
+        use clap::CommandFactory as _;
+        super::Cli::command().debug_assert();
+    }
+}

@@ -2,8 +2,13 @@
 //! through bare Zenoh put/subscribe of the same bytes, in one run. Prints p50/p99 latency and delivered
 //! messages per second for both, and the typed bus's overhead.
 //!
-//! `bus-latency [--samples N] [--burst N]`; the echo side is this binary re-run as `bus-latency echo`.
+//! With `--keys-dir DIR` (a fleet from `uav-ground keys init`, with `ground` and `uav1`) it also runs the
+//! typed bus over mutual TLS on QUIC, the secure default, and prints what the security costs.
+//!
+//! `bus-latency [--samples N] [--burst N] [--keys-dir DIR]`; the echo side is this binary re-run as
+//! `bus-latency echo`.
 
+use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
 
@@ -11,7 +16,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use uav_protocol::clock::Stopwatch;
 use uav_protocol::keys::{self, Id};
 use uav_protocol::msg::{Header, PoseStamped};
-use uav_protocol::testing::{free_tcp_endpoint, loopback_config};
+use uav_protocol::security::Transport;
+use uav_protocol::testing::{free_tcp_endpoint, free_udp_port, loopback_config_as};
 use uav_protocol::{Bus, codec};
 use zenoh::qos::{CongestionControl, Priority};
 
@@ -24,6 +30,9 @@ struct Cli {
     /// Poses in the pipelined throughput run per mode.
     #[arg(long, default_value_t = 20000)]
     burst: usize,
+    /// A fleet's keys: also measure the typed bus over mutual TLS (QUIC), as `ground` and `uav1`.
+    #[arg(long = "keys-dir", value_name = "DIR")]
+    keys: Option<PathBuf>,
     #[command(subcommand)]
     role: Option<Role>,
 }
@@ -36,6 +45,8 @@ enum Role {
         connect: String,
         #[arg(long)]
         mode: Mode,
+        #[arg(long = "keys-dir")]
+        keys: Option<PathBuf>,
     },
 }
 
@@ -50,6 +61,8 @@ const WINDOW: usize = 2;
 // Bare Zenoh uses keys of its own so its subscribers never see the typed run's samples.
 const PING: &str = "bench/bare/ping";
 const PONG: &str = "bench/bare/pong";
+/// The echo answers as drone 1 (`uav1`): access control lets a drone speak only for its own keys.
+const ECHO_ID: &str = "1";
 
 fn id(s: &str) -> Id {
     Id::new(s).expect("static id")
@@ -59,27 +72,50 @@ fn id(s: &str) -> Id {
 async fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.role {
-        Some(Role::Echo { connect, mode }) => echo(&connect, mode).await,
+        Some(Role::Echo { connect, mode, keys }) => echo(&connect, mode, keys.as_deref()).await,
         None => {
-            // Rounds alternate the modes so machine noise and warm-up hit both alike.
-            let (mut typed, mut bare) = (Vec::new(), Vec::new());
+            // Rounds alternate the modes so machine noise and warm-up hit all alike.
+            let (mut typed, mut bare, mut secure) = (Vec::new(), Vec::new(), Vec::new());
+            let (samples, burst) = (cli.samples / ROUNDS, cli.burst / ROUNDS);
             for _ in 0..ROUNDS {
-                typed.push(measure(Mode::Typed, cli.samples / ROUNDS, cli.burst / ROUNDS).await?);
-                bare.push(measure(Mode::Bare, cli.samples / ROUNDS, cli.burst / ROUNDS).await?);
+                typed.push(measure(Mode::Typed, None, samples, burst).await?);
+                bare.push(measure(Mode::Bare, None, samples, burst).await?);
+                if let Some(keys) = &cli.keys {
+                    secure.push(measure(Mode::Typed, Some(keys), samples, burst).await?);
+                }
             }
             let (typed, bare) = (Figures::median(&typed), Figures::median(&bare));
-            println!("{:<6} {:>10} {:>10} {:>14}", "mode", "p50 us", "p99 us", "poses/s");
-            for (name, r) in [("typed", &typed), ("bare", &bare)] {
-                println!("{name:<6} {:>10.1} {:>10.1} {:>14.0}", r.p50_us, r.p99_us, r.rate);
+            println!("{:<16} {:>10} {:>10} {:>14}", "mode", "p50 us", "p99 us", "poses/s");
+            for (name, r) in [("typed tcp", &typed), ("bare tcp", &bare)] {
+                println!("{name:<16} {:>10.1} {:>10.1} {:>14.0}", r.p50_us, r.p99_us, r.rate);
             }
-            println!(
-                "typed-bus overhead: p50 {:+.1}%, p99 {:+.1}%, rate {:+.1}%",
-                (typed.p50_us / bare.p50_us - 1.0) * 100.0,
-                (typed.p99_us / bare.p99_us - 1.0) * 100.0,
-                (typed.rate / bare.rate - 1.0) * 100.0
-            );
+            let cost = |a: &Figures, b: &Figures| {
+                format!(
+                    "p50 {:+.1}%, p99 {:+.1}%, rate {:+.1}%",
+                    (a.p50_us / b.p50_us - 1.0) * 100.0,
+                    (a.p99_us / b.p99_us - 1.0) * 100.0,
+                    (a.rate / b.rate - 1.0) * 100.0
+                )
+            };
+            if !secure.is_empty() {
+                let secure = Figures::median(&secure);
+                println!(
+                    "{:<16} {:>10.1} {:>10.1} {:>14.0}",
+                    "typed quic mtls", secure.p50_us, secure.p99_us, secure.rate
+                );
+                println!("mutual TLS (QUIC) against plain TCP: {}", cost(&secure, &typed));
+            }
+            println!("typed-bus overhead: {}", cost(&typed, &bare));
             Ok(())
         }
+    }
+}
+
+/// The endpoint and the transport of a run: plain TCP, or mutual TLS on QUIC as `identity`.
+fn transport(keys: Option<&Path>, identity: &str) -> Transport {
+    match keys {
+        Some(keys) => Transport::Secure { keys: keys.to_path_buf(), identity: identity.into() },
+        None => Transport::Insecure,
     }
 }
 
@@ -122,12 +158,12 @@ async fn bare_publisher(
         .map_err(|e| anyhow::anyhow!(e))
 }
 
-async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
-    let bus = Bus::open(loopback_config(&[], &[connect.to_string()])?).await?;
+async fn echo(connect: &str, mode: Mode, keys: Option<&Path>) -> anyhow::Result<()> {
+    let bus = Bus::open(loopback_config_as(&[], &[connect.to_string()], &transport(keys, "uav1"))?).await?;
     match mode {
         Mode::Typed => {
             let sub = bus.subscriber(&keys::pose(&id("bench"))).await?;
-            let mut publisher = bus.publisher(&keys::pose(&id("bench-echo"))).await?;
+            let mut publisher = bus.publisher(&keys::pose(&id(ECHO_ID))).await?;
             while let Ok(r) = tokio::time::timeout(Duration::from_secs(10), sub.recv()).await {
                 publisher.put(&r?.msg).await?;
             }
@@ -144,17 +180,22 @@ async fn echo(connect: &str, mode: Mode) -> anyhow::Result<()> {
     Ok(())
 }
 
-async fn measure(mode: Mode, samples: usize, burst: usize) -> anyhow::Result<Figures> {
-    let endpoint = free_tcp_endpoint()?;
-    let bus = Bus::open(loopback_config(std::slice::from_ref(&endpoint), &[])?).await?;
+async fn measure(mode: Mode, keys: Option<&Path>, samples: usize, burst: usize) -> anyhow::Result<Figures> {
+    let endpoint = match keys {
+        Some(_) => format!("quic/127.0.0.1:{}", free_udp_port()?),
+        None => free_tcp_endpoint()?,
+    };
+    let config = loopback_config_as(std::slice::from_ref(&endpoint), &[], &transport(keys, "ground"))?;
+    let bus = Bus::open(config).await?;
     let mode_arg = if mode == Mode::Typed { "typed" } else { "bare" };
-    let mut child = tokio::process::Command::new(std::env::current_exe()?)
-        .args(["echo", "--connect", &endpoint, "--mode", mode_arg])
-        .stdin(Stdio::null())
-        .kill_on_drop(true)
-        .spawn()?;
+    let mut echo = tokio::process::Command::new(std::env::current_exe()?);
+    echo.args(["echo", "--connect", &endpoint, "--mode", mode_arg]);
+    if let Some(keys) = keys {
+        echo.arg("--keys-dir").arg(keys);
+    }
+    let mut child = echo.stdin(Stdio::null()).kill_on_drop(true).spawn()?;
     let session = bus.session().ok_or_else(|| anyhow::anyhow!("not a Zenoh bus"))?.clone();
-    let typed_sub = bus.subscriber(&keys::pose(&id("bench-echo"))).await?;
+    let typed_sub = bus.subscriber(&keys::pose(&id(ECHO_ID))).await?;
     let mut typed_pub = bus.publisher(&keys::pose(&id("bench"))).await?;
     let bare_sub = session.declare_subscriber(PONG).await.map_err(|e| anyhow::anyhow!(e))?;
     let bare_pub = bare_publisher(&session, PING).await?;
