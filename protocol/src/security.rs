@@ -83,10 +83,6 @@ pub fn apply(config: &mut zenoh::Config, transport: &Transport, origin: &str) ->
     config
         .insert_json5("transport/link/tls", &tls.to_string())
         .map_err(|e| ConfigError::invalid(origin, "transport/link/tls", e.to_string()))?;
-    let acl = access_control(&known_drones(keys, identity));
-    config
-        .insert_json5("access_control", &acl.to_string())
-        .map_err(|e| ConfigError::invalid(origin, "access_control", e.to_string()))?;
     endpoints(config, transport, origin)
 }
 
@@ -106,82 +102,6 @@ fn endpoints(config: &mut zenoh::Config, transport: &Transport, origin: &str) ->
             .map_err(|e| ConfigError::invalid(origin, key, e.to_string()))?;
     }
     Ok(())
-}
-
-/// What reaches a member from its peers (Zenoh's access control, enforced by every member on what
-/// comes in): every member may watch (subscribe, query, see who is alive) and ask; only the
-/// operator (`ground`) commands (`uav/<id>/cmd`, `uav/<id>/fc/cmd`, the ROS 2 services under
-/// `<domain>/uav<id>/`), answers plans, holds a ground liveliness token or puts anything; only the
-/// simulator feeds the sensors and `sim/`; drone `uav<id>` alone speaks for `uav/<id>/`.
-/// `drones` are the drone members known (this process's own identity, the fleet's folder).
-fn access_control(drones: &[String]) -> serde_json::Value {
-    let watch =
-        ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "declare_queryable"];
-    let rule = |id: &str, permission: &str, flows: &[&str], messages: &[&str], keys: &[&str]| {
-        serde_json::json!({
-            "id": id, "permission": permission, "flows": flows, "messages": messages, "key_exprs": keys,
-        })
-    };
-    let mut rules = vec![
-        rule("watch", "allow", &["ingress", "egress"], &watch, &["**"]),
-        rule("send", "allow", &["egress"], &["put", "delete", "query", "reply", "liveliness_token"], &["**"]),
-        rule("ask", "allow", &["ingress"], &["query", "reply"], &["**"]),
-        rule("no_commands", "deny", &["ingress"], &["query"], &["uav/*/cmd", "uav/*/fc/cmd", "*/uav$*/**"]),
-        rule("no_plans", "deny", &["ingress"], &["reply"], &["uav/*/plan/ground"]),
-        rule("ros_graph", "allow", &["ingress"], &["liveliness_token"], &["@ros2_lv/**"]),
-        rule(
-            "operate",
-            "allow",
-            &["ingress"],
-            &["put", "delete", "query", "reply", "liveliness_token"],
-            &["**"],
-        ),
-        rule("sense", "allow", &["ingress"], &["put"], &["uav/*/sensor/**", "sim/**"]),
-    ];
-    let mut subjects = vec![
-        serde_json::json!({ "id": "member", "link_protocols": ["quic", "tls"] }),
-        serde_json::json!({ "id": "operator", "cert_common_names": [GROUND] }),
-        serde_json::json!({ "id": "sim", "cert_common_names": [SIM] }),
-    ];
-    let mut policies = vec![
-        serde_json::json!({ "rules": ["watch", "send", "ask", "no_commands", "no_plans", "ros_graph"], "subjects": ["member"] }),
-        serde_json::json!({ "rules": ["operate"], "subjects": ["operator"] }),
-        serde_json::json!({ "rules": ["sense"], "subjects": ["sim"] }),
-    ];
-    for name in drones {
-        let Some(id) = name.strip_prefix("uav") else { continue };
-        // Its keys, and its ROS 2 face's (`<domain>/uav<id>/...`).
-        let (own, ros) = (format!("uav/{id}/**"), format!("*/{name}/**"));
-        let fly = format!("fly_{id}");
-        rules.push(rule(&fly, "allow", &["ingress"], &["put", "delete", "liveliness_token"], &[&own, &ros]));
-        subjects.push(serde_json::json!({ "id": name, "cert_common_names": [name] }));
-        policies.push(serde_json::json!({ "rules": [fly], "subjects": [name] }));
-    }
-    serde_json::json!({
-        "enabled": true,
-        "default_permission": "deny",
-        "rules": rules,
-        "subjects": subjects,
-        "policies": policies,
-    })
-}
-
-/// The drone members known to member `identity` of the fleet in `keys`: itself if it is one, and
-/// every `uav<id>.crt` in the folder (a drone's folder holds its own; the ground's, the fleet's).
-fn known_drones(keys: &Path, identity: &str) -> Vec<String> {
-    let mut drones: Vec<String> = std::fs::read_dir(keys)
-        .into_iter()
-        .flatten()
-        .filter_map(|entry| {
-            let name = entry.ok()?.file_name().into_string().ok()?;
-            Some(name.strip_suffix(".crt")?.to_string())
-        })
-        .chain(std::iter::once(identity.to_string()))
-        .filter(|name| name.strip_prefix("uav").is_some_and(|id| !id.is_empty()))
-        .collect();
-    drones.sort();
-    drones.dedup();
-    drones
 }
 
 /// `endpoint` as `transport` speaks it, or why it cannot.
@@ -296,18 +216,6 @@ mod tests {
         let t = Transport::Secure { keys: "/nonexistent/keys".into(), identity: "uav1".into() };
         let err = apply(&mut zenoh::Config::default(), &t, "test").unwrap_err().to_string();
         assert!(err.contains("/nonexistent/keys/ca.crt") && err.contains("keys init"), "{err}");
-    }
-
-    #[test]
-    fn the_access_control_parses_and_names_each_drone() {
-        let acl = access_control(&["uav1".into(), "uav7".into()]);
-        let mut config = zenoh::Config::default();
-        config.insert_json5("access_control", &acl.to_string()).unwrap();
-        let text = acl.to_string();
-        assert!(
-            text.contains("uav/7/**") && text.contains("*/uav7/**") && text.contains("\"deny\""),
-            "{text}"
-        );
     }
 
     #[test]
