@@ -4,7 +4,8 @@
 //! occupied). A moving setpoint's voxel must have been seen by the time the drone, in the same
 //! motion, first came within its stopping distance (braking at the trajectory's acceleration
 //! limit) plus a voxel of it; space within 0.15 m of where the drone set off is exempt (it was
-//! in it: the navigator's `BODY_M`).
+//! in it: the navigator's `BODY_M`). The same holds for the leading half of the drone's sphere
+//! (the navigator's `leading_edge`), less what the sphere held where the drone set off.
 
 use std::collections::{HashMap, VecDeque};
 
@@ -13,7 +14,7 @@ use tokio::sync::watch;
 use uav_autonomy::map::{Grid, VoxelKey};
 // The rule's own figures (the drone's body, a voxel beyond the stopping distance); the judging is
 // this module's.
-use uav_drone::nodes::seen_ahead::{BODY_M, SEEN_BEYOND_M, stopping_distance_m};
+use uav_drone::nodes::seen_ahead::{BODY_M, SEEN_BEYOND_M, leading_edge, stopping_distance_m};
 use uav_protocol::msg::{MapDelta, Setpoint, VoxelState};
 use uav_protocol::{Bus, Id, keys};
 
@@ -40,12 +41,13 @@ pub async fn start(
     bus: &Bus,
     id: &Id,
     accel_m_s2: f64,
+    radius_m: f64,
 ) -> anyhow::Result<(tokio::task::JoinHandle<()>, watch::Receiver<BlindReport>)> {
     let deltas = bus.subscriber::<MapDelta>(&keys::map_delta(id)).await?;
     let setpoints = bus.subscriber::<Setpoint>(&keys::setpoint(id)).await?;
     let (tx, rx) = watch::channel(BlindReport::default());
     let task = tokio::spawn(async move {
-        let mut w = Watcher::new(accel_m_s2);
+        let mut w = Watcher::new(accel_m_s2, radius_m);
         loop {
             tokio::select! {
                 biased;
@@ -75,6 +77,8 @@ pub async fn start(
 /// The watcher's state.
 struct Watcher {
     accel_m_s2: f64,
+    /// The drone's sphere, m.
+    radius_m: f64,
     grid: Option<Grid>,
     /// When each voxel was first seen, ns (the newest setpoint's stamp when its delta came).
     seen_ns: HashMap<VoxelKey, u64>,
@@ -88,9 +92,10 @@ struct Watcher {
 }
 
 impl Watcher {
-    fn new(accel_m_s2: f64) -> Self {
+    fn new(accel_m_s2: f64, radius_m: f64) -> Self {
         Self {
             accel_m_s2,
+            radius_m,
             grid: None,
             seen_ns: HashMap::new(),
             now_ns: 0,
@@ -115,30 +120,44 @@ impl Watcher {
     /// Takes in a setpoint; true if it was flown into unseen space.
     fn setpoint(&mut self, s: &Setpoint) -> bool {
         self.now_ns = self.now_ns.max(s.header.stamp.as_ns());
-        let Some(grid) = self.grid else { return false };
+        if self.grid.is_none() {
+            return false;
+        }
         let p = Point3::new(s.position.x, s.position.y, s.position.z);
-        let speed = (s.velocity.x.powi(2) + s.velocity.y.powi(2) + s.velocity.z.powi(2)).sqrt();
-        let Some(key) = grid.key_f64(&p) else { return false };
+        let v = nalgebra::Vector3::new(s.velocity.x, s.velocity.y, s.velocity.z);
+        let speed = v.norm();
         if !speed.is_finite() || speed <= REST_M_S {
             self.motion.clear();
             self.rest = Some(p);
             return false;
         }
         self.report.moving += 1;
-        // Back through this motion while the drone was within reach of `p`: the earliest time.
-        let mut entered_ns = self.now_ns;
-        for &(t, q, v) in self.motion.iter().rev() {
-            if (q - p).norm() > stopping_distance_m(v, self.accel_m_s2) + SEEN_BEYOND_M {
-                break;
-            }
-            entered_ns = t;
+        let mut blind = self.judge(&p, 0.0, BODY_M);
+        for q in leading_edge(&p, &v, self.radius_m) {
+            blind |= self.judge(&q, self.radius_m, self.radius_m);
         }
         if self.motion.len() >= KEPT {
             self.motion.pop_front();
         }
         self.motion.push_back((self.now_ns, p, speed));
+        blind
+    }
+
+    /// Judges point `q` of the drone's body `offset_m` from its centre, exempt within `exempt_m`
+    /// of where the drone set off: true if its voxel was not seen in time (counted once).
+    fn judge(&mut self, q: &Point3<f64>, offset_m: f64, exempt_m: f64) -> bool {
+        let Some(grid) = self.grid else { return false };
+        let Some(key) = grid.key_f64(q) else { return false };
+        // Back through this motion while the drone was within reach of `q`: the earliest time.
+        let mut entered_ns = self.now_ns;
+        for &(t, c, v) in self.motion.iter().rev() {
+            if (c - q).norm() - offset_m > stopping_distance_m(v, self.accel_m_s2) + SEEN_BEYOND_M {
+                break;
+            }
+            entered_ns = t;
+        }
         let seen_in_time = self.seen_ns.get(&key).is_some_and(|&t| t <= entered_ns);
-        let stood_in = self.rest.is_some_and(|r| (r - p).norm() <= BODY_M);
+        let stood_in = self.rest.is_some_and(|r| (r - q).norm() <= exempt_m);
         if seen_in_time || stood_in || !self.blind.insert(key) {
             return false;
         }
@@ -181,7 +200,7 @@ mod tests {
 
     #[test]
     fn flying_on_into_space_seen_only_once_near_counts_and_seen_ahead_does_not() {
-        let mut w = Watcher::new(0.5);
+        let mut w = Watcher::new(0.5, 0.0);
         w.setpoint(&setpoint(0.0, 0.0, 0.0));
         w.delta(&seen_to(1.0));
         // Cruising at 0.5 m/s through the seen metre: nothing blind.
@@ -197,5 +216,17 @@ mod tests {
         }
         assert!(w.report.voxels >= 5, "{:?}", w.report);
         assert!(w.report.first[0].1[0] > 1.0, "{:?}", w.report.first);
+    }
+
+    #[test]
+    fn the_body_sweeping_unseen_space_beside_a_seen_centre_line_counts() {
+        let mut w = Watcher::new(0.5, 0.3);
+        w.setpoint(&setpoint(0.0, 0.0, 0.0));
+        w.delta(&seen_to(2.0));
+        for k in 1..=20 {
+            w.setpoint(&setpoint(0.1 * f64::from(k), 0.05 * f64::from(k), 0.5));
+        }
+        assert!(w.report.voxels > 0, "{:?}", w.report);
+        assert!(w.report.first.iter().all(|(_, c)| (c[1] - 0.05).abs() > 0.05), "{:?}", w.report.first);
     }
 }

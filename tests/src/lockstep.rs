@@ -210,7 +210,9 @@ async fn run(m: LockstepMission) -> anyhow::Result<LockstepRun> {
         None => None,
     };
     let accel_m_s2 = uav_autonomy::plan::trajectory::Limits::default().accel_m_s2;
-    let (watching, blind) = crate::blind::start(&bus, &id, accel_m_s2).await?;
+    // The navigator's sphere (drone.toml does not change it).
+    let radius_m = uav_drone::nodes::navigator::NavConfig::default().radius_m;
+    let (watching, blind) = crate::blind::start(&bus, &id, accel_m_s2, radius_m).await?;
     let (facing, heading) = crate::heading::start(&bus, &id).await?;
     let fc_state = bus.subscriber(&keys::fc_state(&id)).await?;
     tokio::time::timeout(Duration::from_mins(1), async {

@@ -744,8 +744,13 @@ impl Navigator {
                 let Some(s) = trajectory.sample(t) else { break };
                 // Never into space the map has not seen within the stopping distance: stop short,
                 // look, and replan from there once the map has seen it.
-                if let Some(q) = unseen_ahead(self.mirror.map(), &trajectory, t, self.limits().accel_m_s2)
-                    && self.stop_short_of(&q, &trajectory, t, &mut looked).await?
+                if let Some(q) = unseen_ahead(
+                    self.mirror.map(),
+                    &trajectory,
+                    t,
+                    self.limits().accel_m_s2,
+                    self.config.radius_m,
+                ) && self.stop_short_of(&q, &trajectory, t, &mut looked).await?
                 {
                     (from, yaw) = self.last_setpoint.unwrap_or((from, yaw));
                     break;

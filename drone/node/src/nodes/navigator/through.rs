@@ -57,7 +57,9 @@ impl Navigator {
                 break;
             }
             let blocked = self.drain().await && !self.ahead_is_free(&trajectory, t);
-            if blocked || unseen_ahead(self.mirror.map(), &trajectory, t, accel).is_some() {
+            if blocked
+                || unseen_ahead(self.mirror.map(), &trajectory, t, accel, self.config.radius_m).is_some()
+            {
                 self.brake(&trajectory, t).await?;
                 break;
             }
