@@ -3,7 +3,7 @@
 # implementation) and MAVSDK-Python (mavsdk-grpc with its bundled mavsdk_server), which must fly it as
 # it flies PX4 SITL. Occupancy map: our .bt files against OctoMap's own reader and labels. Markers: the
 # detector against OpenCV's. Recordings: our MCAP files against the Python mcap readers. The
-# inspection report: in Chromium. Installs its own Python environment (PyPI), OctoMap and Chromium
+# inspection report: in Chromium. The secure default: attacked by eclipse-zenoh (Python) during a demo. Installs its own Python environment (PyPI), OctoMap and Chromium
 # (Debian) when missing, then runs pytest.
 # Needs the uav-sim binary built (scripts/test.sh builds it first).
 set -euo pipefail

@@ -233,9 +233,7 @@ pub async fn run(opts: &DemoOptions) -> anyhow::Result<DemoOutcome> {
     let transport = if opts.insecure {
         Transport::Insecure
     } else {
-        let mut members = vec![security::GROUND.to_string(), security::SIM.to_string()];
-        members.extend(fleet.iter().map(|d| security::drone_identity(d.id.as_str())));
-        crate::keys::ensure(&keys_dir, &members)?;
+        crate::keys::ensure(&keys_dir, &crate::keys::members(fleet.iter().map(|d| d.id.as_str())))?;
         Transport::Secure { keys: keys_dir.clone(), identity: security::GROUND.to_string() }
     };
     let config = uav_protocol::config::zenoh_config_from(

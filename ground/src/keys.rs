@@ -6,6 +6,7 @@
 //! Private keys are written with mode 0600 in a folder of mode 0700, never over an existing file,
 //! and never printed.
 
+use std::fmt::Write as _;
 use std::io::Write as _;
 use std::os::unix::fs::{DirBuilderExt as _, OpenOptionsExt as _};
 use std::path::{Path, PathBuf};
@@ -14,7 +15,9 @@ use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
     KeyUsagePurpose,
 };
-use uav_protocol::security::{CA_CERT, CA_KEY, cert_file, key_file};
+use uav_protocol::security::{
+    CA_CERT, CA_KEY, GROUND, SIM, cert_file, drone_identity, is_drone_identity, key_file, mavlink_key_file,
+};
 
 /// How long the authority is valid, days.
 const CA_VALID_DAYS: i64 = 3650;
@@ -45,6 +48,12 @@ pub enum KeysError {
     /// A member name that cannot be a file name and a certificate's common name.
     #[error("`{0}`: a member name is 1 to 64 letters, digits, `-` or `_`")]
     BadName(String),
+}
+
+/// A flight's members: the ground station, the simulator and drone `uav<id>` for each of `drone_ids`.
+pub fn members<I: std::fmt::Display>(drone_ids: impl IntoIterator<Item = I>) -> Vec<String> {
+    let drones = drone_ids.into_iter().map(|id| drone_identity(&id.to_string()));
+    [GROUND.to_string(), SIM.to_string()].into_iter().chain(drones).collect()
 }
 
 /// Creates a new fleet in `dir`: its authority and the identities `members` (for example
@@ -102,7 +111,8 @@ pub fn ensure(dir: &Path, members: &[String]) -> Result<(), KeysError> {
         return init(dir, members).map(drop);
     }
     for name in members {
-        if !cert_file(dir, name).exists() || !key_file(dir, name).exists() {
+        let unsigned = is_drone_identity(name) && !mavlink_key_file(dir, name).exists();
+        if !cert_file(dir, name).exists() || !key_file(dir, name).exists() || unsigned {
             add(dir, name, true)?;
         }
     }
@@ -129,10 +139,28 @@ fn member(
     params.use_authority_key_identifier_extension = true;
     valid_for(&mut params, MEMBER_VALID_DAYS);
     let cert = params.signed_by(&key, issuer).map_err(|e| cert_error(&what, &e))?;
-    Ok(vec![
+    let mut written = vec![
         write_new(&cert_file(dir, name), &cert.pem(), 0o644, force)?,
         write_new(&key_file(dir, name), &key.serialize_pem(), 0o600, force)?,
-    ])
+    ];
+    if is_drone_identity(name) {
+        written.push(write_new(&mavlink_key_file(dir, name), &mavlink_key(), 0o600, force)?);
+    }
+    Ok(written)
+}
+
+/// A new MAVLink 2 signing key: 32 random bytes as 64 hexadecimal digits (the form PX4's and
+/// MAVProxy's tools print). `rand`'s thread generator is a CSPRNG seeded by the OS.
+fn mavlink_key() -> String {
+    use rand::RngCore as _;
+    let mut key = [0u8; 32];
+    rand::rng().fill_bytes(&mut key);
+    let mut hex = String::with_capacity(65);
+    for b in key {
+        let _ = write!(hex, "{b:02x}");
+    }
+    hex.push('\n');
+    hex
 }
 
 fn valid_for(params: &mut CertificateParams, days: i64) {
@@ -200,12 +228,21 @@ mod tests {
     fn a_fleet_is_made_with_private_keys_its_owner_alone_reads() {
         let dir = temp("init");
         let written = init(&dir, &["ground".into(), "uav1".into()]).unwrap();
-        assert_eq!(written.len(), 6);
+        assert_eq!(written.len(), 7, "{written:?}");
         assert_eq!(mode(&dir), 0o700);
         for key in [CA_KEY, "ground.key", "uav1.key"] {
             assert_eq!(mode(&dir.join(key)), 0o600, "{key}");
             assert!(std::fs::read_to_string(dir.join(key)).unwrap().contains("PRIVATE KEY"));
         }
+        // A drone also gets its autopilot link's signing key; the ground does not.
+        let signing = std::fs::read_to_string(dir.join("uav1.mavlink")).unwrap();
+        assert_eq!(mode(&dir.join("uav1.mavlink")), 0o600);
+        assert!(signing.trim().len() == 64 && signing.trim().chars().all(|c| c.is_ascii_hexdigit()));
+        assert!(!dir.join("ground.mavlink").exists());
+        // A drone folder made before signing keys existed is completed.
+        std::fs::remove_file(dir.join("uav1.mavlink")).unwrap();
+        ensure(&dir, &["uav1".into()]).unwrap();
+        assert_ne!(std::fs::read_to_string(dir.join("uav1.mavlink")).unwrap(), signing, "a new key");
         // A second init would orphan every member's certificate: refused.
         assert!(init(&dir, &[]).unwrap_err().to_string().contains("already there"));
         // Members are added later, signed by the same authority; an existing one is kept unless

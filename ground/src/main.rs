@@ -493,9 +493,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let dir = cli.common.keys_dir();
             let written = match action {
                 KeysAction::Init { drones } => {
-                    let mut members = vec![security::GROUND.to_string(), security::SIM.to_string()];
-                    members.extend((1..=drones).map(|id| security::drone_identity(&id.to_string())));
-                    uav_ground::keys::init(&dir, &members)?
+                    uav_ground::keys::init(&dir, &uav_ground::keys::members(1..=drones))?
                 }
                 KeysAction::AddDrone { id, force } => {
                     uav_ground::keys::add(&dir, &security::drone_identity(id.as_str()), force)?

@@ -40,6 +40,39 @@ pub fn drone_identity(id: &str) -> String {
     format!("uav{id}")
 }
 
+/// True for a drone's member name (`uav<id>`).
+pub fn is_drone_identity(name: &str) -> bool {
+    name.strip_prefix("uav").is_some_and(|id| !id.is_empty())
+}
+
+/// The MAVLink 2 signing key of drone member `name` in `dir`: 64 hexadecimal digits, the key it
+/// signs its autopilot link with and gives its autopilot (SETUP_SIGNING).
+pub fn mavlink_key_file(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!("{name}.mavlink"))
+}
+
+/// The MAVLink 2 signing key (64 hexadecimal digits) a drone member signs its autopilot link with:
+/// `<identity>.mavlink` in its keys folder when secure (refused if others can read it), none when
+/// insecure.
+pub fn mavlink_key(transport: &Transport) -> Result<Option<String>, ConfigError> {
+    let Transport::Secure { keys, identity } = transport else { return Ok(None) };
+    let path = mavlink_key_file(keys, identity);
+    let file = path.display().to_string();
+    if !path.is_file() {
+        return Err(ConfigError::Io {
+            file,
+            reason: format!(
+                "no MAVLink signing key for `{identity}`: `uav-ground keys add {identity} --force --keys-dir {}` \
+                 makes one (and renews its certificate), or set fc.signing_key, or pass --insecure",
+                keys.display()
+            ),
+        });
+    }
+    private(&path, identity)?;
+    let text = std::fs::read_to_string(&path).map_err(|e| ConfigError::Io { file, reason: e.to_string() })?;
+    Ok(Some(text.trim().to_string()))
+}
+
 /// The transports that carry the fleet's mutual TLS: QUIC (TLS 1.3 inside, the default) and TLS
 /// over TCP.
 const SECURE_SCHEMES: [&str; 2] = ["quic", "tls"];
@@ -83,6 +116,10 @@ pub fn apply(config: &mut zenoh::Config, transport: &Transport, origin: &str) ->
     config
         .insert_json5("transport/link/tls", &tls.to_string())
         .map_err(|e| ConfigError::invalid(origin, "transport/link/tls", e.to_string()))?;
+    let acl = access_control(&known_drones(keys, identity));
+    config
+        .insert_json5("access_control", &acl.to_string())
+        .map_err(|e| ConfigError::invalid(origin, "access_control", e.to_string()))?;
     endpoints(config, transport, origin)
 }
 
@@ -102,6 +139,82 @@ fn endpoints(config: &mut zenoh::Config, transport: &Transport, origin: &str) ->
             .map_err(|e| ConfigError::invalid(origin, key, e.to_string()))?;
     }
     Ok(())
+}
+
+/// What reaches a member from its peers (Zenoh's access control, enforced by every member on what
+/// comes in): every member may watch (subscribe, query, see who is alive) and ask; only the
+/// operator (`ground`) commands (`uav/<id>/cmd`, `uav/<id>/fc/cmd`, the ROS 2 services under
+/// `<domain>/uav<id>/`), answers plans, holds a ground liveliness token or puts anything; only the
+/// simulator feeds the sensors and `sim/`; drone `uav<id>` alone speaks for `uav/<id>/`.
+/// `drones` are the drone members known (this process's own identity, the fleet's folder).
+fn access_control(drones: &[String]) -> serde_json::Value {
+    let watch =
+        ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "declare_queryable"];
+    let rule = |id: &str, permission: &str, flows: &[&str], messages: &[&str], keys: &[&str]| {
+        serde_json::json!({
+            "id": id, "permission": permission, "flows": flows, "messages": messages, "key_exprs": keys,
+        })
+    };
+    let mut rules = vec![
+        rule("watch", "allow", &["ingress", "egress"], &watch, &["**"]),
+        rule("send", "allow", &["egress"], &["put", "delete", "query", "reply", "liveliness_token"], &["**"]),
+        rule("ask", "allow", &["ingress"], &["query", "reply"], &["**"]),
+        rule("no_commands", "deny", &["ingress"], &["query"], &["uav/*/cmd", "uav/*/fc/cmd", "*/uav$*/**"]),
+        rule("no_plans", "deny", &["ingress"], &["reply"], &["uav/*/plan/ground"]),
+        rule("ros_graph", "allow", &["ingress"], &["liveliness_token"], &["@ros2_lv/**"]),
+        rule(
+            "operate",
+            "allow",
+            &["ingress"],
+            &["put", "delete", "query", "reply", "liveliness_token"],
+            &["**"],
+        ),
+        rule("sense", "allow", &["ingress"], &["put"], &["uav/*/sensor/**", "sim/**"]),
+    ];
+    let mut subjects = vec![
+        serde_json::json!({ "id": "member", "link_protocols": ["quic", "tls"] }),
+        serde_json::json!({ "id": "operator", "cert_common_names": [GROUND] }),
+        serde_json::json!({ "id": "sim", "cert_common_names": [SIM] }),
+    ];
+    let mut policies = vec![
+        serde_json::json!({ "rules": ["watch", "send", "ask", "no_commands", "no_plans", "ros_graph"], "subjects": ["member"] }),
+        serde_json::json!({ "rules": ["operate"], "subjects": ["operator"] }),
+        serde_json::json!({ "rules": ["sense"], "subjects": ["sim"] }),
+    ];
+    for name in drones {
+        let Some(id) = name.strip_prefix("uav") else { continue };
+        // Its keys, and its ROS 2 face's (`<domain>/uav<id>/...`).
+        let (own, ros) = (format!("uav/{id}/**"), format!("*/{name}/**"));
+        let fly = format!("fly_{id}");
+        rules.push(rule(&fly, "allow", &["ingress"], &["put", "delete", "liveliness_token"], &[&own, &ros]));
+        subjects.push(serde_json::json!({ "id": name, "cert_common_names": [name] }));
+        policies.push(serde_json::json!({ "rules": [fly], "subjects": [name] }));
+    }
+    serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+/// The drone members known to member `identity` of the fleet in `keys`: itself if it is one, and
+/// every `uav<id>.crt` in the folder (a drone's folder holds its own; the ground's, the fleet's).
+fn known_drones(keys: &Path, identity: &str) -> Vec<String> {
+    let mut drones: Vec<String> = std::fs::read_dir(keys)
+        .into_iter()
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.ok()?.file_name().into_string().ok()?;
+            Some(name.strip_suffix(".crt")?.to_string())
+        })
+        .chain(std::iter::once(identity.to_string()))
+        .filter(|name| is_drone_identity(name))
+        .collect();
+    drones.sort();
+    drones.dedup();
+    drones
 }
 
 /// `endpoint` as `transport` speaks it, or why it cannot.
@@ -216,6 +329,37 @@ mod tests {
         let t = Transport::Secure { keys: "/nonexistent/keys".into(), identity: "uav1".into() };
         let err = apply(&mut zenoh::Config::default(), &t, "test").unwrap_err().to_string();
         assert!(err.contains("/nonexistent/keys/ca.crt") && err.contains("keys init"), "{err}");
+    }
+
+    #[test]
+    fn the_access_control_parses_and_names_each_drone() {
+        let acl = access_control(&["uav1".into(), "uav7".into()]);
+        let mut config = zenoh::Config::default();
+        config.insert_json5("access_control", &acl.to_string()).unwrap();
+        let text = acl.to_string();
+        assert!(
+            text.contains("uav/7/**") && text.contains("*/uav7/**") && text.contains("\"deny\""),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_drone_reads_its_mavlink_key_and_a_missing_one_says_how_to_make_it() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = std::env::temp_dir().join(format!("uav-mavlink-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let secure = Transport::Secure { keys: dir.clone(), identity: "uav3".into() };
+        let err = mavlink_key(&secure).unwrap_err().to_string();
+        assert!(err.contains("uav3.mavlink") && err.contains("keys add uav3 --force"), "{err}");
+        let path = mavlink_key_file(&dir, "uav3");
+        std::fs::write(&path, format!("{}\n", "ab".repeat(32))).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        assert!(mavlink_key(&secure).unwrap_err().to_string().contains("chmod 600"));
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+        assert_eq!(mavlink_key(&secure).unwrap(), Some("ab".repeat(32)));
+        assert_eq!(mavlink_key(&Transport::Insecure).unwrap(), None);
+        assert!(is_drone_identity("uav12") && !is_drone_identity("uav") && !is_drone_identity("ground"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
