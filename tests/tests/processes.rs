@@ -260,6 +260,9 @@ fn demo_runs_sim_drone_and_ground_as_processes() {
         let text = std::fs::read_to_string(out.join(log)).unwrap();
         assert!(!text.is_empty() && !text.contains('\x1b'), "{log} has terminal control codes");
     }
+    // The autopilot link was signed: the simulator (a PX4 without a key) took the drone's.
+    let sim_log = std::fs::read_to_string(out.join("uav-sim.log")).unwrap();
+    assert!(sim_log.contains("MAVLink signing on: a key came by SETUP_SIGNING"), "{sim_log}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -2,8 +2,7 @@
 //! endpoint, tests). Decoding never panics: bad bytes are skipped and counted.
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader, SigningConfig, SigningData};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, Message as _, SigningConfig, SigningData};
 
 /// Encodes one MAVLink 2 frame.
 pub fn encode(header: MavHeader, msg: &MavMessage) -> Vec<u8> {
@@ -29,6 +28,8 @@ pub struct Decoded {
     pub frames: Vec<(MavHeader, MavMessage)>,
     /// Frames that had a valid checksum but could not be parsed (unknown id, bad enum value).
     pub errors: u32,
+    /// Frames with a valid checksum dropped under signing: unsigned, forged, or replayed.
+    pub rejected: u32,
 }
 
 /// Decodes every frame in `bytes` (MAVLink 1 or 2); garbage between frames is skipped.
@@ -36,21 +37,43 @@ pub fn decode(bytes: &[u8]) -> Decoded {
     decode_signed(bytes, None)
 }
 
-/// Like [`decode`]; with `signing`, unsigned and wrongly signed frames are dropped as well (unless
-/// the configuration allows unsigned ones).
+/// Like [`decode`]; with `signing` (as [`signing`] makes it), unsigned and wrongly signed frames
+/// are dropped and counted as well.
 pub fn decode_signed(bytes: &[u8], signing: Option<&SigningData>) -> Decoded {
     let mut reader = MavlinkReader::new(bytes);
     let mut out = Decoded::default();
-    // Every successful or failed read consumes at least one byte, so this bound is never reached
-    // on real input; it only guarantees termination.
+    // Every read consumes at least one byte, so this bound is never reached on real input; it
+    // only guarantees termination.
     for _ in 0..=bytes.len() {
-        match reader.read_any_message_signed::<MavMessage>(signing) {
-            Ok(frame) => out.frames.push(frame),
-            Err(MessageReadError::Io(_)) => break,
-            Err(MessageReadError::Parse(_)) => out.errors += 1,
+        // The frames whose checksum holds, the signature checked here: the crate's signed read
+        // skips a refused frame without a word, and refusals are counted.
+        let Ok(raw) = reader.read_any_raw_message::<MavMessage>() else { break };
+        if let Some(signing) = signing
+            && !signed_by(&raw, signing)
+        {
+            out.rejected += 1;
+            continue;
+        }
+        let header = MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        };
+        match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+            Ok(msg) => out.frames.push((header, msg)),
+            Err(_) => out.errors += 1,
         }
     }
     out
+}
+
+/// True if `raw` carries a valid signature under `signing` (a MAVLink 1 frame cannot: [`signing`]
+/// accepts no unsigned frame).
+fn signed_by(raw: &MAVLinkMessageRaw, signing: &SigningData) -> bool {
+    match raw {
+        MAVLinkMessageRaw::V1(_) => false,
+        MAVLinkMessageRaw::V2(frame) => signing.verify_signature(frame),
+    }
 }
 
 /// A 32-byte MAVLink 2 signing key from 64 hexadecimal digits (the form PX4's and MAVProxy's tools
@@ -72,6 +95,37 @@ pub fn signing(key: [u8; 32]) -> SigningData {
     SigningData::from_config(SigningConfig::new(key, 0, true, false))
 }
 
+/// The signature's clock now: 10 us units since 2015-01-01 00:00 UTC (the MAVLink signing epoch).
+#[expect(
+    clippy::disallowed_methods,
+    reason = "the signature's clock is UTC by the MAVLink spec, as the mavlink crate's own signing"
+)]
+pub fn signing_timestamp_now() -> u64 {
+    const EPOCH_2015_S: u64 = 1_420_070_400;
+    let since_unix = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    u64::try_from(since_unix.as_micros() / 10).unwrap_or(u64::MAX).saturating_sub(EPOCH_2015_S * 100_000)
+}
+
+/// A MAVLink 2 signing key that stays out of logs and debug output.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct SigningKey(pub [u8; 32]);
+
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SigningKey(..)")
+    }
+}
+
+/// SETUP_SIGNING for autopilot `target_system`: the key PX4 keeps and signs with from then on.
+pub fn setup_signing(target_system: u8, key: [u8; 32]) -> MavMessage {
+    MavMessage::SETUP_SIGNING(mavlink::dialects::common::SETUP_SIGNING_DATA {
+        initial_timestamp: signing_timestamp_now(),
+        target_system,
+        target_component: 1,
+        secret_key: key,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -88,8 +142,11 @@ mod tests {
         assert_eq!(decode_signed(&signed, Some(&signing(key))).frames.len(), 1);
         let other = signing(parse_signing_key(&"2b".repeat(32)).unwrap());
         assert!(decode_signed(&signed, Some(&other)).frames.is_empty(), "wrong key");
+        assert_eq!(decode_signed(&signed, Some(&other)).rejected, 1, "counted");
         let unsigned = encode(MavHeader::default(), &msg);
-        assert!(decode_signed(&unsigned, Some(&signing(key))).frames.is_empty(), "unsigned refused");
+        let refused = decode_signed(&unsigned, Some(&signing(key)));
+        assert!(refused.frames.is_empty() && refused.rejected == 1, "unsigned refused and counted");
+        assert_eq!(decode_signed(&unsigned, None).rejected, 0);
         assert!(parse_signing_key("abc").is_err());
         assert!(parse_signing_key(&"zz".repeat(32)).is_err());
     }

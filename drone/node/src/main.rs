@@ -138,6 +138,20 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let nodes =
         if nodes.is_empty() { config.nodes.clone() } else { check_nodes("--nodes", "--nodes", &nodes)? };
     let member = uav_protocol::security::drone_identity(cli.common.id.as_str());
+    // Secure by default on the autopilot link too: the drone's MAVLink signing key from its keys
+    // folder, unless drone.toml names one (in-memory links never leave the process).
+    if config.fc.signing_key.is_none() && !config.fc.url.starts_with("memory://") {
+        let transport = cli.common.transport(&member);
+        if let Some(hex) = uav_protocol::security::mavlink_key(&transport)? {
+            let key = uav_fc::wire::parse_signing_key(&hex).map_err(|e| {
+                anyhow::anyhow!(
+                    "the MAVLink signing key of `{member}` in {}: {e}",
+                    cli.common.keys_dir().display()
+                )
+            })?;
+            config.fc.signing_key = Some(key);
+        }
+    }
     let bus = Bus::open(cli.common.zenoh_config(&member)?).await?;
     let clock = if sim_time { bus.sim_clock().await? } else { Clock::real() };
     let result = uav_drone::run(

@@ -1,6 +1,7 @@
 //! One simulated drone: body (dynamics, battery), estimator, autopilot and its MAVLink instances, and
 //! the collision ground truth against the world.
 
+use mavlink::dialects::common::{MavMessage, SETUP_SIGNING_DATA};
 use nalgebra::{Point3, Vector3};
 use rand_chacha::ChaCha8Rng;
 use uav_autonomy::world::World;
@@ -134,13 +135,21 @@ impl Craft {
             self.estimator.reset_counter,
             ceiling_m,
         );
+        let mut setups = Vec::new();
         for link in &mut self.links {
             for (header, msg) in link.receive(now_ns) {
+                if let MavMessage::SETUP_SIGNING(setup) = &msg {
+                    setups.push(setup.clone());
+                    continue;
+                }
                 let replies = self.px4.handle(now_ns, &header, &msg, &mut link.streams, &sensors);
                 for reply in &replies {
                     link.send(now_ns, self.px4.sysid(), reply);
                 }
             }
+        }
+        for setup in setups {
+            setup_signing(&mut self.links, &self.px4, &setup);
         }
         let target = self.px4.update(now_ns, dt_s, &sensors);
         // The controller's limits follow PX4's parameters, re-read only when one changed.
@@ -248,3 +257,27 @@ const ESTIMATE_STREAMS: [u32; 5] = [
     crate::px4::streams::id::ATTITUDE_QUATERNION,
     crate::px4::streams::id::GLOBAL_POSITION_INT,
 ];
+
+/// SETUP_SIGNING, on whichever of `links` it came: the key (or signing off) for every link, as PX4.
+fn setup_signing(links: &mut [Instance], px4: &Px4, setup: &SETUP_SIGNING_DATA) {
+    let on = links.iter().any(|l| l.signing_key().is_some());
+    let sysid = px4.sysid();
+    match crate::px4::signing::setup(setup, sysid, on, px4.armed()) {
+        Ok(crate::px4::signing::Setup::Key(key)) => {
+            if links.iter().all(|l| l.signing_key() == Some(key)) {
+                return;
+            }
+            for link in links.iter_mut() {
+                link.set_signing_key(key);
+            }
+            tracing::info!("px4[{sysid}]: MAVLink signing on: a key came by SETUP_SIGNING");
+        }
+        Ok(crate::px4::signing::Setup::Off) => {
+            for link in links.iter_mut() {
+                link.clear_signing();
+            }
+            tracing::info!("px4[{sysid}]: MAVLink signing off (SETUP_SIGNING, signed)");
+        }
+        Err(why) => tracing::warn!("px4[{sysid}]: SETUP_SIGNING refused: {why}"),
+    }
+}

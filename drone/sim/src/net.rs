@@ -32,6 +32,8 @@ pub struct LinkStats {
     pub tx_errors: u64,
     /// Frames dropped by an injected loss fault, both ways.
     pub dropped: u64,
+    /// Well-formed frames dropped under signing: unsigned, forged or replayed.
+    pub rx_rejected: u64,
 }
 
 /// An injected link fault: frames lost or delayed, both ways, until a time.
@@ -78,7 +80,10 @@ pub struct Instance {
 }
 
 /// The link's signing state (the key stays out of logs).
-struct Signing(mavlink::SigningData);
+struct Signing {
+    data: mavlink::SigningData,
+    key: [u8; 32],
+}
 
 impl std::fmt::Debug for Signing {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -132,7 +137,17 @@ impl Instance {
 
     /// Signs what is sent and drops unsigned frames from now on.
     pub fn set_signing_key(&mut self, key: [u8; 32]) {
-        self.signing = Some(Signing(wire::signing(key)));
+        self.signing = Some(Signing { data: wire::signing(key), key });
+    }
+
+    /// Back to unsigned: everything sent plain, everything received accepted.
+    pub fn clear_signing(&mut self) {
+        self.signing = None;
+    }
+
+    /// The key the link signs with, if signing is on.
+    pub fn signing_key(&self) -> Option<[u8; 32]> {
+        self.signing.as_ref().map(|s| s.key)
     }
 
     /// The bound address (UDP instances only).
@@ -174,8 +189,12 @@ impl Instance {
         // Bounded: at most this many datagrams per step, the rest waits for the next one.
         for _ in 0..256 {
             let Some(datagram) = self.next_datagram(now_ns, &mut buf) else { break };
-            let decoded = wire::decode_signed(&datagram, self.signing.as_ref().map(|s| &s.0));
+            let decoded = wire::decode_signed(&datagram, self.signing.as_ref().map(|s| &s.data));
             self.stats.rx_errors += u64::from(decoded.errors);
+            if decoded.rejected > 0 && self.stats.rx_rejected == 0 {
+                tracing::warn!("MAVLink: unsigned or forged frame(s) dropped (and counted), as PX4 does");
+            }
+            self.stats.rx_rejected += u64::from(decoded.rejected);
             if decoded.errors > 0 {
                 tracing::debug!("{} malformed MAVLink frame(s)", decoded.errors);
             }
@@ -245,7 +264,7 @@ impl Instance {
         }
         let header = MavHeader { system_id: u32::from(sysid), component_id: 1, sequence: self.sequence };
         self.sequence = self.sequence.wrapping_add(1);
-        let bytes = wire::encode_signed(header, msg, self.signing.as_ref().map(|s| &s.0));
+        let bytes = wire::encode_signed(header, msg, self.signing.as_ref().map(|s| &s.data));
         match self.fate(now_ns) {
             Fate::Lost => self.stats.dropped += 1,
             Fate::Delayed(release) => self.delayed_out.push_back((release, bytes)),

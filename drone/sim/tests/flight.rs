@@ -226,6 +226,46 @@ async fn signed_links_need_the_key() {
     tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
 }
 
+/// Signing provisioned as the drone does it by default: a simulator without a key (a PX4 out of the
+/// box) takes the client's from SETUP_SIGNING over real UDP, then signs, and drops unsigned and
+/// forged frames (an intruder's disarm in flight), counted, without the link moving to them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_px4_without_a_key_takes_the_drones_and_then_drops_unsigned_frames() {
+    let run = async {
+        let key = [0x3c; 32];
+        let sim = Simulation::new(arena(), &config(Profile::Gps)).unwrap();
+        let port = sim.crafts[0].links[0].local_addr().unwrap().port();
+        let paced = testing::spawn(sim, SPEED, 600.0);
+        let conn = link::open(&format!("udpout://127.0.0.1:{port}"), Some(key)).await.unwrap();
+        let client = FcClient::new(ClientConfig {
+            provision_signing: Some(uav_fc::wire::SigningKey(key)),
+            ..paced_client(1).config().clone()
+        });
+        let (fc, _link) = link::spawn(conn, client, paced.clock.clone());
+        fc.takeoff(1.0, 20.0).await.unwrap();
+        // Unsigned, then signed with another key: both dropped unanswered.
+        for intruder_key in [None, Some([0x77; 32])] {
+            let conn = link::open(&format!("udpout://127.0.0.1:{port}"), intruder_key).await.unwrap();
+            let (intruder, _task) = link::spawn(conn, paced_client(1), paced.clock.clone());
+            let outcome = intruder
+                .command(
+                    mavlink::dialects::common::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    uav_fc::client::params2(0.0, 21196.0),
+                )
+                .await
+                .unwrap();
+            assert_eq!(outcome, uav_fc::client::CommandOutcome::Timeout, "{intruder_key:?}");
+        }
+        assert!(fc.telemetry().armed, "still flying");
+        fc.land(20.0).await.unwrap();
+        let sim = paced.stop().await;
+        let link = &sim.crafts[0].links[0];
+        assert_eq!(link.signing_key(), Some(key));
+        assert!(link.stats.rx_rejected >= 8, "{:?}", link.stats);
+    };
+    tokio::time::timeout(Duration::from_mins(1), run).await.unwrap();
+}
+
 /// Two vehicles in one world: PX4 instance numbering (system ids 1 and 2, their own ports), each
 /// flown by its own client without disturbing the other.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

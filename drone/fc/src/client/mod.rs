@@ -42,6 +42,10 @@ pub struct ClientConfig {
     /// Streams to request on every (re)connection: (MAVLink message id, Hz). PX4's onboard defaults
     /// are 30 Hz for ODOMETRY; the drone's pose key runs at 50.
     pub stream_rates_hz: Vec<(u32, f64)>,
+    /// The key the link signs with, given to the autopilot (SETUP_SIGNING) with each heartbeat
+    /// while it is not heard: a PX4 without a key takes it, as QGroundControl provisions one, and
+    /// signs back; one that has it already is heard at once.
+    pub provision_signing: Option<crate::wire::SigningKey>,
 }
 
 impl Default for ClientConfig {
@@ -56,6 +60,7 @@ impl Default for ClientConfig {
             link_timeout_s: 3.0,
             // ODOMETRY, ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, BATTERY_STATUS.
             stream_rates_hz: vec![(331, 50.0), (31, 50.0), (245, 5.0), (147, 1.0)],
+            provision_signing: None,
         }
     }
 }
@@ -727,6 +732,11 @@ impl FcClient {
                 system_status: MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
             }));
+            if let Some(key) = self.config.provision_signing
+                && !self.telemetry.connected
+            {
+                out.push(crate::wire::setup_signing(self.config.target_system, key.0));
+            }
         }
         if let Some(sp) = &self.setpoint
             && now_ns >= self.next_setpoint_ns

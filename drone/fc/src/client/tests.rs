@@ -292,3 +292,24 @@ fn the_estimate_age_is_read_on_the_autopilots_clock() {
     c.on_message(801 * MS, &PX4, &odometry(60_000));
     assert_eq!(c.telemetry().estimate_age_ns(), Some(0));
 }
+
+#[test]
+fn a_signing_client_gives_the_autopilot_its_key_until_it_is_heard() {
+    let key = crate::wire::SigningKey([9; 32]);
+    let mut c = FcClient::new(ClientConfig { provision_signing: Some(key), ..ClientConfig::default() });
+    let setups = |out: &[MavMessage]| {
+        out.iter()
+            .filter(|m| matches!(m, MavMessage::SETUP_SIGNING(s) if s.secret_key == [9; 32] && s.target_system == 1))
+            .count()
+    };
+    assert_eq!(setups(&c.poll(0)), 1, "with the first heartbeat");
+    assert_eq!(setups(&c.poll(500 * MS)), 0, "once a second");
+    assert_eq!(setups(&c.poll(1000 * MS)), 1);
+    c.on_message(1100 * MS, &PX4, &heartbeat(Px4Mode::Hold, false));
+    assert_eq!(setups(&c.poll(2000 * MS)), 0, "heard: it has the key");
+    assert_eq!(format!("{key:?}"), "SigningKey(..)", "the key stays out of logs");
+    // Lost (a PX4 rebooted without its key sends unsigned, which the link drops): again.
+    c.poll(5200 * MS);
+    assert!(!c.telemetry().connected);
+    assert_eq!(setups(&c.poll(6300 * MS)), 1);
+}

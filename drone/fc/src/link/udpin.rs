@@ -96,6 +96,13 @@ impl PinnedUdp {
                 continue;
             }
             let decoded = wire::decode_signed(&buf[..n], self.signing.as_ref());
+            if decoded.rejected > 0 && self.rejected.load(Ordering::Relaxed) == 0 {
+                // Expected at first: an autopilot without a key sends unsigned until it takes ours.
+                tracing::info!(
+                    "MAVLink: the autopilot's frames are unsigned or signed with another key: dropped \
+                     (and counted) until it takes ours (SETUP_SIGNING)"
+                );
+            }
             if decoded.frames.is_empty() {
                 self.rejected.fetch_add(1, Ordering::Relaxed);
             }

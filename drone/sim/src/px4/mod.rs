@@ -7,6 +7,7 @@
 
 mod commands;
 pub mod params;
+pub mod signing;
 pub mod streams;
 mod telemetry;
 

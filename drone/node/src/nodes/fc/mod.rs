@@ -56,6 +56,11 @@ pub async fn run(ctx: NodeContext, config: FcConfig, geofence: Option<Bounds>) -
         system_id: config.system_id,
         target_system: config.system_id,
         setpoint_rate_hz: config.setpoint_rate_hz,
+        // A link that signs gives the autopilot its key (in-memory links do not sign).
+        provision_signing: config
+            .signing_key
+            .filter(|_| !config.url.starts_with("memory://"))
+            .map(uav_fc::wire::SigningKey),
         ..ClientConfig::default()
     });
     let (fc, link_task) = link::spawn(conn, client, clock.clone());
