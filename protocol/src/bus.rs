@@ -73,6 +73,16 @@ pub enum BusError {
         /// Error text.
         reason: String,
     },
+    /// A message larger than its key allows (`keys::Size`): refused before it is sent or decoded.
+    #[error("on `{key}`: {bytes} bytes, more than the key's limit of {limit}")]
+    TooLarge {
+        /// Key of the message.
+        key: String,
+        /// Its size.
+        bytes: usize,
+        /// The key's limit (`keys::max_bytes`).
+        limit: usize,
+    },
     /// The session or channel closed.
     #[error("bus closed while waiting on `{0}`")]
     Closed(String),
@@ -97,6 +107,16 @@ pub fn type_name_of(encoding: &Encoding) -> String {
     }
 }
 
+/// Whether `bytes` of payload fit the limit of `key` (`keys::max_bytes`): checked by every sender and
+/// before every decode.
+pub fn check_size(key: &str, bytes: usize) -> Result<(), BusError> {
+    let limit = crate::keys::max_bytes(key);
+    if bytes > limit {
+        return Err(BusError::TooLarge { key: key.to_string(), bytes, limit });
+    }
+    Ok(())
+}
+
 /// A received sample, decoded lazily: the key, the type it announced, and its bytes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Envelope {
@@ -112,11 +132,15 @@ impl Envelope {
     /// Encodes `msg` for `key`.
     pub fn encode<T: Message>(key: &str, msg: &T) -> Result<Self, BusError> {
         let payload = codec::encode(msg).map_err(|source| BusError::Codec { key: key.into(), source })?;
-        Ok(Self { key: key.to_string(), type_name: T::TYPE_NAME.to_string(), payload })
+        let envelope = Self { key: key.to_string(), type_name: T::TYPE_NAME.to_string(), payload };
+        check_size(key, envelope.payload.len())?;
+        Ok(envelope)
     }
 
-    /// Decodes the payload as `T`, checking the announced type first.
+    /// Decodes the payload as `T`, checking its size against the key's limit and the announced
+    /// type first.
     pub fn decode<T: Message>(&self) -> Result<T, BusError> {
+        check_size(&self.key, self.payload.len())?;
         if self.type_name != T::TYPE_NAME {
             return Err(BusError::WrongType {
                 key: self.key.clone(),
@@ -298,6 +322,7 @@ impl Bus {
     ) -> Result<Rep, BusError> {
         let key = service.as_str();
         let payload = codec::encode(request).map_err(|source| BusError::Codec { key: key.into(), source })?;
+        check_size(key, payload.len())?;
         let envelope = self.raw_query(key, Req::TYPE_NAME, payload, timeout).await?;
         envelope.decode()
     }
@@ -482,6 +507,7 @@ enum PublisherInner {
 impl RawPublisher {
     /// Publishes an encoded payload.
     pub async fn put(&self, payload: Vec<u8>) -> Result<(), BusError> {
+        check_size(&self.key, payload.len())?;
         match &self.inner {
             PublisherInner::Zenoh(p) => p.put(payload).await.map_err(|e| zerr("put", &self.key, e)),
             PublisherInner::Memory(net, type_name) => {
@@ -650,6 +676,7 @@ impl Request {
 
     /// Answers with an encoded payload.
     pub async fn reply_raw(&self, type_name: &str, payload: Vec<u8>) -> Result<(), BusError> {
+        check_size(&self.envelope.key, payload.len())?;
         match &self.query {
             RequestInner::Zenoh(query) => {
                 let key = query.key_expr().clone();

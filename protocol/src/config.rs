@@ -137,8 +137,23 @@ pub fn zenoh_config_from(
     };
     set("connect/endpoints", connect)?;
     set("listen/endpoints", listen)?;
+    limit_messages(&mut config, origin)?;
     crate::security::apply(&mut config, transport, origin)?;
     Ok(config)
+}
+
+/// Zenoh reassembles a message of up to 1 GiB from a peer before anyone can judge it: unless the
+/// file chose a limit of its own, cap it at the largest message a key carries
+/// (`keys::MAX_BYTES`, plus room for Zenoh's own headers).
+fn limit_messages(config: &mut zenoh::Config, origin: &str) -> Result<(), ConfigError> {
+    const KEY: &str = "transport/link/rx/max_message_size";
+    const ZENOH_DEFAULT: usize = 1 << 30;
+    let chosen = config.get_json(KEY).ok().and_then(|json| json.parse::<usize>().ok());
+    if chosen.is_some_and(|bytes| bytes != ZENOH_DEFAULT) {
+        return Ok(());
+    }
+    let limit = crate::keys::MAX_BYTES + (1 << 20);
+    config.insert_json5(KEY, &limit.to_string()).map_err(|e| ConfigError::invalid(origin, KEY, e.to_string()))
 }
 
 /// The project's `config/` folder when running from the source tree (tests, demo), if found.
@@ -177,6 +192,17 @@ mod tests {
         zenoh_config(None, &["tcp/127.0.0.1:7447".into()], &["tls/127.0.0.1:0".into()], insecure).unwrap();
         let err = zenoh_config(None, &["not an endpoint".into()], &[], insecure).unwrap_err();
         assert!(err.to_string().contains("connect/endpoints"), "{err}");
+    }
+
+    #[test]
+    fn peers_messages_are_capped_at_the_largest_key_unless_the_file_says_otherwise() {
+        let key = "transport/link/rx/max_message_size";
+        let config = zenoh_config(None, &[], &[], &Transport::Insecure).unwrap();
+        assert_eq!(config.get_json(key).unwrap(), (crate::keys::MAX_BYTES + (1 << 20)).to_string());
+        let text = r#"{ listen: { endpoints: ["tcp/127.0.0.1:0"] },
+                        transport: { link: { rx: { max_message_size: 4096 } } } }"#;
+        let config = zenoh_config_from(text, "f.json5", &[], &[], &Transport::Insecure).unwrap();
+        assert_eq!(config.get_json(key).unwrap(), "4096");
     }
 
     #[test]

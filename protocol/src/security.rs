@@ -14,6 +14,8 @@
 use std::path::{Path, PathBuf};
 
 use crate::config::ConfigError;
+use crate::keys::{self, KeySpec, Kind, Member};
+use crate::rmw_zenoh::ADMIN_SPACE;
 
 /// The fleet's certificate authority (trusted by every member).
 pub const CA_CERT: &str = "ca.crt";
@@ -142,34 +144,35 @@ fn endpoints(config: &mut zenoh::Config, transport: &Transport, origin: &str) ->
 }
 
 /// What reaches a member from its peers (Zenoh's access control, enforced by every member on what
-/// comes in): every member may watch (subscribe, query, see who is alive) and ask; only the
-/// operator (`ground`) commands (`uav/<id>/cmd`, `uav/<id>/fc/cmd`, the ROS 2 services under
-/// `<domain>/uav<id>/`), answers plans, holds a ground liveliness token or puts anything; only the
-/// simulator feeds the sensors and `sim/`; drone `uav<id>` alone speaks for `uav/<id>/`.
+/// comes in), generated from the key table's `sender` and `asker` columns: every member may watch
+/// (subscribe, query, see who is alive) and ask; only the operator (`ground`) calls the services
+/// the table gives to the operator (and the ROS 2 services under `<domain>/uav<id>/`), answers the
+/// ones it serves, holds a liveliness token or puts anything; only the simulator feeds the keys it
+/// sends; drone `uav<id>` alone speaks for `uav/<id>/` and its ROS 2 face.
 /// `drones` are the drone members known (this process's own identity, the fleet's folder).
 fn access_control(drones: &[String]) -> serde_json::Value {
     let watch =
         ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "declare_queryable"];
-    let rule = |id: &str, permission: &str, flows: &[&str], messages: &[&str], keys: &[&str]| {
+    let rule = |id: &str, permission: &str, flows: &[&str], messages: &[&str], keys: &[String]| {
         serde_json::json!({
             "id": id, "permission": permission, "flows": flows, "messages": messages, "key_exprs": keys,
         })
     };
+    let speak = ["put", "delete", "query", "reply", "liveliness_token"];
+    let all = ["**".to_string()];
+    let mut commands = patterns(|spec| spec.kind == Kind::Service && spec.asker == Member::Operator);
+    commands.push(ROS2_SERVICES.into());
+    let plans = patterns(|spec| spec.kind == Kind::Service && spec.sender == Member::Operator);
+    let senses = patterns(|spec| spec.kind == Kind::Topic && spec.sender == Member::Sim);
     let mut rules = vec![
-        rule("watch", "allow", &["ingress", "egress"], &watch, &["**"]),
-        rule("send", "allow", &["egress"], &["put", "delete", "query", "reply", "liveliness_token"], &["**"]),
-        rule("ask", "allow", &["ingress"], &["query", "reply"], &["**"]),
-        rule("no_commands", "deny", &["ingress"], &["query"], &["uav/*/cmd", "uav/*/fc/cmd", "*/uav$*/**"]),
-        rule("no_plans", "deny", &["ingress"], &["reply"], &["uav/*/plan/ground"]),
-        rule("ros_graph", "allow", &["ingress"], &["liveliness_token"], &["@ros2_lv/**"]),
-        rule(
-            "operate",
-            "allow",
-            &["ingress"],
-            &["put", "delete", "query", "reply", "liveliness_token"],
-            &["**"],
-        ),
-        rule("sense", "allow", &["ingress"], &["put"], &["uav/*/sensor/**", "sim/**"]),
+        rule("watch", "allow", &["ingress", "egress"], &watch, &all),
+        rule("send", "allow", &["egress"], &speak, &all),
+        rule("ask", "allow", &["ingress"], &["query", "reply"], &all),
+        rule("no_commands", "deny", &["ingress"], &["query"], &commands),
+        rule("no_plans", "deny", &["ingress"], &["reply"], &plans),
+        rule("ros_graph", "allow", &["ingress"], &["liveliness_token"], &[format!("{ADMIN_SPACE}/**")]),
+        rule("operate", "allow", &["ingress"], &speak, &all),
+        rule("sense", "allow", &["ingress"], &["put"], &senses),
     ];
     let mut subjects = vec![
         serde_json::json!({ "id": "member", "link_protocols": ["quic", "tls"] }),
@@ -184,9 +187,9 @@ fn access_control(drones: &[String]) -> serde_json::Value {
     for name in drones {
         let Some(id) = name.strip_prefix("uav") else { continue };
         // Its keys, and its ROS 2 face's (`<domain>/uav<id>/...`).
-        let (own, ros) = (format!("uav/{id}/**"), format!("*/{name}/**"));
+        let own = [format!("uav/{id}/**"), format!("*/{name}/**")];
         let fly = format!("fly_{id}");
-        rules.push(rule(&fly, "allow", &["ingress"], &["put", "delete", "liveliness_token"], &[&own, &ros]));
+        rules.push(rule(&fly, "allow", &["ingress"], &["put", "delete", "liveliness_token"], &own));
         subjects.push(serde_json::json!({ "id": name, "cert_common_names": [name] }));
         policies.push(serde_json::json!({ "rules": [fly], "subjects": [name] }));
     }
@@ -197,6 +200,14 @@ fn access_control(drones: &[String]) -> serde_json::Value {
         "subjects": subjects,
         "policies": policies,
     })
+}
+
+/// The ROS 2 services of every drone's face (`<domain>/uav<id>/drone/<service>`): operator commands.
+const ROS2_SERVICES: &str = "*/uav$*/**";
+
+/// The key expressions, over every owner, of the key table's rows that `pick` selects.
+fn patterns(pick: impl Fn(&KeySpec) -> bool) -> Vec<String> {
+    keys::TABLE.iter().filter(|spec| pick(spec)).map(|spec| spec.pattern()).collect()
 }
 
 /// The drone members known to member `identity` of the fleet in `keys`: itself if it is one, and
@@ -341,6 +352,37 @@ mod tests {
             text.contains("uav/7/**") && text.contains("*/uav7/**") && text.contains("\"deny\""),
             "{text}"
         );
+    }
+
+    /// The keys of rule `id` in `acl`.
+    fn rule_keys(acl: &serde_json::Value, id: &str) -> Vec<String> {
+        let rules = acl["rules"].as_array().unwrap();
+        let rule = rules.iter().find(|rule| rule["id"] == id).unwrap();
+        rule["key_exprs"].as_array().unwrap().iter().map(|key| key.as_str().unwrap().to_string()).collect()
+    }
+
+    #[test]
+    fn the_access_control_follows_the_key_table() {
+        let acl = access_control(&[]);
+        // Only the operator calls the mission and flight commands, and the ROS 2 services.
+        assert_eq!(rule_keys(&acl, "no_commands"), ["uav/*/fc/cmd", "uav/*/cmd", ROS2_SERVICES]);
+        // Only the operator answers the ground planner's requests.
+        assert_eq!(rule_keys(&acl, "no_plans"), ["uav/*/plan/ground"]);
+        // The simulator feeds the cameras, the clock and the truth, and nothing else.
+        assert_eq!(
+            rule_keys(&acl, "sense"),
+            [
+                "uav/*/sensor/rgb",
+                "uav/*/sensor/rgb/info",
+                "uav/*/sensor/depth",
+                "uav/*/sensor/depth/info",
+                "sim/clock",
+                "sim/truth/*/pose",
+                "sim/truth/*/collision",
+                "sim/truth/*/markers",
+            ]
+        );
+        assert_eq!(rule_keys(&acl, "ros_graph"), ["@ros2_lv/**"]);
     }
 
     #[test]

@@ -66,6 +66,17 @@ async fn wrong_type_is_reported_not_misdecoded() {
     assert!(matches!(timeout(TIMEOUT, sub.recv()).await.unwrap(), Err(BusError::Codec { .. })));
     raw.put(uav_protocol::codec::encode(&PoseStamped::default()).unwrap()).await.unwrap();
     assert!(timeout(TIMEOUT, sub.recv()).await.unwrap().is_ok());
+    // A 300 KiB pose: our publishers refuse to send one; a hostile peer's is refused unread.
+    let big = vec![0u8; 300 << 10];
+    assert!(matches!(raw.put(big.clone()).await, Err(BusError::TooLarge { .. })));
+    let encoding = uav_protocol::bus::encoding_for(<PoseStamped as uav_protocol::Message>::TYPE_NAME);
+    a.session().unwrap().put("uav/1/pose", big).encoding(encoding).await.unwrap();
+    match timeout(TIMEOUT, sub.recv()).await.unwrap() {
+        Err(BusError::TooLarge { bytes, limit, .. }) => assert_eq!((bytes, limit), (300 << 10, 256 << 10)),
+        other => panic!("expected TooLarge, got {other:?}"),
+    }
+    raw.put(uav_protocol::codec::encode(&PoseStamped::default()).unwrap()).await.unwrap();
+    assert!(timeout(TIMEOUT, sub.recv()).await.unwrap().is_ok());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,9 +1,10 @@
 //! The only place key expressions exist.
 //!
 //! Every drone key is `uav/<id>/<suffix>`, so many drones share one Zenoh network; ground stations use
-//! `ground/<gid>/...` and the simulator `sim/...`. [`TABLE`] holds each key's message type, nominal rate
-//! and QoS; typed builders ([`pose`], [`setpoint`], ...) return a [`Key<T>`] whose message type is fixed
-//! at compile time, and [`parse`] turns a concrete key back into its drone id and table entry.
+//! `ground/<gid>/...` and the simulator `sim/...`. [`TABLE`] holds each key's message type, nominal
+//! rate, QoS, size limit and who may send on it (the access control is generated from it); typed
+//! builders ([`pose`], [`setpoint`], ...) return a [`Key<T>`] whose message type is fixed at compile
+//! time, and [`parse`] turns a concrete key back into its drone id and table entry.
 
 use std::fmt;
 use std::marker::PhantomData;
@@ -43,6 +44,57 @@ pub enum Scope {
     SimVehicle,
 }
 
+/// The largest message a key carries, request or reply: a receiver treats a larger one as
+/// malformed before decoding it, and a sender refuses to build one, so no peer can make a node
+/// decode (and allocate for) more than the key needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Size {
+    /// States, commands, stamps: 256 KiB.
+    Small,
+    /// Lists that grow with the site (detections, targets, plans, the executive's memory): 4 MiB.
+    Medium,
+    /// Camera frames, up to 4K RGBA with room to spare: 48 MiB.
+    Frame,
+    /// The occupancy map, its deltas and clouds: 128 MiB (a 20 x 10 m plant's snapshot is a few MB).
+    Map,
+}
+
+impl Size {
+    /// The limit in bytes, CDR encapsulation header included.
+    pub const fn max_bytes(self) -> usize {
+        match self {
+            Self::Small => 256 << 10,
+            Self::Medium => 4 << 20,
+            Self::Frame => 48 << 20,
+            Self::Map => 128 << 20,
+        }
+    }
+}
+
+/// The largest message any key carries (`Size::Map`): the limit of keys outside the table, and
+/// the Zenoh transport's reassembly limit in the embedded configuration.
+pub const MAX_BYTES: usize = Size::Map.max_bytes();
+
+/// The size limit of the samples on concrete key `key`: its row's, or [`MAX_BYTES`] for a key
+/// outside the table (the ROS 2 face's).
+pub fn max_bytes(key: &str) -> usize {
+    parse(key).map_or(MAX_BYTES, |(_, spec)| spec.size.max_bytes())
+}
+
+/// A member of the fleet, as the key table names who may send on a key (Zenoh's access control is
+/// generated from these columns: `security::access_control` in uav-protocol).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Member {
+    /// Any member of the fleet.
+    Anyone,
+    /// The drone whose id the key carries (`uav/<id>/...`).
+    Drone,
+    /// The operator: the ground station.
+    Operator,
+    /// The simulator (in flight, the drone's own drivers, which speak for the drone).
+    Sim,
+}
+
 /// One row of the key table.
 #[derive(Debug, PartialEq)]
 pub struct KeySpec {
@@ -60,6 +112,12 @@ pub struct KeySpec {
     pub qos: Qos,
     /// Entity kind.
     pub kind: Kind,
+    /// Largest message.
+    pub size: Size,
+    /// Who publishes (topic), holds the token (liveliness) or answers (service).
+    pub sender: Member,
+    /// Who may call a service; `Anyone` for topics and tokens, which anyone may hear.
+    pub asker: Member,
 }
 
 impl KeySpec {
@@ -85,7 +143,8 @@ impl KeySpec {
 }
 
 macro_rules! specs {
-    ($($(#[$doc:meta])* $name:ident: $scope:ident, $suffix:literal, $ty:ty, $reply:ty, $rate:expr, $qos:ident, $kind:ident;)*) => {
+    ($($(#[$doc:meta])* $name:ident: $scope:ident, $suffix:literal, $ty:ty, $reply:ty, $rate:expr,
+        $qos:ident, $kind:ident, $size:ident, $sender:ident, $asker:ident;)*) => {
         $($(#[$doc])* pub static $name: KeySpec = KeySpec {
             scope: Scope::$scope,
             suffix: $suffix,
@@ -94,6 +153,9 @@ macro_rules! specs {
             rate_hz: $rate,
             qos: Qos::$qos,
             kind: Kind::$kind,
+            size: Size::$size,
+            sender: Member::$sender,
+            asker: Member::$asker,
         };)*
         /// Every key the system uses.
         pub static TABLE: &[&KeySpec] = &[$(&$name),*];
@@ -116,65 +178,75 @@ impl Message for NoReply {
 
 specs! {
     /// Liveliness token of a drone.
-    DRONE_ALIVE: Drone, "alive", Alive, NoReply, 0.0, Reliable, Liveliness;
+    DRONE_ALIVE: Drone, "alive", Alive, NoReply, 0.0, Reliable, Liveliness, Small, Drone, Anyone;
     /// Estimated body pose in the world frame.
-    POSE: Drone, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic;
+    POSE: Drone, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic, Small, Drone, Anyone;
     /// Estimated odometry (pose and velocity).
-    ODOM: Drone, "odom", msg::Odometry, NoReply, 50.0, LatestWins, Topic;
+    ODOM: Drone, "odom", msg::Odometry, NoReply, 50.0, LatestWins, Topic, Small, Drone, Anyone;
     /// External VIO odometry to forward to PX4 (real hardware).
-    VIO_ODOM: Drone, "vio/odom", msg::Odometry, NoReply, 30.0, LatestWins, Topic;
+    VIO_ODOM: Drone, "vio/odom", msg::Odometry, NoReply, 30.0, LatestWins, Topic, Small, Drone, Anyone;
     /// Flight-controller state.
-    FC_STATE: Drone, "fc/state", msg::FcState, NoReply, 5.0, LatestWins, Topic;
+    FC_STATE: Drone, "fc/state", msg::FcState, NoReply, 5.0, LatestWins, Topic, Small, Drone, Anyone;
     /// Setpoints from the executive to the fc node.
-    SETPOINT: Drone, "fc/setpoint", msg::Setpoint, NoReply, 50.0, LatestWins, Topic;
+    SETPOINT: Drone, "fc/setpoint", msg::Setpoint, NoReply, 50.0, LatestWins, Topic, Small, Drone, Anyone;
     /// Flight-controller commands for the fc node (arm, take off, land, hold), acked when done.
-    FC_CMD: Drone, "fc/cmd", msg::FcCommand, msg::FcCommandAck, 0.0, Reliable, Service;
+    FC_CMD: Drone, "fc/cmd", msg::FcCommand, msg::FcCommandAck, 0.0, Reliable, Service,
+        Small, Drone, Operator;
     /// RGB image.
-    RGB: Drone, "sensor/rgb", msg::Image, NoReply, 30.0, LatestWins, Topic;
+    RGB: Drone, "sensor/rgb", msg::Image, NoReply, 30.0, LatestWins, Topic, Frame, Sim, Anyone;
     /// RGB camera intrinsics.
-    RGB_INFO: Drone, "sensor/rgb/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic;
+    RGB_INFO: Drone, "sensor/rgb/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic, Small, Sim, Anyone;
     /// Depth image.
-    DEPTH: Drone, "sensor/depth", msg::Image, NoReply, 15.0, LatestWins, Topic;
+    DEPTH: Drone, "sensor/depth", msg::Image, NoReply, 15.0, LatestWins, Topic, Frame, Sim, Anyone;
     /// Depth camera intrinsics.
-    DEPTH_INFO: Drone, "sensor/depth/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic;
+    DEPTH_INFO: Drone, "sensor/depth/info", msg::CameraInfo, NoReply, 1.0, LatestWins, Topic,
+        Small, Sim, Anyone;
     /// Versioned map deltas.
-    MAP_DELTA: Drone, "map", msg::MapDelta, NoReply, 0.0, Reliable, Topic;
+    MAP_DELTA: Drone, "map", msg::MapDelta, NoReply, 0.0, Reliable, Topic, Map, Drone, Anyone;
     /// Full map on request (late joiners).
-    MAP_SNAPSHOT: Drone, "map/snapshot", msg::MapSnapshot, msg::MapSnapshot, 0.0, Reliable, Service;
+    MAP_SNAPSHOT: Drone, "map/snapshot", msg::MapSnapshot, msg::MapSnapshot, 0.0, Reliable, Service,
+        Map, Drone, Anyone;
     /// Occupied voxel centres for viewers.
-    MAP_CLOUD: Drone, "map/cloud", msg::PointCloud2, NoReply, 1.0, LatestWins, Topic;
+    MAP_CLOUD: Drone, "map/cloud", msg::PointCloud2, NoReply, 1.0, LatestWins, Topic, Map, Drone, Anyone;
     /// Marker detections per image.
-    DETECTIONS: Drone, "detections", msg::MarkerDetectionArray, NoReply, 0.0, Reliable, Topic;
+    DETECTIONS: Drone, "detections", msg::MarkerDetectionArray, NoReply, 0.0, Reliable, Topic,
+        Medium, Drone, Anyone;
     /// Inspection targets (fused markers with viewpoints).
-    TARGETS: Drone, "targets", msg::InspectionTarget, NoReply, 0.0, Reliable, Topic;
+    TARGETS: Drone, "targets", msg::InspectionTarget, NoReply, 0.0, Reliable, Topic, Medium, Drone, Anyone;
     /// Operator commands, answered with an ack.
-    CMD: Drone, "cmd", msg::MissionCommand, msg::MissionCommandAck, 0.0, Reliable, Service;
+    CMD: Drone, "cmd", msg::MissionCommand, msg::MissionCommandAck, 0.0, Reliable, Service,
+        Medium, Drone, Operator;
     /// Mission phase and progress.
-    MISSION_STATUS: Drone, "mission/status", msg::MissionStatus, NoReply, 2.0, Reliable, Topic;
+    MISSION_STATUS: Drone, "mission/status", msg::MissionStatus, NoReply, 2.0, Reliable, Topic,
+        Small, Drone, Anyone;
     /// Executive working memory.
-    EXECUTIVE: Drone, "executive", msg::ExecutiveState, NoReply, 2.0, Reliable, Topic;
+    EXECUTIVE: Drone, "executive", msg::ExecutiveState, NoReply, 2.0, Reliable, Topic, Medium, Drone, Anyone;
     /// Onboard planner service.
-    PLAN_ONBOARD: Drone, "plan/onboard", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service;
+    PLAN_ONBOARD: Drone, "plan/onboard", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service,
+        Medium, Drone, Anyone;
     /// Ground planner service for this drone.
-    PLAN_GROUND: Drone, "plan/ground", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service;
+    PLAN_GROUND: Drone, "plan/ground", msg::PlanRequest, msg::PlanReply, 0.0, Reliable, Service,
+        Medium, Operator, Anyone;
     /// The trajectory being flown (for viewers and the recording).
-    TRAJECTORY: Drone, "trajectory", msg::PlanReply, NoReply, 0.0, Reliable, Topic;
+    TRAJECTORY: Drone, "trajectory", msg::PlanReply, NoReply, 0.0, Reliable, Topic, Medium, Drone, Anyone;
     /// Where the drone's cameras sit on its body (static; republished for late joiners).
-    TF_STATIC: Drone, "tf_static", msg::TFMessage, NoReply, 1.0, LatestWins, Topic;
+    TF_STATIC: Drone, "tf_static", msg::TFMessage, NoReply, 1.0, LatestWins, Topic, Small, Drone, Anyone;
     /// Process health.
-    HEALTH: Drone, "health", msg::Health, NoReply, 1.0, Reliable, Topic;
+    HEALTH: Drone, "health", msg::Health, NoReply, 1.0, Reliable, Topic, Small, Drone, Anyone;
     /// Inspection captures for the report.
-    CAPTURE: Drone, "capture", msg::InspectionCapture, NoReply, 0.0, Reliable, Topic;
+    CAPTURE: Drone, "capture", msg::InspectionCapture, NoReply, 0.0, Reliable, Topic, Frame, Drone, Anyone;
     /// Liveliness token of a ground station.
-    GROUND_ALIVE: Ground, "alive", Alive, NoReply, 0.0, Reliable, Liveliness;
+    GROUND_ALIVE: Ground, "alive", Alive, NoReply, 0.0, Reliable, Liveliness, Small, Operator, Anyone;
     /// Simulation time.
-    SIM_CLOCK: Sim, "clock", msg::Clock, NoReply, 100.0, LatestWins, Topic;
+    SIM_CLOCK: Sim, "clock", msg::Clock, NoReply, 100.0, LatestWins, Topic, Small, Sim, Anyone;
     /// True vehicle pose (tests only; the drone never reads it).
-    TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic;
+    TRUTH_POSE: SimVehicle, "pose", msg::PoseStamped, NoReply, 50.0, LatestWins, Topic, Small, Sim, Anyone;
     /// Collision events (tests only).
-    TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, NoReply, 0.0, Reliable, Topic;
+    TRUTH_COLLISION: SimVehicle, "collision", msg::Collision, NoReply, 0.0, Reliable, Topic,
+        Small, Sim, Anyone;
     /// The markers truly visible in each RGB frame, with true corners and poses (tests only).
-    TRUTH_MARKERS: SimVehicle, "markers", msg::MarkerDetectionArray, NoReply, 30.0, Reliable, Topic;
+    TRUTH_MARKERS: SimVehicle, "markers", msg::MarkerDetectionArray, NoReply, 30.0, Reliable, Topic,
+        Medium, Sim, Anyone;
 }
 
 /// A drone, ground-station or vehicle id: one key chunk of `[A-Za-z0-9_-]`.
@@ -428,6 +500,18 @@ mod tests {
 
     fn id(s: &str) -> Id {
         Id::new(s).unwrap()
+    }
+
+    #[test]
+    fn each_key_has_a_size_limit_and_unknown_keys_the_largest() {
+        assert_eq!(max_bytes("uav/1/pose"), 256 << 10);
+        assert_eq!(max_bytes("uav/7/sensor/rgb"), 48 << 20);
+        assert_eq!(max_bytes("uav/7/map/snapshot"), MAX_BYTES);
+        // The ROS 2 face's keys are not in the table.
+        assert_eq!(max_bytes("0/uav1/drone/pose/geometry_msgs::msg::dds_::PoseStamped_/H"), MAX_BYTES);
+        assert_eq!(TABLE.iter().map(|spec| spec.size.max_bytes()).max(), Some(MAX_BYTES));
+        // A 640 x 480 RGB frame and a 4K RGBA one fit a frame's limit; a pose is far below its own.
+        assert!(640 * 480 * 3 < Size::Frame.max_bytes() && 3840 * 2160 * 4 < Size::Frame.max_bytes());
     }
 
     #[test]
