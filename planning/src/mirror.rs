@@ -12,6 +12,11 @@ use crate::map_wire::{MAX_VERSION_STEP, delta_from_msg, snapshot_from_msg};
 /// Snapshot requests while out of step are at most this often apart, ns of the follower's clock.
 const SNAPSHOT_RETRY_NS: u64 = 500_000_000;
 
+/// How far ahead of the follower's clock a delta's stamp may be, ns: clocks of separate hosts
+/// differ by a little; a delta from further in the future is refused, since followers take the
+/// newest stamp as the map's age and one bogus stamp would make a stale map look fresh forever.
+pub const FUTURE_TOLERANCE_NS: u64 = 5_000_000_000;
+
 /// How long a follower waits for a snapshot.
 pub const SNAPSHOT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(1);
 
@@ -24,6 +29,7 @@ pub struct MapMirror {
     map: Arc<OccupancyMap>,
     synced: bool,
     next_snapshot_ns: u64,
+    stamp_ns: Option<StampNs>,
 }
 
 impl MapMirror {
@@ -35,6 +41,7 @@ impl MapMirror {
             map: Arc::new(map.expect("the default parameters make a map")),
             synced: false,
             next_snapshot_ns: 0,
+            stamp_ns: None,
         }
     }
 
@@ -48,11 +55,25 @@ impl MapMirror {
         &self.map
     }
 
-    /// Applies a delta from the wire; one that does not follow, or that the wire's bounds refuse,
+    /// The newest stamp of the deltas received (the depth frame they came from), ns; none yet
+    /// before the first. A delta missed and then caught up with by a snapshot still counts.
+    pub fn stamp_ns(&self) -> Option<StampNs> {
+        self.stamp_ns
+    }
+
+    /// Applies a delta from the wire at `now_ns` of the follower's clock. One that does not
+    /// follow, that the wire's bounds refuse, or stamped more than [`FUTURE_TOLERANCE_NS`] ahead
     /// puts the mirror out of step (the map unchanged until a snapshot). A delta far older than
     /// the mirror's version means the mirror's version is not the drone's (a bogus snapshot, a
     /// drone restarted): out of step too, rather than ignoring the drone from then on.
-    pub fn apply(&mut self, m: &msg::MapDelta) {
+    pub fn apply(&mut self, m: &msg::MapDelta, now_ns: StampNs) {
+        let stamp_ns = m.header.stamp.as_ns();
+        if stamp_ns > now_ns.saturating_add(FUTURE_TOLERANCE_NS) {
+            tracing::warn!("map mirror: refused a delta stamped {stamp_ns} ns, ahead of our {now_ns} ns");
+            self.synced = false;
+            return;
+        }
+        self.stamp_ns = Some(self.stamp_ns.map_or(stamp_ns, |s| s.max(stamp_ns)));
         if m.to_version.saturating_add(MAX_VERSION_STEP) < self.map.version() {
             if self.synced {
                 tracing::info!(
@@ -102,7 +123,7 @@ impl MapMirror {
     /// For a [`uav_protocol::Node`]: applies the delta and, out of step, queues
     /// drone `id`'s snapshot request with `token`; the reply goes to [`MapMirror::on_snapshot`].
     pub fn follow_in(&mut self, m: &msg::MapDelta, id: &Id, now_ns: StampNs, token: u64, out: &mut Outbox) {
-        self.apply(m);
+        self.apply(m, now_ns);
         if self.snapshot_due(now_ns) {
             let timeout_ns = u64::try_from(SNAPSHOT_TIMEOUT.as_nanos()).unwrap_or(u64::MAX);
             out.query(&keys::map_snapshot(id), &msg::MapSnapshot::default(), token, timeout_ns);
@@ -145,7 +166,23 @@ mod tests {
     use uav_autonomy::map::Occupancy;
 
     use super::*;
-    use crate::map_wire::snapshot_to_msg;
+    use crate::map_wire::{delta_to_msg, snapshot_to_msg};
+
+    #[test]
+    fn a_delta_from_the_future_is_refused_and_does_not_date_the_map() {
+        let mut drone = OccupancyMap::new(MapParams::default()).unwrap();
+        let mut mirror = MapMirror::new(MapParams::default());
+        assert!(mirror.take_snapshot(&snapshot_to_msg(&drone.snapshot(), 0)));
+        let delta = drone.insert_scan(&Point3::new(0.1, 0.1, 1.0), &[Point3::new(3.0, 0.1, 1.0)]);
+        let now_ns = 10_000_000_000;
+        mirror.apply(&delta_to_msg(&delta, now_ns + FUTURE_TOLERANCE_NS + 1), now_ns);
+        assert_eq!((mirror.stamp_ns(), mirror.map().version()), (None, 0), "refused");
+        assert!(mirror.snapshot_due(now_ns), "out of step: asks for a snapshot");
+        // The same delta stamped within the tolerance is taken, and dates the map.
+        mirror.apply(&delta_to_msg(&delta, now_ns + FUTURE_TOLERANCE_NS), now_ns);
+        assert_eq!(mirror.stamp_ns(), Some(now_ns + FUTURE_TOLERANCE_NS));
+        assert_eq!(mirror.map().version(), drone.version());
+    }
 
     #[tokio::test]
     async fn a_follower_takes_the_voxels_of_the_drones_snapshot() {

@@ -219,8 +219,6 @@ pub struct Navigator {
     pose: Subscriber<PoseStamped>,
     deltas: Subscriber<msg::MapDelta>,
     mirror: MapMirror,
-    /// The stamp of the newest depth frame in the map (the deltas' stamps), ns.
-    map_stamp_ns: Option<u64>,
     last: Option<(Point3<f64>, f64)>,
     /// The last setpoint sent (position, yaw): where a hover holds.
     last_setpoint: Option<(Point3<f64>, f64)>,
@@ -330,7 +328,6 @@ impl Navigator {
             pose: bus.subscriber(&keys::pose(&id)).await?,
             deltas: bus.subscriber(&keys::map_delta(&id)).await?,
             mirror: MapMirror::new(map_params),
-            map_stamp_ns: None,
             last: None,
             last_setpoint: None,
             next_id: 1,
@@ -383,7 +380,8 @@ impl Navigator {
 
     /// How old the map is: since the newest depth frame in it (or, with none yet, forever), s.
     fn map_age_s(&self) -> f64 {
-        self.map_stamp_ns
+        self.mirror
+            .stamp_ns()
             .map_or(f64::INFINITY, |s| self.clock.now_ns().saturating_sub(s) as f64 / NS_PER_S as f64)
     }
 
@@ -422,9 +420,7 @@ impl Navigator {
         }
         let mut changed = false;
         for d in self.deltas.drain() {
-            self.mirror.apply(&d.msg);
-            let stamp = d.msg.header.stamp.as_ns();
-            self.map_stamp_ns = Some(self.map_stamp_ns.map_or(stamp, |s| s.max(stamp)));
+            self.mirror.apply(&d.msg, self.clock.now_ns());
             changed |= !d.msg.states.is_empty();
         }
         changed | self.mirror.catch_up(&self.bus, &self.id, self.clock.now_ns()).await
