@@ -6,9 +6,14 @@
 use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, Predefined, estimate_pose,
 };
+use uav_autonomy::executive::Mission;
 use uav_autonomy::map::{MapParams, bt, pcd};
-use uav_autonomy::world::World;
+use uav_autonomy::world::{Bounds, World};
+use uav_planning::map_wire::snapshot_to_msg;
+use uav_planning::mirror::MapMirror;
+use uav_planning::service::{MAX_BUDGET_MS, PlanService};
 use uav_wire::codec::{decode, encode};
+use uav_wire::keys::Id;
 use uav_wire::msg::{self, Message};
 
 /// Decoding `data` as `T` returns a value or an error; whatever decodes re-encodes to bytes that
@@ -32,9 +37,12 @@ macro_rules! decoders {
         /// Every target by its name (the cargo-fuzz binary's).
         pub const TARGETS: &[(&str, fn(&[u8]))] = &[
             $((stringify!($name), $name),)*
+            ("apply_map_delta", apply_map_delta),
             ("decode_mavlink", decode_mavlink),
             ("decode_rmw_attachment", decode_rmw_attachment),
             ("detect_markers", detect_markers),
+            ("parse_mission", parse_mission),
+            ("plan_request", plan_request),
             ("read_bt", read_bt),
             ("read_pcd", read_pcd),
             ("read_world", read_world),
@@ -78,6 +86,42 @@ decoders! {
 pub fn decode_rmw_attachment(data: &[u8]) {
     if let Ok(a) = uav_wire::rmw_zenoh::Attachment::decode(data) {
         assert_eq!(a.encode().as_slice(), data);
+    }
+}
+
+/// A map delta from the wire, as every follower takes it (`MapMirror`): refused, or applied; a
+/// map that took it hands a snapshot to a new follower, which then holds the same map.
+pub fn apply_map_delta(data: &[u8]) {
+    let Ok(delta) = decode::<msg::MapDelta>(data) else { return };
+    let mut mirror = MapMirror::new(MapParams::default());
+    mirror.apply(&delta, delta.header.stamp.as_ns());
+    let map = mirror.map();
+    let mut follower = MapMirror::new(MapParams::default());
+    assert!(follower.take_snapshot(&snapshot_to_msg(&map.snapshot(), 0)), "our own snapshot is taken");
+    assert_eq!((follower.map().version(), follower.map().checksum()), (map.version(), map.checksum()));
+}
+
+/// A plan request from the wire, as a planner takes it: refused with a reason, or a job inside the
+/// planner's volume, with a finite start and goal and a bounded budget.
+pub fn plan_request(data: &[u8]) {
+    let Ok(request) = decode::<msg::PlanRequest>(data) else { return };
+    let own = Bounds { min: [-5.0, -5.0, 0.0], max: [25.0, 15.0, 6.0] };
+    let service = PlanService::onboard(&Id::new("1").expect("a valid id"));
+    let Ok(job) = service.job(&own, &request, true) else { return };
+    for axis in 0..3 {
+        let (lo, hi) = (job.bounds.min[axis], job.bounds.max[axis]);
+        assert!(own.min[axis] <= lo && lo < hi && hi <= own.max[axis], "{:?} inside {own:?}", job.bounds);
+    }
+    assert!(job.problem.start.iter().chain(job.problem.goal.iter()).all(|c| c.is_finite()));
+    assert!(job.settings.budget_ms <= f64::from(MAX_BUDGET_MS) && job.settings.radius_m < 5.0);
+}
+
+/// A mission file, as the drone parses one before flying it: a mission or an error naming the
+/// problem, never a panic nor an expansion without end.
+pub fn parse_mission(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    if let Err(e) = Mission::parse(text, "fuzz.toml") {
+        assert!(!e.to_string().is_empty());
     }
 }
 
@@ -154,12 +198,13 @@ mod tests {
     fn every_target_takes_seeded_arbitrary_inputs() {
         // Bytes after a valid CDR encapsulation header reach the message decoders' bodies; a
         // JSON, `.bt` or `.pcd` head reaches the file readers'.
-        let heads: [&[u8]; 5] = [
+        let heads: [&[u8]; 6] = [
             b"",
             &[0, 1, 0, 0],
             b"{\"name\": ",
             b"# Octomap OcTree binary file\nid OcTree\n",
             b"VERSION .7\nFIELDS x y z\n",
+            b"name = \"m\"\nroot = \"mission\"\n[params]\n",
         ];
         let mut rng = ChaCha8Rng::seed_from_u64(29);
         for &(_, target) in TARGETS {
