@@ -17,8 +17,10 @@ export OCTOMAP_REF
 CHROMIUM=$(scripts/chromium.sh)
 export CHROMIUM
 # The independent ROS 2 peer (ros2-client on Zenoh), outside the workspace: its Zenoh features differ.
-cargo build --locked --quiet --manifest-path tests/ros2-peer/Cargo.toml --target-dir "$CARGO_TARGET_DIR/ros2-peer"
-export UAV_ROS2_PEER="$CARGO_TARGET_DIR/ros2-peer/debug/uav-ros2-peer"
+# Built in the workspace's target directory all the same: the half of its crates whose versions,
+# features and profile match the workspace's are reused (after the workspace: 208 of 429 to build, 2 min).
+cargo build --locked --quiet --manifest-path tests/ros2-peer/Cargo.toml --target-dir "$CARGO_TARGET_DIR"
+export UAV_ROS2_PEER="$CARGO_TARGET_DIR/debug/uav-ros2-peer"
 # Screenshots and PDFs the tests keep, outside the clone.
 export UAV_ARTIFACTS="${UAV_ARTIFACTS:-$CARGO_TARGET_DIR/test-artifacts}"
 UAV_SIM="$CARGO_TARGET_DIR/debug/uav-sim" UAV_DRONE="$CARGO_TARGET_DIR/debug/uav-drone" UAV_GROUND="$CARGO_TARGET_DIR/debug/uav-ground" \

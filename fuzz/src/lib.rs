@@ -3,13 +3,15 @@
 //! here, so `cargo test` runs every one on seeded inputs in each CI build; `fuzz_targets/` wraps
 //! each in libFuzzer for long runs (`cargo fuzz run --features libfuzzer decode_pose_stamped`).
 
+use nalgebra::{Isometry3, Point3};
 use uav_autonomy::aruco::{
     CameraModel, Detector, DetectorParams, Dictionary, GrayImage, Predefined, estimate_pose,
 };
 use uav_autonomy::executive::Mission;
+use uav_autonomy::map::OccupancyMap;
 use uav_autonomy::map::{MapParams, bt, pcd};
 use uav_autonomy::world::{Bounds, World};
-use uav_planning::map_wire::snapshot_to_msg;
+use uav_planning::map_wire::{delta_to_msg, snapshot_to_msg};
 use uav_planning::mirror::MapMirror;
 use uav_planning::service::{MAX_BUDGET_MS, PlanService};
 use uav_wire::codec::{decode, encode};
@@ -25,15 +27,32 @@ pub fn decode_message<T: Message>(data: &[u8]) {
     }
 }
 
-/// A target per message type, `decode_<message>`, and [`TARGETS`] listing every target.
+/// A message's seed: the one given, else its default.
+macro_rules! seed {
+    ($ty:ty) => {
+        <$ty>::default()
+    };
+    ($ty:ty, $seed:expr) => {
+        $seed
+    };
+}
+
+/// A target per message type, `decode_<message>` (with the seed message of a type that has no
+/// default), and [`TARGETS`] listing every target.
 macro_rules! decoders {
-    ($($name:ident => $ty:ident),* $(,)?) => {
+    ($($name:ident => $ty:ident $(($seed:expr))?),* $(,)?) => {
         $(
             #[doc = concat!("[`decode_message`] for `", stringify!($ty), "`.")]
             pub fn $name(data: &[u8]) {
                 decode_message::<msg::$ty>(data);
             }
         )*
+        /// A valid input per message decoder (its seed message, encoded): a campaign's corpus
+        /// starts from these and [`seeds`]'s, so it explores past the CDR header from its first run.
+        fn decoder_seeds() -> Vec<(&'static str, Vec<u8>)> {
+            vec![$((stringify!($name), encode(&seed!(msg::$ty $(, $seed)?)).expect("a seed message encodes")),)*]
+        }
+
         /// Every target by its name (the cargo-fuzz binary's).
         pub const TARGETS: &[(&str, fn(&[u8]))] = &[
             $((stringify!($name), $name),)*
@@ -55,8 +74,17 @@ decoders! {
     decode_clock => Clock,
     decode_collision => Collision,
     decode_executive_state => ExecutiveState,
-    decode_fc_command => FcCommand,
-    decode_fc_command_ack => FcCommandAck,
+    decode_fc_command => FcCommand(msg::FcCommand {
+        header: msg::Header::default(),
+        command: msg::FcCommandKind::Takeoff,
+        altitude_m: 1.5,
+    }),
+    decode_fc_command_ack => FcCommandAck(msg::FcCommandAck {
+        header: msg::Header::default(),
+        command: msg::FcCommandKind::Takeoff,
+        accepted: true,
+        reason: String::new(),
+    }),
     decode_fc_state => FcState,
     decode_health => Health,
     decode_image => Image,
@@ -65,8 +93,21 @@ decoders! {
     decode_map_delta => MapDelta,
     decode_map_snapshot => MapSnapshot,
     decode_marker_detection_array => MarkerDetectionArray,
-    decode_mission_command => MissionCommand,
-    decode_mission_command_ack => MissionCommandAck,
+    decode_mission_command => MissionCommand(msg::MissionCommand {
+        header: msg::Header::default(),
+        command: msg::CommandKind::Start,
+        mission: "explore_inspect".into(),
+        issuer: "ground".into(),
+        sequence: 1,
+    }),
+    decode_mission_command_ack => MissionCommandAck(msg::MissionCommandAck {
+        header: msg::Header::default(),
+        sequence: 1,
+        command: msg::CommandKind::Start,
+        accepted: true,
+        reason: String::new(),
+        phase: msg::MissionPhase::Exploring,
+    }),
     decode_mission_status => MissionStatus,
     decode_odometry => Odometry,
     decode_plan_reply => PlanReply,
@@ -101,11 +142,14 @@ pub fn apply_map_delta(data: &[u8]) {
     assert_eq!((follower.map().version(), follower.map().checksum()), (map.version(), map.checksum()));
 }
 
+/// The volume the fuzzed planner plans in (the plant's, with a margin).
+const PLANNER_BOUNDS: Bounds = Bounds { min: [-5.0, -5.0, 0.0], max: [25.0, 15.0, 6.0] };
+
 /// A plan request from the wire, as a planner takes it: refused with a reason, or a job inside the
 /// planner's volume, with a finite start and goal and a bounded budget.
 pub fn plan_request(data: &[u8]) {
     let Ok(request) = decode::<msg::PlanRequest>(data) else { return };
-    let own = Bounds { min: [-5.0, -5.0, 0.0], max: [25.0, 15.0, 6.0] };
+    let own = PLANNER_BOUNDS;
     let service = PlanService::onboard(&Id::new("1").expect("a valid id"));
     let Ok(job) = service.job(&own, &request, true) else { return };
     for axis in 0..3 {
@@ -154,13 +198,18 @@ pub fn read_bt(data: &[u8]) {
     }
 }
 
-/// A PCL `.pcd` file: one that reads writes back to the same points.
+/// A PCL `.pcd` file: one that reads writes back to the same points (an organized cloud's pixels
+/// without a reading stay NaN).
 pub fn read_pcd(data: &[u8]) {
     if let Ok(scan) = pcd::read(&mut &data[..]) {
         let mut out = Vec::new();
         pcd::write(&scan, &mut out).expect("writing to memory");
         let again = pcd::read(&mut out.as_slice()).expect("our own file reads back");
-        assert_eq!(again.points, scan.points);
+        let same = |a: f32, b: f32| a == b || (a.is_nan() && b.is_nan());
+        assert_eq!((again.points.len(), again.width), (scan.points.len(), scan.width));
+        for (a, b) in again.points.iter().zip(&scan.points) {
+            assert!(a.iter().zip(b.iter()).all(|(&a, &b)| same(a, b)), "{a:?} read back as {b:?}");
+        }
     }
 }
 
@@ -185,6 +234,38 @@ pub fn detect_markers(data: &[u8]) {
             assert!(pose.reprojection_error_px.is_finite());
         }
     }
+}
+
+/// Valid inputs to start a campaign's corpora from, by target: every message decoder's default
+/// message, a real map delta and plan request, a map and a scan file. Mission and world files are
+/// the repository's own (`scripts/fuzz-campaign.sh` copies them).
+pub fn seeds() -> Vec<(&'static str, Vec<u8>)> {
+    let mut seeds = decoder_seeds();
+    let mut map = OccupancyMap::new(MapParams::default()).expect("the default map");
+    let hits = [Point3::new(3.0, 0.1, 1.0), Point3::new(2.0, 1.5, 0.5)];
+    let delta = map.insert_scan(&Point3::new(0.1, 0.1, 1.0), &hits);
+    seeds.push(("apply_map_delta", encode(&delta_to_msg(&delta, 1_000_000_000)).expect("a delta encodes")));
+    let request = msg::PlanRequest {
+        requester: "1".into(),
+        start: msg::Point { x: 1.0, y: 1.0, z: 1.0 },
+        goal: msg::Point { x: 6.0, y: 4.0, z: 1.5 },
+        goal_tolerance_m: 0.3,
+        budget_ms: 200,
+        ..msg::PlanRequest::default()
+    };
+    seeds.push(("plan_request", encode(&request).expect("a request encodes")));
+    let mut file = Vec::new();
+    bt::write(&map, &mut file).expect("writing to memory");
+    seeds.push(("read_bt", file));
+    let scan = pcd::Scan {
+        world_from_sensor: Isometry3::identity(),
+        points: hits.map(Point3::cast).to_vec(),
+        width: None,
+    };
+    let mut file = Vec::new();
+    pcd::write(&scan, &mut file).expect("writing to memory");
+    seeds.push(("read_pcd", file));
+    seeds
 }
 
 #[cfg(test)]
@@ -215,6 +296,37 @@ mod tests {
                 target(&data);
             }
         }
+    }
+
+    #[test]
+    fn every_seed_is_valid_input_to_its_target() {
+        for (name, seed) in seeds() {
+            let target = TARGETS.iter().find(|(n, _)| *n == name).map(|(_, t)| t);
+            target.unwrap_or_else(|| panic!("{name}: no such target"))(&seed);
+        }
+        let decodes = |name: &str| {
+            let (_, seed) = seeds().into_iter().find(|(n, _)| *n == name).unwrap();
+            seed
+        };
+        assert!(decode::<msg::MapDelta>(&decodes("apply_map_delta")).is_ok());
+        let request = decode::<msg::PlanRequest>(&decodes("plan_request")).unwrap();
+        let service = PlanService::onboard(&Id::new("1").unwrap());
+        assert!(service.job(&PLANNER_BOUNDS, &request, true).is_ok(), "a job");
+        assert!(bt::read(&mut decodes("read_bt").as_slice(), &MapParams::default()).is_ok());
+        assert_eq!(pcd::read(&mut decodes("read_pcd").as_slice()).unwrap().points.len(), 2);
+    }
+
+    #[test]
+    fn an_organized_clouds_missing_pixels_read_back_missing() {
+        // The campaign's first crash: NaN pixels compared equal to nothing, not even themselves.
+        let mut file = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n\
+                         VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA binary\n"
+            .to_vec();
+        for p in [[1.0, 2.0, 3.0], [f32::NAN; 3], [4.0, 5.0, 6.0], [f32::NAN; 3]] {
+            file.extend(p.iter().flat_map(|v: &f32| v.to_le_bytes()));
+        }
+        assert_eq!(pcd::read(&mut file.as_slice()).unwrap().points.len(), 4);
+        read_pcd(&file);
     }
 
     #[test]
