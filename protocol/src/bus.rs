@@ -110,6 +110,11 @@ pub fn type_name_of(encoding: &Encoding) -> String {
 /// Whether `bytes` of payload fit the limit of `key` (`keys::max_bytes`): checked by every sender and
 /// before every decode.
 pub fn check_size(key: &str, bytes: usize) -> Result<(), BusError> {
+    // Within the smallest limit every key fits: no need to look the key up (every message passes
+    // here on send and on decode).
+    if bytes <= crate::keys::Size::Small.max_bytes() {
+        return Ok(());
+    }
     let limit = crate::keys::max_bytes(key);
     if bytes > limit {
         return Err(BusError::TooLarge { key: key.to_string(), bytes, limit });
